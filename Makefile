@@ -1,0 +1,45 @@
+# puma_osc: `make demo` runs the paper's experiment, `make test` runs the tests.
+# Each target does its own set-up: a .venv with the pinned packages and this package.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+DEPS := $(VENV)/.deps-installed
+# DDS stays on this machine: loopback discovery and a domain id of our own.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_DOMAIN_ID ?= 42
+
+.PHONY: all install test demo demo-lockstep robustness bench lint clean
+
+all: test
+
+$(DEPS): requirements.in requirements.lock
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -r requirements.in -c requirements.lock
+	touch $(DEPS)
+
+install: $(DEPS)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
+
+test: install
+	$(PY) -m pytest -q test
+
+demo: install
+	$(VENV)/bin/bringup --experiment paper --mode realtime --out results/paper
+
+demo-lockstep: install
+	$(VENV)/bin/bringup --experiment paper --mode lockstep --out results/paper-lockstep
+
+robustness: install
+	$(PY) -m puma_osc.tools.robustness --out results/robustness
+
+bench: install
+	$(PY) -m puma_osc.bench.model
+	$(PY) -m sim_bridge.bench
+	$(PY) -m puma_osc.bench.control
+
+lint: $(DEPS)
+	$(VENV)/bin/ruff check puma_osc sim_bridge test
+
+clean:
+	rm -rf $(VENV) build *.egg-info

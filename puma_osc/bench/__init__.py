@@ -1,0 +1,1 @@
+"""Benchmarks: commands that print medians, percentiles and ratios (never timed tests)."""

@@ -1,0 +1,370 @@
+"""Operational-space model of the PUMA 560, eqs. (1)-(7) of the paper.
+
+Equation (1): Lambda(x) xddot + mu(x, xdot) + p(x) = F, with Gamma = J^T(q) F (7).
+
+Paper symbol -> code name:
+    x, xdot           x, xdot           operational coordinates and their rates
+    J(q)              J                 Jacobian of x with respect to the moving joints
+    Lambda(x)         Lambda            kinetic energy matrix, (J M^-1 J^T)^-1         (1)
+    mu(x, xdot)       mu                centrifugal and Coriolis forces                (2), (4)
+    Pi(x)             Pi                m x m(m+1)/2 matrix of Christoffel symbols     (3), (5)
+    v(xdot)           velocity_products(xdot)   products xdot_j xdot_k, j <= k         (6)
+    p(x)              p                 gravity forces
+    Gamma             Gamma             joint torques, J^T F                           (7)
+
+Coordinates (``coords``):
+  * ``planar``: the paper's experiment. Joints 2, 3, 5 move; joints 1, 4, 6 are held (q1 = q4 = 0
+    is required, q6 is free: it does not move the task point or the angle). x = (X, Z, theta):
+    the task point's horizontal and vertical coordinates in the base frame [m] and the tool's
+    pitch theta [rad] about the base y axis, theta = atan2(R[0, 2], R[2, 2]) = -(q2 + q3 + q5).
+    Singular only where the arm is (elbow stretched); theta wraps at +-pi.
+  * ``spatial``: all 6 joints. x = (X, Y, Z, a, b, c) with R = Ry(a) Rx(b) Rz(c) (intrinsic
+    y-x-z Euler angles). With q1 = q4 = 0, a equals the planar theta and b = c = 0 - the
+    representation is regular over the planar experiment. It is singular where cos b = 0, i.e.
+    where the tool z axis points along the base y axis (+-90 degrees of b); J (the Jacobian of x,
+    rates of Euler angles) then blows up and is reported as singular. The wrist singularity
+    (q5 = 0) and the elbow and shoulder singularities of the arm are singular as well.
+
+mu and Pi come from the joint-space dynamics, exactly: with qdot = J^-1 xdot,
+    mu(xdot) = J^-T b(q, qdot) - Lambda (Jdot qdot)(xdot),   b = C(q, qdot) qdot,
+a quadratic form in xdot, whose coefficients (the columns of Pi in the order of eq. 5) are
+recovered by polarisation: pi_i,jj = mu_i(e_j) and 2 pi_i,jk = mu_i(e_j + e_k) - mu_i(e_j) -
+mu_i(e_k). test/test_opspace.py checks them against the Christoffel symbols of eq. (3) taken by
+finite differences of Lambda along x.
+
+Singular configurations: ``evaluate`` and ``kinematics`` compute cond(J) (2-norm). When J is not
+finite or cond(J) > ``cond_max`` they raise ``SingularConfigurationError`` carrying the condition
+number; nothing returns inf or NaN. The nodes use lower thresholds to slow down or hold first.
+"""
+
+from dataclasses import dataclass
+import math
+
+import eigenpy
+import numpy as np
+import pinocchio as pin
+
+from puma_osc import robot
+from puma_osc.errors import InvalidInputError, SingularConfigurationError, check_vector
+from puma_osc.model import mass_matrix
+
+COORDS = ('planar', 'spatial')
+DEFAULT_COND_MAX = 1.0e4
+# Planar coordinates need the held joints 1 and 4 at zero (the plane of motion is then x-z).
+PLANAR_HELD_TOLERANCE = 1e-6  # [rad]
+_SPATIAL_EULER_EPS = 1e-9
+
+
+def velocity_products(xdot: np.ndarray) -> np.ndarray:
+    """v(xdot) of eq. (6): (x1^2, x1 x2, ..., x1 xm, x2^2, x2 x3, ..., xm^2) of the rates."""
+    xdot = np.asarray(xdot, dtype=float)
+    iu = np.triu_indices(xdot.shape[0])
+    return np.outer(xdot, xdot)[iu]
+
+
+def pair_indices(m: int):
+    """The (j, k) pairs, j <= k, in the column order of eq. (5)."""
+    return list(zip(*np.triu_indices(m)))
+
+
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi) [rad]."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """x, xdot and J at one joint state (what the servo level needs every tick)."""
+
+    x: np.ndarray
+    xdot: np.ndarray
+    J: np.ndarray
+    condition_number: float
+
+
+@dataclass(frozen=True)
+class OpSpaceDynamics:
+    """The operational-space model at one configuration.
+
+    Units: x [m, m, rad] (planar) or [m, m, m, rad, rad, rad] (spatial); Lambda [kg] / [kg m] /
+    [kg m^2] by block; p [N] or [N m]; Pi such that Pi v(xdot) is a force like p.
+    """
+
+    coords: str
+    q: np.ndarray
+    x: np.ndarray
+    J: np.ndarray
+    Jdot_qdot: np.ndarray
+    Lambda: np.ndarray
+    Pi: np.ndarray
+    p: np.ndarray
+    mu: object  # np.ndarray, or None when no qdot was given
+    condition_number: float
+
+
+def _euler_yxz(R: np.ndarray) -> np.ndarray:
+    """(a, b, c) with R = Ry(a) Rx(b) Rz(c) [rad]."""
+    a = math.atan2(R[0, 2], R[2, 2])
+    b = math.atan2(-R[1, 2], math.hypot(R[0, 2], R[2, 2]))
+    c = math.atan2(R[1, 0], R[1, 1])
+    return np.array([a, b, c])
+
+
+def _euler_rate_matrix(a: float, b: float) -> np.ndarray:
+    """E(a, b) with omega = E [adot, bdot, cdot] for R = Ry(a) Rx(b) Rz(c)."""
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    return np.array([[0.0, ca, sa * cb], [1.0, 0.0, -sb], [0.0, -sa, ca * cb]])
+
+
+def _euler_rate_matrix_inv(a: float, b: float) -> np.ndarray:
+    """E^-1(a, b) in closed form (det E = -cos b)."""
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    return np.array([
+        [sa * sb / cb, 1.0, ca * sb / cb],
+        [ca, 0.0, -sa],
+        [sa / cb, 0.0, ca / cb],
+    ])
+
+
+def _euler_rate_matrix_dot_times(a: float, b: float, rdot: np.ndarray) -> np.ndarray:
+    """Edot rdot (quadratic in rdot): d/dt E(a, b) applied to rdot."""
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    ad, bd, cd = rdot
+    dE_da = np.array([[0.0, -sa, ca * cb], [0.0, 0.0, 0.0], [0.0, -ca, -sa * cb]])
+    dE_db = np.array([[0.0, 0.0, -sa * sb], [0.0, 0.0, -cb], [0.0, 0.0, -ca * sb]])
+    return (ad * dE_da + bd * dE_db) @ rdot
+
+
+def _euler_rate_matrix_partials(a: float, b: float) -> np.ndarray:
+    """Q[l, i, j] = d E[l, j] / d r_i for r = (a, b, c) (E does not depend on c)."""
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    Q = np.zeros((3, 3, 3))
+    Q[:, 0, :] = [[0.0, -sa, ca * cb], [0.0, 0.0, 0.0], [0.0, -ca, -sa * cb]]
+    Q[:, 1, :] = [[0.0, 0.0, -sa * sb], [0.0, 0.0, -cb], [0.0, 0.0, -ca * sb]]
+    return Q
+
+
+def euler_yxz_to_matrix(r) -> np.ndarray:
+    """R = Ry(a) Rx(b) Rz(c) for r = (a, b, c) [rad]."""
+    a, b, c = r
+    ca, sa, cb, sb, cc, sc = (math.cos(a), math.sin(a), math.cos(b), math.sin(b),
+                              math.cos(c), math.sin(c))
+    Ry = np.array([[ca, 0, sa], [0, 1, 0], [-sa, 0, ca]])
+    Rx = np.array([[1, 0, 0], [0, cb, -sb], [0, sb, cb]])
+    Rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
+    return Ry @ Rx @ Rz
+
+
+class OperationalSpaceModel:
+    """x(q), J(q), Jdot qdot, Lambda, Pi, p and mu of a Pinocchio model of the PUMA 560.
+
+    Args:
+        model: a Pinocchio model from ``puma_osc.model.build_model`` (its armature counts).
+        coords: ``planar`` or ``spatial`` (see the module docstring).
+        frame: the task frame (default: the tool frame).
+        cond_max: largest cond(J) accepted before SingularConfigurationError [-].
+    """
+
+    def __init__(self, model: pin.Model, coords: str = 'planar', frame: str = robot.TOOL_FRAME,
+                 cond_max: float = DEFAULT_COND_MAX):
+        if coords not in COORDS:
+            raise InvalidInputError(f'coords: expected one of {COORDS}, got {coords!r}')
+        if not model.existFrame(frame):
+            raise InvalidInputError(f'frame: {frame!r} is not a frame of the model')
+        if not (cond_max > 1.0):
+            raise InvalidInputError(f'cond_max: expected a number > 1, got {cond_max}')
+        self.coords = coords
+        self.model = model
+        self.data = model.createData()
+        self.model_no_gravity = model.copy()
+        self.model_no_gravity.gravity.setZero()
+        self.data_no_gravity = self.model_no_gravity.createData()
+        self.frame_id = model.getFrameId(frame)
+        self.cond_max = float(cond_max)
+        self.active = np.array(robot.PLANAR_ACTIVE if coords == 'planar' else range(6))
+        self.m = len(self.active)
+        self._pairs = pair_indices(self.m)
+        self._iu0, self._iu1 = np.triu_indices(self.m)
+        self._pair_weight = np.where(self._iu0 == self._iu1, 0.5, 1.0)
+        self._ix_aa = np.ix_(self.active, self.active)
+        self._ix_planar_rows = np.ix_((0, 2, 4), self.active)
+        self._upper = np.triu(np.ones((self.m, self.m), dtype=bool))
+        self._unit = np.eye(6)
+        self._B = np.empty((self.m, self.m, self.m))
+        self._D = np.empty((self.m, self.m, self.m))
+        self._zero6 = np.zeros(6)
+
+    # -- coordinates --------------------------------------------------------------------
+
+    def _check_q(self, q) -> np.ndarray:
+        q = check_vector('q', q, 6, 'rad')
+        if self.coords == 'planar' and (abs(q[0]) > PLANAR_HELD_TOLERANCE
+                                        or abs(q[3]) > PLANAR_HELD_TOLERANCE):
+            raise InvalidInputError(
+                'planar coordinates need the held joints 1 and 4 at 0 rad (the plane of motion '
+                f'is then the base x-z plane), got q1 = {q[0]:.6g}, q4 = {q[3]:.6g}')
+        return q
+
+    def _x_from_placement(self, oMf: pin.SE3) -> np.ndarray:
+        R, t = oMf.rotation, oMf.translation
+        if self.coords == 'planar':
+            return np.array([t[0], t[2], math.atan2(R[0, 2], R[2, 2])])
+        return np.concatenate([t, _euler_yxz(R)])
+
+    def _select(self, J6: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns."""
+        if self.coords == 'planar':
+            return J6[self._ix_planar_rows]
+        Jx = np.empty((6, 6))
+        Jx[:3] = J6[:3]
+        Jx[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ J6[3:]
+        return Jx
+
+    def _check_spatial_representation(self, x: np.ndarray):
+        if self.coords == 'spatial' and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
+            raise SingularConfigurationError(
+                'spatial coordinates: the Euler angle b is at +-90 deg (tool z axis along the '
+                'base y axis), where the y-x-z Euler representation is singular', math.inf)
+
+    def _condition(self, J: np.ndarray) -> float:
+        if not np.all(np.isfinite(J)):
+            raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
+        sv = eigenpy.NoPrecondJacobiSVD(J).singularValues()
+        cond = math.inf if sv[-1] <= 0.0 else float(sv[0] / sv[-1])
+        if not cond <= self.cond_max:
+            raise SingularConfigurationError(
+                f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
+                f'{self.cond_max:.4g}', cond)
+        return cond
+
+    def forward(self, q) -> np.ndarray:
+        """x(q) (no Jacobian, no singularity check)."""
+        q = self._check_q(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self._x_from_placement(self.data.oMf[self.frame_id])
+
+    def kinematics(self, q, qdot) -> Kinematics:
+        """x, xdot = J qdot and J at a joint state (held joints' rates are ignored)."""
+        q = self._check_q(q)
+        qdot = check_vector('qdot', qdot, 6, 'rad/s')
+        J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
+                                      pin.LOCAL_WORLD_ALIGNED)
+        x = self._x_from_placement(self.data.oMf[self.frame_id])
+        self._check_spatial_representation(x)
+        J = self._select(J6, x)
+        cond = self._condition(J)
+        return Kinematics(x=x, xdot=J @ qdot[self.active], J=J, condition_number=cond)
+
+    # -- dynamics -----------------------------------------------------------------------
+
+    def _drift(self, q: np.ndarray, qdot_full: np.ndarray, x: np.ndarray) -> tuple:
+        """(b(q, qdot) on the active joints, (Jdot qdot) of x) by RNEA and forward kinematics.
+
+        An independent route to the quadratic terms (``evaluate`` uses Coriolis matrices and
+        Jacobian derivatives): used by ``mu_direct`` and the tests.
+        """
+        mng, dng = self.model_no_gravity, self.data_no_gravity
+        b = pin.rnea(mng, dng, q, qdot_full, self._zero6)[self.active]
+        pin.forwardKinematics(mng, dng, q, qdot_full, self._zero6)
+        acc = pin.getFrameClassicalAcceleration(mng, dng, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        lin, ang = acc.linear, acc.angular
+        if self.coords == 'planar':
+            return b, np.array([lin[0], lin[2], ang[1]])
+        vel = pin.getFrameVelocity(mng, dng, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        Einv = _euler_rate_matrix_inv(x[3], x[4])
+        rdot = Einv @ vel.angular
+        rdd = Einv @ (ang - _euler_rate_matrix_dot_times(x[3], x[4], rdot))
+        return b, np.concatenate([lin, rdd])
+
+    def evaluate(self, q, qdot=None) -> OpSpaceDynamics:
+        """The full operational-space model at q; Jdot qdot and mu too when qdot is given.
+
+        Quadratic terms as tensors over the n moving joints: B[i, j, k] = C(q, e_k)[i, j] (so
+        b = C(q, qdot) qdot = B qdot qdot) and D[l, j, k] = dJ(q, e_k)[l, j] (so Jdot qdot =
+        D qdot qdot); with qdot = J^-1 xdot, mu = S xdot xdot, S_i = J^-T (J^-T B - Lambda D)_i
+        J^-1, plus the Euler-rate term of the spatial coordinates. Pi's column (j, k) is
+        S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
+        """
+        q = self._check_q(q)
+        if qdot is not None:
+            qdot = check_vector('qdot', qdot, 6, 'rad/s')
+        model, data, fid = self.model, self.data, self.frame_id
+        J6 = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+        x = self._x_from_placement(data.oMf[fid])
+        self._check_spatial_representation(x)
+        J = self._select(J6, x)
+        cond = self._condition(J)
+        Jinv = eigenpy.PartialPivLU(J).inverse()
+        M = pin.crba(model, data, q)[self._ix_aa]
+        M = np.where(self._upper, M, M.T)  # crba fills only the upper triangle
+        g = pin.computeGeneralizedGravity(model, data, q)[self.active]
+        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
+        JinvT = Jinv.T
+        Lambda = JinvT @ M @ Jinv
+        Lambda = 0.5 * (Lambda + Lambda.T)
+        p = JinvT @ g
+        # Quadratic terms (eqs. 2-5).
+        B, D, n = self._B, self._D, self.m
+        for col, k in enumerate(self.active):
+            e_k = self._unit[k]
+            B[:, :, col] = pin.computeCoriolisMatrix(model, data, q, e_k)[self._ix_aa]
+            pin.computeJointJacobiansTimeVariation(model, data, q, e_k)
+            D[:, :, col] = self._select(
+                pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED), x)
+        T = (JinvT @ B.reshape(n, n * n) - Lambda @ D.reshape(n, n * n)).reshape(n, n, n)
+        S = JinvT @ T @ Jinv
+        if self.coords == 'spatial':
+            # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
+            # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
+            Einv = _euler_rate_matrix_inv(x[3], x[4])
+            Q = _euler_rate_matrix_partials(x[3], x[4])  # Q[l, a, b] = dE/dr_a [l, b]
+            S[:, 3:, 3:] += ((Lambda[:, 3:] @ Einv) @ Q.reshape(3, 9)).reshape(n, 3, 3)
+        Pi = (S + S.transpose(0, 2, 1))[:, self._iu0, self._iu1] * self._pair_weight
+        mu = None
+        Jdot_qdot = np.zeros(n)
+        if qdot is not None:
+            qa = qdot[self.active]
+            Jdot_qdot = D.reshape(n, n * n) @ np.outer(qa, qa).ravel()
+            xdot = J @ qa
+            if self.coords == 'spatial':
+                Einv = _euler_rate_matrix_inv(x[3], x[4])
+                Jdot_qdot[3:] -= Einv @ _euler_rate_matrix_dot_times(x[3], x[4], xdot[3:])
+            mu = Pi @ velocity_products(xdot)
+        return OpSpaceDynamics(coords=self.coords, q=q, x=x, J=J, Jdot_qdot=Jdot_qdot,
+                               Lambda=Lambda, Pi=Pi, p=p, mu=mu, condition_number=cond)
+
+    def mu_direct(self, q, qdot) -> np.ndarray:
+        """mu from the joint-space dynamics, J^-T b - Lambda Jdot qdot (independent of Pi)."""
+        q = self._check_q(q)
+        qdot = check_vector('qdot', qdot, 6, 'rad/s')
+        dyn = self.evaluate(q)
+        Jinv = np.linalg.inv(dyn.J)
+        qdot_full = np.zeros(6)
+        qdot_full[self.active] = qdot[self.active]
+        b, drift = self._drift(q, qdot_full, dyn.x)
+        return Jinv.T @ b - dyn.Lambda @ drift
+
+    def joint_torques(self, J: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """Gamma = J^T F (eq. 7), as a full 6-vector (zero on held joints) [N m]."""
+        gamma = np.zeros(6)
+        gamma[self.active] = J.T @ F
+        return gamma
+
+    # -- task-space helpers -------------------------------------------------------------
+
+    def task_error(self, x: np.ndarray, x_goal: np.ndarray) -> np.ndarray:
+        """x~ = x - x_d (eq. 16), angles wrapped to [-pi, pi)."""
+        e = np.asarray(x, float) - np.asarray(x_goal, float)
+        rot = slice(2, 3) if self.coords == 'planar' else slice(3, 6)
+        e[rot] = wrap_angle(e[rot])
+        return e
+
+    @property
+    def position_axes(self) -> np.ndarray:
+        """Indices of the position coordinates of x."""
+        return np.arange(2) if self.coords == 'planar' else np.arange(3)
+
+    @property
+    def orientation_axes(self) -> np.ndarray:
+        """Indices of the orientation coordinates of x."""
+        return np.arange(2, 3) if self.coords == 'planar' else np.arange(3, 6)

@@ -1,0 +1,32 @@
+"""QoS profiles, chosen per topic on purpose (see the README's interface table).
+
+* ``/joint_states``, ``/joint_torques``: RELIABLE, KEEP_LAST 10, VOLATILE. Lockstep must not
+  lose a sample or a command (a lost one would stall the loop), and in real time a depth of 10
+  at 1 kHz is 10 ms of slack. Subscribers that only want the newest sample simply keep the last
+  one they got.
+* ``/osc/dynamics``: RELIABLE, KEEP_LAST 10: the servo needs every evaluation in lockstep.
+* ``/osc/state``: RELIABLE, KEEP_LAST 100: every tick is wanted by the recorder and analysis.
+* ``/osc/goal``, ``/osc/goal_status``: RELIABLE, KEEP_LAST 10, VOLATILE: matches
+  ``ros2 topic pub --once`` (reliable, volatile) and never drops a goal.
+* ``/robot_description``: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: late joiners (RViz,
+  robot_state_publisher) get the URDF.
+* ``/clock``: RELIABLE, KEEP_LAST 10 (compatible with the best-effort clock subscription of
+  ROS time sources).
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+
+def _reliable(depth: int, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+JOINT_STATES = _reliable(10)
+JOINT_TORQUES = _reliable(10)
+DYNAMICS = _reliable(10)
+STATE = _reliable(100)
+GOAL = _reliable(10)
+GOAL_STATUS = _reliable(10)
+ROBOT_DESCRIPTION = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK = _reliable(10)

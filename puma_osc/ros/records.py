@@ -1,0 +1,65 @@
+"""Named records in ``std_msgs/msg/Float64MultiArray`` (only common_interfaces types are used).
+
+A record is an ordered set of named float fields. In the message, ``layout.dim`` is the table
+of contents: one ``MultiArrayDimension`` per field with ``label`` = field name, ``size`` = number
+of values and ``stride`` = offset of its first value in ``data``; ``layout.data_offset`` is 0.
+Matrices are stored row-major. Stamps are stored as two exact float64 values (sec, nanosec).
+
+``encode_record`` / ``decode_record`` are the only functions that know this layout; the README
+documents the fields of ``/osc/dynamics`` and ``/osc/state``.
+"""
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+from puma_osc.errors import InvalidInputError
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp_fields(ns: int) -> np.ndarray:
+    """Integer nanoseconds -> (sec, nanosec) as exact floats."""
+    return np.array([float(ns // 1_000_000_000), float(ns % 1_000_000_000)])
+
+
+def stamp_fields_to_ns(fields) -> int:
+    """(sec, nanosec) floats -> integer nanoseconds."""
+    return int(round(fields[0])) * 1_000_000_000 + int(round(fields[1]))
+
+
+def encode_record(fields: dict) -> Float64MultiArray:
+    """Pack ``{name: array}`` (scalars, vectors, matrices) into a Float64MultiArray."""
+    dims, chunks, offset = [], [], 0
+    for name, value in fields.items():
+        flat = np.asarray(value, dtype=float).ravel()
+        dims.append(MultiArrayDimension(label=name, size=flat.size, stride=offset))
+        chunks.append(flat)
+        offset += flat.size
+    msg = Float64MultiArray()
+    msg.layout = MultiArrayLayout(dim=dims, data_offset=0)
+    msg.data = np.concatenate(chunks).tolist() if chunks else []
+    return msg
+
+
+def decode_record(msg, required=()) -> dict:
+    """Unpack a Float64MultiArray written by ``encode_record`` into ``{name: 1-D array}``.
+
+    Raises InvalidInputError when the table of contents does not fit the data or a required
+    field is missing.
+    """
+    data = np.asarray(msg.data, dtype=float)
+    out = {}
+    for dim in msg.layout.dim:
+        start, size = int(dim.stride), int(dim.size)
+        if start < 0 or start + size > data.size:
+            raise InvalidInputError(
+                f'record field {dim.label!r}: offset {start} + size {size} exceeds the '
+                f'{data.size} values of the message')
+        out[dim.label] = data[start:start + size]
+    missing = [name for name in required if name not in out]
+    if missing:
+        raise InvalidInputError(f'record: missing fields {missing}, has {list(out)}')
+    return out

@@ -1,0 +1,31 @@
+"""Shared fixtures. Every DDS graph stays on loopback with a ROS_DOMAIN_ID of its own."""
+
+import os
+import random
+
+import pytest
+
+# In-process rclpy (tests that create nodes themselves) uses this session's domain.
+_BASE = random.SystemRandom().randrange(0, 100)
+_COUNTER = [0]
+
+
+def next_domain_id() -> int:
+    """A domain id in 1..100 not used before in this session."""
+    _COUNTER[0] += 1
+    return 1 + (_BASE + _COUNTER[0]) % 100
+
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(next_domain_id()))
+os.environ.pop('ROS_STATIC_PEERS', None)
+
+
+@pytest.fixture
+def ros_env():
+    """Environment for a graph of subprocesses: loopback only, a fresh domain id."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(next_domain_id())
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
