@@ -29,10 +29,11 @@ def check_vector(name: str, value, size: int, unit: str = '') -> 'object':
     """Return ``value`` as a finite float vector of length ``size`` or raise InvalidInputError."""
     import numpy as np
 
-    arr = np.asarray(value, dtype=float)
+    arr = value if type(value) is np.ndarray and value.dtype == np.float64 else \
+        np.asarray(value, dtype=float)
     if arr.shape != (size,):
         raise InvalidInputError(
             f'{name}: expected {size} values{f" [{unit}]" if unit else ""}, got shape {arr.shape}')
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InvalidInputError(f'{name}: expected finite numbers, got {arr.tolist()}')
     return arr

@@ -46,7 +46,6 @@ import pinocchio as pin
 
 from puma_osc import robot
 from puma_osc.errors import InvalidInputError, SingularConfigurationError, check_vector
-from puma_osc.model import mass_matrix
 
 COORDS = ('planar', 'spatial')
 DEFAULT_COND_MAX = 1.0e4
@@ -184,14 +183,26 @@ class OperationalSpaceModel:
         self.active = np.array(robot.PLANAR_ACTIVE if coords == 'planar' else range(6))
         self.m = len(self.active)
         self._pairs = pair_indices(self.m)
-        self._iu0, self._iu1 = np.triu_indices(self.m)
-        self._pair_weight = np.where(self._iu0 == self._iu1, 0.5, 1.0)
         self._ix_aa = np.ix_(self.active, self.active)
         self._ix_planar_rows = np.ix_((0, 2, 4), self.active)
         self._upper = np.triu(np.ones((self.m, self.m), dtype=bool))
-        self._unit = np.eye(6)
-        self._B = np.empty((self.m, self.m, self.m))
-        self._D = np.empty((self.m, self.m, self.m))
+        self._units = [np.eye(6)[k] for k in self.active]
+        self._ix_aa3 = np.ix_(self.active, self.active, np.arange(self.m))
+        self._ix_planar_rows3 = np.ix_((0, 2, 4), self.active, np.arange(self.m))
+        # S[(a, b)] -> Pi column of the pair (a <= b): weight 1 for (a, b) and, off the
+        # diagonal, 1 for (b, a) as well (eq. 5's factor 2 on mixed terms).
+        npairs = len(self._pairs)
+        self._pair_map = np.zeros((self.m * self.m, npairs))
+        for col, (j, k) in enumerate(self._pairs):
+            self._pair_map[j * self.m + k, col] = 1.0
+            self._pair_map[k * self.m + j, col] = 1.0
+        if coords == 'spatial':
+            # the rotational block's pairs: Pi columns of (3 + a, 3 + b)
+            self._rot_pairs = np.zeros((9, npairs))
+            for col, (j, k) in enumerate(self._pairs):
+                if j >= 3 and k >= 3:
+                    self._rot_pairs[(j - 3) * 3 + (k - 3), col] = 1.0
+                    self._rot_pairs[(k - 3) * 3 + (j - 3), col] = 1.0
         self._zero6 = np.zeros(6)
 
     # -- coordinates --------------------------------------------------------------------
@@ -219,6 +230,13 @@ class OperationalSpaceModel:
         Jx[:3] = J6[:3]
         Jx[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ J6[3:]
         return Jx
+
+    def _pair_products(self, Jinv: np.ndarray) -> np.ndarray:
+        """K[(j, k), col(a, b)] = Jinv[j, a] Jinv[k, b] + Jinv[j, b] Jinv[k, a] (a < b), or
+        Jinv[j, a] Jinv[k, a] (a = b): T_i K gives Pi's row i in the column order of eq. (5)."""
+        n = self.m
+        return (Jinv[:, None, :, None] * Jinv[None, :, None, :]).reshape(n * n, n * n) \
+            @ self._pair_map
 
     def _check_spatial_representation(self, x: np.ndarray):
         if self.coords == 'spatial' and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
@@ -303,28 +321,37 @@ class OperationalSpaceModel:
         Lambda = JinvT @ M @ Jinv
         Lambda = 0.5 * (Lambda + Lambda.T)
         p = JinvT @ g
-        # Quadratic terms (eqs. 2-5).
-        B, D, n = self._B, self._D, self.m
-        for col, k in enumerate(self.active):
-            e_k = self._unit[k]
-            B[:, :, col] = pin.computeCoriolisMatrix(model, data, q, e_k)[self._ix_aa]
+        # Quadratic terms (eqs. 2-5): one Coriolis matrix and one Jacobian derivative per
+        # moving joint k, stacked on the last axis.
+        n = self.m
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        C_stack, dJ_stack = [], []
+        for e_k in self._units:
+            C_stack.append(pin.computeCoriolisMatrix(model, data, q, e_k))
             pin.computeJointJacobiansTimeVariation(model, data, q, e_k)
-            D[:, :, col] = self._select(
-                pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED), x)
-        T = (JinvT @ B.reshape(n, n * n) - Lambda @ D.reshape(n, n * n)).reshape(n, n, n)
-        S = JinvT @ T @ Jinv
+            dJ_stack.append(pin.getFrameJacobianTimeVariation(model, data, fid, lwa))
+        B = np.stack(C_stack, axis=2)[self._ix_aa3]  # B[i, j, k] = C(q, e_k)[i, j]
+        dJ = np.stack(dJ_stack, axis=2)
+        if self.coords == 'planar':
+            D = dJ[self._ix_planar_rows3]  # D[l, j, k] = dJ(q, e_k)[l, j]
+        else:
+            Einv = _euler_rate_matrix_inv(x[3], x[4])
+            D = np.concatenate([dJ[:3], np.tensordot(Einv, dJ[3:], 1)])
+        # mu_i = qdot^T T_i qdot with T = J^-T B - Lambda D, and qdot = J^-1 xdot, so Pi's
+        # column (a, b) is T_i contracted with the columns a and b of J^-1 (eq. 5 weights).
+        T = JinvT @ B.reshape(n, n * n) - Lambda @ D.reshape(n, n * n)
+        Pi = T @ self._pair_products(Jinv)
         if self.coords == 'spatial':
             # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
             # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
-            Einv = _euler_rate_matrix_inv(x[3], x[4])
             Q = _euler_rate_matrix_partials(x[3], x[4])  # Q[l, a, b] = dE/dr_a [l, b]
-            S[:, 3:, 3:] += ((Lambda[:, 3:] @ Einv) @ Q.reshape(3, 9)).reshape(n, 3, 3)
-        Pi = (S + S.transpose(0, 2, 1))[:, self._iu0, self._iu1] * self._pair_weight
+            Pi += (Lambda[:, 3:] @ Einv) @ (Q.reshape(3, 9) @ self._rot_pairs)
         mu = None
         Jdot_qdot = np.zeros(n)
         if qdot is not None:
             qa = qdot[self.active]
             Jdot_qdot = D.reshape(n, n * n) @ np.outer(qa, qa).ravel()
+            Einv = None
             xdot = J @ qa
             if self.coords == 'spatial':
                 Einv = _euler_rate_matrix_inv(x[3], x[4])

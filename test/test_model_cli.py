@@ -1,0 +1,59 @@
+"""The ``model`` executable answers as documented, in its own process."""
+
+import json
+import subprocess
+
+import dh_reference as dh
+from graph import executable
+import numpy as np
+
+from puma_osc import robot
+
+
+def run(*args):
+    return subprocess.run([executable('model'), *args], capture_output=True, text=True,
+                          timeout=60)
+
+
+def test_json_output_has_the_documented_keys_and_values():
+    """--json prints one object with q, coords, x, J, Lambda, Pi, p, mu; Lambda matches DH."""
+    q = robot.Q_PAPER_START
+    r = run('--q', *map(str, q), '--json')
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert {'q', 'coords', 'x', 'J', 'Lambda', 'Pi', 'p', 'mu'} <= set(out)
+    assert out['coords'] == 'planar' and out['mu'] is None
+    L, p = dh.planar_lambda_p(q)
+    np.testing.assert_allclose(out['Lambda'], L, rtol=1e-6)
+    np.testing.assert_allclose(out['p'], p, rtol=1e-6)
+    assert np.array(out['Pi']).shape == (3, 6)
+
+
+def test_qdot_gives_mu_and_spatial_gives_6_axes():
+    """With --qdot and --coords spatial, mu has 6 entries and Pi is 6 x 21."""
+    q = np.radians([0, 60, -170, 20, 30, 10])
+    r = run('--q', *map(str, q), '--qdot', *['0.1'] * 6, '--coords', 'spatial', '--json')
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert len(out['mu']) == 6 and np.array(out['Pi']).shape == (6, 21)
+
+
+def test_text_output_is_readable():
+    """Without --json it prints labelled matrices."""
+    r = run('--q', *map(str, robot.Q_PAPER_START))
+    assert r.returncode == 0 and 'Lambda =' in r.stdout and 'cond(J)' in r.stdout
+
+
+def test_bad_inputs_get_a_clear_message_and_nonzero_exit():
+    """Wrong counts, non-finite numbers, limits and singular poses exit non-zero with a reason."""
+    cases = [
+        (['--q', '0', '1'], 'expected 6 numbers'),
+        (['--q', '0', 'nan', '0', '0', '0', '0'], 'finite'),
+        (['--q', '0', '1', '2', 'x', '0', '0'], 'expected 6 numbers'),
+        (['--q', '0', '4.5', '0', '0', '0', '0'], 'joint limits'),
+        (['--q', *map(str, robot.QR), '--coords', 'spatial'], 'singular'),
+    ]
+    for args, text in cases:
+        r = run(*args)
+        assert r.returncode != 0, args
+        assert text in r.stderr, (args, r.stderr)
