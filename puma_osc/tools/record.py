@@ -1,0 +1,342 @@
+"""``record``: capture the system's topics into a rosbag2 bag (MCAP), bytes as received.
+
+    record [-o OUT_DIR] [--topics T1 T2 ...] [--all] [--duration S] [--use-sim-time]
+
+* Topics: by default every topic of ``docs/design.md``; ``--topics`` picks some (a topic outside
+  the system is subscribed once it shows up on the graph); ``--all`` adds every topic the graph
+  shows, looked up every ``DISCOVERY_PERIOD_S``.
+* Subscriptions are raw (``raw=True``): the serialized CDR bytes are stored as received, never
+  re-encoded. QoS: the profile of ``puma_osc.ros.qos`` for a system topic, else adapted to the
+  publishers' offers as ``ros2 bag record`` does (reliable if all offer reliable, transient
+  local if all offer it, e.g. a latched URDF); the reader keeps ``READER_DEPTH`` samples so a
+  slow executor does not drop any.
+* Bag: rosbag2 version 9, MCAP storage, written with ``rosbags.rosbag2.Writer``. Each topic's
+  connection is made with its first message and stores the type name
+  (``sensor_msgs/msg/JointState``), the definition and RIHS01 hash from rosbags' Jazzy
+  typestore, and the publishers' offered QoS (what ``ros2 bag play`` re-offers).
+* Log time = receive time on the node's ROS clock [ns] (the sim clock with ``--use-sim-time``
+  or ``-p use_sim_time:=true``; 0 until the first ``/clock``).
+* On SIGINT or SIGTERM (or after ``--duration`` wall seconds) it stops taking new topics, writes
+  every message already delivered to its readers, closes the bag (``metadata.yaml``), prints
+  one ``<topic>: <count>`` line per topic and exits 0. An existing output directory is refused
+  (exit 1). One line ``record: recording ...`` says when the subscriptions are up, and
+  ``record: matched <topic>, publishers: <n>`` each time a publisher connects or leaves (what
+  a publisher sends after that line is recorded).
+"""
+
+import argparse
+import datetime
+import importlib
+from pathlib import Path
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from puma_osc.ros import qos
+from puma_osc.ros.bag import jazzy_typestore, register_from_share
+
+# Topics of the system (docs/design.md): type and the QoS its publisher offers.
+SYSTEM_TOPICS = {
+    '/joint_states': ('sensor_msgs/msg/JointState', qos.JOINT_STATES),
+    '/joint_torques': ('sensor_msgs/msg/JointState', qos.JOINT_TORQUES),
+    '/clock': ('rosgraph_msgs/msg/Clock', qos.CLOCK),
+    '/robot_description': ('std_msgs/msg/String', qos.ROBOT_DESCRIPTION),
+    '/osc/dynamics': ('std_msgs/msg/Float64MultiArray', qos.DYNAMICS),
+    '/osc/state': ('std_msgs/msg/Float64MultiArray', qos.STATE),
+    '/osc/goal': ('geometry_msgs/msg/PoseStamped', qos.GOAL),
+    '/osc/goal_status': ('std_msgs/msg/String', qos.GOAL_STATUS),
+}
+
+READER_DEPTH = 1000  # samples each reader keeps while the executor is busy (1 s at 1 kHz)
+DISCOVERY_PERIOD_S = 0.5  # [s] wall, graph look-up for --all and for topics not yet seen
+SPIN_PERIOD_S = 0.1  # [s] longest wait before a signal is noticed
+DRAIN_TIMEOUT_S = 2.0  # [s] longest time spent writing what the readers hold at shutdown
+DRAIN_IDLE_PASSES = 3  # empty executor passes that mean the readers are drained
+NS_PER_S = 1_000_000_000
+
+
+def default_output_dir(now: datetime.datetime | None = None) -> Path:
+    """``bags/rosbag2_YYYY_MM_DD-HH_MM_SS`` (local time), like ``ros2 bag record``."""
+    now = now or datetime.datetime.now()
+    return Path('bags') / now.strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+def import_message_type(name: str):
+    """``'sensor_msgs/msg/JointState'`` -> the Python message class."""
+    package, kind, short = name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), short)
+
+
+def _qos_time(duration) -> QosTime:
+    sec, nsec = divmod(int(duration.nanoseconds), NS_PER_S)
+    return QosTime(sec, nsec)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """An rclpy QoS profile as rosbags stores it in ``offered_qos_profiles``."""
+    return Qos(QosHistory(int(profile.history)), int(profile.depth),
+               QosReliability(int(profile.reliability)), QosDurability(int(profile.durability)),
+               _qos_time(profile.deadline), _qos_time(profile.lifespan),
+               QosLiveliness(int(profile.liveliness)),
+               _qos_time(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def reader_qos(profile: QoSProfile) -> QoSProfile:
+    """Reader QoS for a publisher offering ``profile``: its reliability and durability, deeper.
+
+    KEEP_LAST with at least READER_DEPTH samples, so a busy executor loses nothing.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(profile.depth), READER_DEPTH),
+                      reliability=profile.reliability, durability=profile.durability)
+
+
+def adapted_qos(offers) -> QoSProfile:
+    """Reader QoS compatible with every offered profile (the rule of ``ros2 bag record``)."""
+    reliable = all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=READER_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                    else DurabilityPolicy.VOLATILE))
+
+
+def is_hidden(topic: str) -> bool:
+    """A topic with a name part starting with ``_`` (not recorded by ``--all``)."""
+    return any(part.startswith('_') for part in topic.split('/'))
+
+
+class Recorder(Node):
+    """Raw subscriptions that write every received message to a rosbag2 writer."""
+
+    def __init__(self, writer: Writer, topics, discover_all: bool, use_sim_time: bool):
+        overrides = [Parameter('use_sim_time', value=True)] if use_sim_time else []
+        super().__init__('record', parameter_overrides=overrides)
+        self._writer = writer
+        self._typestore = jazzy_typestore()
+        self._discover_all = discover_all
+        self._wanted = set(topics)  # outside the system: subscribed once seen on the graph
+        self._subs = {}  # topic -> (subscription, type name, offered QoS if none is reported)
+        self._connections = {}
+        self._counts = {}
+        self._skipped = set()
+        self.received = 0  # callbacks run (the drain at shutdown watches it)
+        for topic in sorted(self._wanted & SYSTEM_TOPICS.keys()):
+            msgtype, offered = SYSTEM_TOPICS[topic]
+            self._subscribe(topic, msgtype, reader_qos(offered), offered)
+        self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover)
+
+    @property
+    def topics(self) -> list:
+        return sorted(self._subs)
+
+    @property
+    def waiting_for(self) -> list:
+        return sorted(self._wanted - self._subs.keys())
+
+    def _subscribe(self, topic: str, msgtype: str, profile: QoSProfile, offered: QoSProfile):
+        if msgtype not in self._typestore.fielddefs and not register_from_share(
+                self._typestore, msgtype):
+            self._skip(topic, f'type {msgtype} has no definition in the Jazzy typestore '
+                       'nor an installed .msg file')
+            return False
+        try:
+            msg_class = import_message_type(msgtype)
+        except (ImportError, AttributeError, ValueError) as err:
+            self._skip(topic, f'type {msgtype} cannot be imported ({err})')
+            return False
+        sub = self.create_subscription(
+            msg_class, topic, lambda data, topic=topic: self._on_message(topic, data),
+            profile, raw=True, event_callbacks=SubscriptionEventCallbacks(
+                matched=lambda info, topic=topic: self._on_matched(topic, info)))
+        self._subs[topic] = (sub, msgtype, offered)
+        self._counts[topic] = 0
+        return True
+
+    def _skip(self, topic: str, reason: str):
+        if topic not in self._skipped:
+            self._skipped.add(topic)
+            self.get_logger().warning(f'not recording {topic}: {reason}')
+
+    def _discover(self):
+        """Subscribe to topics that appeared on the graph (all of them with --all)."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in self._skipped:
+                continue
+            if not (topic in self._wanted or (self._discover_all and not is_hidden(topic))):
+                continue
+            offers = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+            if not offers:
+                continue  # only subscribers so far: wait for a publisher to adapt to
+            if len(types) > 1:
+                self._skip(topic, f'it has several types {types}')
+                continue
+            if topic in SYSTEM_TOPICS and SYSTEM_TOPICS[topic][0] == types[0]:
+                msgtype, offered = SYSTEM_TOPICS[topic]
+                profile = reader_qos(offered)
+            else:
+                msgtype, offered, profile = types[0], offers[0], adapted_qos(offers)
+            if self._subscribe(topic, msgtype, profile, offered):
+                print(f'record: added {topic} [{msgtype}]', flush=True)
+
+    def _on_matched(self, topic: str, info):
+        """Say when a publisher connects or leaves: from then on its messages are received."""
+        print(f'record: matched {topic}, publishers: {info.current_count}', flush=True)
+
+    def _on_message(self, topic: str, data: bytes):
+        log_time_ns = self.get_clock().now().nanoseconds
+        self.received += 1
+        connection = self._connections.get(topic)
+        if connection is None:
+            connection = self._connect(topic)
+        self._writer.write(connection, log_time_ns, data)
+        self._counts[topic] += 1
+
+    def _connect(self, topic: str):
+        """The bag connection of ``topic``, with the QoS its publishers offer right now."""
+        _, msgtype, fallback = self._subs[topic]
+        offers = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)] or [fallback]
+        connection = self._writer.add_connection(
+            topic, msgtype, typestore=self._typestore,
+            offered_qos_profiles=[to_bag_qos(o) for o in offers])
+        self._connections[topic] = connection
+        return connection
+
+    def stop_discovery(self):
+        self._timer.cancel()
+        self.destroy_timer(self._timer)
+
+    def unsubscribe(self) -> dict:
+        """Destroy the subscriptions; return ``{topic: messages written}``."""
+        for sub, _, _ in self._subs.values():
+            self.destroy_subscription(sub)
+        return dict(sorted(self._counts.items()))
+
+
+def drain(executor, recorder: Recorder) -> int:
+    """Run the callbacks of what the readers already hold, until they are empty.
+
+    Returns the number of messages written meanwhile.
+    """
+    deadline = time.monotonic() + DRAIN_TIMEOUT_S
+    start = recorder.received
+    idle = 0
+    while idle < DRAIN_IDLE_PASSES and time.monotonic() < deadline:
+        before = recorder.received
+        executor.spin_once(timeout_sec=0.0)
+        idle = idle + 1 if recorder.received == before else 0
+    return recorder.received - start
+
+
+class _Stop:
+    """Set by SIGINT / SIGTERM; the main loop polls it every SPIN_PERIOD_S."""
+
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self, signum, frame):
+        self.signal = signum
+
+    def __bool__(self):
+        return self.signal is not None
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(
+        prog='record', description='Record topics of puma_osc into a rosbag2 bag (MCAP).')
+    parser.add_argument('-o', '--output', type=Path, default=None,
+                        help='bag directory to create (default: bags/rosbag2_<date-time>); '
+                             'it must not exist')
+    parser.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
+                        help='topics to record (default: every topic of the system)')
+    parser.add_argument('--all', action='store_true',
+                        help='also record every topic that appears on the graph')
+    parser.add_argument('--duration', type=float, default=None, metavar='S',
+                        help='stop after S wall-clock seconds [s] (default: until SIGINT)')
+    parser.add_argument('--use-sim-time', action='store_true',
+                        help='log times from /clock (the sim clock) instead of the system clock')
+    opts = parser.parse_args(argv)
+    if opts.duration is not None and not opts.duration > 0:
+        parser.error(f'--duration must be a positive number of seconds, got {opts.duration}')
+    topics = opts.topics if opts.topics is not None else list(SYSTEM_TOPICS)
+    opts.topics = sorted({t if t.startswith('/') else '/' + t for t in topics})
+    return opts
+
+
+def main(args=None):
+    argv = remove_ros_args(args if args is not None else sys.argv)[1:]
+    opts = parse_args(argv)
+    out = opts.output or default_output_dir()
+    if out.exists():
+        print(f'record: error: {out} exists already; not overwriting it '
+              '(give a new directory with -o)', file=sys.stderr)
+        return 1
+
+    stop = _Stop()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.set_custom_data('recorded_by', 'puma_osc record')
+    node = None
+    counts = {}
+    queued = 0
+    try:
+        writer.open()
+        node = Recorder(writer, opts.topics, opts.all, opts.use_sim_time)
+        sim = node.get_parameter('use_sim_time').value
+        writer.set_custom_data('log_time', 'receive time [ns], ROS time from /clock (use_sim_time)'
+                               if sim else 'receive time [ns], system clock')
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        what = node.topics + (['+ every topic on the graph'] if opts.all else [])
+        if node.waiting_for:
+            what.append(f'(waiting for {" ".join(node.waiting_for)})')
+        print(f'record: recording {" ".join(what)} to {out}', flush=True)
+        end = None if opts.duration is None else time.monotonic() + opts.duration
+        while not stop and (end is None or time.monotonic() < end):
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        node.stop_discovery()
+        why = signal.Signals(stop.signal).name if stop else f'--duration {opts.duration:g} s'
+        print(f'record: stopping ({why})', flush=True)
+        queued = drain(executor, node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            counts = node.unsubscribe()
+            node.destroy_node()
+        if writer.storage is not None:
+            writer.close()
+        rclpy.try_shutdown()
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    total = sum(counts.values())
+    print(f'record: wrote {total} messages ({queued} still queued at the stop) on '
+          f'{len(counts)} topics to {out}')
+    for topic, count in counts.items():
+        print(f'{topic}: {count}')
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
