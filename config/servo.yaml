@@ -1,0 +1,42 @@
+# The servo level (the paper's 100 Hz level). Table 1 of the paper in SI units, with the
+# paper's value and unit beside each one (1 in = 0.0254 m). Orientation-axis values are not in
+# the paper: each length-carrying Table 1 value is carried over through omega_max / V_max
+# = 1.0 / 0.381 = 2.625 rad/m, so the orientation block behaves like the position block with
+# 1 rad/s in the place of 0.381 m/s (see puma_osc/control/gains.py).
+servo:
+  ros__parameters:
+    rate_hz: 100.0                 # [Hz] servo rate (paper: 100 Hz)
+    controller: sliding            # sliding | sliding_sgn | pd | velocity_pd
+    coords: planar                 # planar | spatial; must match the parameter node
+    clock_mode: realtime           # realtime | lockstep (bringup sets it)
+    parameter_rate_hz: 50.0        # [Hz] rate of the parameter level (lockstep schedule)
+    dynamics_timeout: 0.06         # [s] hold when the dynamics are older (3 periods at 50 Hz)
+    state_timeout: 0.05            # [s] hold when no joint state came for this long
+    lockstep_dynamics_wait_s: 0.5  # [s] wall: longest wait for a tick's dynamics in lockstep
+    cond_slow: 60.0                # [-] cond(J) above which the speed limits shrink
+    cond_hold: 150.0               # [-] cond(J) at which the servo holds
+    # --- Table 1 ---
+    lam: 35.0                      # lambda [1/s]                      Table 1: 35.0
+    v_max: 0.381                   # V_max [m/s]                       Table 1: 15.0 in/s
+    omega_max: 1.0                 # [rad/s] orientation speed limit   (not in the paper)
+    alpha_0_position: 2.54         # alpha_0 [m/s^2]                   Table 1: 100.0 in/s^2
+    alpha_0_orientation: 6.666666666666667   # [rad/s^2]              (2.54 x 2.625)
+    # alpha_1: Table 1 prints 2.0 /in (78.74 /m). Read as in paper-notes.md (eq. 23 with the
+    # norm of v(xdot)) that makes the boundary layer at cruise wider than V_max, so the arm
+    # would start inside it, against the paper's own report. We use ten times less,
+    # 0.2 /in = 7.874 /m; `bounds` derives the value the theory asks for from the model error.
+    alpha_1_position: 7.874015748031496      # [1/m]                  Table 1: 2.0 /in (see above)
+    alpha_1_orientation: 20.666708000000003  # [rad/m^2]             (7.874 x 2.625)
+    beta_0: 1.2                    # beta_0, gain margin [-]           Table 1: 1.2
+    g_0: 1.0                       # g_0, gain estimate [-]            Table 1: 1.0
+    eta_position: 0.1              # eta [m/s^2]                       not in Table 1 (ours)
+    eta_orientation: 0.26246719160104987     # [rad/s^2]              (0.1 x 2.625)
+    omega_c: 20.0                  # omega_c [rad/s], nudot filter     Table 1: 20.0 rad/sec
+    zeta_c: 1.0                    # [-] its damping ratio             not given (ours: critical)
+    k_L_position: 7.62             # k_L [m/s^2]                       Table 1: 300.0 in/s^2
+    k_L_orientation: 20.0          # [rad/s^2]                         (7.62 x 2.625)
+    alpha_L_position: 0.07366      # alpha_L [m/s]                     Table 1: 2.9 in/s
+    alpha_L_orientation: 0.19333333333333333 # [rad/s]                (0.07366 x 2.625)
+    # --- PD baselines ---
+    kv: 35.0                       # k_v [1/s] of eqs. (13)-(14): lambda, equal bandwidth
+    kp: 1225.0                     # k_p [1/s^2] of eq. (13): lambda k_v, so k_p / k_v = lambda

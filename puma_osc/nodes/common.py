@@ -1,0 +1,74 @@
+"""Plumbing shared by the nodes: typed parameters with descriptions, the main() pattern."""
+
+import sys
+import time
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+
+def declare(node, name: str, default, description: str, lo=None, hi=None, choices=None):
+    """Declare a parameter with a description (unit and paper symbol) and validated bounds.
+
+    Returns the value; raises ConfigError-like ValueError when the value is out of bounds.
+    """
+    desc = ParameterDescriptor(description=description)
+    if isinstance(default, bool):
+        pass
+    elif isinstance(default, float) and (lo is not None or hi is not None):
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(-1e300 if lo is None else lo),
+            to_value=float(1e300 if hi is None else hi), step=0.0)]
+    elif isinstance(default, int) and (lo is not None or hi is not None):
+        desc.integer_range = [IntegerRange(from_value=int(-2**62 if lo is None else lo),
+                                           to_value=int(2**62 if hi is None else hi), step=0)]
+    if choices:
+        desc.additional_constraints = f'one of {list(choices)}'
+    value = node.declare_parameter(name, default, desc).value
+    if choices and value not in choices:
+        raise ValueError(f'parameter {name}: expected one of {list(choices)}, got {value!r}')
+    return value
+
+
+class Throttle:
+    """Log at most once per ``period`` [s] (wall clock) per key, counting what was skipped."""
+
+    def __init__(self, period: float = 2.0):
+        self.period = period
+        self._last = {}
+        self.counts = {}
+
+    def __call__(self, key: str) -> bool:
+        self.counts[key] = self.counts.get(key, 0) + 1
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.period:
+            self._last[key] = now
+            return True
+        return False
+
+
+def run(node_class, args=None, executor_class=SingleThreadedExecutor) -> int:
+    """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_class()
+        executor = executor_class()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as e:  # invalid parameters: say so and exit non-zero
+        print(f'{node_class.__name__}: error: {e}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            except AttributeError:
+                pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,71 @@
+"""The /osc/dynamics and /osc/state records (layouts in docs/design.md and the README)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from puma_osc.errors import InvalidInputError
+from puma_osc.ros.records import (decode_record, encode_record, ns_to_stamp_fields,
+                                  stamp_fields_to_ns)
+
+DYNAMICS_FIELDS = ('stamp', 'q', 'x', 'Lambda', 'Pi', 'p', 'cond')
+STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 's', 'phi', 'k', 'k_d',
+                     'u_hat', 'u_r', 'u_L', 'u', 'F')
+STATE_FIELDS = ('stamp',) + STATE_AXIS_FIELDS + (
+    'tau', 'dynamics_age', 'status', 'goal_seq', 'cond', 'saturated')
+
+STATUS_TRACKING = 0
+STATUS_HOLD_NO_DATA = 1
+STATUS_HOLD_SINGULAR = 2
+STATUS_WAITING = 3
+STATUS_NAMES = {0: 'tracking', 1: 'hold: no fresh data', 2: 'hold: singular',
+                3: 'waiting for dynamics'}
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """A decoded /osc/dynamics message: the parameter level's model at ``stamp_ns``."""
+
+    stamp_ns: int
+    q: np.ndarray
+    x: np.ndarray
+    Lambda: np.ndarray
+    Pi: np.ndarray
+    p: np.ndarray
+    cond: float
+
+
+def encode_dynamics(stamp_ns: int, q, x, Lambda, Pi, p, cond: float):
+    return encode_record({'stamp': ns_to_stamp_fields(stamp_ns), 'q': q, 'x': x,
+                          'Lambda': Lambda, 'Pi': Pi, 'p': p, 'cond': [cond]})
+
+
+def decode_dynamics(msg) -> Dynamics:
+    """Decode and check the sizes (m from p; Lambda m*m; Pi m*m(m+1)/2)."""
+    r = decode_record(msg, DYNAMICS_FIELDS)
+    m = r['p'].size
+    if r['Lambda'].size != m * m or r['Pi'].size != m * m * (m + 1) // 2 or r['x'].size != m \
+            or r['q'].size != 6 or r['stamp'].size != 2:
+        raise InvalidInputError(
+            f'/osc/dynamics: inconsistent sizes for m = {m}: '
+            f'{ {k: int(v.size) for k, v in r.items()} }')
+    if not all(np.isfinite(v).all() for v in r.values()):
+        raise InvalidInputError('/osc/dynamics: non-finite values')
+    return Dynamics(stamp_ns=stamp_fields_to_ns(r['stamp']), q=r['q'], x=r['x'],
+                    Lambda=r['Lambda'].reshape(m, m), Pi=r['Pi'].reshape(m, -1), p=r['p'],
+                    cond=float(r['cond'][0]))
+
+
+def encode_state(fields: dict):
+    """Encode a servo tick; ``fields`` has every name of STATE_FIELDS ('stamp' as ns)."""
+    out = {'stamp': ns_to_stamp_fields(fields['stamp'])}
+    for name in STATE_FIELDS[1:]:
+        out[name] = np.atleast_1d(fields[name])
+    return encode_record(out)
+
+
+def decode_state(msg) -> dict:
+    """Decode a /osc/state message to {name: array}, 'stamp_ns' added."""
+    r = decode_record(msg, STATE_FIELDS)
+    r['stamp_ns'] = stamp_fields_to_ns(r['stamp'])
+    return r
