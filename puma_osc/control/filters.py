@@ -1,0 +1,127 @@
+"""Second-order low-pass filter, discretised exactly for a zero-order-hold input.
+
+The paper (section 3, after eq. 32) removes the discontinuities of the command at
+lambda |x~| = V_max "by using a second order digital filter with an adequate cutoff frequency
+omega_c"; the damping ratio is not given (``SlidingGains.zeta_c``). Continuous filter, unit DC
+gain, natural frequency omega_c [rad/s], damping ratio zeta [-]:
+
+    yddot + 2 zeta omega_c ydot + omega_c^2 y = omega_c^2 u,    z = (y, ydot),
+    zdot = A z + b u,   A = [[0, 1], [-w^2, -2 zeta w]],   b = [0, w^2]   (w = omega_c).
+
+With u held constant over a step dt (zero-order hold), z(t + dt) = Ad z(t) + bd u exactly, with
+Ad = e^{A dt} and, because the equilibrium for a constant u is z = (u, 0),
+bd = (I - Ad) [1, 0]^T. e^{A dt} in closed form (s = zeta w):
+
+    zeta = 1:  e^{-w t} [[1 + w t, t], [-w^2 t, 1 - w t]]
+    zeta < 1:  e^{-s t} [[c + s S, S], [-w^2 S, c - s S]],  c = cos(wd t), S = sin(wd t) / wd,
+               wd = w sqrt(1 - zeta^2)
+    zeta > 1:  the same with cosh and sinh, wd = w sqrt(zeta^2 - 1).
+
+Output convention: ``lowpass_step`` applies the input of this tick over the coming hold
+interval and returns y at its end, y(t_k + dt) (a filter with a direct term, so it adds no
+extra period of delay). The output of a step input is continuous: its first sample after the
+step is 1 - e^{-w dt}(1 + w dt) of the step (0.0175 at w = 20 rad/s, dt = 10 ms).
+"""
+
+from dataclasses import dataclass
+from functools import lru_cache
+import math
+
+import numpy as np
+
+from puma_osc.errors import ConfigError, InvalidInputError
+
+
+@dataclass(frozen=True, eq=False)
+class LowPassDesign:
+    """The discretised filter: z_{k+1} = Ad z_k + bd u_k.
+
+    Attributes:
+        omega_c: natural (cutoff) frequency [rad/s].
+        zeta: damping ratio [-].
+        dt: sampling period [s].
+        Ad: (2, 2) transition matrix e^{A dt}.
+        bd: (2, 1) input column (I - Ad)[:, :1].
+    """
+
+    omega_c: float
+    zeta: float
+    dt: float
+    Ad: np.ndarray
+    bd: np.ndarray
+
+
+def transition_matrix(omega_c: float, zeta: float, t: float) -> np.ndarray:
+    """e^{A t} of the filter in closed form (see the module docstring) [-, s; 1/s, -]."""
+    w = omega_c
+    s = zeta * w
+    if zeta == 1.0:
+        c, S = 1.0, t
+    elif zeta < 1.0:
+        wd = w * math.sqrt(1.0 - zeta * zeta)
+        c, S = math.cos(wd * t), math.sin(wd * t) / wd
+    else:
+        wd = w * math.sqrt(zeta * zeta - 1.0)
+        c, S = math.cosh(wd * t), math.sinh(wd * t) / wd
+    e = math.exp(-s * t)
+    return e * np.array([[c + s * S, S], [-w * w * S, c - s * S]])
+
+
+@lru_cache(maxsize=32)
+def design_lowpass(omega_c: float, zeta: float, dt: float) -> LowPassDesign:
+    """The exact zero-order-hold discretisation of the filter (cached per argument set).
+
+    Args:
+        omega_c: natural frequency [rad/s] > 0.
+        zeta: damping ratio [-] > 0.
+        dt: step [s] > 0.
+
+    Raises:
+        ConfigError: an argument is not finite and positive.
+    """
+    for name, v, unit in (('omega_c', omega_c, 'rad/s'), ('zeta', zeta, '-'), ('dt', dt, 's')):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+            raise ConfigError(f'{name}: expected a finite number > 0 [{unit}], got {v!r}')
+    Ad = transition_matrix(float(omega_c), float(zeta), float(dt))
+    bd = np.array([[1.0 - Ad[0, 0]], [-Ad[1, 0]]])
+    Ad.setflags(write=False)
+    bd.setflags(write=False)
+    return LowPassDesign(float(omega_c), float(zeta), float(dt), Ad, bd)
+
+
+@dataclass
+class LowPassState:
+    """Memory of n parallel filters: z = (y, ydot), shape (2, n) [unit of u, unit of u / s]."""
+
+    z: np.ndarray
+
+    @classmethod
+    def at_rest(cls, y0) -> 'LowPassState':
+        """Filters at rest at output y0 (ydot = 0): a constant input y0 keeps them there."""
+        y0 = np.atleast_1d(np.asarray(y0, dtype=float))
+        if y0.ndim != 1 or not np.isfinite(y0).all():
+            raise InvalidInputError(f'y0: expected a finite vector, got {y0!r}')
+        return cls(np.vstack([y0, np.zeros_like(y0)]))
+
+    @property
+    def y(self) -> np.ndarray:
+        """Filter outputs (n,)."""
+        return self.z[0]
+
+    @property
+    def ydot(self) -> np.ndarray:
+        """Their rates (n,) [1/s]."""
+        return self.z[1]
+
+    def copy(self) -> 'LowPassState':
+        """An independent copy (for replaying a step)."""
+        return LowPassState(self.z.copy())
+
+
+def lowpass_step(design: LowPassDesign, state: LowPassState, u: np.ndarray) -> np.ndarray:
+    """Hold u over one step dt, advance ``state`` in place, return y(t + dt) (n,).
+
+    No checks (this runs every servo tick): u must be a finite (n,) array matching the state.
+    """
+    state.z = design.Ad @ state.z + design.bd * u
+    return state.z[0]

@@ -1,0 +1,74 @@
+"""The PD laws of section 2 that the sliding law is compared with (eqs. 13-16).
+
+Paper symbol -> code name:
+    k_p, k_v            kp, kv       position [1/s^2] and velocity [1/s] gains      (13)
+    x~ = x - x_d        x_tilde      error to the goal [m | rad]                    (16)
+    lambda = k_p / k_v  lam          [1/s]                                          (15)
+    nu                  nu           velocity scaling, one value per block          (15)
+    u                   u            command of the unit mass [m/s^2 | rad/s^2]     (13), (14)
+
+Both return the u of the decoupled unit mass, to be used in F = Lambda u + Pi v(xdot) + p (8).
+eq. (14)-(15) as read in paper-notes.md: u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~,
+nu = min(1, V_max / |lambda x~|), with nu shared by the position block (and a separate one with
+omega_max for the orientation block), exactly as in the sliding law, without any filter.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from puma_osc.control.gains import PDGains, VelocityPDGains
+from puma_osc.control.sliding import (
+    check_error_and_rate,
+    check_inputs,
+    desired_velocity_of,
+    sliding_surface,
+    velocity_scaling,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class PDOutput:
+    """One tick of eq. (13): u (m,) [m/s^2 | rad/s^2]; nu = 1 (no velocity scaling)."""
+
+    nu: np.ndarray
+    u: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityPDOutput:
+    """One tick of eqs. (14)-(16), (m,) each.
+
+    nu: velocity scaling (15) [-]; s = xdot + lambda nu x~ = xdot - nu xdot_d [m/s | rad/s]
+    (the surface of eq. 17, for analysis); u = -k_v s [m/s^2 | rad/s^2].
+    """
+
+    nu: np.ndarray
+    s: np.ndarray
+    u: np.ndarray
+
+
+def pd_law(gains: PDGains, x_tilde, xdot) -> PDOutput:
+    """u = -k_v xdot - k_p x~ (13).
+
+    Raises:
+        InvalidInputError: x_tilde, xdot not finite 1-D vectors of the same (gains') size.
+    """
+    x_tilde, xdot = check_error_and_rate(gains, x_tilde, xdot)
+    return PDOutput(np.ones_like(x_tilde), -gains.kv * xdot - gains.kp * x_tilde)
+
+
+def velocity_pd_law(gains: VelocityPDGains, x_tilde, xdot, position_axes,
+                    orientation_axes) -> VelocityPDOutput:
+    """u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~ (14)-(16).
+
+    Raises:
+        InvalidInputError: x_tilde, xdot not finite 1-D vectors of the same (gains') size.
+        ConfigError: bad axis indices.
+    """
+    x_tilde, xdot, layout = check_inputs(gains, x_tilde, xdot, 1.0, position_axes,
+                                          orientation_axes)
+    nu, _ = velocity_scaling(gains.lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot)
+    s = sliding_surface(xdot, desired_velocity_of(gains.lam, nu, x_tilde))
+    return VelocityPDOutput(nu, s, -gains.kv * s)
+

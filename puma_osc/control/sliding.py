@@ -1,0 +1,474 @@
+"""Sliding control of the goal-positioned behaviour, section 3 of the paper (eqs. 15-35).
+
+The law acts on the decoupled end-effector of eq. (9); the caller turns its u into
+F = Lambda u + Pi v(xdot) + p (8) and Gamma = J^T F (7). The goal is fixed, so x~dot = xdot.
+
+Paper symbol -> code name (per axis i unless said otherwise):
+    x~ = x - x_d        x_tilde      position error [m | rad]                        (16)
+    xdot                xdot         rate [m/s | rad/s]
+    nu                  nu           velocity scaling, one value per block           (15)
+    nudot               nu_dot       its derivative, nu^2 sigma_f (sigma filtered) [1/s]
+    -lambda nu x~       xdot_d       desired velocity (the goal-positioned behaviour) (15), (31)
+    s                   s            sliding surface s = xdot + lambda nu x~ [m/s]   (17)
+    uhat                u_hat        control that keeps sdot = 0 on the model [m/s^2] (19)
+    epsilon(xdot)       eps          bound on the dynamic uncertainty [m/s^2]        (23)
+    k, k_d              k, k_d       switching gains, actual and desired [m/s^2]     (22), (31)
+    phi                 phi          boundary-layer width [m/s]                      (28), (30)
+    kbar                k_bar        gain inside the boundary layer [m/s^2]          (29)
+    u_r                 u_r          robust term [m/s^2]                             (20), (27)
+    u_L                 u_L          reaching term outside the layer [m/s^2]         (33), (34)
+    u                   u            command of the unit mass [m/s^2]                (35)
+(orientation axes: rad in place of m.)
+
+Readings of the garbled transcription follow shared/reference/paper-notes.md:
+
+* nu (15): one scalar for ALL position axes, nu_p = min(1, V_max / |lambda x~_p|) with |.| the
+  Euclidean norm of the block (= lambda |x~_p| when lambda is the same on every axis), so the
+  desired velocity keeps its direction towards the goal and the path stays straight; a
+  separate scalar with omega_max for the orientation block. |x~| = 0 gives nu = 1.
+* nudot is analytic: while saturated nudot = -nu (w . wdot) / |w|^2 with w = lambda x~, else
+  0. It steps at the switch lambda |x~| = V_max (from lambda to 0 on a straight approach), which
+  would make uhat step (13 m/s^2 at V_max = 0.381 m/s). The paper's second-order filter
+  (omega_c, zeta_c) removes that step. Where it sits decides what it costs:
+    - on nu itself: s would use a lagging nu; the reference simulation cruised ~20 % slow;
+    - on nudot: nudot = V^2 / (lambda |x~|^2) grows like 1/|x~|^2 during the cruise, the
+      filtered value lags it, uhat then brakes early and the arm cruises ~4 % below V_max in
+      test_control_closed_loop.py (median 0.367 m/s for 0.381);
+    - used here: nudot = nu^2 sigma with sigma = -(w . wdot) / (V_max |w|) [1/s], the
+      approach speed in units of V_max / lambda. It is constant (= lambda) during the cruise
+      at V_max and steps to 0 at the switch. The filter acts on sigma only; nu, nu^2 and s
+      stay exact. The filter then has nothing to lag during the cruise (closed loop: median
+      cruise 0.3812 m/s) and still smooths the switch (uhat_Z peaks at 5.5 m/s^2 instead of
+      13.3 unfiltered). Its price: the deceleration starts ~1/omega_c late, and the 0.30 m
+      move overshoots by 0.66 mm (none with the filter on nudot, which brakes early instead).
+  SlidingOutput.nu_dot is nu^2 sigma_f (what uhat uses), nu_dot_raw is nu^2 sigma.
+  ``SlidingGains.filter_on`` = 'nu_dot' or 'none' selects the other placements (for comparison).
+* eps (23) = alpha_0 + alpha_1 |v(xdot)|, |v| the Euclidean norm of the velocity products of
+  eq. (6); computed without forming v: |v|^2 = ((sum xdot_j^2)^2 + sum xdot_j^4) / 2.
+* k_d (31)-(32): k with xdot replaced by the desired velocity -lambda nu x~ (uhat is the same).
+* phi (28), integrated exactly over each step with k_d held (both branches relax towards the
+  same equilibrium beta_0 k_d / lambda, at the rate lambda / beta_0^2 from above and lambda
+  from below, so an exact exponential never crosses it); phi(0) = beta_0 k_d(0) / lambda (30).
+* kbar (29) is clipped at 0: where the arm is much slower than desired, k - k_d < 0 can exceed
+  (lambda / beta_0) phi, and a negative gain in -kbar sat(s / phi) would push s away from 0.
+* u_L (34) is zero inside the layer, continuous at |s_i| = phi_i with slope k_L / alpha_L
+  there, and tends to -k_L sgn(s_i) (33) far outside.
+* switching='sgn': u_r = -k sgn(s) (20), phi is reported as 0 and u_L uses phi = 0.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from puma_osc.control.filters import LowPassState, design_lowpass, lowpass_step
+from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout
+from puma_osc.errors import ConfigError, InvalidInputError
+
+# -- state and output ------------------------------------------------------------------------
+
+
+@dataclass
+class SlidingState:
+    """Memory of the sliding law; the caller owns it (one per goal-positioned motion).
+
+    Attributes:
+        phi: boundary-layer widths (m,) at the coming tick [m/s | rad/s] (eq. 28).
+        nu_filter: the second-order filter, one per block (position, orientation), on
+            sigma = nudot / nu^2 (``gains.filter_on`` = 'sigma') or on nudot ('nu_dot'):
+            z = (value, its rate), shape (2, 2) [1/s, 1/s^2].
+        initialized: False until the first step, which applies eq. (30) and puts the filter at
+            rest on the first nudot.
+    nudot is analytic (from x~ and xdot), so no previous nu is kept.
+    """
+
+    phi: np.ndarray
+    nu_filter: LowPassState
+    initialized: bool = False
+
+    @classmethod
+    def create(cls, m: int) -> 'SlidingState':
+        """A fresh state for m operational coordinates."""
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
+            raise ConfigError(f'm: expected a positive number of axes, got {m!r}')
+        return cls(np.zeros(m), LowPassState.at_rest(np.zeros(2)), False)
+
+    def reset(self):
+        """Forget the memory: the next step starts again with eq. (30) (e.g. for a new goal)."""
+        self.phi = np.zeros_like(self.phi)
+        self.nu_filter = LowPassState.at_rest(np.zeros(2))
+        self.initialized = False
+
+    def copy(self) -> 'SlidingState':
+        """An independent copy (to replay a tick without advancing this state)."""
+        return SlidingState(self.phi.copy(), self.nu_filter.copy(), self.initialized)
+
+
+@dataclass(frozen=True, slots=True)
+class SlidingOutput:
+    """Every signal of one tick of the sliding law, (m,) each (units: see the module docstring).
+
+    phi is the width used at this tick (0 in 'sgn' mode); nu_dot is the filtered derivative
+    that uhat uses, nu_dot_raw the analytic one.
+    """
+
+    nu: np.ndarray
+    nu_dot: np.ndarray
+    nu_dot_raw: np.ndarray
+    xdot_d: np.ndarray
+    s: np.ndarray
+    phi: np.ndarray
+    k: np.ndarray
+    k_d: np.ndarray
+    k_bar: np.ndarray
+    u_hat: np.ndarray
+    u_r: np.ndarray
+    u_L: np.ndarray
+    u: np.ndarray
+
+
+# -- one function per equation block (no checks: sliding_step validates) ---------------------
+
+
+def _block_scaling(w: np.ndarray, w_dot: np.ndarray, axes: np.ndarray, v_limit: float):
+    """(nu, sigma) of one block (15): w = lambda x~ over the block, v_limit its speed limit."""
+    if axes.shape[0] == 0:
+        return 1.0, 0.0
+    wb = w[axes]
+    n2 = float(wb.dot(wb))
+    if n2 <= v_limit * v_limit:  # unsaturated, including |x~| = 0
+        return 1.0, 0.0
+    norm = math.sqrt(n2)
+    return v_limit / norm, -float(wb.dot(w_dot[axes])) / (v_limit * norm)
+
+
+def block_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
+                  x_tilde: np.ndarray, xdot: np.ndarray):
+    """nu (15) and sigma = nudot / nu^2 [1/s] (unfiltered), one value per block.
+
+    With w = lambda x~ over the block and V = v_max (position block) or omega_max (orientation
+    block): nu = min(1, V / |w|) (|w| = 0 gives 1). While saturated (|w| > V),
+    nudot = -nu (w . wdot) / |w|^2 = nu^2 sigma with sigma = -(w . wdot) / (V |w|), and
+    sigma = 0 otherwise. On a straight approach sigma = lambda (approach speed) / V: it is
+    constant (lambda) during the cruise at V and steps to 0 at the switch lambda |x~| = V.
+    An empty block has nu = 1, sigma = 0.
+
+    Args:
+        lam: lambda [1/s], scalar or (m,).
+        v_max [m/s], omega_max [rad/s]: the speed limits of the two blocks.
+        layout: AxisLayout of x.
+        x_tilde, xdot: (m,) [m | rad], [m/s | rad/s].
+
+    Returns:
+        (nu, sigma), each an array (2,): (position block, orientation block).
+    """
+    w = lam * x_tilde
+    w_dot = lam * xdot
+    nu_p, sigma_p = _block_scaling(w, w_dot, layout.position_axes, v_max)
+    nu_o, sigma_o = _block_scaling(w, w_dot, layout.orientation_axes, omega_max)
+    return np.array((nu_p, nu_o)), np.array((sigma_p, sigma_o))
+
+
+def velocity_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
+                     x_tilde: np.ndarray, xdot: np.ndarray):
+    """nu (15) and its analytic derivative nudot = nu^2 sigma [1/s] (unfiltered) per axis:
+    ``block_scaling`` spread over the axes of each block. Returns (nu, nu_dot), (m,) each."""
+    nu, sigma = block_scaling(lam, v_max, omega_max, layout, x_tilde, xdot)
+    index = layout.block_index
+    return nu[index], (nu * nu * sigma)[index]
+
+
+def desired_velocity_of(lam, nu: np.ndarray, x_tilde: np.ndarray) -> np.ndarray:
+    """xdot_d = -lambda nu x~ (15), the goal-positioned behaviour [m/s | rad/s]."""
+    return -(lam * nu) * x_tilde
+
+
+def sliding_surface(xdot: np.ndarray, xdot_d: np.ndarray) -> np.ndarray:
+    """s = xdot + lambda nu x~ = xdot - xdot_d (17) [m/s | rad/s]."""
+    return xdot - xdot_d
+
+
+def equivalent_control(lam, nu: np.ndarray, nu_dot: np.ndarray, x_tilde: np.ndarray,
+                       xdot: np.ndarray) -> np.ndarray:
+    """uhat = -lambda (nu x~dot + nudot x~) (19), x~dot = xdot for a fixed goal [m/s^2]."""
+    return -lam * (nu * xdot + nu_dot * x_tilde)
+
+
+def velocity_products_norm(xdot: np.ndarray) -> float:
+    """|v(xdot)|, the Euclidean norm of the velocity products of eq. (6).
+
+    sum_{j <= k} (xdot_j xdot_k)^2 = ((sum_j xdot_j^2)^2 + sum_j xdot_j^4) / 2.
+    """
+    sq = xdot * xdot
+    total = float(xdot.dot(xdot))
+    return math.sqrt(0.5 * (total * total + float(sq.dot(sq))))
+
+
+def uncertainty_bound(alpha_0, alpha_1, v_norm: float) -> np.ndarray:
+    """eps = alpha_0 + alpha_1 |v(xdot)| (23), per axis [m/s^2 | rad/s^2]."""
+    return alpha_0 + alpha_1 * v_norm
+
+
+def switching_gain(beta_0: float, abs_u_hat: np.ndarray, eps: np.ndarray, eta) -> np.ndarray:
+    """k = (beta_0 - 1) |uhat| + beta_0 (eps + eta) (22); with eps_d it is k_d (31)."""
+    return (beta_0 - 1.0) * abs_u_hat + beta_0 * (eps + eta)
+
+
+def boundary_layer_equilibrium(lam, beta_0: float, k_d: np.ndarray) -> np.ndarray:
+    """phi* = beta_0 k_d / lambda, the equilibrium of both branches of eq. (28) and the
+    initial width phi(0) of eq. (30) [m/s | rad/s]."""
+    return beta_0 * k_d / lam
+
+
+def boundary_layer_decays(lam, beta_0: float, dt: float):
+    """(exp(-lambda dt), exp(-lambda dt / beta_0^2)): the factors by which phi - phi* shrinks
+    over one step dt below and above the equilibrium (eq. 28)."""
+    lam = np.asarray(lam, dtype=float)
+    return np.exp(-lam * dt), np.exp(-lam * dt / (beta_0 * beta_0))
+
+
+def boundary_layer_advance(phi: np.ndarray, phi_eq: np.ndarray, decay_below,
+                           decay_above) -> np.ndarray:
+    """phi after one step of eq. (28), integrated exactly with k_d held [m/s | rad/s].
+
+    lambda phi >= beta_0 k_d: phidot = -lambda phi / beta_0^2 + k_d / beta_0
+    lambda phi <  beta_0 k_d: phidot = -lambda phi + beta_0 k_d
+    Both branches relax to phi* = beta_0 k_d / lambda, so phi(t + dt) = phi* + (phi - phi*) r
+    with r = exp(-lambda dt / beta_0^2) from above and exp(-lambda dt) from below
+    (``boundary_layer_decays``): phi never crosses phi* within a step.
+    """
+    decay = np.where(phi >= phi_eq, decay_above, decay_below)
+    return phi_eq + (phi - phi_eq) * decay
+
+
+def interpolation_gain(k: np.ndarray, k_d: np.ndarray, phi: np.ndarray, lam,
+                       beta_0: float) -> np.ndarray:
+    """kbar = k - k_d + (lambda / beta_0) phi (29), clipped at 0 [m/s^2 | rad/s^2]."""
+    return np.maximum(k - k_d + (lam / beta_0) * phi, 0.0)
+
+
+def robust_term(k_bar: np.ndarray, s: np.ndarray, abs_s: np.ndarray,
+                phi: np.ndarray) -> np.ndarray:
+    """u_r = -kbar sat(s / phi) (27), sat(s / phi) = s / max(|s|, phi) [m/s^2 | rad/s^2]."""
+    return -k_bar * s / np.maximum(abs_s, phi)
+
+
+def switching_term(k: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """u_r = -k sgn(s) (20) [m/s^2 | rad/s^2]."""
+    return -k * np.sign(s)
+
+
+def reaching_term(s: np.ndarray, abs_s: np.ndarray, phi, k_L, alpha_L) -> np.ndarray:
+    """u_L (34): 0 for |s| <= phi, else -sgn(s) k_L d / (alpha_L + d), d = |s| - phi.
+
+    For s >= phi this is -(s - phi) k_L / (alpha_L + (s - phi)), for s <= -phi it is
+    -(s + phi) k_L / (alpha_L - (s + phi)), as printed [m/s^2 | rad/s^2].
+    """
+    d = np.maximum(abs_s - phi, 0.0)
+    return np.sign(s) * (-k_L * d / (alpha_L + d))
+
+
+def command(u_hat: np.ndarray, u_r: np.ndarray, u_L: np.ndarray, g_0: float) -> np.ndarray:
+    """u = (uhat + u_r + u_L) / g_0 (35) [m/s^2 | rad/s^2]."""
+    return (u_hat + u_r + u_L) / g_0
+
+
+# -- checks ----------------------------------------------------------------------------------
+
+
+_FLOAT = np.dtype(float)
+
+
+def _vector(name: str, value, unit: str) -> np.ndarray:
+    arr = value if type(value) is np.ndarray and value.dtype is _FLOAT else \
+        np.asarray(value, dtype=float)
+    if arr.ndim != 1:
+        raise InvalidInputError(f'{name}: expected a 1-D vector [{unit}], got shape {arr.shape}')
+    return arr
+
+
+def check_error_and_rate(gains, x_tilde, xdot):
+    """x_tilde, xdot as finite float vectors of one size m (the gains' m if they have one).
+
+    Raises:
+        InvalidInputError: not 1-D, sizes differ, not finite, or not the gains' size.
+    """
+    x_tilde = _vector('x_tilde', x_tilde, 'm | rad')
+    xdot = _vector('xdot', xdot, 'm/s | rad/s')
+    m = x_tilde.shape[0]
+    if xdot.shape != (m,):
+        raise InvalidInputError(
+            f'xdot: expected {m} values like x_tilde [m/s | rad/s], got shape {xdot.shape}')
+    # One cheap test for NaN and inf in both (it also rejects entries beyond ~1e150, whose
+    # squares overflow: no operational coordinate or rate is anywhere near that).
+    if not math.isfinite(float(x_tilde.dot(x_tilde)) + float(xdot.dot(xdot))):
+        bad, vals = ('x_tilde', x_tilde) if not np.isfinite(x_tilde).all() else ('xdot', xdot)
+        raise InvalidInputError(
+            f'{bad}: expected finite numbers (of magnitude < 1e150), got {vals.tolist()}')
+    if gains.m is not None and gains.m != m:
+        raise InvalidInputError(f'x_tilde: the gains are for {gains.m} axes, got {m} values')
+    return x_tilde, xdot
+
+
+def check_inputs(gains, x_tilde, xdot, dt, position_axes, orientation_axes):
+    x_tilde, xdot = check_error_and_rate(gains, x_tilde, xdot)
+    try:
+        dt_ok = 0.0 < dt < math.inf
+    except TypeError:
+        dt_ok = False
+    if not dt_ok:
+        raise InvalidInputError(f'dt: expected a finite step > 0 [s], got {dt!r}')
+    layout = axis_layout(x_tilde.shape[0], position_axes, orientation_axes)
+    return x_tilde, xdot, layout
+
+
+# -- the law ---------------------------------------------------------------------------------
+
+
+def desired_velocity(gains, x_tilde, position_axes, orientation_axes) -> np.ndarray:
+    """xdot_d = -lambda nu x~ (15), the velocity the sliding surface s = 0 asks for.
+
+    Its position block has magnitude min(|lambda x~_p|, V_max) and points at the goal (for a
+    lambda common to the position axes); the orientation block is limited to omega_max.
+    Works with SlidingGains and VelocityPDGains.
+    """
+    x_tilde, xdot, layout = check_inputs(gains, x_tilde, np.zeros(np.shape(x_tilde)), 1.0,
+                                         position_axes, orientation_axes)
+    nu, _ = velocity_scaling(gains.lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot)
+    return desired_velocity_of(gains.lam, nu, x_tilde)
+
+
+@dataclass(frozen=True, eq=False)
+class _StepConstants:
+    """What sliding_step derives from (gains, dt) alone, computed once per pair."""
+
+    lowpass: object  # LowPassDesign of the nudot filter
+    decay_below: np.ndarray  # exp(-lambda dt)                       (28)
+    decay_above: np.ndarray  # exp(-lambda dt / beta_0^2)            (28)
+    neg_lam: np.ndarray  # -lambda                                   (19)
+    margin: np.ndarray  # beta_0 - 1                                 (22)
+    gain_base: np.ndarray  # beta_0 (alpha_0 + eta)                  (22)-(23)
+    gain_slope: np.ndarray  # beta_0 alpha_1                         (22)-(23)
+    b0_over_lam: np.ndarray  # beta_0 / lambda                       (28), (30)
+    lam_over_b0: np.ndarray  # lambda / beta_0                       (29)
+    neg_k_L: np.ndarray  # -k_L                                      (34)
+    alpha_L: np.ndarray  # alpha_L                                   (34)
+    inv_g0: np.ndarray  # 1 / g_0                                    (35)
+    zero: np.ndarray  # 0
+
+
+_CONSTANTS: dict = {}
+_CONSTANTS_MAX = 32
+
+
+def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
+    # SlidingGains is immutable and hashes by identity (eq=False). Scalars are kept as 0-d
+    # arrays: numpy multiplies an array by one faster than by a Python float.
+    key = (gains, dt)
+    c = _CONSTANTS.get(key)
+    if c is None:
+        if len(_CONSTANTS) >= _CONSTANTS_MAX:
+            _CONSTANTS.clear()
+        lam, b0 = np.asarray(gains.lam, dtype=float), gains.beta_0
+        below, above = boundary_layer_decays(lam, b0, dt)
+        c = _CONSTANTS[key] = _StepConstants(
+            lowpass=design_lowpass(gains.omega_c, gains.zeta_c, float(dt)),
+            decay_below=below, decay_above=above, neg_lam=-lam, margin=np.array(b0 - 1.0),
+            gain_base=b0 * (gains.alpha_0 + gains.eta), gain_slope=b0 * gains.alpha_1,
+            b0_over_lam=b0 / lam, lam_over_b0=lam / b0, neg_k_L=-gains.k_L,
+            alpha_L=gains.alpha_L, inv_g0=np.array(1.0 / gains.g_0), zero=np.array(0.0))
+    return c
+
+
+def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: float,
+                 position_axes, orientation_axes) -> SlidingOutput:
+    """One servo tick of the sliding law (eqs. 15-35); advances ``state`` by dt.
+
+    The arithmetic of the equation-block functions above, fused (constants per (gains, dt)
+    cached, shared subexpressions reused) to keep the tick short; test_control_sliding.py
+    checks that it equals their composition.
+
+    Args:
+        gains: SlidingGains.
+        state: SlidingState of this motion (phi, the nudot filter); updated in place.
+        x_tilde: x - x_goal (m,) [m | rad] (angles wrapped).
+        xdot: (m,) [m/s | rad/s].
+        dt: servo period [s]: the filter and phi are advanced over it, holding this tick's
+            inputs (zero-order hold).
+        position_axes, orientation_axes: indices of the two blocks of x.
+
+    Returns:
+        SlidingOutput; its u is the command of eq. (35) for F = Lambda u + Pi v + p (8).
+
+    Raises:
+        InvalidInputError: non-finite or ill-shaped x_tilde / xdot, dt <= 0, a state of
+            another size (the state is then left untouched). ConfigError: bad axis indices.
+    """
+    x_tilde, xdot, layout = check_inputs(gains, x_tilde, xdot, dt, position_axes,
+                                         orientation_axes)
+    if state.phi.shape != x_tilde.shape:
+        raise InvalidInputError(
+            f'state: made for {state.phi.shape[0]} axes, x_tilde has {x_tilde.shape[0]}')
+    c = _step_constants(gains, dt)
+    lam = gains.lam
+    first = not state.initialized
+
+    # nu (15) and its analytic derivative
+    # nudot = nu^2 sigma; by default the filter acts on sigma and nu^2 stays exact (module
+    # docstring); gains.filter_on selects the alternatives.
+    nu_b, sigma_b = block_scaling(lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot)
+    nu2 = nu_b * nu_b
+    nu_dot_raw_b = nu2 * sigma_b
+    filter_on = gains.filter_on
+    if filter_on == 'sigma':
+        if first:
+            state.nu_filter = LowPassState.at_rest(sigma_b)
+        nu_dot_b = nu2 * lowpass_step(c.lowpass, state.nu_filter, sigma_b)
+    elif filter_on == 'nu_dot':
+        if first:
+            state.nu_filter = LowPassState.at_rest(nu_dot_raw_b)
+        nu_dot_b = lowpass_step(c.lowpass, state.nu_filter, nu_dot_raw_b)
+    else:
+        nu_dot_b = nu_dot_raw_b
+    index = layout.block_index
+    nu, nu_dot, nu_dot_raw = nu_b[index], nu_dot_b[index], nu_dot_raw_b[index]
+
+    # Desired velocity (15), surface (17), equivalent control (19).
+    lam_nu_x = (lam * nu) * x_tilde
+    xdot_d = -lam_nu_x
+    s = xdot + lam_nu_x
+    abs_s = np.abs(s)
+    u_hat = c.neg_lam * (nu * xdot + nu_dot * x_tilde)
+
+    # k (22)-(23) on xdot, k_d (31)-(32) on xdot_d; |v(xdot_d)| = |v(lam nu x~)|.
+    v_norm = velocity_products_norm(xdot)
+    v_norm_d = velocity_products_norm(lam_nu_x)
+    k_common = c.margin * np.abs(u_hat) + c.gain_base
+    k = k_common + c.gain_slope * v_norm
+    k_d = k_common + c.gain_slope * v_norm_d
+
+    if gains.switching == 'boundary_layer':
+        # phi(0) = phi* = beta_0 k_d / lambda (30); kbar (29), clipped at 0; u_r (27).
+        phi_eq = c.b0_over_lam * k_d
+        phi = phi_eq if first else state.phi
+        k_bar = np.maximum(c.gain_slope * (v_norm - v_norm_d) + c.lam_over_b0 * phi, c.zero)
+        sat = s / np.maximum(abs_s, phi)
+        u_r = -(k_bar * sat)
+        # u_L (34): sat = sgn(s) wherever d = |s| - phi > 0, and d = 0 inside the layer.
+        d = np.maximum(abs_s - phi, c.zero)
+        u_L = sat * (c.neg_k_L * d / (c.alpha_L + d))
+        # phi over the coming step (28).
+        state.phi = boundary_layer_advance(phi, phi_eq, c.decay_below, c.decay_above)
+    else:
+        # u_r = -k sgn(s) (20); u_L (34) with phi = 0; phi reported as 0.
+        phi = np.zeros_like(s)
+        k_bar = k
+        sgn = np.sign(s)
+        u_r = -(k * sgn)
+        u_L = sgn * (c.neg_k_L * abs_s / (c.alpha_L + abs_s))
+    state.initialized = True
+
+    # u (35).
+    u = (u_hat + u_r + u_L) * c.inv_g0
+    return SlidingOutput(nu, nu_dot, nu_dot_raw, xdot_d, s, phi, k, k_d, k_bar, u_hat, u_r,
+                         u_L, u)

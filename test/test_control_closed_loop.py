@@ -1,0 +1,158 @@
+"""Closed loop without ROS: the sliding law (and PD) on the Pinocchio model of the PUMA 560.
+
+The paper's planar experiment (section 4): joints 2, 3, 5 move, joints 1, 4, 6 are held; the
+operational-space model (Lambda, Pi, p) is evaluated at 50 Hz, the servo runs at 100 Hz with a
+zero-order hold on the torques, the plant is integrated at 1 kHz (semi-implicit Euler on the
+reduced dynamics M_aa qddot_a = tau_a - h_a). F = Lambda u + Pi v(xdot) + p (8),
+Gamma = J^T F (7), clipped to TAU_MAX. The task: 0.30 m straight up in Z from Q_PAPER_START at
+constant X and theta, at V_max = 0.381 m/s.
+
+PD of eq. (13) with "comparable" gains: the same lambda = k_p / k_v = 35 /s as the sliding law
+(eq. 15 reads eq. 13 as a velocity servo towards lambda (x_d - x)) and k_v = lambda, the
+bandwidth of the sliding law, so k_p = lambda^2 = 1225 /s^2.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from puma_osc import robot
+from puma_osc.control import PDGains, SlidingGains, SlidingState, pd_law, sliding_step
+from puma_osc.model import build_model
+from puma_osc.opspace import OperationalSpaceModel, velocity_products
+
+PLANT_DT = 1e-3  # [s]
+SERVO_EVERY = 10  # plant steps per servo tick (100 Hz)
+DYNAMICS_EVERY = 20  # plant steps per parameter evaluation (50 Hz)
+DURATION = 2.0  # [s]
+RISE = 0.30  # [m], straight up in Z
+LAM = 35.0  # [1/s]
+
+
+@dataclass
+class Run:
+    """Servo-tick samples of one simulated motion."""
+
+    t: np.ndarray  # (n,) [s]
+    x: np.ndarray  # (n, 3) [m, m, rad]
+    xdot: np.ndarray  # (n, 3)
+    x_start: np.ndarray
+    x_goal: np.ndarray
+    tau_cmd: np.ndarray  # (n, 6) before clipping [N m]
+    tau: np.ndarray  # (n, 6) applied
+    outputs: list
+
+
+def simulate(law: str, gains=None) -> Run:
+    """Run the planar experiment with ``law`` = 'sliding' or 'pd' for DURATION seconds."""
+    model = build_model()  # rotor inertia on
+    data = model.createData()
+    osm = OperationalSpaceModel(model, 'planar')
+    active, pos, ori = osm.active, osm.position_axes, osm.orientation_axes
+    ix = np.ix_(active, active)
+    q, qdot = robot.Q_PAPER_START.copy(), np.zeros(6)
+    x_start = osm.kinematics(q, qdot).x.copy()
+    x_goal = x_start + np.array([0.0, RISE, 0.0])
+    if law == 'sliding':
+        gains = gains or SlidingGains.from_table1(3, pos, ori)
+        state = SlidingState.create(3)
+    else:
+        gains = gains or PDGains(kp=LAM**2, kv=LAM)
+    dt_servo = SERVO_EVERY * PLANT_DT
+    zero = np.zeros(6)
+    tau = np.zeros(6)
+    log = dict(t=[], x=[], xdot=[], tau_cmd=[], tau=[], outputs=[])
+    for i in range(int(round(DURATION / PLANT_DT)) + 1):
+        if i % SERVO_EVERY == 0:
+            if i % DYNAMICS_EVERY == 0:
+                dyn = osm.evaluate(q)
+            kin = osm.kinematics(q, qdot)
+            x_tilde = osm.task_error(kin.x, x_goal)
+            if law == 'sliding':
+                out = sliding_step(gains, state, x_tilde, kin.xdot, dt_servo, pos, ori)
+            else:
+                out = pd_law(gains, x_tilde, kin.xdot)
+            F = dyn.Lambda @ out.u + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
+            tau_cmd = osm.joint_torques(kin.J, F)
+            tau = np.clip(tau_cmd, -robot.TAU_MAX, robot.TAU_MAX)
+            for key, value in (('t', i * PLANT_DT), ('x', kin.x), ('xdot', kin.xdot),
+                               ('tau_cmd', tau_cmd), ('tau', tau), ('outputs', out)):
+                log[key].append(value)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.rnea(model, data, q, qdot, zero)
+        qdot[active] += PLANT_DT * np.linalg.solve(M[ix], tau[active] - h[active])
+        q[active] += PLANT_DT * qdot[active]
+    arrays = {k: np.array(v) for k, v in log.items() if k != 'outputs'}
+    return Run(x_start=x_start, x_goal=x_goal, outputs=log['outputs'], **arrays)
+
+
+def path_deviation(run: Run) -> float:
+    """Largest distance of the task point from the vertical line through start and goal [m]."""
+    return float(np.abs(run.x[:, 0] - run.x_start[0]).max())
+
+
+@pytest.fixture(scope='module')
+def sliding_run():
+    return simulate('sliding')
+
+
+@pytest.fixture(scope='module')
+def pd_run():
+    return simulate('pd')
+
+
+def _cruise_speed(run: Run) -> float:
+    nu = np.array([o.nu[1] for o in run.outputs])
+    speed = np.hypot(run.xdot[:, 0], run.xdot[:, 1])
+    return float(np.median(speed[nu < 1.0]))
+
+
+def test_sliding_path_is_straight(sliding_run):
+    """The sliding law keeps the task point within 1 mm of the straight line (and theta)."""
+    assert path_deviation(sliding_run) < 1e-3
+    assert np.abs(sliding_run.x[:, 2] - sliding_run.x_start[2]).max() < 1e-3
+
+
+def test_sliding_cruises_at_v_max(sliding_run):
+    """The median speed while nu < 1 is within 3 % of V_max."""
+    assert _cruise_speed(sliding_run) == pytest.approx(0.381, rel=0.03)
+
+
+def test_sliding_reaches_the_goal(sliding_run):
+    """After 2 s the error is below 0.5 mm (and 0.5 mrad); Z overshoots by less than 1 mm."""
+    assert sliding_run.t[-1] == pytest.approx(DURATION)
+    assert np.abs(sliding_run.x[-1] - sliding_run.x_goal).max() < 5e-4
+    assert (sliding_run.x[:, 1] - sliding_run.x_goal[1]).max() < 1e-3
+
+
+def test_sliding_starts_outside_the_layer_and_enters_within_0_1_s(sliding_run):
+    """|s_Z| > phi_Z at the first tick; |s_Z| <= phi_Z within 0.1 s and from then on."""
+    s = np.array([o.s[1] for o in sliding_run.outputs])
+    phi = np.array([o.phi[1] for o in sliding_run.outputs])
+    assert abs(s[0]) > phi[0]
+    inside = np.abs(s) <= phi
+    first = int(np.argmax(inside))
+    assert inside[first] and sliding_run.t[first] <= 0.1
+    assert inside[first:].all()
+
+
+def test_sliding_stays_within_the_torque_limits(sliding_run):
+    """The commanded torques of the sliding law never reach TAU_MAX."""
+    assert np.all(np.abs(sliding_run.tau_cmd) < robot.TAU_MAX)
+
+
+def test_pd_deviates_ten_times_more(sliding_run, pd_run):
+    """PD of eq. (13) saturates the torques, bows the path 10x more than the sliding law and
+    overshoots the goal by more than 1 cm."""
+    assert np.any(np.abs(pd_run.tau_cmd) > robot.TAU_MAX)
+    assert path_deviation(pd_run) > 10.0 * max(path_deviation(sliding_run), 1e-4)
+    assert (pd_run.x[:, 1] - pd_run.x_goal[1]).max() > 0.01
+
+
+def test_filtering_nu_dot_itself_slows_the_cruise():
+    """With the filter on nudot (not on sigma = nudot / nu^2) the cruise is > 3 % below V_max."""
+    run = simulate('sliding', SlidingGains.from_table1(3, [0, 1], [2], filter_on='nu_dot'))
+    assert _cruise_speed(run) < 0.97 * 0.381

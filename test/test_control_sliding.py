@@ -1,0 +1,449 @@
+"""The sliding law of section 3 (eqs. 15-35), checked on hand-worked cases."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from puma_osc.control import sliding as sl
+from puma_osc.control.gains import (
+    ALPHA_1,
+    INCH,
+    TABLE1_ALPHA_1_IN,
+    V_MAX,
+    SlidingGains,
+    axis_layout,
+)
+from puma_osc.control.sliding import SlidingState, desired_velocity, sliding_step
+from puma_osc.errors import ConfigError, InvalidInputError
+
+DT = 0.01  # servo period [s]
+PLANAR = (3, np.array([0, 1]), np.array([2]))
+SPATIAL = (6, np.array([0, 1, 2]), np.array([3, 4, 5]))
+
+
+def _gains(layout=PLANAR, **kw):
+    m, pos, ori = layout
+    return SlidingGains.from_table1(m, pos, ori, **kw)
+
+
+def _step(gains, state, x_tilde, xdot, layout=PLANAR, dt=DT):
+    _, pos, ori = layout
+    return sliding_step(gains, state, np.asarray(x_tilde, float), np.asarray(xdot, float), dt,
+                        pos, ori)
+
+
+# -- gains ------------------------------------------------------------------------------------
+
+
+def test_table1_in_si():
+    """from_table1 converts Table 1 to SI and takes alpha_1 ten times smaller than printed."""
+    g = _gains()
+    assert g.v_max == pytest.approx(0.381)
+    np.testing.assert_allclose(g.lam, 35.0)
+    np.testing.assert_allclose(g.alpha_0[:2], 2.54)
+    np.testing.assert_allclose(g.alpha_1[:2], 0.2 / 0.0254)
+    assert g.alpha_1[0] == pytest.approx(TABLE1_ALPHA_1_IN / INCH / 10.0)
+    np.testing.assert_allclose(g.k_L[:2], 7.62)
+    np.testing.assert_allclose(g.alpha_L[:2], 0.07366)
+    assert (g.beta_0, g.g_0, g.omega_c, g.zeta_c) == (1.2, 1.0, 20.0, 1.0)
+    # Orientation axis: the position values scaled by omega_max / V_max.
+    assert g.alpha_0[2] == pytest.approx(2.54 * g.omega_max / 0.381)
+    assert g.k_L[2] == pytest.approx(7.62 * g.omega_max / 0.381)
+
+
+def test_table1_overrides_and_omega_max_rescales_orientation():
+    """Overrides replace fields; omega_max also rescales the derived orientation values."""
+    g = _gains(omega_max=2.0, lam=20.0)
+    assert g.omega_max == 2.0
+    np.testing.assert_allclose(g.lam, 20.0)
+    assert g.alpha_L[2] == pytest.approx(0.07366 * 2.0 / 0.381)
+
+
+@pytest.mark.parametrize('bad', [
+    dict(beta_0=0.9), dict(g_0=0.0), dict(lam=-1.0), dict(eta=0.0), dict(v_max=math.nan),
+    dict(omega_max=0.0), dict(alpha_L=[0.1, 0.1]), dict(alpha_0=-1.0), dict(switching='tanh'),
+    dict(filter_on='nu'), dict(zeta_c=0.0), dict(k_L=[[1.0]]), dict(not_a_gain=1.0),
+])
+def test_gains_validation_raises_config_error(bad):
+    """Out-of-range, non-finite, mis-sized or unknown gains raise ConfigError."""
+    with pytest.raises(ConfigError):
+        _gains(**bad)
+
+
+@pytest.mark.parametrize('axes', [([0, 1], [1]), ([0], [2]), ([0.0, 1.0], [2]), ([0, 1], [3])])
+def test_axis_layout_must_partition(axes):
+    """Position and orientation indices that are not a partition of 0..m-1 raise ConfigError."""
+    with pytest.raises(ConfigError):
+        axis_layout(3, *axes)
+
+
+def test_gains_arrays_are_read_only():
+    """The gains are frozen, their arrays too."""
+    g = _gains()
+    with pytest.raises(ValueError):
+        g.lam[0] = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        g.beta_0 = 2.0
+
+
+# -- nu, desired velocity, surface -----------------------------------------------------------
+
+
+@pytest.mark.parametrize('layout', [PLANAR, SPATIAL])
+def test_desired_velocity_is_saturated_towards_the_goal(layout):
+    """Far away the position block of -lambda nu x~ has magnitude V_max and points at the goal."""
+    m, pos, ori = layout
+    rng = np.random.default_rng(1)
+    g = _gains(layout)
+    for _ in range(20):
+        x_tilde = rng.normal(size=m) * 0.5
+        x_tilde[pos] *= 10.0 / np.linalg.norm(x_tilde[pos])  # far: lambda |x~_p| >> V_max
+        v = desired_velocity(g, x_tilde, pos, ori)
+        assert np.linalg.norm(v[pos]) == pytest.approx(g.v_max, rel=1e-12)
+        direction = -x_tilde[pos] / np.linalg.norm(x_tilde[pos])
+        np.testing.assert_allclose(v[pos] / g.v_max, direction, atol=1e-12)
+        # The orientation block has a limit of its own.
+        assert np.linalg.norm(v[ori]) <= g.omega_max * (1 + 1e-12)
+        np.testing.assert_allclose(v[ori], -35.0 * x_tilde[ori] * min(
+            1.0, g.omega_max / (35.0 * np.linalg.norm(x_tilde[ori]))), rtol=1e-12)
+
+
+def test_desired_velocity_unsaturated_near_the_goal():
+    """Within V_max / lambda of the goal nu = 1 and xdot_d = -lambda x~; x~ = 0 gives 0."""
+    m, pos, ori = PLANAR
+    g = _gains()
+    x_tilde = np.array([0.003, -0.005, 0.01])
+    np.testing.assert_allclose(desired_velocity(g, x_tilde, pos, ori), -35.0 * x_tilde)
+    np.testing.assert_array_equal(desired_velocity(g, np.zeros(3), pos, ori), np.zeros(3))
+
+
+@pytest.mark.parametrize('layout', [PLANAR, SPATIAL])
+def test_surface_is_zero_on_the_desired_behaviour(layout):
+    """s = 0 when xdot = -lambda nu x~, saturated or not (eq. 17)."""
+    m, pos, ori = layout
+    rng = np.random.default_rng(2)
+    g = _gains(layout)
+    for scale in (1.0, 0.002):
+        x_tilde = rng.normal(size=m) * scale
+        xdot = desired_velocity(g, x_tilde, pos, ori)
+        out = _step(g, SlidingState.create(m), x_tilde, xdot, layout)
+        np.testing.assert_allclose(out.s, 0.0, atol=1e-15)
+        np.testing.assert_allclose(out.xdot_d, xdot, rtol=1e-15)
+
+
+def test_nu_dot_is_the_time_derivative_of_nu():
+    """nudot (analytic) matches a central difference of nu along x~(t) = x~0 + xdot t."""
+    m, pos, ori = SPATIAL
+    g = _gains(SPATIAL)
+    layout = axis_layout(m, pos, ori)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        x0, xdot = rng.normal(size=m), rng.normal(size=m)
+        nu, nu_dot = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0, xdot)
+        h = 1e-6
+        nu_p, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 + h * xdot, xdot)
+        nu_m, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 - h * xdot, xdot)
+        assert np.all(nu < 1.0)
+        np.testing.assert_allclose(nu_dot, (nu_p - nu_m) / (2 * h), rtol=1e-6, atol=1e-9)
+
+
+def test_velocity_products_norm_matches_eq6():
+    """|v(xdot)| computed without forming v equals the norm of opspace.velocity_products."""
+    from puma_osc.opspace import velocity_products
+
+    rng = np.random.default_rng(4)
+    for m in (3, 6):
+        for _ in range(10):
+            xdot = rng.normal(size=m)
+            assert sl.velocity_products_norm(xdot) == pytest.approx(
+                np.linalg.norm(velocity_products(xdot)), rel=1e-13)
+
+
+# -- the filter through the switch --------------------------------------------------------------
+
+
+def _kinematic_approach(gains, n=150):
+    """Drive x~ exactly on the desired behaviour (xdot = xdot_d) straight into the goal."""
+    m, pos, ori = PLANAR
+    state = SlidingState.create(m)
+    x_tilde = np.array([0.0, -0.3, 0.0])
+    outs = []
+    for _ in range(n):
+        xdot = desired_velocity(gains, x_tilde, pos, ori)
+        outs.append(_step(gains, state, x_tilde, xdot))
+        x_tilde = x_tilde + DT * xdot
+    return outs
+
+
+def test_filter_output_is_continuous_through_the_switch():
+    """At lambda |x~| = V_max sigma = nudot / nu^2 steps from lambda to 0; the filtered sigma
+    moves by < 10 % of that per tick, and uhat by < 5 % of its unfiltered step lambda V_max."""
+    g = _gains()
+    outs = _kinematic_approach(g)
+    nu2 = np.array([o.nu[1] ** 2 for o in outs])
+    sigma = np.array([o.nu_dot_raw[1] for o in outs]) / nu2
+    sigma_f = np.array([o.nu_dot[1] for o in outs]) / nu2
+    u_hat = np.array([o.u_hat[1] for o in outs])
+    assert np.abs(np.diff(sigma)).max() == pytest.approx(35.0, rel=1e-9)
+    assert np.abs(np.diff(sigma_f)).max() < 0.1 * 35.0
+    assert np.abs(np.diff(u_hat)).max() < 0.05 * 35.0 * V_MAX
+    # Without the filter, uhat steps by lambda V_max at the switch.
+    u_hat_raw = np.array([o.u_hat[1] for o in _kinematic_approach(_gains(filter_on='none'))])
+    assert np.abs(np.diff(u_hat_raw)).max() > 0.9 * 35.0 * V_MAX
+
+
+def test_filter_does_not_lag_during_the_cruise():
+    """At V_max on a straight line sigma = nudot / nu^2 is constant: filtered nudot = nudot."""
+    g = _gains()
+    outs = _kinematic_approach(g, n=60)  # the switch comes after ~76 ticks
+    assert all(o.nu[1] < 1.0 for o in outs)
+    for o in outs:
+        assert o.nu_dot[1] == pytest.approx(o.nu_dot_raw[1], rel=1e-9)
+        assert o.u_hat[1] == pytest.approx(0.0, abs=1e-9)  # constant velocity: no acceleration
+
+
+def test_filter_on_nu_dot_lags_during_the_cruise():
+    """Filtering nudot itself (filter_on='nu_dot') lags it during the cruise: uhat brakes."""
+    outs = _kinematic_approach(_gains(filter_on='nu_dot'), n=60)
+    o = outs[-1]
+    assert o.nu_dot[1] < 0.9 * o.nu_dot_raw[1]
+    assert o.u_hat[1] < -0.1  # x~_Z < 0: a negative uhat_Z opposes the motion towards +Z
+
+
+# -- boundary layer (27)-(30) -----------------------------------------------------------------
+
+
+def test_phi_starts_at_beta0_kd_over_lambda():
+    """The first step sets phi = beta_0 k_d / lambda (eq. 30)."""
+    g = _gains()
+    out = _step(g, SlidingState.create(3), [0.05, -0.3, 0.1], [0.1, 0.0, -0.2])
+    np.testing.assert_allclose(out.phi, g.beta_0 * out.k_d / g.lam, rtol=1e-15)
+
+
+def _held_case(g, phi_factor):
+    """A state whose phi is phi_factor times the equilibrium, inputs held constant."""
+    x_tilde, xdot = np.array([0.01, -0.3, 0.2]), np.array([0.05, 0.2, -0.1])
+    state = SlidingState.create(3)
+    first = _step(g, state, x_tilde, xdot)
+    phi_eq = g.beta_0 * first.k_d / g.lam
+    state.phi = phi_factor * phi_eq
+    return state, x_tilde, xdot, phi_eq, first.k_d
+
+
+def test_phi_decays_from_above_at_lambda_over_beta0_squared():
+    """Above beta_0 k_d / lambda, phi - phi* shrinks by exp(-lambda dt / beta_0^2) per step."""
+    g = _gains()
+    state, x_tilde, xdot, phi_eq, k_d = _held_case(g, 3.0)
+    phi = [state.phi.copy()]
+    for _ in range(40):
+        out = _step(g, state, x_tilde, xdot)
+        np.testing.assert_allclose(out.k_d, k_d, rtol=1e-14)  # k_d held
+        phi.append(state.phi.copy())
+    phi = np.array(phi)
+    n = np.arange(41)[:, None]
+    expected = phi_eq + 2.0 * phi_eq * np.exp(-35.0 * DT / 1.2**2 * n)
+    np.testing.assert_allclose(phi, expected, rtol=1e-12)
+    assert np.all(phi > phi_eq)  # never crosses the equilibrium
+
+
+def test_phi_rises_from_below_at_lambda():
+    """Below beta_0 k_d / lambda, phi* - phi shrinks by exp(-lambda dt) per step."""
+    g = _gains()
+    state, x_tilde, xdot, phi_eq, _ = _held_case(g, 0.2)
+    phi = [state.phi.copy()]
+    for _ in range(20):
+        _step(g, state, x_tilde, xdot)
+        phi.append(state.phi.copy())
+    phi = np.array(phi)
+    n = np.arange(21)[:, None]
+    np.testing.assert_allclose(phi, phi_eq - 0.8 * phi_eq * np.exp(-35.0 * DT * n), rtol=1e-12)
+    assert np.all(phi < phi_eq)
+
+
+def test_boundary_layer_advance_matches_the_ode():
+    """One exact step of eq. (28) agrees with a fine RK4 integration of either branch."""
+    lam, b0, k_d, dt = 35.0, 1.2, np.array([3.0, 3.0]), DT
+    phi0 = np.array([0.3, 0.02])  # above and below phi* = 0.1029
+    below, above = sl.boundary_layer_decays(lam, b0, dt)
+    exact = sl.boundary_layer_advance(phi0, b0 * k_d / lam, below, above)
+
+    def f(phi):
+        return np.where(lam * phi >= b0 * k_d, -lam * phi / b0**2 + k_d / b0,
+                        -lam * phi + b0 * k_d)
+
+    phi, h = phi0.copy(), dt / 1000
+    for _ in range(1000):
+        a = f(phi)
+        b = f(phi + h / 2 * a)
+        c = f(phi + h / 2 * b)
+        d = f(phi + h * c)
+        phi = phi + h / 6 * (a + 2 * b + 2 * c + d)
+    np.testing.assert_allclose(exact, phi, rtol=1e-9)
+
+
+def test_k_bar_is_clipped_at_zero():
+    """Far from the goal at rest with a thin layer, k - k_d + lambda phi / beta_0 < 0: kbar = 0."""
+    g = _gains()
+    state = SlidingState.create(3)
+    _step(g, state, [0.0, -0.3, 0.0], [0.0, 0.0, 0.0])
+    state.phi = np.full(3, 0.01)
+    out = _step(g, state, [0.0, -0.3, 0.0], [0.0, 0.0, 0.0])
+    raw = out.k - out.k_d + g.lam / g.beta_0 * out.phi
+    assert raw[1] < 0.0
+    assert out.k_bar[1] == 0.0 and out.u_r[1] == 0.0
+
+
+def test_starts_outside_the_layer_with_table1_but_inside_with_printed_alpha_1():
+    """At rest 0.3 m from the goal |s| = V_max > phi(0); with alpha_1 = 2.0 /in phi(0) > V_max."""
+    x_tilde, xdot = [0.0, 0.3, 0.0], [0.0, 0.0, 0.0]
+    out = _step(_gains(), SlidingState.create(3), x_tilde, xdot)
+    assert abs(out.s[1]) == pytest.approx(V_MAX)
+    assert out.phi[1] < 0.5 * V_MAX
+    assert out.u_L[1] < 0.0  # x~_Z > 0: s_Z = +V_max, u_L pushes it down
+    printed = _gains(alpha_1=np.full(3, 10.0 * ALPHA_1))
+    out = _step(printed, SlidingState.create(3), x_tilde, xdot)
+    assert out.phi[1] > V_MAX
+    assert out.u_L[1] == 0.0
+
+
+# -- u_r, u_L, u ------------------------------------------------------------------------------
+
+
+def test_reaching_term_zero_inside_continuous_and_sloped_at_the_edge():
+    """u_L = 0 for |s| <= phi, is continuous at |s| = phi with slope -k_L / alpha_L there,
+    odd in s, and tends to -k_L sgn(s) far outside (eqs. 33-34)."""
+    phi, k_L, a_L = 0.15, 7.62, 0.07366
+    s = np.linspace(-phi, phi, 101)
+    np.testing.assert_array_equal(sl.reaching_term(s, np.abs(s), phi, k_L, a_L), 0.0)
+    for edge in (phi, -phi):
+        h = 1e-7
+        outside = np.array([edge + math.copysign(h, edge)])
+        u_out = sl.reaching_term(outside, np.abs(outside), phi, k_L, a_L)[0]
+        assert abs(u_out) < 2 * k_L / a_L * h  # continuous: ~ slope * h
+        assert u_out / (outside[0] - edge) == pytest.approx(-k_L / a_L, rel=1e-5)
+    s = np.array([0.4, -0.4, 1e6, -1e6])
+    u = sl.reaching_term(s, np.abs(s), phi, k_L, a_L)
+    assert u[0] == pytest.approx(-(0.4 - phi) * k_L / (a_L + (0.4 - phi)))  # printed s >= phi
+    assert u[1] == pytest.approx(-(-0.4 + phi) * k_L / (a_L - (-0.4 + phi)))  # s <= -phi
+    assert u[2] == pytest.approx(-k_L, rel=1e-6) and u[3] == pytest.approx(k_L, rel=1e-6)
+
+
+def test_step_equals_the_composition_of_the_equation_functions():
+    """sliding_step (fused) equals eqs. 15-35 composed from the per-equation functions."""
+    m, pos, ori = SPATIAL
+    rng = np.random.default_rng(5)
+    for switching in ('boundary_layer', 'sgn'):
+        g = _gains(SPATIAL, switching=switching, filter_on='none')
+        layout = axis_layout(m, pos, ori)
+        for _ in range(30):
+            x_tilde, xdot = rng.normal(size=m) * 0.3, rng.normal(size=m) * 0.3
+            state = SlidingState.create(m)
+            _step(g, state, x_tilde, xdot, SPATIAL)
+            phi = state.phi = np.abs(rng.normal(size=m)) * 0.3  # both branches, in and out
+            out = _step(g, state, x_tilde, xdot, SPATIAL)
+
+            lam, b0 = g.lam, g.beta_0
+            nu, nu_dot = sl.velocity_scaling(lam, g.v_max, g.omega_max, layout, x_tilde, xdot)
+            xdot_d = sl.desired_velocity_of(lam, nu, x_tilde)
+            s = sl.sliding_surface(xdot, xdot_d)
+            u_hat = sl.equivalent_control(lam, nu, nu_dot, x_tilde, xdot)
+            eps = sl.uncertainty_bound(g.alpha_0, g.alpha_1, sl.velocity_products_norm(xdot))
+            eps_d = sl.uncertainty_bound(g.alpha_0, g.alpha_1,
+                                         sl.velocity_products_norm(xdot_d))
+            k = sl.switching_gain(b0, np.abs(u_hat), eps, g.eta)
+            k_d = sl.switching_gain(b0, np.abs(u_hat), eps_d, g.eta)
+            if switching == 'boundary_layer':
+                k_bar = sl.interpolation_gain(k, k_d, phi, lam, b0)
+                u_r = sl.robust_term(k_bar, s, np.abs(s), phi)
+                u_L = sl.reaching_term(s, np.abs(s), phi, g.k_L, g.alpha_L)
+                below, above = sl.boundary_layer_decays(lam, b0, DT)
+                phi_next = sl.boundary_layer_advance(
+                    phi, sl.boundary_layer_equilibrium(lam, b0, k_d), below, above)
+                np.testing.assert_allclose(state.phi, phi_next, rtol=1e-13)
+                np.testing.assert_allclose(out.phi, phi, rtol=0)
+            else:
+                u_r = sl.switching_term(k, s)
+                u_L = sl.reaching_term(s, np.abs(s), 0.0, g.k_L, g.alpha_L)
+                np.testing.assert_array_equal(out.phi, 0.0)
+            u = sl.command(u_hat, u_r, u_L, g.g_0)
+            for name, ref in dict(nu=nu, nu_dot=nu_dot, xdot_d=xdot_d, s=s, u_hat=u_hat, k=k,
+                                  k_d=k_d, u_r=u_r, u_L=u_L, u=u).items():
+                np.testing.assert_allclose(getattr(out, name), ref, rtol=1e-12, atol=1e-14,
+                                           err_msg=name)
+
+
+def test_inside_the_layer_u_r_interpolates_and_u_is_the_sum_over_g0():
+    """Inside the layer u_r = -kbar s / phi and u_L = 0; u = (uhat + u_r + u_L) / g_0."""
+    g = _gains(g_0=2.0)
+    state = SlidingState.create(3)
+    x_tilde = np.array([0.0, 0.002, 0.0])  # unsaturated: xdot_d = -lambda x~
+    xdot = -35.0 * x_tilde + np.array([0.0, 0.01, 0.0])  # s_Z = 0.01 < phi
+    out = _step(g, state, x_tilde, xdot)
+    assert out.s[1] == pytest.approx(0.01)
+    assert abs(out.s[1]) < out.phi[1]
+    assert out.u_r[1] == pytest.approx(-out.k_bar[1] * out.s[1] / out.phi[1])
+    assert out.u_L[1] == 0.0
+    np.testing.assert_allclose(out.u, (out.u_hat + out.u_r + out.u_L) / 2.0)
+
+
+def test_sgn_mode():
+    """switching='sgn': u_r = -k sgn(s), phi reported 0, u_L uses phi = 0."""
+    g = _gains(switching='sgn')
+    out = _step(g, SlidingState.create(3), [0.0, -0.3, 0.0], [0.01, 0.1, -0.02])
+    np.testing.assert_array_equal(out.phi, 0.0)
+    np.testing.assert_allclose(out.u_r, -out.k * np.sign(out.s))
+    d = np.abs(out.s)
+    np.testing.assert_allclose(out.u_L, -np.sign(out.s) * g.k_L * d / (g.alpha_L + d))
+    assert np.all(out.u_L != 0.0)
+
+
+# -- inputs and state --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize('x_tilde, xdot, dt', [
+    ([math.nan, 0.0, 0.0], [0.0, 0.0, 0.0], DT),
+    ([0.0, 0.0, 0.0], [0.0, math.inf, 0.0], DT),
+    ([0.0, -math.inf, 0.0], [0.0, 0.0, 0.0], DT),
+    ([0.0, 0.0], [0.0, 0.0], DT),
+    ([0.0, 0.0, 0.0], [0.0, 0.0], DT),
+    ([[0.0, 0.0, 0.0]], [0.0, 0.0, 0.0], DT),
+    ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.0),
+    ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], math.nan),
+    ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 'x'),
+])
+def test_bad_inputs_raise_and_leave_the_state_alone(x_tilde, xdot, dt):
+    """Non-finite or mis-shaped x~ / xdot or a bad dt raise InvalidInputError; state unchanged."""
+    g = _gains()
+    state = SlidingState.create(3)
+    _step(g, state, [0.1, 0.2, 0.0], [0.0, 0.0, 0.0])
+    before = state.copy()
+    with pytest.raises(InvalidInputError):
+        sliding_step(g, state, x_tilde, xdot, dt, PLANAR[1], PLANAR[2])
+    np.testing.assert_array_equal(state.phi, before.phi)
+    np.testing.assert_array_equal(state.nu_filter.z, before.nu_filter.z)
+
+
+def test_state_of_the_wrong_size_raises():
+    """A planar state used with spatial inputs raises InvalidInputError."""
+    with pytest.raises(InvalidInputError):
+        _step(_gains(SPATIAL), SlidingState.create(3), np.zeros(6), np.zeros(6), SPATIAL)
+
+
+def test_reset_restarts_and_copy_replays():
+    """reset() brings back eq. (30); a copy replays the same tick to the same output."""
+    g = _gains()
+    state = SlidingState.create(3)
+    x_tilde, xdot = [0.0, -0.3, 0.0], [0.0, 0.2, 0.0]
+    first = _step(g, state, x_tilde, xdot)
+    for _ in range(5):
+        _step(g, state, x_tilde, [0.0, 0.3, 0.0])
+    snapshot = state.copy()
+    a = _step(g, state, x_tilde, xdot)
+    b = _step(g, snapshot, x_tilde, xdot)
+    np.testing.assert_array_equal(a.u, b.u)
+    state.reset()
+    again = _step(g, state, x_tilde, xdot)
+    np.testing.assert_array_equal(again.phi, first.phi)
+    np.testing.assert_array_equal(again.u, first.u)
