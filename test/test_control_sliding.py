@@ -429,6 +429,24 @@ def test_state_of_the_wrong_size_raises():
     """A planar state used with spatial inputs raises InvalidInputError."""
     with pytest.raises(InvalidInputError):
         _step(_gains(SPATIAL), SlidingState.create(3), np.zeros(6), np.zeros(6), SPATIAL)
+    state = SlidingState()
+    _step(_gains(), state, np.zeros(3), np.zeros(3))
+    with pytest.raises(InvalidInputError):
+        _step(_gains(SPATIAL), state, np.zeros(6), np.zeros(6), SPATIAL)
+
+
+def test_default_state_and_layout_argument_give_the_same_tick():
+    """SlidingState() sized by its first input, and an AxisLayout in place of the two index
+    arrays, give the same output as SlidingState.create(m) with index arrays."""
+    m, pos, ori = SPATIAL
+    g = _gains(SPATIAL)
+    x_tilde, xdot = np.linspace(-0.3, 0.2, m), np.linspace(0.1, -0.2, m)
+    a = sliding_step(g, SlidingState(), x_tilde, xdot, DT, axis_layout(m, pos, ori))
+    b = sliding_step(g, SlidingState.create(m), x_tilde, xdot, DT, pos, ori)
+    for name in ('nu', 's', 'phi', 'u'):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    with pytest.raises(InvalidInputError, match='layout'):
+        sliding_step(_gains(), SlidingState(), x_tilde[:3], xdot[:3], DT, axis_layout(m, pos, ori))
 
 
 def test_reset_restarts_and_copy_replays():

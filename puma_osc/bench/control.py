@@ -19,6 +19,7 @@ from puma_osc.control import (
     SlidingGains,
     SlidingState,
     VelocityPDGains,
+    axis_layout,
     pd_law,
     sliding_step,
     velocity_pd_law,
@@ -80,6 +81,11 @@ def main(args=None):
             state = SlidingState.create(m)
             report(f'sliding_step {name} m={m} {switching}',
                    _times(partial(_sliding, gains, state, pos, ori), samples))
+        # The servo node passes the AxisLayout itself (no index look-up per tick).
+        gains = SlidingGains.from_table1(m, pos, ori)
+        layout = axis_layout(m, pos, ori)
+        report(f'sliding_step {name} m={m} layout arg',
+               _times(partial(_sliding, gains, SlidingState.create(m), layout, None), samples))
         report(f'pd_law {name}', _times(partial(pd_law, PDGains(kp=35.0**2, kv=35.0)), samples))
         vpd = VelocityPDGains(kv=35.0, lam=35.0, v_max=0.381, omega_max=1.0)
         report(f'velocity_pd_law {name}', _times(partial(_velocity_pd, vpd, pos, ori), samples))

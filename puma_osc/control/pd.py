@@ -59,8 +59,11 @@ def pd_law(gains: PDGains, x_tilde, xdot) -> PDOutput:
 
 
 def velocity_pd_law(gains: VelocityPDGains, x_tilde, xdot, position_axes,
-                    orientation_axes) -> VelocityPDOutput:
+                    orientation_axes=None) -> VelocityPDOutput:
     """u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~ (14)-(16).
+
+    position_axes, orientation_axes: indices of the two blocks of x, or an AxisLayout as
+    position_axes and orientation_axes omitted.
 
     Raises:
         InvalidInputError: x_tilde, xdot not finite 1-D vectors of the same (gains') size.

@@ -56,7 +56,7 @@ Readings of the garbled transcription follow shared/reference/paper-notes.md:
 * switching='sgn': u_r = -k sgn(s) (20), phi is reported as 0 and u_L uses phi = 0.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -79,11 +79,12 @@ class SlidingState:
             z = (value, its rate), shape (2, 2) [1/s, 1/s^2].
         initialized: False until the first step, which applies eq. (30) and puts the filter at
             rest on the first nudot.
+    ``SlidingState()`` takes the size m of the first x_tilde; ``SlidingState.create(m)`` fixes it.
     nudot is analytic (from x~ and xdot), so no previous nu is kept.
     """
 
-    phi: np.ndarray
-    nu_filter: LowPassState
+    phi: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nu_filter: LowPassState = field(default_factory=lambda: LowPassState.at_rest(np.zeros(2)))
     initialized: bool = False
 
     @classmethod
@@ -310,7 +311,14 @@ def check_error_and_rate(gains, x_tilde, xdot):
     return x_tilde, xdot
 
 
-def check_inputs(gains, x_tilde, xdot, dt, position_axes, orientation_axes):
+def check_inputs(gains, x_tilde, xdot, dt, position_axes, orientation_axes=None):
+    """Checked (x_tilde, xdot, layout); ``position_axes`` may be an AxisLayout (then
+    ``orientation_axes`` is None).
+
+    Raises:
+        InvalidInputError: see ``check_error_and_rate``; dt not a finite number > 0; a layout
+            for another m. ConfigError: axis indices that do not partition 0..m-1.
+    """
     x_tilde, xdot = check_error_and_rate(gains, x_tilde, xdot)
     try:
         dt_ok = 0.0 < dt < math.inf
@@ -318,19 +326,25 @@ def check_inputs(gains, x_tilde, xdot, dt, position_axes, orientation_axes):
         dt_ok = False
     if not dt_ok:
         raise InvalidInputError(f'dt: expected a finite step > 0 [s], got {dt!r}')
-    layout = axis_layout(x_tilde.shape[0], position_axes, orientation_axes)
+    m = x_tilde.shape[0]
+    if orientation_axes is None and type(position_axes) is AxisLayout:
+        layout = position_axes
+        if layout.m != m:
+            raise InvalidInputError(f'x_tilde: the layout is for {layout.m} axes, got {m}')
+    else:
+        layout = axis_layout(m, position_axes, orientation_axes)
     return x_tilde, xdot, layout
 
 
 # -- the law ---------------------------------------------------------------------------------
 
 
-def desired_velocity(gains, x_tilde, position_axes, orientation_axes) -> np.ndarray:
+def desired_velocity(gains, x_tilde, position_axes, orientation_axes=None) -> np.ndarray:
     """xdot_d = -lambda nu x~ (15), the velocity the sliding surface s = 0 asks for.
 
     Its position block has magnitude min(|lambda x~_p|, V_max) and points at the goal (for a
     lambda common to the position axes); the orientation block is limited to omega_max.
-    Works with SlidingGains and VelocityPDGains.
+    Works with SlidingGains and VelocityPDGains; ``position_axes`` may be an AxisLayout.
     """
     x_tilde, xdot, layout = check_inputs(gains, x_tilde, np.zeros(np.shape(x_tilde)), 1.0,
                                          position_axes, orientation_axes)
@@ -381,7 +395,7 @@ def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
 
 
 def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: float,
-                 position_axes, orientation_axes) -> SlidingOutput:
+                 position_axes, orientation_axes=None) -> SlidingOutput:
     """One servo tick of the sliding law (eqs. 15-35); advances ``state`` by dt.
 
     The arithmetic of the equation-block functions above, fused (constants per (gains, dt)
@@ -395,7 +409,8 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
         xdot: (m,) [m/s | rad/s].
         dt: servo period [s]: the filter and phi are advanced over it, holding this tick's
             inputs (zero-order hold).
-        position_axes, orientation_axes: indices of the two blocks of x.
+        position_axes, orientation_axes: indices of the two blocks of x, or an AxisLayout
+            (``axis_layout(m, ...)``) as position_axes and orientation_axes omitted.
 
     Returns:
         SlidingOutput; its u is the command of eq. (35) for F = Lambda u + Pi v + p (8).
@@ -407,8 +422,10 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     x_tilde, xdot, layout = check_inputs(gains, x_tilde, xdot, dt, position_axes,
                                          orientation_axes)
     if state.phi.shape != x_tilde.shape:
-        raise InvalidInputError(
-            f'state: made for {state.phi.shape[0]} axes, x_tilde has {x_tilde.shape[0]}')
+        if state.initialized or state.phi.shape[0] != 0:
+            raise InvalidInputError(
+                f'state: made for {state.phi.shape[0]} axes, x_tilde has {x_tilde.shape[0]}')
+        state.phi = np.zeros(x_tilde.shape[0])  # a fresh state takes the size of its inputs
     c = _step_constants(gains, dt)
     lam = gains.lam
     first = not state.initialized
