@@ -1,0 +1,366 @@
+"""The simulated PUMA 560: PyBullet integrates, Pinocchio supplies what PyBullet lacks.
+
+No ROS here (``sim_bridge.sim_node`` is the thin node around it). This is the truth that the
+controllers never see: rotor inertia, joint friction and an unknown payload live only here.
+
+Equation of motion of the true robot, joint side [N m]:
+
+    (M(q) + A) qdd + h(q, qdot) = tau_total,   tau_total = tau_motor + tau_friction + tau_brake
+
+* ``A`` = diag(Jm G^2) = ``robot.ROTOR_INERTIA`` (``model.armature``): PyBullet has no rotor
+  inertia, so each step the plant computes the acceleration ``qdd`` of the true robot with
+  Pinocchio (model with armature, same payload) and gives PyBullet ``tau_pb = tau_total - A qdd``.
+  PyBullet's own dynamics ``M qdd + h = tau_pb`` then produce exactly that ``qdd``.
+* friction ([C94], joint side), option: ``tau_friction = -(B qdot + c(qdot))`` with
+  ``B = JOINT_VISCOUS`` and the asymmetric Coulomb term ``c(v) = Tc+ tanh(v / v_s)`` for v >= 0,
+  ``-Tc- tanh(v / v_s)`` for v < 0 (``Tc+ = JOINT_COULOMB_POS > 0``, ``Tc- = JOINT_COULOMB_NEG
+  < 0``); ``v_s`` = ``friction_velocity_scale`` [rad/s] smooths the sign function near zero
+  velocity (0.01 rad/s: below a hundredth of every speed limit, and stiff enough to stop a
+  joint in a few ms yet stable with explicit integration at dt = 1 ms, since
+  dt Tc / (v_s (M_jj + A_j)) < 1 on every joint with the rotor inertia on).
+* brakes: a held joint set ``H`` is held rigidly: ``qdd_H`` is imposed so that the velocity of
+  every held joint is zero after the step and its position drift ``e = q_H - q_hold`` decays
+  with the time constant ``brake_time_constant`` (semi-implicit Euler: qdot' = -e / T_b,
+  e' = (1 - dt / T_b) e). The free joints then follow the constrained dynamics
+  ``(M + A)_FF qdd_F = tau_F - h_F - (M + A)_FH qdd_H``, and the brake torque is what the held
+  rows of the equation of motion need. The motor torque on a braked joint is zero (the brake
+  holds it alone); the published effort on it is the brake torque.
+* hard stops: the URDF limits are PyBullet joint-limit constraints. While a joint rests on a
+  stop, PyBullet's constraint impulse is not seen by the rotor-inertia correction (the
+  correction is exact everywhere else).
+
+Integration: PyBullet's semi-implicit Euler at ``dt`` (qdot += dt qdd, then q += dt qdot).
+Commands are held between calls (zero-order hold, as a DAC) and clipped to ``robot.TAU_MAX``.
+
+Symbols -> code: M + A -> ``model`` with armature, A -> ``armature``, h -> ``nle``,
+H -> ``held`` (bool mask), q_hold -> ``q_hold``, T_b -> ``brake_time_constant``.
+"""
+
+from dataclasses import dataclass, field
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+import pybullet
+
+from puma_osc import robot
+from puma_osc.errors import ConfigError, InvalidInputError, check_vector
+from puma_osc.model import ModelOptions, build_model
+
+NJ = len(robot.JOINT_NAMES)
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """What the simulated robot is (validated when built).
+
+    Attributes:
+        dt: physics step [s].
+        rotor_inertia: add A = Jm G^2 to the joint inertia [bool].
+        friction: [C94] viscous and Coulomb joint friction [bool].
+        friction_velocity_scale: v_s of the smoothed Coulomb term [rad/s].
+        payload_mass: point mass at the tool, unknown to the controllers [kg].
+        payload_com: the payload's centre of mass in the tool frame [m].
+        held_joints: joints held by the brakes at all times, 0-based indices.
+        q_initial: initial pose [rad] (reset pose).
+        brake_time_constant: T_b, decay time of the position drift of a held joint [s].
+        gravity: magnitude of gravity along -z of the base [m/s^2].
+        gui: open the PyBullet GUI instead of the headless DIRECT server [bool].
+    """
+
+    dt: float = 1e-3
+    rotor_inertia: bool = True
+    friction: bool = False
+    friction_velocity_scale: float = 0.01
+    payload_mass: float = 0.0
+    payload_com: tuple = (0.0, 0.0, 0.0)
+    held_joints: tuple = ()
+    q_initial: tuple = tuple(robot.Q_PAPER_START)
+    brake_time_constant: float = 0.02
+    gravity: float = 9.81
+    gui: bool = False
+
+    def __post_init__(self):
+        if not (np.isfinite(self.dt) and 0.0 < self.dt <= 0.01):
+            raise ConfigError(f'dt: expected a physics step in (0, 0.01] [s], got {self.dt}')
+        if not (np.isfinite(self.friction_velocity_scale) and self.friction_velocity_scale > 0):
+            raise ConfigError('friction_velocity_scale: expected a finite number > 0 [rad/s], '
+                              f'got {self.friction_velocity_scale}')
+        held = tuple(self.held_joints)
+        if any(not isinstance(j, (int, np.integer)) or not 0 <= j < NJ for j in held) \
+                or len(set(held)) != len(held):
+            raise ConfigError(
+                f'held_joints: expected distinct 0-based joint indices in 0..{NJ - 1}, got {held}')
+        try:
+            q = check_vector('q_initial', self.q_initial, NJ, 'rad')
+        except InvalidInputError as err:
+            raise ConfigError(str(err)) from err
+        if np.any(q < robot.Q_MIN) or np.any(q > robot.Q_MAX):
+            raise ConfigError(f'q_initial: expected a pose inside the joint limits '
+                              f'[{robot.Q_MIN.tolist()}, {robot.Q_MAX.tolist()}] [rad], '
+                              f'got {q.tolist()}')
+        if not (np.isfinite(self.brake_time_constant) and self.brake_time_constant >= self.dt):
+            raise ConfigError(f'brake_time_constant: expected a time >= dt = {self.dt} [s], '
+                              f'got {self.brake_time_constant}')
+        # payload_mass, payload_com and gravity are validated by ModelOptions.
+        self.model_options()
+
+    def model_options(self) -> ModelOptions:
+        """The Pinocchio model of this plant: the true robot (armature, payload)."""
+        return ModelOptions(rotor_inertia=self.rotor_inertia, payload_mass=self.payload_mass,
+                            payload_com=tuple(self.payload_com), gravity=self.gravity)
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """One sample of the plant.
+
+    Attributes:
+        step: number of physics steps since the start (sim time = step * dt).
+        q: joint positions [rad].
+        qdot: joint velocities [rad/s].
+        effort: torque applied at each joint during the last step [N m]: the clipped motor
+            command on a free joint, the brake torque on a braked one.
+        braked: which joints the brakes hold [bool].
+    """
+
+    step: int
+    q: np.ndarray
+    qdot: np.ndarray
+    effort: np.ndarray
+    braked: np.ndarray = field(default_factory=lambda: np.zeros(NJ, bool))
+
+
+def _urdf_with_payload(mass: float, com) -> str:
+    """Path of a temporary copy of the URDF whose tool link carries the payload point mass."""
+    tree = ET.parse(robot.urdf_path())
+    for link in tree.getroot().iter('link'):
+        if link.get('name') == robot.TOOL_FRAME:
+            inertial = link.find('inertial')
+            inertial.find('origin').set('xyz', ' '.join(repr(float(c)) for c in com))
+            inertial.find('mass').set('value', repr(float(mass)))
+            break
+    else:  # pragma: no cover - the URDF generator always writes the tool link
+        raise ConfigError(f'URDF has no link {robot.TOOL_FRAME!r} to carry the payload')
+    fd, path = tempfile.mkstemp(prefix='puma560_payload_', suffix='.urdf')
+    os.close(fd)
+    tree.write(path)
+    return path
+
+
+class Plant:
+    """PyBullet PUMA 560 under torque control with rotor inertia, friction, payload, brakes.
+
+    Starts (and ``reset`` returns) with the brakes on every joint; ``release_brakes`` frees
+    all but ``options.held_joints``.
+    """
+
+    def __init__(self, options: PlantOptions = PlantOptions()):
+        self._client = None
+        self.options = options
+        self.dt = float(options.dt)
+        self.model = build_model(options.model_options())
+        self.data = self.model.createData()
+        self.armature = np.array(self.model.armature, dtype=float)
+        self._viscous = robot.JOINT_VISCOUS.copy()
+        self._coulomb_pos = robot.JOINT_COULOMB_POS.copy()
+        self._coulomb_neg = robot.JOINT_COULOMB_NEG.copy()
+        self._permanent = np.zeros(NJ, bool)
+        self._permanent[list(options.held_joints)] = True
+
+        self._client = pybullet.connect(pybullet.GUI if options.gui else pybullet.DIRECT)
+        if self._client < 0:
+            raise ConfigError('PyBullet: could not connect (gui=True needs a display)')
+        self._body = None
+        try:
+            self._load()
+        except Exception:
+            pybullet.disconnect(physicsClientId=self._client)
+            raise
+
+        # Clipping statistics: commands in which joint j was clipped, commands clipped at all.
+        self.clip_count = np.zeros(NJ, dtype=np.int64)
+        self.commands_clipped = 0
+        self.commands = 0
+        self.reset()
+
+    # -- set-up -----------------------------------------------------------------------------
+
+    def _load(self):
+        c = self._client
+        o = self.options
+        path = robot.urdf_path()
+        tmp = _urdf_with_payload(o.payload_mass, o.payload_com) if o.payload_mass > 0 else None
+        try:
+            self._body = pybullet.loadURDF(tmp or path, useFixedBase=True,
+                                           flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                                           physicsClientId=c)
+        finally:
+            if tmp:
+                os.unlink(tmp)
+        pybullet.setGravity(0.0, 0.0, -o.gravity, physicsClientId=c)
+        pybullet.setTimeStep(self.dt, physicsClientId=c)
+        index = {}
+        for j in range(pybullet.getNumJoints(self._body, physicsClientId=c)):
+            info = pybullet.getJointInfo(self._body, j, physicsClientId=c)
+            index[info[1].decode()] = j
+            # PyBullet's default link damping (0.04) would be a friction we did not ask for.
+            pybullet.changeDynamics(self._body, j, linearDamping=0.0, angularDamping=0.0,
+                                    jointDamping=0.0, physicsClientId=c)
+        pybullet.changeDynamics(self._body, -1, linearDamping=0.0, angularDamping=0.0,
+                                physicsClientId=c)
+        self._joints = [index[n] for n in robot.JOINT_NAMES]
+        # The default velocity motors hold every joint: switch them off.
+        pybullet.setJointMotorControlArray(self._body, self._joints, pybullet.VELOCITY_CONTROL,
+                                           forces=[0.0] * NJ, physicsClientId=c)
+
+    def close(self):
+        """Disconnect from PyBullet (idempotent)."""
+        if self._client is not None and self._client >= 0:
+            try:
+                pybullet.disconnect(physicsClientId=self._client)
+            except pybullet.error:
+                pass
+            self._client = None
+
+    def __del__(self):
+        if getattr(self, '_client', None) is not None:
+            self.close()
+
+    # -- state ------------------------------------------------------------------------------
+
+    @property
+    def step_count(self) -> int:
+        """Physics steps since the start [-]."""
+        return self._step
+
+    @property
+    def time(self) -> float:
+        """Sim time [s] (step_count * dt)."""
+        return self._step * self.dt
+
+    @property
+    def braked(self) -> np.ndarray:
+        """Which joints the brakes hold now [bool] (a copy)."""
+        return self._held.copy()
+
+    @property
+    def all_braked(self) -> bool:
+        """True when the brakes hold every joint (after reset, or the watchdog)."""
+        return bool(self._held.all())
+
+    @property
+    def command(self) -> np.ndarray:
+        """The held motor command after clipping [N m] (a copy)."""
+        return self._tau.copy()
+
+    def state(self) -> PlantState:
+        """The current sample (copies)."""
+        return PlantState(self._step, self._q.copy(), self._qdot.copy(), self._effort.copy(),
+                          self._held.copy())
+
+    def _read(self):
+        states = pybullet.getJointStates(self._body, self._joints, physicsClientId=self._client)
+        self._q = np.array([s[0] for s in states])
+        self._qdot = np.array([s[1] for s in states])
+
+    def reset(self, q=None):
+        """Put the arm at ``q`` [rad] (default ``q_initial``) at rest, brakes on every joint.
+
+        The motor command becomes zero; the step counter (sim time) is kept.
+        """
+        q = np.array(self.options.q_initial if q is None else q, dtype=float)
+        q = check_vector('q', q, NJ, 'rad')
+        for j, qj in zip(self._joints, q, strict=True):
+            pybullet.resetJointState(self._body, j, float(qj), 0.0, physicsClientId=self._client)
+        if not hasattr(self, '_step'):
+            self._step = 0
+        self._read()
+        self._tau = np.zeros(NJ)
+        self._q_hold = self._q.copy()
+        self._set_held(np.ones(NJ, bool))
+        self._effort = self._solve(self._q, self._qdot)[1]
+
+    # -- commands and brakes ----------------------------------------------------------------
+
+    def set_command(self, tau) -> np.ndarray:
+        """Hold the motor torques ``tau`` [N m] from now on, clipped to +-TAU_MAX.
+
+        Returns the clipped torques; counts the clipping. Raises InvalidInputError.
+        """
+        tau = check_vector('tau', tau, NJ, 'N m')
+        clipped = np.clip(tau, -robot.TAU_MAX, robot.TAU_MAX)
+        over = clipped != tau
+        self.commands += 1
+        if over.any():
+            self.clip_count += over
+            self.commands_clipped += 1
+        self._tau = clipped
+        return clipped.copy()
+
+    def engage_brakes(self, joints=None):
+        """Brake ``joints`` (0-based; default all) where they are now."""
+        mask = np.ones(NJ, bool) if joints is None else np.isin(np.arange(NJ), list(joints))
+        new = mask & ~self._held
+        self._q_hold[new] = self._q[new]
+        self._set_held(self._held | mask)
+
+    def release_brakes(self):
+        """Release the brakes, except on the permanently held joints."""
+        self._set_held(self._permanent.copy())
+
+    def _set_held(self, mask):
+        self._held = mask
+        self._held_idx = [int(j) for j in np.flatnonzero(mask)]
+        self._free_mask = (~mask).astype(float)
+        self._S_held = np.eye(NJ)[self._held_idx]  # selection of the held joints
+
+    # -- dynamics ---------------------------------------------------------------------------
+
+    def friction_torque(self, qdot) -> np.ndarray:
+        """[C94] joint friction at velocity ``qdot`` [rad/s] -> [N m] (zero when off)."""
+        if not self.options.friction:
+            return np.zeros(NJ)
+        qdot = np.asarray(qdot, dtype=float)
+        s = np.tanh(qdot / self.options.friction_velocity_scale)
+        coulomb = np.where(qdot >= 0.0, self._coulomb_pos, -self._coulomb_neg) * s
+        return -(self._viscous * qdot + coulomb)
+
+    def _solve(self, q, qdot):
+        """(qdd [rad/s^2], applied effort [N m], tau_total [N m]) for the held command."""
+        model, data = self.model, self.data
+        fric = self.friction_torque(qdot)
+        if not self._held_idx:
+            tau_total = self._tau + fric
+            qdd = pin.aba(model, data, q, qdot, tau_total)
+            return qdd, self._tau.copy(), tau_total
+        held = self._held_idx
+        # Rigid hold: zero velocity after this step, drift decaying with T_b.
+        qdd_held = (-qdot[held] - (q[held] - self._q_hold[held])
+                    / self.options.brake_time_constant) / self.dt
+        # Constrained dynamics (KKT, Pinocchio): (M + A) qdd + h = tau_in + S_H^T tau_brake,
+        # S_H qdd = qdd_held; the motor is off on a braked joint.
+        tau_in = self._tau * self._free_mask + fric
+        qdd = pin.forwardDynamics(model, data, q, qdot, tau_in, self._S_held, -qdd_held, 0.0)
+        tau_brake = data.lambda_c
+        applied = self._tau * self._free_mask
+        applied[held] = tau_brake
+        tau_total = tau_in.copy()
+        tau_total[held] += tau_brake
+        return np.array(qdd), applied, tau_total
+
+    def step(self, n: int = 1) -> PlantState:
+        """Advance ``n`` physics steps with the held command; return the new state."""
+        c = self._client
+        for _ in range(int(n)):
+            qdd, applied, tau_total = self._solve(self._q, self._qdot)
+            tau_pb = tau_total - self.armature * qdd
+            pybullet.setJointMotorControlArray(self._body, self._joints, pybullet.TORQUE_CONTROL,
+                                               forces=tau_pb.tolist(), physicsClientId=c)
+            pybullet.stepSimulation(physicsClientId=c)
+            self._step += 1
+            self._effort = applied
+            self._read()
+        return self.state()
