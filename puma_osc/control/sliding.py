@@ -78,7 +78,7 @@ class SlidingState:
             sigma = nudot / nu^2 (``gains.filter_on`` = 'sigma') or on nudot ('nu_dot'):
             z = (value, its rate), shape (2, 2) [1/s, 1/s^2].
         initialized: False until the first step, which applies eq. (30) and puts the filter at
-            rest on the first nudot.
+            rest on its first input.
     ``SlidingState()`` takes the size m of the first x_tilde; ``SlidingState.create(m)`` fixes it.
     nudot is analytic (from x~ and xdot), so no previous nu is kept.
     """
@@ -356,7 +356,7 @@ def desired_velocity(gains, x_tilde, position_axes, orientation_axes=None) -> np
 class _StepConstants:
     """What sliding_step derives from (gains, dt) alone, computed once per pair."""
 
-    lowpass: object  # LowPassDesign of the nudot filter
+    lowpass: object  # LowPassDesign of the filter on sigma (or nudot)
     decay_below: np.ndarray  # exp(-lambda dt)                       (28)
     decay_above: np.ndarray  # exp(-lambda dt / beta_0^2)            (28)
     neg_lam: np.ndarray  # -lambda                                   (19)
