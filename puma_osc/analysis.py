@@ -1,0 +1,544 @@
+"""Metrics of a goal-positioned motion, on arrays (numpy only: no rclpy, no matplotlib).
+
+The servo's /osc/state records of one run, one row per servo tick, are the input
+(``ServoSeries``: field name -> array (N, size), layout in docs/design.md). The metrics are
+computed on the motion after the LAST goal acceptance: the ticks from the first one whose
+``goal_seq`` equals its final value to the end of the bag (``goal_segment``). Times are from
+the message stamps [s], 0 at that first tick ("the goal's first tick").
+
+Paper symbol -> code name (section 3 of the paper, fields of /osc/state):
+    x, xdot             x, xdot      task coordinates and their rates [m | rad], [m/s | rad/s]
+    x_d                 x_goal       the goal [m | rad]
+    x~ = x - x_d        x_tilde      error to the goal (16)
+    nu                  nu           velocity scaling (15); nu < 1: the velocity is saturated
+    s                   s            sliding surface (17) [m/s | rad/s]
+    phi                 phi          boundary-layer width (28)-(30) [m/s | rad/s]
+    Gamma               tau          joint torques as published, after clipping [N m]
+
+Every metric function states its definition; ``run_metrics`` assembles them into the
+JSON-ready record that ``analyze`` writes into metrics.json (keys in ``METRIC_KEYS``).
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Dict, Mapping, Optional, Sequence
+
+import numpy as np
+
+from puma_osc.errors import InvalidInputError
+
+# -- named thresholds ---------------------------------------------------------------------
+
+SETTLE_TOLERANCE_M = 1e-3
+"""[m] position error within which the arm counts as settled (the 1 mm of the issue)."""
+
+LATENCY_CLOCK_MISMATCH_S = 60.0
+"""[s] a median log-time-minus-stamp beyond this means the two come from different clocks
+(e.g. a recorder on the system clock in a lockstep run, whose stamps are sim time from 0)."""
+
+STATUS_TRACKING = 0
+"""/osc/state ``status`` of a tick where the law ran (1, 2, 3 are holds; see docs/design.md)."""
+
+CONTROLLERS_WITH_BOUNDARY_LAYER = ('sliding',)
+"""Controllers whose ``phi`` is a boundary layer (sliding_sgn has phi = 0, PD has none)."""
+
+CONTROLLERS_WITHOUT_NU = ('pd',)
+"""Controllers that do not scale the velocity (nu = 1 always): no cruise speed."""
+
+
+class AnalysisError(InvalidInputError):
+    """The records cannot be analysed (empty, inconsistent sizes, unknown number of axes)."""
+
+
+# -- axes -------------------------------------------------------------------------------
+
+def position_axes(m: int) -> np.ndarray:
+    """Indices of the position coordinates in x: planar (m = 3: X, Z, theta) -> (0, 1),
+    spatial (m = 6: X, Y, Z, a, b, c) -> (0, 1, 2)."""
+    if m == 3:
+        return np.arange(2)
+    if m == 6:
+        return np.arange(3)
+    raise AnalysisError(f'expected m = 3 (planar) or 6 (spatial) operational axes, got {m}')
+
+
+def orientation_axes(m: int) -> np.ndarray:
+    """Indices of the orientation coordinates in x: planar (2,), spatial (3, 4, 5)."""
+    return np.arange(len(position_axes(m)), m)
+
+
+def horizontal_axis(m: int) -> int:
+    """Index of the horizontal plan-view coordinate X (0 in both layouts)."""
+    position_axes(m)
+    return 0
+
+
+def vertical_axis(m: int) -> int:
+    """Index of the vertical coordinate Z (the paper's x2): 1 planar, 2 spatial."""
+    return 1 if len(position_axes(m)) == 2 else 2
+
+
+def coords_name(m: int) -> str:
+    """'planar' for m = 3, 'spatial' for m = 6."""
+    return 'planar' if len(position_axes(m)) == 2 else 'spatial'
+
+
+# -- the records as arrays ----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ServoSeries:
+    """The /osc/state records of one run, one row per servo tick, in bag order.
+
+    stamp_ns: (N,) int64, the stamp of the joint state each tick used [ns].
+    fields: name -> (N, size) float array, for every field of the record
+        (``x``, ``xdot``, ..., ``tau`` (N, 6), ``status`` (N, 1), ``goal_seq`` (N, 1), ...).
+    """
+
+    stamp_ns: np.ndarray
+    fields: Mapping[str, np.ndarray]
+
+    def __post_init__(self):
+        n = len(self.stamp_ns)
+        if n == 0:
+            raise AnalysisError('no servo ticks (/osc/state is empty)')
+        for name, value in self.fields.items():
+            if value.ndim != 2 or value.shape[0] != n:
+                raise AnalysisError(f'field {name!r}: expected shape ({n}, size), '
+                                    f'got {value.shape}')
+
+    @property
+    def m(self) -> int:
+        """Number of operational axes (the size of ``x``)."""
+        return int(self.fields['x'].shape[1])
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+    def column(self, name: str) -> np.ndarray:
+        """A one-value field (``status``, ``goal_seq``, ``saturated``, ...) as (N,)."""
+        return self.fields[name][:, 0]
+
+
+def series_from_records(records: Sequence[Mapping[str, np.ndarray]]) -> ServoSeries:
+    """Stack decoded records (``{name: 1-D array}`` with ``stamp_ns``) into a ServoSeries.
+
+    Raises AnalysisError when there is no record or a field changes size between records.
+    """
+    if not records:
+        raise AnalysisError('no servo ticks (/osc/state is empty)')
+    names = [k for k in records[0] if k not in ('stamp', 'stamp_ns')]
+    fields = {}
+    for name in names:
+        try:
+            fields[name] = np.vstack([np.atleast_1d(np.asarray(r[name], dtype=float))
+                                      for r in records])
+        except (KeyError, ValueError) as err:
+            raise AnalysisError(f'field {name!r} is missing or changes size between '
+                                f'records: {err}') from err
+    stamp_ns = np.array([int(r['stamp_ns']) for r in records], dtype=np.int64)
+    return ServoSeries(stamp_ns, fields)
+
+
+def goal_segment(goal_seq) -> int:
+    """Index of the goal's first tick: the first tick whose goal_seq equals its final value.
+
+    goal_seq counts the goals the servo accepted so far, so it never decreases; the analysed
+    motion is this tick and every later one. With no goal accepted (all 0) it is the first tick.
+    """
+    goal_seq = np.asarray(goal_seq)
+    if goal_seq.size == 0:
+        raise AnalysisError('goal_seq is empty')
+    return int(np.flatnonzero(goal_seq == goal_seq[-1])[0])
+
+
+def relative_time(stamp_ns, origin_ns: int) -> np.ndarray:
+    """(stamp - origin) [s], exact in integer ns before the conversion."""
+    return (np.asarray(stamp_ns, dtype=np.int64) - np.int64(origin_ns)) * 1e-9
+
+
+# -- path -------------------------------------------------------------------------------
+
+def line_deviation(points, start, goal) -> np.ndarray:
+    """Distance [m] of each point (N, k) from the straight line through start and goal.
+
+    The distance is perpendicular to the infinite line (motion along the line, short of the
+    goal or beyond it, is no deviation: see ``overshoot``). When start == goal it is the
+    distance from that point. Non-finite points give NaN.
+    """
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    a = np.asarray(start, dtype=float)
+    d = np.asarray(goal, dtype=float) - a
+    length = float(np.linalg.norm(d))
+    rel = p - a
+    if length == 0.0:
+        return np.linalg.norm(rel, axis=1)
+    along = rel @ (d / length)
+    perp = rel - np.outer(along, d / length)
+    return np.linalg.norm(perp, axis=1)
+
+
+def path_deviation_max(points, start, goal) -> Optional[float]:
+    """Largest distance [m] of the task point from the straight start-goal line
+    (``line_deviation``), over the finite points; None when there is none."""
+    dev = line_deviation(points, start, goal)
+    dev = dev[np.isfinite(dev)]
+    return float(dev.max()) if dev.size else None
+
+
+def line_progress(points, start, goal) -> np.ndarray:
+    """Signed distance [m] of each point's projection along the line from start toward goal
+    (0 at start, |goal - start| at the goal). NaN when start == goal."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    a = np.asarray(start, dtype=float)
+    d = np.asarray(goal, dtype=float) - a
+    length = float(np.linalg.norm(d))
+    if length == 0.0:
+        return np.full(len(p), np.nan)
+    return (p - a) @ (d / length)
+
+
+def overshoot(points, start, goal) -> Optional[float]:
+    """How far [m] the task point went beyond the goal along the start-goal line:
+    max(0, max progress - |goal - start|); None when start == goal or no point is finite."""
+    prog = line_progress(points, start, goal)
+    prog = prog[np.isfinite(prog)]
+    if prog.size == 0:
+        return None
+    length = float(np.linalg.norm(np.asarray(goal, float) - np.asarray(start, float)))
+    return max(0.0, float(prog.max()) - length)
+
+
+# -- speed ------------------------------------------------------------------------------
+
+def cruise_speed(speed, nu_position) -> Optional[float]:
+    """Median speed [m/s] over the ticks whose position nu < 1 (the velocity command is
+    saturated at V_max, eq. 15); None when there is no such tick (PD: nu = 1 always).
+
+    speed: (N,) |xdot| over the position axes; nu_position: (N,) nu of the position block.
+    """
+    speed = np.asarray(speed, dtype=float)
+    nu = np.asarray(nu_position, dtype=float)
+    sel = (nu < 1.0) & np.isfinite(speed)
+    return float(np.median(speed[sel])) if sel.any() else None
+
+
+def desired_speed_when_saturated(s_position, xdot_position, nu_position) -> Optional[float]:
+    """Median of |s - xdot| over the position axes while nu < 1: the desired speed
+    |lambda nu x~| of eq. (17), which equals V_max (times the servo's near-singularity speed
+    scale) while saturated. An estimate of V_max from the data for sliding and velocity_pd;
+    None when no tick is saturated or s is not recorded (all zero)."""
+    s = np.atleast_2d(np.asarray(s_position, dtype=float))
+    xd = np.atleast_2d(np.asarray(xdot_position, dtype=float))
+    nu = np.asarray(nu_position, dtype=float)
+    sel = (nu < 1.0) & np.isfinite(s).all(axis=1) & np.isfinite(xd).all(axis=1)
+    if not sel.any() or not np.any(s[sel]):
+        return None
+    return float(np.median(np.linalg.norm(s[sel] - xd[sel], axis=1)))
+
+
+# -- boundary layer ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BoundaryLayerReport:
+    """Where the state is with respect to the boundary layer |s_i| <= phi_i.
+
+    entry_s: time [s] from the first tick until the first tick where every |s_i| <= phi_i
+        (0 when the first tick is already inside; None when it never gets inside).
+    starts_outside: some |s_i| > phi_i at the first tick.
+    stays_after_entry: every |s_i| <= phi_i at every tick from the entry on (None if no entry).
+    excursion_max: per axis, max over the ticks from the entry on of |s_i| - phi_i
+        [m/s | rad/s]; <= 0 means the axis stayed inside (None if no entry).
+    max_abs_s_after_entry: per axis, max |s_i| from the entry on (None if no entry).
+    """
+
+    entry_s: Optional[float]
+    starts_outside: bool
+    stays_after_entry: Optional[bool]
+    excursion_max: Optional[np.ndarray]
+    max_abs_s_after_entry: Optional[np.ndarray]
+
+
+def boundary_layer_report(t, s, phi) -> Optional[BoundaryLayerReport]:
+    """Boundary-layer entry and containment (``BoundaryLayerReport``) of the ticks (t, s, phi).
+
+    t: (N,) [s] from the goal's first tick; s, phi: (N, m). Only ticks where the law ran
+    should be passed (holds record phi = 0). Returns None when phi is zero at every tick
+    (no boundary layer: PD, velocity PD, sliding_sgn).
+    """
+    t = np.asarray(t, dtype=float)
+    s = np.atleast_2d(np.asarray(s, dtype=float))
+    phi = np.atleast_2d(np.asarray(phi, dtype=float))
+    if t.size == 0 or not np.any(phi):
+        return None
+    outside = np.abs(s) - phi  # > 0: outside on that axis
+    inside = np.all(outside <= 0.0, axis=1)
+    starts_outside = not bool(inside[0])
+    if not inside.any():
+        return BoundaryLayerReport(None, starts_outside, None, None, None)
+    k = int(np.flatnonzero(inside)[0])
+    after = outside[k:]
+    excursion = after.max(axis=0)
+    return BoundaryLayerReport(float(t[k] - t[0]), starts_outside, bool(np.all(after <= 0.0)),
+                               excursion, np.abs(s[k:]).max(axis=0))
+
+
+# -- error ------------------------------------------------------------------------------
+
+def settle_time(t, error, tolerance: float = SETTLE_TOLERANCE_M) -> Optional[float]:
+    """Time [s] from t[0] after which the error stays <= tolerance to the last tick.
+
+    It is t[j] - t[0] for the first tick j of the final run of ticks with error <= tolerance
+    (a non-finite error counts as outside). None when the last tick is outside (never settled).
+    """
+    t = np.asarray(t, dtype=float)
+    err = np.asarray(error, dtype=float)
+    if t.size == 0:
+        return None
+    outside = ~(err <= tolerance)
+    if outside[-1]:
+        return None
+    bad = np.flatnonzero(outside)
+    j = 0 if bad.size == 0 else int(bad[-1]) + 1
+    return float(t[j] - t[0])
+
+
+def last_finite(values) -> Optional[float]:
+    """The last finite value of a 1-D array, None when there is none."""
+    v = np.asarray(values, dtype=float)
+    idx = np.flatnonzero(np.isfinite(v))
+    return float(v[idx[-1]]) if idx.size else None
+
+
+# -- torques ----------------------------------------------------------------------------
+
+def peak_torque(tau) -> np.ndarray:
+    """Per joint, max |tau_j| over the ticks [N m] (tau (N, 6) as published, after clipping)."""
+    tau = np.atleast_2d(np.asarray(tau, dtype=float))
+    return np.nanmax(np.abs(tau), axis=0)
+
+
+def saturation_fraction(saturated) -> float:
+    """Fraction of ticks with at least one clipped joint (``saturated`` > 0) [-]."""
+    sat = np.asarray(saturated, dtype=float)
+    return float(np.mean(sat > 0)) if sat.size else 0.0
+
+
+def torque_total_variation_rate(t, tau) -> Optional[float]:
+    """Total variation of the torques per second [N m/s]:
+    sum over consecutive ticks k and joints j of |tau_j(k+1) - tau_j(k)|, divided by the
+    duration t[-1] - t[0]. A smooth command scores low, chattering high. None with fewer than
+    two ticks or zero duration."""
+    t = np.asarray(t, dtype=float)
+    tau = np.atleast_2d(np.asarray(tau, dtype=float))
+    if t.size < 2 or not t[-1] > t[0]:
+        return None
+    return float(np.nansum(np.abs(np.diff(tau, axis=0))) / (t[-1] - t[0]))
+
+
+# -- timing -----------------------------------------------------------------------------
+
+def rate_hz(stamps_ns) -> Optional[float]:
+    """Message rate [Hz] from stamps: (number of messages - 1) / (last stamp - first stamp),
+    i.e. intervals per second. None with fewer than two messages or a zero span."""
+    st = np.sort(np.asarray(stamps_ns, dtype=np.int64))
+    if st.size < 2 or st[-1] == st[0]:
+        return None
+    return float((st.size - 1) / ((st[-1] - st[0]) * 1e-9))
+
+
+def latency_ms(log_time_ns, stamp_ns) -> np.ndarray:
+    """Per message: log time minus header stamp [ms] (joint state -> torque, for
+    /joint_torques, whose stamp is the stamp of the joint state it answers)."""
+    return (np.asarray(log_time_ns, dtype=np.int64) - np.asarray(stamp_ns, dtype=np.int64)) * 1e-6
+
+
+def latency_percentiles(latencies_ms) -> tuple:
+    """(p50, p99) [ms] of the latencies; (None, None) when there is none or when the median
+    exceeds LATENCY_CLOCK_MISMATCH_S (log time and stamp are on different clocks)."""
+    lat = np.asarray(latencies_ms, dtype=float)
+    lat = lat[np.isfinite(lat)]
+    if lat.size == 0:
+        return None, None
+    p50, p99 = np.percentile(lat, [50, 99])
+    if abs(p50) > LATENCY_CLOCK_MISMATCH_S * 1e3:
+        return None, None
+    return float(p50), float(p99)
+
+
+# -- the controller from the data -------------------------------------------------------
+
+def infer_controller(series: ServoSeries) -> Optional[str]:
+    """The law that wrote the records, from what it recorded on tracking ticks:
+    phi > 0 somewhere -> 'sliding'; k != 0 but phi = 0 -> 'sliding_sgn'; s = 0 and nu = 1
+    everywhere -> 'pd'; otherwise (s recorded, no gain k) -> 'velocity_pd'. None when no
+    tick was tracking."""
+    tracking = series.column('status') == STATUS_TRACKING
+    if not tracking.any():
+        return None
+    f = {k: series.fields[k][tracking] for k in ('phi', 'k', 's', 'nu')}
+    if np.any(f['phi'] > 0):
+        return 'sliding'
+    if np.any(f['k'] != 0):
+        return 'sliding_sgn'
+    if not np.any(f['s']) and np.all(f['nu'] == 1.0):
+        return 'pd'
+    return 'velocity_pd'
+
+
+# -- one run ----------------------------------------------------------------------------
+
+METRIC_KEYS = (
+    'label', 'bag', 'controller', 'mode', 'coords', 'metadata_from', 'goal_seq', 'ticks',
+    'hold_ticks', 'duration_s', 'start_m', 'goal_m', 'distance_m',
+    'path_deviation_max_m', 'overshoot_m', 'cruise_speed_mps', 'vmax_mps',
+    'cruise_speed_ratio', 'peak_speed_mps',
+    'boundary_layer_entry_s', 'starts_outside_boundary_layer',
+    'stays_in_boundary_layer_after_entry', 'boundary_layer_excursion_max',
+    'max_abs_s_after_entry',
+    'final_error_m', 'final_orientation_error_rad', 'settle_time_s', 'settle_tolerance_m',
+    'peak_torque_nm', 'saturation_fraction', 'torque_total_variation_nm_per_s',
+    'servo_rate_hz', 'parameter_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_clock',
+    'max_dynamics_age_s',
+)
+"""The keys of one run's record in metrics.json, in this order (``run_metrics``)."""
+
+
+def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
+                mode: Optional[str] = None, vmax_mps: Optional[float] = None,
+                dynamics_stamps_ns=(), latencies_ms=(), latency_clock: str = 'unknown',
+                label: str = '', bag: str = '', metadata_from: Optional[dict] = None,
+                settle_tolerance_m: float = SETTLE_TOLERANCE_M) -> Dict[str, object]:
+    """Every metric of one run as a JSON-ready dict (keys ``METRIC_KEYS``; None = null).
+
+    Over the goal segment (``goal_segment``; t = 0 at its first tick), with the position axes
+    of x (``position_axes``); start = x at the first tick of the segment where x is finite,
+    goal = x_goal at its last tick:
+
+    * goal_seq: accepted goals; ticks: ticks in the segment; hold_ticks: those with
+      status != 0 (the law did not run); duration_s: last minus first stamp.
+    * start_m, goal_m: the position coordinates [m]; distance_m = |goal - start|.
+    * path_deviation_max_m (``path_deviation_max``), overshoot_m (``overshoot``).
+    * cruise_speed_mps (``cruise_speed`` on tracking ticks; None for 'pd'); vmax_mps as given
+      (else estimated by ``desired_speed_when_saturated``); cruise_speed_ratio = cruise/vmax;
+      peak_speed_mps = max |xdot| over the position axes.
+    * boundary_layer_* (``boundary_layer_report`` on tracking ticks; None for controllers
+      other than 'sliding' or when phi = 0): entry time, starts outside, stays inside after
+      the entry, per-axis largest excursion |s_i| - phi_i and largest |s_i| after the entry.
+    * final_error_m: |x - x_goal| over the position axes at the last tick with a finite x;
+      final_orientation_error_rad: max |x_tilde| over the orientation axes there.
+    * settle_time_s (``settle_time`` of that error, tolerance settle_tolerance_m).
+    * peak_torque_nm (``peak_torque``, list of 6), saturation_fraction,
+      torque_total_variation_nm_per_s (``torque_total_variation_rate``).
+    * servo_rate_hz: ``rate_hz`` of every /osc/state stamp of the bag; parameter_rate_hz: of
+      the /osc/dynamics stamps; latency_p50_ms / p99 (``latency_percentiles``) of the given
+      /joint_torques latencies, with latency_clock saying which clock the log times are on.
+    * max_dynamics_age_s: largest finite dynamics_age over the tracking ticks of the segment.
+    """
+    m = series.m
+    pos = position_axes(m)
+    rot = orientation_axes(m)
+    k0 = goal_segment(series.column('goal_seq'))
+    stamps = series.stamp_ns[k0:]
+    t = relative_time(stamps, stamps[0])
+    f = {name: value[k0:] for name, value in series.fields.items()}
+    status = f['status'][:, 0]
+    tracking = status == STATUS_TRACKING
+
+    x_pos = f['x'][:, pos]
+    finite = np.isfinite(x_pos).all(axis=1)
+    start = x_pos[np.flatnonzero(finite)[0]] if finite.any() else np.full(len(pos), np.nan)
+    goal = f['x_goal'][-1, pos]
+    distance = float(np.linalg.norm(goal - start))
+
+    speed = np.linalg.norm(f['xdot'][:, pos], axis=1)
+    nu_pos = f['nu'][:, pos[0]]
+    if controller in CONTROLLERS_WITHOUT_NU:
+        cruise = None
+    else:
+        cruise = cruise_speed(speed[tracking], nu_pos[tracking])
+    if vmax_mps is None and controller not in CONTROLLERS_WITHOUT_NU:
+        vmax_mps = desired_speed_when_saturated(f['s'][tracking][:, pos],
+                                                f['xdot'][tracking][:, pos], nu_pos[tracking])
+    ratio = cruise / vmax_mps if (cruise is not None and vmax_mps) else None
+
+    report = None
+    if controller is None or controller in CONTROLLERS_WITH_BOUNDARY_LAYER:
+        report = boundary_layer_report(t[tracking], f['s'][tracking], f['phi'][tracking])
+
+    err = np.linalg.norm(f['x'][:, pos] - f['x_goal'][:, pos], axis=1)
+    last = np.flatnonzero(np.isfinite(err))
+    final_error = float(err[last[-1]]) if last.size else None
+    final_rot = (float(np.max(np.abs(f['x_tilde'][last[-1], rot])))
+                 if last.size and rot.size else None)
+
+    p50, p99 = latency_percentiles(latencies_ms)
+    ages = f['dynamics_age'][tracking, 0]
+    ages = ages[np.isfinite(ages)]
+
+    out = {
+        'label': label,
+        'bag': bag,
+        'controller': controller,
+        'mode': mode,
+        'coords': coords_name(m),
+        'metadata_from': dict(metadata_from or {}),
+        'goal_seq': int(round(f['goal_seq'][-1, 0])),
+        'ticks': int(len(t)),
+        'hold_ticks': int(np.count_nonzero(~tracking)),
+        'duration_s': float(t[-1]),
+        'start_m': start.tolist(),
+        'goal_m': goal.tolist(),
+        'distance_m': distance,
+        'path_deviation_max_m': path_deviation_max(x_pos, start, goal),
+        'overshoot_m': overshoot(x_pos, start, goal),
+        'cruise_speed_mps': cruise,
+        'vmax_mps': vmax_mps,
+        'cruise_speed_ratio': ratio,
+        'peak_speed_mps': _max_or_none(speed),
+        'boundary_layer_entry_s': report.entry_s if report else None,
+        'starts_outside_boundary_layer': report.starts_outside if report else None,
+        'stays_in_boundary_layer_after_entry': report.stays_after_entry if report else None,
+        'boundary_layer_excursion_max': _list_or_none(report.excursion_max if report else None),
+        'max_abs_s_after_entry': _list_or_none(report.max_abs_s_after_entry if report else None),
+        'final_error_m': final_error,
+        'final_orientation_error_rad': final_rot,
+        'settle_time_s': settle_time(t, err, settle_tolerance_m),
+        'settle_tolerance_m': settle_tolerance_m,
+        'peak_torque_nm': peak_torque(f['tau']).tolist(),
+        'saturation_fraction': saturation_fraction(f['saturated'][:, 0]),
+        'torque_total_variation_nm_per_s': torque_total_variation_rate(t, f['tau']),
+        'servo_rate_hz': rate_hz(series.stamp_ns),
+        'parameter_rate_hz': rate_hz(dynamics_stamps_ns),
+        'latency_p50_ms': p50,
+        'latency_p99_ms': p99,
+        'latency_clock': latency_clock,
+        'max_dynamics_age_s': float(ages.max()) if ages.size else None,
+    }
+    return json_ready(out)
+
+
+def _max_or_none(values) -> Optional[float]:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.max()) if v.size else None
+
+
+def _list_or_none(values) -> Optional[list]:
+    return None if values is None else [float(v) for v in values]
+
+
+def json_ready(value):
+    """The value with numpy scalars turned into Python ones and NaN/inf into None."""
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [json_ready(v) for v in value.tolist()]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
