@@ -1,0 +1,406 @@
+"""``analyze``: metrics, CSV exports and the paper's figures from the bags of one or more runs.
+
+    analyze BAG [BAG ...] [--out DIR] [--csv FILE] [--label NAME ...] [--controller C ...]
+            [--mode M ...] [--vmax V ...] [--t-max S] [--no-figures]
+
+BAG is a rosbag2 directory (as ``record`` or ``ros2 bag record`` write it) or a bare .mcap/.db3
+file. Only ``/osc/state`` is required; ``/osc/dynamics`` gives the parameter rate,
+``/joint_torques`` the latency, ``/clock`` says the run was in lockstep. Put the options after
+the bags (or end a list option with ``--``). Exit codes: 0 ok, 1 a bag cannot be analysed,
+2 bad command line.
+
+What is analysed: the motion after the LAST goal the servo accepted, i.e. the ticks from the
+first /osc/state record whose ``goal_seq`` equals its final value to the end of the bag. Time
+t = 0 at that tick ("the goal's first tick"), from the message stamps (the stamp of the joint
+state each tick used). Definitions of every metric: ``puma_osc.analysis``.
+
+Run metadata (controller, mode, V_max, label), first found wins:
+1. the options ``--label``, ``--controller``, ``--mode``, ``--vmax``: one value per bag, or one
+   value for every bag (not for ``--label``);
+2. ``run.json`` in the bag directory (for a bare storage file: in its directory), written by
+   ``bringup``: ``{"controller": "sliding", "mode": "realtime", "vmax_mps": 0.381,
+   "label": "sliding"}`` (every key optional; other keys are ignored);
+3. the data: the controller from the signals it recorded (``analysis.infer_controller``), the
+   mode from the bag (``/clock`` recorded -> lockstep, else realtime), V_max from the desired
+   speed while saturated (``analysis.desired_speed_when_saturated``; none for PD).
+The label defaults to the controller (made unique with the bag name when two runs share it).
+Each run's ``metadata_from`` in metrics.json says where each value came from.
+
+Outputs, into ``--out DIR`` (default: the current directory; created if missing):
+
+* ``metrics.json``: ``{"runs": [{...}, ...]}``, one object per bag in command-line order,
+  with the keys of ``analysis.METRIC_KEYS`` (SI units in the names; null = not applicable
+  or not measurable). The same table is printed, one column per run.
+* the figures (``plots.FIGURES``) unless ``--no-figures``: trajectory, path_deviation,
+  velocity_horizontal, velocity_vertical, nu, sliding_surface, u_hat, u_r, u_L, u_total, x2,
+  torques (``.png``). Time plots start 0.05 s before the goal and end at the longest run's
+  end (``--t-max S`` cuts them at t = S).
+
+``--csv FILE``: the servo signals, one row per /osc/state message of the bag (every tick,
+also before the goal and holds), comma separated, one header line. Columns: ``t`` [s] (the
+stamp minus the stamp of the goal's first tick: negative before the goal), then for each
+field, its axes i = 0..m-1 (m = 3 planar X, Z, theta; 6 spatial X, Y, Z, a, b, c):
+``x_i, xdot_i, x_tilde_i, nu_i, nu_dot_i, s_i, phi_i, k_i, k_d_i, u_hat_i, u_r_i, u_L_i, u_i,
+F_i`` (i.e. x_0 .. x_{m-1}, then xdot_0 ..., field by field), then ``tau_0`` .. ``tau_5``
+[N m] and ``dynamics_age`` [s]. Values are written exactly (shortest round-trip decimal),
+NaN as ``nan``. With several bags, one file per bag: ``FILE`` with ``-<label>`` before its
+suffix (``servo.csv`` -> ``servo-sliding.csv``, ``servo-pd.csv``).
+
+Latency (``latency_p50_ms``, ``latency_p99_ms``): for each /joint_torques message, its bag log
+time (when the recorder received it) minus its header stamp (the stamp of the joint state it
+answers). In realtime both are on the ROS wall clock, so this is the joint state -> torque
+delay seen by the recorder (it includes DDS delivery to the recorder). In lockstep a recorder
+on sim time logs the sim clock, which stands still while the servo computes: the latency is
+~0 by construction, not a measurement; with the recorder on the system clock and sim-time
+stamps the difference is meaningless and is reported as null (``latency_clock``:
+'mismatched'). ``latency_clock`` is 'system' or 'sim' as the recorder noted in the bag's
+metadata, else 'unknown'.
+"""
+
+import argparse
+import csv
+from dataclasses import dataclass
+import json
+from pathlib import Path
+import re
+import sys
+from typing import List, Optional
+
+import numpy as np
+import yaml
+
+from puma_osc import analysis
+from puma_osc.errors import PumaOscError
+from puma_osc.ros import bag as rbag
+from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, decode_state
+
+EXIT_ERROR = 1
+STATE_TOPIC = '/osc/state'
+DYNAMICS_TOPIC = '/osc/dynamics'
+TORQUE_TOPIC = '/joint_torques'
+CLOCK_TOPIC = '/clock'
+RUN_FILE = 'run.json'
+CSV_AXIS_FIELDS = tuple(f for f in STATE_AXIS_FIELDS if f != 'x_goal')
+N_JOINTS = 6
+
+
+class AnalyzeError(PumaOscError):
+    """A bag cannot be analysed, or the options do not fit the bags."""
+
+
+# -- reading a bag ----------------------------------------------------------------------
+
+class LoadedBag:
+    """What analyze reads from one bag: the servo series and the timing data."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        counts = rbag.topic_counts(path)
+        if counts.get(STATE_TOPIC, 0) == 0:
+            have = ', '.join(f'{t} ({n})' for t, n in counts.items()) or 'no messages at all'
+            raise AnalyzeError(f'{path}: no {STATE_TOPIC} messages to analyse (the bag has '
+                               f"{have}); record the servo's {STATE_TOPIC}")
+        wanted = [t for t in (STATE_TOPIC, DYNAMICS_TOPIC, TORQUE_TOPIC) if counts.get(t)]
+        topics = rbag.read_topics(path, wanted)
+        records = []
+        for message in topics[STATE_TOPIC]:
+            try:
+                records.append(decode_state(message.msg))
+            except PumaOscError as err:
+                raise AnalyzeError(f'{path}: a {STATE_TOPIC} message at log time '
+                                   f'{message.log_time_ns} ns is not a servo record: {err}'
+                                   ) from err
+        self.series = analysis.series_from_records(records)
+        self.dynamics_stamps_ns = np.array(
+            [s for s in (m.stamp_ns for m in topics.get(DYNAMICS_TOPIC, [])) if s is not None],
+            dtype=np.int64)
+        torques = [m for m in topics.get(TORQUE_TOPIC, []) if m.stamp_ns is not None]
+        self.latencies_ms = analysis.latency_ms([m.log_time_ns for m in torques],
+                                                [m.stamp_ns for m in torques])
+        self.has_clock = counts.get(CLOCK_TOPIC, 0) > 0
+        self.log_clock = _log_clock(path)
+        self.run_file = _read_run_file(path)
+
+
+def _log_clock(path: Path) -> str:
+    """'sim' or 'system' as ``record`` notes in metadata.yaml (custom_data.log_time)."""
+    meta = path / 'metadata.yaml' if path.is_dir() else None
+    if meta is None or not meta.is_file():
+        return 'unknown'
+    try:
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        text = str((info.get('custom_data') or {}).get('log_time', ''))
+    except (yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return 'unknown'
+    if 'use_sim_time' in text or '/clock' in text:
+        return 'sim'
+    if 'system' in text:
+        return 'system'
+    return 'unknown'
+
+
+def run_file_path(path: Path) -> Path:
+    """Where ``run.json`` of a bag is looked for: in the bag directory, or beside the file."""
+    return (path if path.is_dir() else path.parent) / RUN_FILE
+
+
+def _read_run_file(path: Path) -> dict:
+    f = run_file_path(path)
+    if not f.is_file():
+        return {}
+    try:
+        data = json.loads(f.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise AnalyzeError(f'{f}: not a JSON object: {err}') from err
+    if not isinstance(data, dict):
+        raise AnalyzeError(f'{f}: expected a JSON object like {{"controller": "sliding", '
+                           f'"mode": "realtime", "vmax_mps": 0.381}}, got {type(data).__name__}')
+    return data
+
+
+# -- metadata ---------------------------------------------------------------------------
+
+def _per_bag(name: str, values: Optional[list], n: int, allow_one: bool = True) -> list:
+    if values is None:
+        return [None] * n
+    if len(values) == n:
+        return list(values)
+    if allow_one and len(values) == 1:
+        return list(values) * n
+    raise AnalyzeError(f'--{name}: expected {"1 or " if allow_one else ""}{n} values (one per '
+                       f'bag), got {len(values)}')
+
+
+@dataclass
+class RunMeta:
+    """Who ran, how: controller, clock mode, V_max [m/s], the label given (or None), and where
+    each came from (``source``: key -> 'option' | 'run.json' | 'data' | None)."""
+
+    controller: Optional[str]
+    mode: Optional[str]
+    vmax_mps: Optional[float]
+    label: Optional[str]
+    source: dict
+
+
+def resolve_metadata(loaded: LoadedBag, controller, mode, vmax, label) -> RunMeta:
+    """The RunMeta of one bag: the option if given, else run.json, else the data (module doc).
+
+    V_max is not estimated here: ``analysis.run_metrics`` does it when it is None.
+    """
+    run = loaded.run_file
+    source = {}
+
+    def pick(key, option, infer):
+        if option is not None:
+            source[key] = 'option'
+            return option
+        if run.get(key) is not None:
+            source[key] = RUN_FILE
+            return run[key]
+        value = infer()
+        source[key] = 'data' if value is not None else None
+        return value
+
+    controller = pick('controller', controller, lambda: analysis.infer_controller(loaded.series))
+    mode = pick('mode', mode, lambda: 'lockstep' if loaded.has_clock else 'realtime')
+    vmax = pick('vmax_mps', vmax, lambda: None)
+    if vmax is not None:
+        try:
+            vmax = float(vmax)
+        except (TypeError, ValueError):
+            raise AnalyzeError(f'{loaded.path}: vmax_mps must be a number [m/s], got '
+                               f'{vmax!r}') from None
+    return RunMeta(controller, mode, vmax, label if label is not None else run.get('label'),
+                   source)
+
+
+def run_labels(metas: List[RunMeta], paths: List[Path]) -> List[str]:
+    """One distinct label per run: the given one, else the controller, else the bag name;
+    two runs labelled by the same controller get their bag names appended."""
+    names = [m.label or m.controller or p.name for m, p in zip(metas, paths, strict=True)]
+    names = [f'{name}-{p.name}' if m.label is None and names.count(name) > 1 else name
+             for name, m, p in zip(names, metas, paths, strict=True)]
+    return unique_labels(names)
+
+
+def unique_labels(labels: List[str]) -> List[str]:
+    """Make repeated labels unique by appending -2, -3, ... to the later ones."""
+    seen, out = {}, []
+    for label in labels:
+        n = seen.get(label, 0) + 1
+        seen[label] = n
+        out.append(label if n == 1 else f'{label}-{n}')
+    return out
+
+
+# -- outputs ----------------------------------------------------------------------------
+
+def csv_columns(m: int) -> List[str]:
+    """The header of the CSV export for m operational axes (see the module doc)."""
+    cols = ['t']
+    for name in CSV_AXIS_FIELDS:
+        cols += [f'{name}_{i}' for i in range(m)]
+    cols += [f'tau_{j}' for j in range(N_JOINTS)] + ['dynamics_age']
+    return cols
+
+
+def write_csv(path: Path, series: analysis.ServoSeries) -> int:
+    """Write the CSV export of one run; returns the number of rows."""
+    m = series.m
+    k0 = analysis.goal_segment(series.column('goal_seq'))
+    t = analysis.relative_time(series.stamp_ns, series.stamp_ns[k0])
+    blocks = [t[:, None]] + [series.fields[name] for name in CSV_AXIS_FIELDS] + \
+        [series.fields['tau'], series.fields['dynamics_age']]
+    table = np.hstack(blocks)
+    if table.shape[1] != len(csv_columns(m)):
+        raise AnalyzeError(f'/osc/state field sizes do not fit m = {m}: {table.shape[1]} '
+                           f'columns for the {len(csv_columns(m))} of the CSV')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('w', newline='') as f:
+        w = csv.writer(f, lineterminator='\n')
+        w.writerow(csv_columns(m))
+        for row in table:
+            w.writerow([repr(float(v)) for v in row])
+    return len(table)
+
+
+def csv_path_for(base: Path, label: str, several: bool) -> Path:
+    """``base`` for one bag; ``base`` with ``-<label>`` before its suffix for several."""
+    if not several:
+        return base
+    safe = re.sub(r'[^A-Za-z0-9_.-]+', '_', label)
+    suffix = base.suffix or '.csv'
+    return base.with_name(f'{base.stem}-{safe}{suffix}')
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return '-'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, float):
+        if value == 0.0:
+            return '0'
+        return f'{value:.4g}' if 1e-3 <= abs(value) < 1e5 else f'{value:.3e}'
+    if isinstance(value, list):
+        return '[' + ' '.join(_fmt(v) for v in value) + ']'
+    if isinstance(value, dict):
+        return ','.join(f'{k}:{v}' for k, v in value.items() if v)
+    return str(value)
+
+
+def metrics_table(runs: List[dict]) -> str:
+    """The metrics as a text table: one row per metric, one column per run."""
+    keys = [k for k in analysis.METRIC_KEYS if k not in ('label', 'bag', 'metadata_from')]
+    head = ['metric'] + [r['label'] for r in runs]
+    rows = [[k] + [_fmt(r.get(k)) for r in runs] for k in keys]
+    widths = [max(len(row[i]) for row in [head] + rows) for i in range(len(head))]
+    line = '  '.join(h.ljust(w) for h, w in zip(head, widths, strict=True))
+    out = [line, '-' * len(line)]
+    out += ['  '.join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in rows]
+    return '\n'.join(out)
+
+
+def curves_for(series: analysis.ServoSeries, metrics: dict):
+    """The plots.RunCurves of one run."""
+    from puma_osc import plots
+    k0 = analysis.goal_segment(series.column('goal_seq'))
+    t = analysis.relative_time(series.stamp_ns, series.stamp_ns[k0])
+    return plots.RunCurves(label=metrics['label'], controller=metrics['controller'], t=t,
+                           fields=series.fields, start=np.array(metrics['start_m'], float),
+                           goal=np.array(metrics['goal_m'], float), vmax=metrics['vmax_mps'],
+                           boundary_layer_entry_s=metrics['boundary_layer_entry_s'])
+
+
+# -- main -------------------------------------------------------------------------------
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='analyze', description=__doc__.split('\n')[0].split(': ', 1)[1].capitalize(),
+        epilog='Formats of metrics.json, the CSV and run.json: python -m pydoc '
+               'puma_osc.tools.analyze', formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 directory or .mcap/.db3 file')
+    p.add_argument('--out', default='.', metavar='DIR',
+                   help='where metrics.json and the figures go (default: current directory)')
+    p.add_argument('--csv', metavar='FILE', help='export the servo signals (one row per tick); '
+                   'with several bags FILE-<label>.csv each')
+    p.add_argument('--label', nargs='+', metavar='NAME', help='one name per bag')
+    p.add_argument('--controller', nargs='+', metavar='C',
+                   help='controller of each bag (sliding, sliding_sgn, pd, velocity_pd)')
+    p.add_argument('--mode', nargs='+', metavar='M', help='clock mode of each bag '
+                   '(realtime, lockstep)')
+    p.add_argument('--vmax', nargs='+', type=float, metavar='V', help='V_max of each bag [m/s]')
+    p.add_argument('--t-max', type=float, metavar='S', help='end of the time axis of the '
+                   'figures [s after the goal]')
+    p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    return p
+
+
+def analyze(opts) -> int:
+    paths = [Path(b) for b in opts.bags]
+    n = len(paths)
+    labels = _per_bag('label', opts.label, n, allow_one=(n == 1))
+    controllers = _per_bag('controller', opts.controller, n)
+    modes = _per_bag('mode', opts.mode, n)
+    vmaxes = _per_bag('vmax', opts.vmax, n)
+
+    loaded = [LoadedBag(path) for path in paths]
+    metas = [resolve_metadata(*args) for args in
+             zip(loaded, controllers, modes, vmaxes, labels, strict=True)]
+    runs = []
+    for bag, meta, name in zip(loaded, metas, run_labels(metas, paths), strict=True):
+        metrics = analysis.run_metrics(
+            bag.series, controller=meta.controller, mode=meta.mode, vmax_mps=meta.vmax_mps,
+            dynamics_stamps_ns=bag.dynamics_stamps_ns, latencies_ms=bag.latencies_ms,
+            latency_clock=bag.log_clock, label=name, bag=str(bag.path),
+            metadata_from=meta.source)
+        if meta.source.get('vmax_mps') is None and metrics['vmax_mps'] is not None:
+            metrics['metadata_from']['vmax_mps'] = 'data'
+        if bag.latencies_ms.size and metrics['latency_p50_ms'] is None:
+            metrics['latency_clock'] = 'mismatched'
+        runs.append(metrics)
+        if metrics['goal_seq'] == 0:
+            print(f'analyze: {bag.path}: no goal was accepted; the whole bag is analysed as a '
+                  'hold', file=sys.stderr)
+
+    out = Path(opts.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(metrics_table(runs))
+    metrics_file = out / 'metrics.json'
+    metrics_file.write_text(json.dumps({'runs': runs}, indent=2) + '\n')
+    print(f'analyze: wrote {metrics_file}')
+
+    if opts.csv:
+        for bag, metrics in zip(loaded, runs, strict=True):
+            path = csv_path_for(Path(opts.csv), metrics['label'], n > 1)
+            rows = write_csv(path, bag.series)
+            print(f'analyze: wrote {path} ({rows} ticks)')
+
+    if not opts.no_figures:
+        from puma_osc import plots, robot
+        if len({b.series.m for b in loaded}) > 1:
+            raise AnalyzeError('planar and spatial runs cannot share the figures: analyse them '
+                               'separately or use --no-figures')
+        curves = [curves_for(b.series, r) for b, r in zip(loaded, runs, strict=True)]
+        written, skipped = plots.draw_figures(curves, out, t_max=opts.t_max,
+                                              tau_max=robot.TAU_MAX)
+        print(f'analyze: wrote {len(written)} figures into {out}: '
+              f'{" ".join(p.name for p in written)}')
+        for name, why in skipped.items():
+            print(f'analyze: skipped {name}: {why}')
+    return 0
+
+
+def main(argv=None):
+    opts = _parser().parse_args(argv)
+    try:
+        code = analyze(opts)
+    except (PumaOscError, OSError) as err:
+        print(f'analyze: error: {err}', file=sys.stderr)
+        code = EXIT_ERROR
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()
