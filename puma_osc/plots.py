@@ -183,6 +183,8 @@ def _vmax_lines(runs, axis_of: Callable):
                 continue
             done.add(level)
             ax.axhline(level, color='0.4', ls='--', lw=0.9)
+            lo, hi = ax.get_ylim()  # room for the label beyond the line
+            ax.set_ylim(min(lo, 1.12 * level), max(hi, 1.12 * level))
             ax.annotate(f'{"-" if level < 0 else ""}V$_{{max}}$ = {abs(level):.3g} m/s',
                         xy=(1.0, level), xycoords=('axes fraction', 'data'),
                         xytext=(-4, 4 if level > 0 else -12), textcoords='offset points',
@@ -194,8 +196,8 @@ def velocity_component(runs, colors, window, path: Path, vertical: bool) -> Path
     m = runs[0].m
     idx = analysis.vertical_axis(m) if vertical else analysis.horizontal_axis(m)
     pv = (1 if m == 3 else 2) if vertical else 0
-    name = f'vertical component d{_vertical_name(m)}/dt' if vertical else \
-        'horizontal component dX/dt'
+    name = ('vertical component dZ/dt' + (' (Z = x$_2$)' if m == 3 else '')) if vertical \
+        else 'horizontal component dX/dt'
     sym = 'Z' if vertical else 'X'
     return _time_plot(runs, colors, window, path, f'Task-point velocity, {name}',
                       f'd{sym}/dt [m/s]', lambda r: r.axis('xdot', idx),

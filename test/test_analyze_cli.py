@@ -248,6 +248,24 @@ def test_two_runs_share_the_figures_and_get_one_csv_each(tmp_path):
     assert is_png(out / 'trajectory.png') and is_png(out / 'sliding_surface.png')
 
 
+def test_run_file_beside_the_bag_as_bringup_writes_it(tmp_path):
+    """bags/pd.run.json beside bags/pd/ gives the controller, mode and V_max; extra keys are
+    ignored; main() returns the exit code to a caller in the same process."""
+    bags = tmp_path / 'bags'
+    bags.mkdir()
+    bag = write_run_bag(bags / 'pd', controller='pd', bow=0.02)
+    (bags / 'pd.run.json').write_text(json.dumps({'controller': 'pd', 'mode': 'lockstep',
+                                                  'vmax_mps': 0.3, 'arrived': True,
+                                                  'bag': str(bag)}))
+    from puma_osc.tools import analyze
+    out = tmp_path / 'out'
+    assert analyze.main([str(bag), '--out', str(out), '--no-figures']) == 0
+    m = json.loads((out / 'metrics.json').read_text())['runs'][0]
+    assert (m['controller'], m['mode'], m['vmax_mps']) == ('pd', 'lockstep', 0.3)
+    assert m['metadata_from'] == {'controller': 'run.json', 'mode': 'run.json',
+                                  'vmax_mps': 'run.json'}
+
+
 def test_labels_and_no_figures(tmp_path):
     """--label names the run; --no-figures writes metrics.json and no PNG; sqlite3 bags work."""
     bag = write_run_bag(tmp_path / 'run', storage=StoragePlugin.SQLITE3)

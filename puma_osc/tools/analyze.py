@@ -17,9 +17,11 @@ state each tick used). Definitions of every metric: ``puma_osc.analysis``.
 Run metadata (controller, mode, V_max, label), first found wins:
 1. the options ``--label``, ``--controller``, ``--mode``, ``--vmax``: one value per bag, or one
    value for every bag (not for ``--label``);
-2. ``run.json`` in the bag directory (for a bare storage file: in its directory), written by
-   ``bringup``: ``{"controller": "sliding", "mode": "realtime", "vmax_mps": 0.381,
-   "label": "sliding"}`` (every key optional; other keys are ignored);
+2. the run file of the bag, written by ``bringup``: ``BAG/run.json`` inside the bag directory,
+   else ``BAG.run.json`` beside it (``bags/sliding.run.json`` for ``bags/sliding/``,
+   ``x.run.json`` for ``x.mcap``), a JSON object ``{"controller": "sliding", "mode":
+   "realtime", "vmax_mps": 0.381, "label": "sliding"}`` (every key optional; other keys,
+   e.g. bringup's ``bag`` and ``arrived``, are ignored);
 3. the data: the controller from the signals it recorded (``analysis.infer_controller``), the
    mode from the bag (``/clock`` recorded -> lockstep, else realtime), V_max from the desired
    speed while saturated (``analysis.desired_speed_when_saturated``; none for PD).
@@ -33,8 +35,8 @@ Outputs, into ``--out DIR`` (default: the current directory; created if missing)
   or not measurable). The same table is printed, one column per run.
 * the figures (``plots.FIGURES``) unless ``--no-figures``: trajectory, path_deviation,
   velocity_horizontal, velocity_vertical, nu, sliding_surface, u_hat, u_r, u_L, u_total, x2,
-  torques (``.png``). Time plots start 0.05 s before the goal and end at the longest run's
-  end (``--t-max S`` cuts them at t = S).
+  torques (``.png``). Time plots start 0.05 s before the goal and end 0.5 s after the last
+  run settled (or at the end of a run that never settled); ``--t-max S`` ends them at t = S.
 
 ``--csv FILE``: the servo signals, one row per /osc/state message of the bag (every tick,
 also before the goal and holds), comma separated, one header line. Columns: ``t`` [s] (the
@@ -51,10 +53,11 @@ time (when the recorder received it) minus its header stamp (the stamp of the jo
 answers). In realtime both are on the ROS wall clock, so this is the joint state -> torque
 delay seen by the recorder (it includes DDS delivery to the recorder). In lockstep a recorder
 on sim time logs the sim clock, which stands still while the servo computes: the latency is
-~0 by construction, not a measurement; with the recorder on the system clock and sim-time
-stamps the difference is meaningless and is reported as null (``latency_clock``:
-'mismatched'). ``latency_clock`` is 'system' or 'sim' as the recorder noted in the bag's
-metadata, else 'unknown'.
+0, or one tick (10 ms) when the recorder got the next /clock first - a count of sim ticks,
+not a measurement of compute time; with the recorder on the system clock and sim-time stamps
+the difference is meaningless and is reported as null (``latency_clock``: 'mismatched').
+Otherwise ``latency_clock`` is 'system' or 'sim' as the recorder noted in the bag's metadata,
+else 'unknown'.
 """
 
 import argparse
@@ -139,14 +142,17 @@ def _log_clock(path: Path) -> str:
     return 'unknown'
 
 
-def run_file_path(path: Path) -> Path:
-    """Where ``run.json`` of a bag is looked for: in the bag directory, or beside the file."""
-    return (path if path.is_dir() else path.parent) / RUN_FILE
+def run_file_paths(path: Path) -> List[Path]:
+    """Where a bag's run file is looked for, in this order: ``BAG/run.json`` in a bag
+    directory, then ``BAG.run.json`` beside it (``bags/sliding.run.json`` for
+    ``bags/sliding/``; ``x.run.json`` for a storage file ``x.mcap``)."""
+    beside = path.parent / f'{path.stem if path.is_file() else path.name}.run.json'
+    return ([path / RUN_FILE] if path.is_dir() else []) + [beside]
 
 
 def _read_run_file(path: Path) -> dict:
-    f = run_file_path(path)
-    if not f.is_file():
+    f = next((c for c in run_file_paths(path) if c.is_file()), None)
+    if f is None:
         return {}
     try:
         data = json.loads(f.read_text())
@@ -302,6 +308,18 @@ def metrics_table(runs: List[dict]) -> str:
     return '\n'.join(out)
 
 
+FIGURE_TAIL_S = 0.5
+"""[s] how long after the last run settled the time plots go on (by default)."""
+
+
+def default_t_max(runs: List[dict]) -> float:
+    """End of the figures' time axis [s]: FIGURE_TAIL_S after the latest settling time of the
+    runs (a run that never settled counts with its whole duration), at most the longest run."""
+    ends = [r['settle_time_s'] if r['settle_time_s'] is not None else r['duration_s']
+            for r in runs]
+    return min(max(r['duration_s'] for r in runs), max(ends) + FIGURE_TAIL_S)
+
+
 def curves_for(series: analysis.ServoSeries, metrics: dict):
     """The plots.RunCurves of one run."""
     from puma_osc import plots
@@ -383,8 +401,8 @@ def analyze(opts) -> int:
             raise AnalyzeError('planar and spatial runs cannot share the figures: analyse them '
                                'separately or use --no-figures')
         curves = [curves_for(b.series, r) for b, r in zip(loaded, runs, strict=True)]
-        written, skipped = plots.draw_figures(curves, out, t_max=opts.t_max,
-                                              tau_max=robot.TAU_MAX)
+        t_max = opts.t_max if opts.t_max is not None else default_t_max(runs)
+        written, skipped = plots.draw_figures(curves, out, t_max=t_max, tau_max=robot.TAU_MAX)
         print(f'analyze: wrote {len(written)} figures into {out}: '
               f'{" ".join(p.name for p in written)}')
         for name, why in skipped.items():
@@ -392,15 +410,16 @@ def analyze(opts) -> int:
     return 0
 
 
-def main(argv=None):
+def main(argv=None) -> int:
+    """Run analyze on ``argv`` (default: sys.argv[1:]); returns the exit code (0 ok, 1 a bag
+    cannot be analysed). A bad command line exits 2 through argparse."""
     opts = _parser().parse_args(argv)
     try:
-        code = analyze(opts)
+        return analyze(opts)
     except (PumaOscError, OSError) as err:
         print(f'analyze: error: {err}', file=sys.stderr)
-        code = EXIT_ERROR
-    sys.exit(code)
+        return EXIT_ERROR
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
