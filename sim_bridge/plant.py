@@ -165,11 +165,15 @@ class Plant:
         self.data = self.model.createData()
         self.armature = np.array(self.model.armature, dtype=float)
         self._viscous = robot.JOINT_VISCOUS.copy()
-        self._coulomb_pos = robot.JOINT_COULOMB_POS.copy()
-        self._coulomb_neg = robot.JOINT_COULOMB_NEG.copy()
+        # c(v) = Tc+ s for s >= 0, -Tc- s for s < 0 (s = tanh(v / v_s)) = k1 s + k2 |s|
+        self._coulomb_k1 = (robot.JOINT_COULOMB_POS - robot.JOINT_COULOMB_NEG) / 2.0
+        self._coulomb_k2 = (robot.JOINT_COULOMB_POS + robot.JOINT_COULOMB_NEG) / 2.0
         self._permanent = np.zeros(NJ, bool)
         self._permanent[list(options.held_joints)] = True
 
+        if options.gui and not os.environ.get('DISPLAY'):
+            # PyBullet's GUI would end the whole process when it finds no X server.
+            raise ConfigError('gui: the PyBullet GUI needs a display (DISPLAY is not set)')
         self._client = pybullet.connect(pybullet.GUI if options.gui else pybullet.DIRECT)
         if self._client < 0:
             raise ConfigError('PyBullet: could not connect (gui=True needs a display)')
@@ -313,7 +317,7 @@ class Plant:
 
     def _set_held(self, mask):
         self._held = mask
-        self._held_idx = [int(j) for j in np.flatnonzero(mask)]
+        self._held_idx = np.flatnonzero(mask)
         self._free_mask = (~mask).astype(float)
         self._S_held = np.eye(NJ)[self._held_idx]  # selection of the held joints
 
@@ -323,32 +327,31 @@ class Plant:
         """[C94] joint friction at velocity ``qdot`` [rad/s] -> [N m] (zero when off)."""
         if not self.options.friction:
             return np.zeros(NJ)
-        qdot = np.asarray(qdot, dtype=float)
-        s = np.tanh(qdot / self.options.friction_velocity_scale)
-        coulomb = np.where(qdot >= 0.0, self._coulomb_pos, -self._coulomb_neg) * s
-        return -(self._viscous * qdot + coulomb)
+        s = np.tanh(np.asarray(qdot, dtype=float) / self.options.friction_velocity_scale)
+        # Tc+ s for s >= 0 and -Tc- s for s < 0, without a branch: k1 s + k2 |s|.
+        return -(self._viscous * qdot + self._coulomb_k1 * s + self._coulomb_k2 * np.abs(s))
 
     def _solve(self, q, qdot):
         """(qdd [rad/s^2], applied effort [N m], tau_total [N m]) for the held command."""
         model, data = self.model, self.data
         fric = self.friction_torque(qdot)
-        if not self._held_idx:
+        if not self._held_idx.size:
             tau_total = self._tau + fric
             qdd = pin.aba(model, data, q, qdot, tau_total)
             return qdd, self._tau.copy(), tau_total
         held = self._held_idx
-        # Rigid hold: zero velocity after this step, drift decaying with T_b.
-        qdd_held = (-qdot[held] - (q[held] - self._q_hold[held])
-                    / self.options.brake_time_constant) / self.dt
+        # Rigid hold: zero velocity after this step, drift decaying with T_b (whole vectors and
+        # an index array: numpy's per-call overhead is most of the cost at this size).
+        qdd_hold = (-qdot - (q - self._q_hold) / self.options.brake_time_constant) / self.dt
         # Constrained dynamics (KKT, Pinocchio): (M + A) qdd + h = tau_in + S_H^T tau_brake,
-        # S_H qdd = qdd_held; the motor is off on a braked joint.
+        # S_H qdd = qdd_hold[H]; the motor is off on a braked joint.
         tau_in = self._tau * self._free_mask + fric
-        qdd = pin.forwardDynamics(model, data, q, qdot, tau_in, self._S_held, -qdd_held, 0.0)
-        tau_brake = data.lambda_c
-        applied = self._tau * self._free_mask
-        applied[held] = tau_brake
-        tau_total = tau_in.copy()
-        tau_total[held] += tau_brake
+        qdd = pin.forwardDynamics(model, data, q, qdot, tau_in, self._S_held, -qdd_hold[held],
+                                  0.0)
+        brake = np.zeros(NJ)
+        brake[held] = data.lambda_c
+        applied = self._tau * self._free_mask + brake
+        tau_total = tau_in + brake
         return np.array(qdd), applied, tau_total
 
     def step(self, n: int = 1) -> PlantState:
