@@ -1,0 +1,580 @@
+"""The ``sim`` node: the PyBullet PUMA 560 (``sim_bridge.plant``) on ROS 2.
+
+Topics and services (contracts in docs/design.md, QoS in ``puma_osc.ros.qos``):
+
+* publishes ``/joint_states`` (sensor_msgs/JointState): position [rad], velocity [rad/s],
+  effort = torque applied at the joint during the last physics step [N m] (clipped motor
+  torque; brake torque on a braked joint); ``header.stamp`` = time of the sample.
+* subscribes ``/joint_torques`` (sensor_msgs/JointState): ``name`` + ``effort`` [N m];
+  ``header.stamp`` = stamp of the joint state the command answers. Held until the next valid
+  one (zero-order hold), clipped to ``robot.TAU_MAX``.
+* publishes ``/robot_description`` (std_msgs/String, transient local) once, and ``/clock``
+  (rosgraph_msgs/Clock) in lockstep.
+* service ``~/reset`` (std_srvs/Trigger): initial pose, at rest, brakes on every joint until
+  the next valid command.
+
+Clock modes (parameter ``mode``):
+
+* ``realtime``: a dedicated thread steps the physics paced by the wall clock (sleep to the
+  next deadline, catch up when late, drop time when more than ``max_catch_up_s`` late) and
+  publishes every ``physics_rate_hz / publish_rate_hz`` steps, stamped with the ROS clock.
+  The achieved real-time factor and the overruns are logged every ``report_period_s``.
+* ``lockstep``: all in the executor thread. Tick k has sim time t_k = k * control_period_s.
+  The node publishes ``/clock`` = t_k and the state of tick k, then waits for the
+  ``/joint_torques`` with stamp t_k (older stamps: stale, ignored; newer: rejected), applies
+  it for one control period and publishes tick k + 1. While waiting it re-publishes tick k
+  every ``lockstep_republish_s`` wall seconds; once a controller has answered, a tick without
+  an answer for ``lockstep_timeout_s`` wall seconds advances with the held command. Before
+  the first answer it waits for ever (the arm is braked), so the stream does not depend on
+  how long the controllers take to start.
+
+Safety: the brakes hold every joint at start, after ``~/reset`` and when no valid command came
+for ``command_timeout`` (wall time in realtime, sim time in lockstep); the next valid command
+releases them. Invalid commands are rejected, counted and logged (throttled per reason).
+"""
+
+from dataclasses import dataclass
+import math
+import signal
+import threading
+import time
+
+from builtin_interfaces.msg import Time
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from puma_osc import robot
+from puma_osc.errors import ConfigError, PumaOscError
+from puma_osc.ros import qos
+from puma_osc.ros.joints import joint_state_msg
+from sim_bridge.commands import CommandRejected, RejectLog, check_stamp_order, torques_from_command
+from sim_bridge.plant import Plant, PlantOptions
+
+NS = 1_000_000_000
+
+# name -> (default, description). Every default is mirrored in config/sim.yaml.
+PARAMETERS = {
+    'mode': ('realtime', "clock mode: 'realtime' (wall-clock paced) or 'lockstep' "
+                         '(waits for the command answering each control tick, publishes /clock)'),
+    'gui': (False, 'open the PyBullet GUI instead of the headless DIRECT server [bool]'),
+    'physics_rate_hz': (1000.0, 'physics rate 1/dt [Hz]'),
+    'publish_rate_hz': (1000.0, 'realtime: /joint_states rate [Hz]; physics_rate_hz must be '
+                                'an integer multiple of it'),
+    'control_period_s': (0.01, 'lockstep: control period between ticks, t_k = k * period [s]; '
+                               'an integer number of physics steps'),
+    'lockstep_republish_s': (0.1, 'lockstep: re-publish the waiting tick every this many '
+                                  'wall seconds [s]'),
+    'lockstep_timeout_s': (1.0, 'lockstep: advance with the held command when no answer came '
+                                'for this many wall seconds (once a controller has answered) '
+                                '[s]'),
+    'command_timeout': (0.05, 'watchdog: brakes on when no valid command came for this long '
+                              '[s] (wall time in realtime, sim time in lockstep)'),
+    'rotor_inertia': (True, 'reflected rotor inertia A = Jm G^2 of [C94] in the plant [bool]'),
+    'friction': (False, '[C94] joint friction in the plant: viscous B G^2 and asymmetric '
+                        'Coulomb |G| Tc+- [bool]'),
+    'friction_velocity_scale': (0.01, 'v_s of the smoothed Coulomb friction '
+                                      'Tc tanh(qdot / v_s) [rad/s]'),
+    'payload_mass': (0.0, 'point mass at the tool, unknown to the controllers [kg]'),
+    'payload_com': ([0.0, 0.0, 0.0], 'payload centre of mass in the tool frame [m]'),
+    'held_joints': (None, 'joints the brakes hold at all times, 1-based joint numbers '
+                          '(the planar experiment holds [1, 4, 6]); empty or unset = none'),
+    'initial_pose_deg': ([float(v) for v in np.degrees(robot.Q_PAPER_START).round(9)],
+                         'initial and reset pose q_0 in DEGREES [deg] (default Q_PAPER_START)'),
+    'brake_time_constant': (0.02, 'T_b: decay time of the position drift of a braked joint '
+                                  '(its velocity is zeroed every step) [s]'),
+    'max_catch_up_s': (0.02, 'realtime: when the loop is later than this, it drops the lag '
+                             '(an overrun) instead of catching up [s]'),
+    'report_period_s': (5.0, 'period of the status line (real-time factor, overruns, '
+                             'counters) in the log, wall time [s]'),
+    'reject_log_period_s': (1.0, 'at most one log line per rejection reason per this many '
+                                 'seconds [s]'),
+}
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The node's validated parameters (see ``PARAMETERS`` for units)."""
+
+    mode: str
+    plant: PlantOptions
+    publish_every: int  # physics steps per /joint_states sample (realtime)
+    steps_per_tick: int  # physics steps per control period (lockstep)
+    dt_ns: int
+    period_ns: int
+    lockstep_republish_s: float
+    lockstep_timeout_s: float
+    command_timeout: float
+    max_catch_up_s: float
+    report_period_s: float
+    reject_log_period_s: float
+
+    @property
+    def lockstep(self) -> bool:
+        return self.mode == 'lockstep'
+
+
+def _number(name: str, value) -> float:
+    # Integers are welcome where a float is expected (YAML writes 2 for 2.0).
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{name}: expected a number, got {value!r}')
+    return float(value)
+
+
+def _positive(name: str, value) -> float:
+    value = _number(name, value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f'{name}: expected a finite number > 0, got {value}')
+    return value
+
+
+def _flag(name: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f'{name}: expected true or false, got {value!r}')
+    return value
+
+
+def _numbers(name: str, value, size: int, unit: str) -> tuple:
+    values = list(value) if isinstance(value, (list, tuple)) else [value]
+    if len(values) != size:
+        raise ConfigError(f'{name}: expected {size} numbers [{unit}], got {value!r}')
+    return tuple(_number(name, v) for v in values)
+
+
+def _ratio(name: str, big: float, small: float) -> int:
+    n = round(big / small)
+    if n < 1 or abs(n * small - big) > 1e-9 * big:
+        raise ConfigError(f'{name}: expected an integer multiple, got {big / small:g}')
+    return int(n)
+
+
+def make_config(p: dict) -> SimConfig:
+    """Validate the raw parameter values ``p`` (name -> value); raises ConfigError."""
+    mode = p['mode']
+    if mode not in ('realtime', 'lockstep'):
+        raise ConfigError(f"mode: expected 'realtime' or 'lockstep', got {mode!r}")
+    rate = _positive('physics_rate_hz', p['physics_rate_hz'])
+    dt = 1.0 / rate
+    dt_ns = round(dt * NS)
+    if abs(dt_ns - dt * NS) > 1e-6:
+        raise ConfigError(f'physics_rate_hz: 1/rate must be a whole number of ns, got {dt} s')
+    publish_every = _ratio('physics_rate_hz / publish_rate_hz', rate,
+                           _positive('publish_rate_hz', p['publish_rate_hz']))
+    period = _positive('control_period_s', p['control_period_s'])
+    steps_per_tick = _ratio('control_period_s / physics step', period, dt)
+    held = [] if p['held_joints'] is None else list(p['held_joints'])
+    if any(isinstance(j, bool) or not isinstance(j, int) or not 1 <= j <= 6 for j in held) \
+            or len(set(held)) != len(held):
+        raise ConfigError(f'held_joints: expected distinct joint numbers in 1..6, got {held}')
+    pose = _numbers('initial_pose_deg', p['initial_pose_deg'], 6, 'deg')
+    plant = PlantOptions(
+        dt=dt, rotor_inertia=_flag('rotor_inertia', p['rotor_inertia']),
+        friction=_flag('friction', p['friction']),
+        friction_velocity_scale=_number('friction_velocity_scale', p['friction_velocity_scale']),
+        payload_mass=_number('payload_mass', p['payload_mass']),
+        payload_com=_numbers('payload_com', p['payload_com'], 3, 'm'),
+        held_joints=tuple(j - 1 for j in held), q_initial=tuple(np.radians(pose)),
+        brake_time_constant=_number('brake_time_constant', p['brake_time_constant']),
+        gui=_flag('gui', p['gui']))
+    catch_up = _positive('max_catch_up_s', p['max_catch_up_s'])
+    if catch_up < dt:
+        raise ConfigError(f'max_catch_up_s: expected at least one physics step ({dt} s)')
+    return SimConfig(
+        mode=mode, plant=plant, publish_every=publish_every, steps_per_tick=steps_per_tick,
+        dt_ns=dt_ns, period_ns=steps_per_tick * dt_ns,
+        lockstep_republish_s=_positive('lockstep_republish_s', p['lockstep_republish_s']),
+        lockstep_timeout_s=_positive('lockstep_timeout_s', p['lockstep_timeout_s']),
+        command_timeout=_positive('command_timeout', p['command_timeout']),
+        max_catch_up_s=catch_up,
+        report_period_s=_positive('report_period_s', p['report_period_s']),
+        reject_log_period_s=_positive('reject_log_period_s', p['reject_log_period_s']))
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+def _fmt(v, digits=3) -> str:
+    return '[' + ', '.join(f'{x:.{digits}f}' for x in v) + ']'
+
+
+class SimNode(Node):
+    """The simulated PUMA 560 on ROS 2 (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
+        self.cfg = make_config(self._declare_parameters())
+        self.plant = Plant(self.cfg.plant)
+        self._rejects = RejectLog(self.cfg.reject_log_period_s)
+        self._lock = threading.Lock()
+        self._brakes_on = True  # every joint braked (start, reset, watchdog)
+        self._last_valid = None  # realtime: perf_counter [s]; lockstep: plant step
+        self._accepted = 0
+        self._stale = 0
+        self._published = 0
+        self._watchdog_trips = 0
+
+        self._state_pub = self.create_publisher(JointState, '/joint_states', qos.JOINT_STATES)
+        self._description_pub = self.create_publisher(String, '/robot_description',
+                                                      qos.ROBOT_DESCRIPTION)
+        with open(robot.urdf_path()) as f:
+            self._description_pub.publish(String(data=f.read()))
+        self._clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
+                           if self.cfg.lockstep else None)
+        self.create_subscription(JointState, '/joint_torques', self._on_command,
+                                 qos.JOINT_TORQUES)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._log_startup()
+
+        self._report_wall = time.perf_counter()
+        self._t0_wall = self._report_wall
+        if self.cfg.lockstep:
+            self._tick = 0
+            self._started = False  # a controller has answered once
+            self._timeouts = 0
+            self._republished = 0
+            self._report_tick = 0
+            self._publish_tick()
+            wait = min(self.cfg.lockstep_republish_s, self.cfg.lockstep_timeout_s)
+            self.create_timer(min(max(wait / 4.0, 0.002), 0.05), self._on_lockstep_timer)
+        else:
+            self._inbox = None  # (tau, receipt perf_counter) from the executor thread
+            self._last_stamp_ns = None
+            self._min_stamp_ns = 0
+            self._reset_request = None  # threading.Event while a reset is pending
+            self._stop = threading.Event()
+            self._steps = 0
+            self._late = 0
+            self._overruns = 0
+            self._dropped = 0.0
+            self._max_lag = 0.0
+            self._report_steps = 0
+            self._thread = threading.Thread(target=self._run_realtime, name='sim_physics',
+                                            daemon=True)
+        self.create_timer(self.cfg.report_period_s, self._report)
+
+    # -- parameters -------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> dict:
+        values = {}
+        for name, (default, description) in PARAMETERS.items():
+            try:
+                if default is None:  # an integer list that may be empty: YAML [] leaves it unset
+                    param = self.declare_parameter(
+                        name, Parameter.Type.INTEGER_ARRAY,
+                        ParameterDescriptor(description=description, read_only=True))
+                else:  # dynamic typing: 2 for 2.0 is fine; make_config checks every type
+                    param = self.declare_parameter(
+                        name, default, ParameterDescriptor(description=description,
+                                                           read_only=True, dynamic_typing=True))
+            except Exception as err:  # noqa: B902 - rclpy's type errors, reported plainly
+                raise ConfigError(f'{name}: {err}') from err
+            values[name] = param.value
+        return values
+
+    def _log_startup(self):
+        c, o = self.cfg, self.cfg.plant
+        if c.lockstep:
+            rates = (f'physics {1e9 / c.dt_ns:g} Hz, control period {c.period_ns / 1e6:g} ms '
+                     f'(republish {c.lockstep_republish_s:g} s, timeout '
+                     f'{c.lockstep_timeout_s:g} s wall)')
+        else:
+            rates = (f'physics {1e9 / c.dt_ns:g} Hz, joint states '
+                     f'{1e9 / (c.dt_ns * c.publish_every):g} Hz')
+        held = [j + 1 for j in o.held_joints] or 'none'
+        payload = (f'{o.payload_mass:g} kg at {list(o.payload_com)} m (tool frame)'
+                   if o.payload_mass > 0 else 'none')
+        friction = f'on (v_s {o.friction_velocity_scale:g} rad/s)' if o.friction else 'off'
+        rotor = f'on, A = {_fmt(self.plant.armature)} kg m^2' if o.rotor_inertia else 'off'
+        self.get_logger().info(
+            f'sim: mode {c.mode}, {rates}, held joints {held}, payload {payload}, friction '
+            f'{friction}, rotor inertia {rotor}, command_timeout {c.command_timeout:g} s, '
+            f'initial pose {_fmt(np.degrees(o.q_initial), 1)} deg, brakes on until the first '
+            'valid command')
+
+    # -- common -----------------------------------------------------------------------------
+
+    def _publish_state(self, stamp: Time):
+        s = self.plant.state()
+        self._state_pub.publish(joint_state_msg(stamp, s.q, s.qdot, s.effort))
+        self._published += 1
+
+    def _reject(self, reason: str, message: str):
+        line = self._rejects.note(reason, message, time.monotonic())
+        if line:
+            self.get_logger().warning(line)
+
+    def _on_command(self, msg: JointState):
+        # No message may kill the node: everything that goes wrong is a rejection.
+        try:
+            tau = torques_from_command(msg.name, msg.effort)
+            stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+            if self.cfg.lockstep:
+                self._lockstep_command(tau, stamp_ns)
+            else:
+                self._realtime_command(tau, stamp_ns)
+        except CommandRejected as err:
+            self._reject(err.reason, str(err))
+        except Exception as err:  # noqa: B902 - deliberately broad
+            self._reject('error', f'{type(err).__name__}: {err}')
+
+    def _apply(self, tau, when):
+        """Hold a valid command (runs in the physics thread / lockstep executor)."""
+        self.plant.set_command(tau)
+        self._last_valid = when
+        if self._brakes_on:
+            self.plant.release_brakes()
+            self._brakes_on = False
+            self.get_logger().info(f'brakes released by a valid command '
+                                   f'(sim time {self.plant.time:.3f} s)')
+
+    def _engage_brakes(self, age: float):
+        self.plant.engage_brakes()
+        self._brakes_on = True
+        self._watchdog_trips += 1
+        self.get_logger().warning(
+            f'brakes on: no valid command for {age:.3f} s (command_timeout '
+            f'{self.cfg.command_timeout:g} s, {"sim" if self.cfg.lockstep else "wall"} time), '
+            f'sim time {self.plant.time:.3f} s; a fresh command releases them')
+
+    def _reset_plant(self):
+        self.plant.reset()
+        self._brakes_on = True
+        self.get_logger().info('reset: initial pose, at rest, brakes on until the next valid '
+                               f'command (sim time {self.plant.time:.3f} s)')
+
+    def _on_reset(self, request, response):
+        try:
+            if self.cfg.lockstep:
+                self._reset_plant()
+                self._advance()  # the answers to the old tick become stale
+                response.success = True
+            else:
+                event = threading.Event()
+                with self._lock:
+                    self._reset_request = event
+                response.success = event.wait(2.0)
+            response.message = 'initial pose, brakes on' if response.success else 'timed out'
+        except Exception as err:  # noqa: B902 - a service call must not kill the node
+            response.success = False
+            response.message = f'{type(err).__name__}: {err}'
+            self.get_logger().error(f'reset failed: {response.message}')
+        return response
+
+    def _counters(self) -> str:
+        clipped = self.plant.clip_count
+        return (f'commands accepted {self._accepted}, stale {self._stale}, rejected '
+                f'{self._rejects.total} ({self._rejects.summary()}), clipped '
+                f'{self.plant.commands_clipped} (per joint {clipped.tolist()}), watchdog trips '
+                f'{self._watchdog_trips}, brakes {"on" if self._brakes_on else "off"}')
+
+    # -- lockstep ---------------------------------------------------------------------------
+
+    def _tick_ns(self) -> int:
+        return self._tick * self.cfg.period_ns
+
+    def _publish_tick(self):
+        stamp = _stamp(self._tick_ns())
+        self._clock_pub.publish(Clock(clock=stamp))
+        self._publish_state(stamp)
+        now = time.monotonic()
+        self._waiting_since = now
+        self._last_publish = now
+
+    def _lockstep_command(self, tau, stamp_ns: int):
+        t_k = self._tick_ns()
+        if stamp_ns < t_k:
+            self._stale += 1  # an answer to a re-published or older tick
+            return
+        if stamp_ns > t_k:
+            raise CommandRejected('stamp_future', f'stamp {stamp_ns / NS:.9f} s answers no '
+                                                  f'published tick (waiting for {t_k / NS:.9f} s)')
+        self._accepted += 1
+        self._started = True
+        self._apply(tau, self.plant.step_count)
+        self._advance()
+
+    def _advance(self):
+        """Apply the held command for one control period and publish the next tick."""
+        timeout_ns = round(self.cfg.command_timeout * NS)
+        for _ in range(self.cfg.steps_per_tick):
+            if not self._brakes_on and self._last_valid is not None:
+                age_ns = (self.plant.step_count - self._last_valid) * self.cfg.dt_ns
+                if age_ns >= timeout_ns:
+                    self._engage_brakes(age_ns / NS)
+            self.plant.step()
+        self._tick += 1
+        self._publish_tick()
+
+    def _on_lockstep_timer(self):
+        try:
+            now = time.monotonic()
+            if self._started and now - self._waiting_since >= self.cfg.lockstep_timeout_s:
+                self._timeouts += 1
+                if self._timeouts == 1 or self._timeouts % 100 == 0:
+                    self.get_logger().warning(
+                        f'lockstep: no answer to tick {self._tick} (t = {self._tick_ns() / NS:.3f}'
+                        f' s) for {self.cfg.lockstep_timeout_s:g} s: advancing with the held '
+                        f'command ({self._timeouts} such advances so far)')
+                self._advance()
+            elif now - self._last_publish >= self.cfg.lockstep_republish_s:
+                stamp = _stamp(self._tick_ns())
+                self._clock_pub.publish(Clock(clock=stamp))
+                self._publish_state(stamp)
+                self._republished += 1
+                self._last_publish = now
+        except Exception as err:  # noqa: B902 - keep the loop alive, say why
+            self.get_logger().error(f'lockstep timer: {type(err).__name__}: {err}',
+                                    throttle_duration_sec=1.0)
+
+    # -- realtime ---------------------------------------------------------------------------
+
+    def start(self):
+        """Start the physics thread (realtime); lockstep needs nothing."""
+        self._t0_wall = time.perf_counter()
+        self._report_wall = self._t0_wall
+        if not self.cfg.lockstep:
+            self._thread.start()
+
+    def stop(self):
+        """Stop the physics thread and log the summary."""
+        if not self.cfg.lockstep and self._thread.is_alive():
+            self._stop.set()
+            self._thread.join(5.0)
+        wall = time.perf_counter() - self._t0_wall
+        if self.cfg.lockstep:
+            self.get_logger().info(
+                f'lockstep summary: {self._tick} ticks (sim {self._tick_ns() / NS:.3f} s) in '
+                f'{wall:.1f} s wall ({self._tick / max(wall, 1e-9):.0f} ticks/s), timeouts '
+                f'{self._timeouts}, republished {self._republished}, {self._counters()}')
+        else:
+            sim = self._steps * self.cfg.dt_ns / NS
+            self.get_logger().info(
+                f'realtime summary: RTF {sim / max(wall, 1e-9):.4f} (sim {sim:.3f} s / wall '
+                f'{wall:.3f} s), overruns {self._overruns} (dropped {self._dropped:.3f} s), '
+                f'late steps {self._late}, max lag {self._max_lag * 1e3:.1f} ms, joint states '
+                f'{self._published}, {self._counters()}')
+
+    def _realtime_command(self, tau, stamp_ns: int):
+        """Executor thread: check the stamp, hand the command to the physics thread."""
+        with self._lock:
+            if stamp_ns < self._min_stamp_ns:
+                self._stale += 1  # computed from a state before the last reset
+                return
+            check_stamp_order(stamp_ns, self._last_stamp_ns)
+            self._last_stamp_ns = stamp_ns
+            self._accepted += 1
+            self._inbox = (tau, time.perf_counter())
+
+    def _run_realtime(self):
+        dt = self.cfg.dt_ns / NS
+        next_t = time.perf_counter()
+        while not self._stop.is_set() and self.context.ok():
+            now = time.perf_counter()
+            if now < next_t:
+                time.sleep(next_t - now)
+                continue
+            lag = now - next_t
+            if lag > self.cfg.max_catch_up_s:
+                self._overruns += 1
+                self._dropped += lag
+                next_t = now
+            elif lag > dt:
+                self._late += 1
+            self._max_lag = max(self._max_lag, lag)
+            try:
+                self._realtime_step(now)
+            except Exception as err:  # noqa: B902 - the loop must survive, say why
+                if not self.context.ok():
+                    break  # shutting down: the publishers are gone
+                self.get_logger().error(f'physics step: {type(err).__name__}: {err}',
+                                        throttle_duration_sec=1.0)
+            next_t += dt
+
+    def _realtime_step(self, now: float):
+        with self._lock:
+            command, self._inbox = self._inbox, None
+            reset, self._reset_request = self._reset_request, None
+        if reset is not None:
+            self._reset_plant()
+            command = None
+            with self._lock:
+                self._inbox = None
+                self._min_stamp_ns = self.get_clock().now().nanoseconds
+            reset.set()
+        if command is not None:
+            self._apply(*command)
+        if not self._brakes_on and self._last_valid is not None:
+            age = now - self._last_valid
+            if age >= self.cfg.command_timeout:
+                self._engage_brakes(age)
+        self.plant.step()
+        self._steps += 1
+        if self._steps % self.cfg.publish_every == 0:
+            self._publish_state(self.get_clock().now().to_msg())
+
+    # -- report -----------------------------------------------------------------------------
+
+    def _report(self):
+        now = time.perf_counter()
+        wall = now - self._report_wall
+        self._report_wall = now
+        if self.cfg.lockstep:
+            ticks = self._tick - self._report_tick
+            self._report_tick = self._tick
+            self.get_logger().info(
+                f'lockstep: tick {self._tick} (sim {self._tick_ns() / NS:.3f} s), '
+                f'{ticks / wall:.0f} ticks/s, timeouts {self._timeouts}, republished '
+                f'{self._republished}, {self._counters()}')
+        else:
+            steps = self._steps - self._report_steps
+            self._report_steps += steps
+            sim = steps * self.cfg.dt_ns / NS
+            self.get_logger().info(
+                f'realtime: RTF {sim / wall:.4f} (sim {sim:.3f} s / wall {wall:.3f} s), overruns '
+                f'{self._overruns} (dropped {self._dropped:.3f} s), late steps {self._late}, '
+                f'max lag {self._max_lag * 1e3:.1f} ms, joint states {self._published}, '
+                f'{self._counters()}')
+
+
+def main(args=None):
+    # Our own SIGINT/SIGTERM handlers only raise a flag: the loop below ends, the node logs its
+    # summary while the context is still valid, and the process exits 0.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        node.start()
+        # (EventsExecutor.spin() would not return on a signal in rclpy 7.1.)
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except PumaOscError as err:  # a bad parameter: say which, exit 2
+        rclpy.logging.get_logger('sim').fatal(f'sim: {err}')
+        code = 2
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
