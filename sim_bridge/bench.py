@@ -1,0 +1,236 @@
+"""Benchmark of the simulator: ``python -m sim_bridge.bench [--seconds S]``.
+
+1. physics steps per second of the plant alone (free arm, planar brakes, all brakes);
+2. realtime mode with 1 kHz physics and publishing: the ``sim`` node in its own process, a
+   100 Hz gravity-torque client here; the node's own real-time factor reports (1 s windows) and
+   the inter-arrival times of /joint_states seen here;
+3. lockstep mode against a trivial responder here that answers every joint state at once with
+   the gravity torques of the nominal model: control ticks per second.
+
+Figures, not assertions: the machine is shared and noisy. Targets: RTF >= 0.99, lockstep
+>= 500 ticks/s. DDS stays on loopback with a random ROS_DOMAIN_ID in 150..200.
+"""
+
+import argparse
+import os
+from pathlib import Path
+import random
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from puma_osc import robot
+from puma_osc.model import build_model
+from sim_bridge.plant import Plant, PlantOptions
+
+
+def _pct(values, unit='', scale=1.0, fmt='.3f') -> str:
+    v = np.asarray(values, dtype=float) * scale
+    if v.size == 0:
+        return 'no samples'
+    p = np.percentile(v, [0, 5, 50, 95, 100])
+    return (f'min {p[0]:{fmt}}  p5 {p[1]:{fmt}}  median {p[2]:{fmt}}  p95 {p[3]:{fmt}}  '
+            f'max {p[4]:{fmt}} {unit} (n = {v.size})')
+
+
+def bench_plant(steps: int = 3000, repeats: int = 5):
+    """Physics steps per second of the plant alone, three brake configurations."""
+    print('== plant alone (PyBullet + Pinocchio rotor inertia, dt = 1 ms)')
+    cases = [('free arm', PlantOptions(), False),
+             ('planar: joints 1, 4, 6 braked', PlantOptions(held_joints=robot.PLANAR_HELD), False),
+             ('all joints braked', PlantOptions(), True),
+             ('free arm + friction + 2 kg payload',
+              PlantOptions(friction=True, payload_mass=2.0), False)]
+    model = build_model()
+    data = model.createData()
+    for name, options, braked in cases:
+        plant = Plant(options)
+        if not braked:
+            plant.release_brakes()
+        plant.set_command(pin.computeGeneralizedGravity(model, data, robot.Q_PAPER_START))
+        rates = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            plant.step(steps)
+            rates.append(steps / (time.perf_counter() - t0))
+            plant.reset()
+            if not braked:
+                plant.release_brakes()
+        plant.close()
+        print(f'  {name:38s} steps/s: {_pct(rates, "", 1.0, ".0f")}  '
+              f'(median {np.median(rates) / 1000:.1f}x the 1 kHz real-time need)')
+
+
+class _Graph:
+    """An rclpy context, node and executor on the benchmark's domain."""
+
+    def __init__(self, domain_id: int, name: str):
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_for(self, seconds: float, until=None):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and not (until and until()):
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def _start_sim(args, env, log_path):
+    exe = Path(sys.executable).parent / 'sim'
+    log = open(log_path, 'w')
+    return subprocess.Popen([str(exe), '--ros-args'] + args, env=env, stdout=log,
+                            stderr=subprocess.STDOUT, start_new_session=True), log
+
+
+def _stop_sim(proc, log):
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(15)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    log.close()
+    return proc.returncode
+
+
+def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
+    """RTF of the node in realtime mode (1 kHz physics and publishing), 100 Hz client."""
+    from sensor_msgs.msg import JointState
+
+    from puma_osc.ros import qos
+    from puma_osc.ros.joints import joint_state_msg, read_joint_state
+
+    print(f'== realtime mode, 1 kHz physics and /joint_states, ~{seconds:g} s')
+    log_path = tmp / 'sim_realtime.log'
+    proc, log = _start_sim(['-p', 'mode:=realtime', '-p', 'report_period_s:=1.0'], env,
+                           log_path)
+    graph = _Graph(domain_id, 'bench_realtime_client')
+    model = build_model()
+    data = model.createData()
+    arrivals, latest = [], [None]
+
+    def on_state(msg):
+        arrivals.append(time.perf_counter())
+        latest[0] = msg
+
+    pub = graph.node.create_publisher(JointState, '/joint_torques', qos.JOINT_TORQUES)
+    graph.node.create_subscription(JointState, '/joint_states', on_state, qos.JOINT_STATES)
+
+    def command():
+        msg = latest[0]
+        if msg is not None:
+            q, _ = read_joint_state(msg)
+            tau = pin.computeGeneralizedGravity(model, data, q)
+            pub.publish(joint_state_msg(msg.header.stamp, effort=tau))
+
+    graph.node.create_timer(0.01, command)
+    graph.spin_for(20.0, until=lambda: len(arrivals) > 0)
+    start = len(arrivals)
+    graph.spin_for(seconds)
+    code = _stop_sim(proc, log)
+    graph.close()
+    text = log_path.read_text()
+    rtf = [float(x) for x in re.findall(r'realtime: RTF ([0-9.]+)', text)]
+    steady = rtf[1:] if len(rtf) > 2 else rtf
+    summary = re.findall(r'realtime summary: (.*)', text)
+    gaps = np.diff(arrivals[start:])
+    print(f'  node RTF per 1 s window (first dropped): {_pct(steady, "", 1.0, ".4f")}')
+    if steady:
+        print(f'  worst window RTF {min(steady):.4f} vs target 0.99: '
+              f'{"met" if min(steady) >= 0.99 else "NOT met"}')
+    print(f'  node summary: {summary[-1] if summary else "missing"} (exit code {code})')
+    if gaps.size:
+        print(f'  /joint_states received here: {gaps.size + 1} in {gaps.sum():.2f} s = '
+              f'{gaps.size / gaps.sum():.1f} Hz; inter-arrival {_pct(gaps, "ms", 1e3, ".3f")}')
+
+
+def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 'free arm',
+                   params=()):
+    """Lockstep control ticks per second against a gravity-torque responder."""
+    from sensor_msgs.msg import JointState
+
+    from puma_osc.ros import qos
+    from puma_osc.ros.joints import joint_state_msg, read_joint_state
+
+    print(f'== lockstep mode, {label} (control period 10 ms = 10 physics steps), ~{seconds:g} s')
+    log_path = tmp / f'sim_lockstep_{len(params)}.log'
+    args = ['-p', 'mode:=lockstep', '-p', 'report_period_s:=1.0']
+    for p in params:
+        args += ['-p', p]
+    proc, log = _start_sim(args, env, log_path)
+    graph = _Graph(domain_id, 'bench_lockstep_responder')
+    model = build_model()
+    data = model.createData()
+    arrivals = []
+    pub = graph.node.create_publisher(JointState, '/joint_torques', qos.JOINT_TORQUES)
+
+    def on_state(msg):
+        arrivals.append(time.perf_counter())
+        q, _ = read_joint_state(msg)
+        tau = pin.computeGeneralizedGravity(model, data, q)
+        pub.publish(joint_state_msg(msg.header.stamp, effort=tau))
+
+    graph.node.create_subscription(JointState, '/joint_states', on_state, qos.JOINT_STATES)
+    graph.spin_for(20.0, until=lambda: len(arrivals) > 100)
+    start = len(arrivals)
+    graph.spin_for(seconds)
+    code = _stop_sim(proc, log)
+    graph.close()
+    text = log_path.read_text()
+    rates = [float(x) for x in re.findall(r'lockstep: tick \d+ .*?, ([0-9.]+) ticks/s', text)]
+    steady = rates[1:-1] if len(rates) > 3 else rates
+    summary = re.findall(r'lockstep summary: (.*)', text)
+    t = np.asarray(arrivals[start:])
+    windows = [np.sum((t >= a) & (t < a + 1.0)) for a in np.arange(t[0], t[-1] - 1.0, 1.0)] \
+        if t.size > 1 else []
+    print(f'  ticks/s seen by the responder, 1 s windows: {_pct(windows, "", 1.0, ".0f")}')
+    print(f'  ticks/s reported by the node (1 s windows): {_pct(steady, "", 1.0, ".0f")}')
+    if t.size > 1:
+        rate = (t.size - 1) / (t[-1] - t[0])
+        gaps = np.diff(t)
+        print(f'  overall {rate:.0f} ticks/s = {rate / 100:.1f}x real time for a 100 Hz servo; '
+              f'vs target 500: {rate / 500:.2f}; round trip {_pct(gaps, "ms", 1e3, ".3f")}')
+    print(f'  node summary: {summary[-1] if summary else "missing"} (exit code {code})')
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=5.0, help='per node run [s]')
+    parser.add_argument('--only', choices=('plant', 'realtime', 'lockstep'), default=None)
+    args = parser.parse_args(argv)
+    domain_id = random.SystemRandom().randrange(150, 201)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+    env.pop('ROS_STATIC_PEERS', None)
+    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    print(f'sim_bridge benchmark ({os.cpu_count()} CPUs, ROS_DOMAIN_ID {domain_id}, loopback)')
+    with tempfile.TemporaryDirectory(prefix='sim_bench_') as tmp:
+        if args.only in (None, 'plant'):
+            bench_plant()
+        if args.only in (None, 'realtime'):
+            bench_realtime(env, domain_id, args.seconds, Path(tmp))
+        if args.only in (None, 'lockstep'):
+            bench_lockstep(env, domain_id, args.seconds, Path(tmp))
+            bench_lockstep(env, domain_id, args.seconds, Path(tmp),
+                           'paper experiment: joints 1, 4, 6 braked', ['held_joints:=[1,4,6]'])
+
+
+if __name__ == '__main__':
+    main()
