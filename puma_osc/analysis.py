@@ -388,7 +388,8 @@ def infer_controller(series: ServoSeries) -> Optional[str]:
 # -- one run ----------------------------------------------------------------------------
 
 METRIC_KEYS = (
-    'label', 'bag', 'controller', 'mode', 'coords', 'metadata_from', 'goal_seq', 'ticks',
+    'label', 'bag', 'controller', 'mode', 'coords', 'metadata_from', 'goal_seq',
+    'goal_start_in_bag', 'ticks',
     'hold_ticks', 'duration_s', 'start_m', 'goal_m', 'distance_m',
     'path_deviation_max_m', 'overshoot_m', 'cruise_speed_mps', 'vmax_mps',
     'cruise_speed_ratio', 'peak_speed_mps',
@@ -414,7 +415,10 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
     of x (``position_axes``); start = x at the first tick of the segment where x is finite,
     goal = x_goal at its last tick:
 
-    * goal_seq: accepted goals; ticks: ticks in the segment; hold_ticks: those with
+    * goal_seq: accepted goals; goal_start_in_bag: the bag holds a tick before the goal (with
+      a smaller goal_seq), so the segment starts where the goal was accepted (False: the
+      recording began during the motion or after it; start, path and times then count from
+      the first recorded tick); ticks: ticks in the segment; hold_ticks: those with
       status != 0 (the law did not run); duration_s: last minus first stamp.
     * start_m, goal_m: the position coordinates [m]; distance_m = |goal - start|.
     * path_deviation_max_m (``path_deviation_max``), overshoot_m (``overshoot``).
@@ -483,6 +487,7 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
         'coords': coords_name(m),
         'metadata_from': dict(metadata_from or {}),
         'goal_seq': int(round(f['goal_seq'][-1, 0])),
+        'goal_start_in_bag': bool(k0 > 0),
         'ticks': int(len(t)),
         'hold_ticks': int(np.count_nonzero(~tracking)),
         'duration_s': float(t[-1]),

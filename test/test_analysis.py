@@ -164,6 +164,7 @@ def test_run_metrics_has_every_documented_key_and_json_values():
     assert out['final_error_m'] == pytest.approx(0.0, abs=1e-12)
     assert out['cruise_speed_mps'] == pytest.approx(0.38)
     assert out['boundary_layer_entry_s'] == 0.0 and out['starts_outside_boundary_layer'] is False
+    assert out['goal_start_in_bag'] is False  # goal_seq is 1 from the first tick
 
     def plain(v):
         return v is None or isinstance(v, (bool, int, float, str)) or \

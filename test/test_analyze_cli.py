@@ -182,6 +182,7 @@ def test_metrics_json_has_the_documented_keys_and_values(sliding_run):
                                   'vmax_mps': 'run.json'}
     assert m['label'] == 'sliding' and m['coords'] == 'planar'
     assert m['ticks'] == N and m['hold_ticks'] == 0 and m['goal_seq'] == 1
+    assert m['goal_start_in_bag'] is True
     assert m['duration_s'] == pytest.approx(0.99)
     assert m['path_deviation_max_m'] == pytest.approx(0.002)
     assert m['overshoot_m'] == pytest.approx(0.0005)

@@ -381,6 +381,11 @@ def analyze(opts) -> int:
         if metrics['goal_seq'] == 0:
             print(f'analyze: {bag.path}: no goal was accepted; the whole bag is analysed as a '
                   'hold', file=sys.stderr)
+        elif not metrics['goal_start_in_bag']:
+            print(f'analyze: warning: {bag.path}: the first {STATE_TOPIC} record already has '
+                  f'goal_seq {metrics["goal_seq"]}: the recording began after the goal was '
+                  'accepted, so start, path and times count from the first recorded tick',
+                  file=sys.stderr)
 
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
