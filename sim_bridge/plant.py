@@ -15,25 +15,31 @@ Equation of motion of the true robot, joint side [N m]:
   ``B = JOINT_VISCOUS`` and the asymmetric Coulomb term ``c(v) = Tc+ tanh(v / v_s)`` for v >= 0,
   ``-Tc- tanh(v / v_s)`` for v < 0 (``Tc+ = JOINT_COULOMB_POS > 0``, ``Tc- = JOINT_COULOMB_NEG
   < 0``); ``v_s`` = ``friction_velocity_scale`` [rad/s] smooths the sign function near zero
-  velocity (0.01 rad/s: below a hundredth of every speed limit, and stiff enough to stop a
-  joint in a few ms yet stable with explicit integration at dt = 1 ms, since
-  dt Tc / (v_s (M_jj + A_j)) < 1 on every joint with the rotor inertia on).
+  velocity (0.01 rad/s: below a hundredth of every speed limit). Near zero velocity this is
+  a stiff damper Tc / v_s integrated explicitly, stable while dt Tc (M + A)^-1_jj / v_s < 2:
+  with the rotor inertia on, at dt = 1 ms and v_s = 0.01 rad/s it is at most 1.23 (joint 1,
+  over 20000 random poses) and 0.83 at the paper's start pose. Without the rotor inertia, or
+  with a larger dt or a smaller v_s, check this bound.
 * brakes: a held joint set ``H`` is held rigidly: ``qdd_H`` is imposed so that the velocity of
   every held joint is zero after the step and its position drift ``e = q_H - q_hold`` decays
   with the time constant ``brake_time_constant`` (semi-implicit Euler: qdot' = -e / T_b,
   e' = (1 - dt / T_b) e). The free joints then follow the constrained dynamics
   ``(M + A)_FF qdd_F = tau_F - h_F - (M + A)_FH qdd_H``, and the brake torque is what the held
-  rows of the equation of motion need. The motor torque on a braked joint is zero (the brake
-  holds it alone); the published effort on it is the brake torque.
+  rows of the equation of motion need: both come from one KKT solve
+  (``pinocchio.forwardDynamics`` with the selection S_H of the held joints as the constraint
+  Jacobian; its multipliers are the brake torques). The motor torque on a braked joint is
+  zero (the brake holds it alone); the published effort on it is the brake torque. PyBullet
+  gets ``tau_total - A qdd`` as above, so it produces the constrained ``qdd`` too.
 * hard stops: the URDF limits are PyBullet joint-limit constraints. While a joint rests on a
-  stop, PyBullet's constraint impulse is not seen by the rotor-inertia correction (the
-  correction is exact everywhere else).
+  stop, PyBullet's constraint impulse is not seen by the correction: the rotor inertia of
+  that joint and its coupling to the others are then approximate (exact everywhere else).
 
 Integration: PyBullet's semi-implicit Euler at ``dt`` (qdot += dt qdd, then q += dt qdot).
 Commands are held between calls (zero-order hold, as a DAC) and clipped to ``robot.TAU_MAX``.
 
-Symbols -> code: M + A -> ``model`` with armature, A -> ``armature``, h -> ``nle``,
-H -> ``held`` (bool mask), q_hold -> ``q_hold``, T_b -> ``brake_time_constant``.
+Symbols -> code: M + A -> ``model`` (armature = A), A -> ``armature``, H -> ``_held_idx``,
+S_H -> ``_S_held``, q_hold -> ``_q_hold``, T_b -> ``brake_time_constant``, v_s ->
+``friction_velocity_scale``.
 """
 
 from dataclasses import dataclass, field

@@ -463,6 +463,7 @@ class SimNode(Node):
                 f'{wall:.3f} s), overruns {self._overruns} (dropped {self._dropped:.3f} s), '
                 f'late steps {self._late}, max lag {self._max_lag * 1e3:.1f} ms, joint states '
                 f'{self._published}, {self._counters()}')
+        self.plant.close()
 
     def _realtime_command(self, tau, stamp_ns: int):
         """Executor thread: check the stamp, hand the command to the physics thread."""

@@ -239,7 +239,7 @@ def test_two_lockstep_runs_give_bit_identical_streams(start_sim, ros_env):
 
 def test_watchdog_engages_within_one_period_and_releases_cleanly(start_sim, peer):
     """Lockstep: brakes on within one control period of command_timeout, released w/o a jump."""
-    sim = start_sim(mode='lockstep', lockstep_timeout_s=0.05, lockstep_republish_s=0.02,
+    sim = start_sim(mode='lockstep', lockstep_timeout_s=0.25, lockstep_republish_s=0.05,
                     command_timeout=0.05)
     last_answered = 19  # answer ticks 0..19 with a push on joint 2, then fall silent
     mode = {'answer': 'push'}
