@@ -41,9 +41,11 @@ class ModelOptions:
                 f'payload_mass: expected a finite mass >= 0 [kg], got {self.payload_mass}')
         com = np.asarray(self.payload_com, dtype=float)
         if com.shape != (3,) or not np.all(np.isfinite(com)):
-            raise ConfigError(f'payload_com: expected 3 finite numbers [m], got {self.payload_com}')
+            raise ConfigError(
+                f'payload_com: expected 3 finite numbers [m], got {self.payload_com}')
         if not (np.isfinite(self.gravity) and self.gravity >= 0.0):
-            raise ConfigError(f'gravity: expected a finite number >= 0 [m/s^2], got {self.gravity}')
+            raise ConfigError(
+                f'gravity: expected a finite number >= 0 [m/s^2], got {self.gravity}')
 
 
 _BASE_MODEL = None

@@ -54,16 +54,21 @@ PLANAR_HELD_TOLERANCE = 1e-6  # [rad]
 _SPATIAL_EULER_EPS = 1e-9
 
 
+_TRIU = {m: np.triu_indices(m) for m in range(1, 7)}
+
+
 def velocity_products(xdot: np.ndarray) -> np.ndarray:
     """v(xdot) of eq. (6): (x1^2, x1 x2, ..., x1 xm, x2^2, x2 x3, ..., xm^2) of the rates."""
     xdot = np.asarray(xdot, dtype=float)
-    iu = np.triu_indices(xdot.shape[0])
+    m = xdot.shape[0]
+    iu = _TRIU.get(m) or np.triu_indices(m)
     return np.outer(xdot, xdot)[iu]
 
 
 def pair_indices(m: int):
     """The (j, k) pairs, j <= k, in the column order of eq. (5)."""
-    return list(zip(*np.triu_indices(m)))
+    iu0, iu1 = np.triu_indices(m)
+    return [(int(j), int(k)) for j, k in zip(iu0, iu1, strict=True)]
 
 
 def wrap_angle(a):
@@ -101,7 +106,7 @@ class OpSpaceDynamics:
     condition_number: float
 
 
-def _euler_yxz(R: np.ndarray) -> np.ndarray:
+def euler_yxz(R: np.ndarray) -> np.ndarray:
     """(a, b, c) with R = Ry(a) Rx(b) Rz(c) [rad]."""
     a = math.atan2(R[0, 2], R[2, 2])
     b = math.atan2(-R[1, 2], math.hypot(R[0, 2], R[2, 2]))
@@ -220,7 +225,7 @@ class OperationalSpaceModel:
         R, t = oMf.rotation, oMf.translation
         if self.coords == 'planar':
             return np.array([t[0], t[2], math.atan2(R[0, 2], R[2, 2])])
-        return np.concatenate([t, _euler_yxz(R)])
+        return np.concatenate([t, euler_yxz(R)])
 
     def _select(self, J6: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns."""

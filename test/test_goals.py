@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from puma_osc import goals
+from puma_osc import goals, robot
 from puma_osc import model as pm
-from puma_osc import robot
 from puma_osc.errors import InvalidInputError
 from puma_osc.opspace import OperationalSpaceModel, euler_yxz_to_matrix
 

@@ -1,11 +1,16 @@
 """Plumbing shared by the nodes: typed parameters with descriptions, the main() pattern."""
 
+import signal
 import sys
+import threading
 import time
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from puma_osc.errors import PumaOscError
 
 
 def declare(node, name: str, default, description: str, lo=None, hi=None, choices=None):
@@ -48,27 +53,35 @@ class Throttle:
         return False
 
 
-def run(node_class, args=None, executor_class=SingleThreadedExecutor) -> int:
-    """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0."""
-    rclpy.init(args=args)
+def run(node_class, args=None, executor_class=None) -> int:
+    """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0.
+
+    Our own signal handlers only raise a flag, so the loop ends between callbacks and the node
+    says its summary while the context is still valid (rclpy's default handler would
+    invalidate the context under a running callback). Bad parameters exit 2 with a message.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
     node = None
     code = 0
     try:
         node = node_class()
-        executor = executor_class()
+        executor = (executor_class or SingleThreadedExecutor)()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as e:  # invalid parameters: say so and exit non-zero
+    except (ValueError, PumaOscError) as e:  # invalid parameters: say so and exit non-zero
         print(f'{node_class.__name__}: error: {e}', file=sys.stderr)
         code = 2
     finally:
         if node is not None:
-            try:
-                node.on_shutdown()
-            except AttributeError:
-                pass
+            shutdown = getattr(node, 'on_shutdown', None)
+            if shutdown is not None:
+                shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -22,6 +22,12 @@ def joint_state_msg(stamp, position=None, velocity=None, effort=None,
 
 def _ordered(msg, field: str, names) -> np.ndarray:
     values = getattr(msg, field)
+    if list(msg.name) == list(names) and len(values) == len(names):  # the usual order: fast
+        arr = np.array(values, dtype=float)
+        if not np.isfinite(arr).all():
+            raise InvalidInputError(
+                f'JointState.{field}: expected finite numbers, got {arr.tolist()}')
+        return arr
     if len(values) != len(msg.name):
         raise InvalidInputError(
             f'JointState.{field}: expected one value per name ({len(msg.name)}), '

@@ -5,8 +5,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_osc.errors import InvalidInputError
-from puma_osc.ros.records import (decode_record, encode_record, ns_to_stamp_fields,
-                                  stamp_fields_to_ns)
+from puma_osc.ros.records import (
+    decode_record,
+    encode_record,
+    ns_to_stamp_fields,
+    stamp_fields_to_ns,
+)
 
 DYNAMICS_FIELDS = ('stamp', 'q', 'x', 'Lambda', 'Pi', 'p', 'cond')
 STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 's', 'phi', 'k', 'k_d',

@@ -9,6 +9,8 @@ Matrices are stored row-major. Stamps are stored as two exact float64 values (se
 documents the fields of ``/osc/dynamics`` and ``/osc/state``.
 """
 
+import array
+
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
@@ -30,17 +32,27 @@ def stamp_fields_to_ns(fields) -> int:
     return int(round(fields[0])) * 1_000_000_000 + int(round(fields[1]))
 
 
+_LAYOUTS = {}
+
+
 def encode_record(fields: dict) -> Float64MultiArray:
-    """Pack ``{name: array}`` (scalars, vectors, matrices) into a Float64MultiArray."""
-    dims, chunks, offset = [], [], 0
-    for name, value in fields.items():
-        flat = np.asarray(value, dtype=float).ravel()
-        dims.append(MultiArrayDimension(label=name, size=flat.size, stride=offset))
-        chunks.append(flat)
-        offset += flat.size
+    """Pack ``{name: array}`` (scalars, vectors, matrices) into a Float64MultiArray.
+
+    The layout of a given set of (name, size) is built once and shared (messages are only
+    read after publishing), which keeps this cheap enough for every servo tick.
+    """
+    flats = [np.asarray(value, dtype=float).ravel() for value in fields.values()]
+    key = tuple(zip(fields, (f.size for f in flats), strict=True))
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        dims, offset = [], 0
+        for name, size in key:
+            dims.append(MultiArrayDimension(label=name, size=size, stride=offset))
+            offset += size
+        layout = _LAYOUTS[key] = MultiArrayLayout(dim=dims, data_offset=0)
     msg = Float64MultiArray()
-    msg.layout = MultiArrayLayout(dim=dims, data_offset=0)
-    msg.data = np.concatenate(chunks).tolist() if chunks else []
+    msg.layout = layout
+    msg.data = array.array('d', np.concatenate(flats).tobytes()) if flats else []
     return msg
 
 
