@@ -133,9 +133,9 @@ def run(*args, cwd=None):
 
 def expected_columns():
     cols = ['t']
-    for name in ('x', 'xdot', 'x_tilde', 'nu', 'nu_dot', 's', 'phi', 'k', 'k_d', 'u_hat',
-                 'u_r', 'u_L', 'u', 'F'):
-        cols += [f'{name}_{i}' for i in range(M)]
+    for i in range(M):  # axis by axis, as issue 5 lists them
+        cols += [f'{name}_{i}' for name in ('x', 'xdot', 'x_tilde', 'nu', 'nu_dot', 's', 'phi',
+                                            'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u', 'F')]
     return cols + [f'tau_{j}' for j in range(6)] + ['dynamics_age']
 
 

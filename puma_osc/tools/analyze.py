@@ -41,9 +41,9 @@ Outputs, into ``--out DIR`` (default: the current directory; created if missing)
 ``--csv FILE``: the servo signals, one row per /osc/state message of the bag (every tick,
 also before the goal and holds), comma separated, one header line. Columns: ``t`` [s] (the
 stamp minus the stamp of the goal's first tick: negative before the goal), then for each
-field, its axes i = 0..m-1 (m = 3 planar X, Z, theta; 6 spatial X, Y, Z, a, b, c):
+operational axis i = 0..m-1 (m = 3 planar X, Z, theta; 6 spatial X, Y, Z, a, b, c):
 ``x_i, xdot_i, x_tilde_i, nu_i, nu_dot_i, s_i, phi_i, k_i, k_d_i, u_hat_i, u_r_i, u_L_i, u_i,
-F_i`` (i.e. x_0 .. x_{m-1}, then xdot_0 ..., field by field), then ``tau_0`` .. ``tau_5``
+F_i`` (axis by axis: x_0, xdot_0, ..., F_0, x_1, ...), then ``tau_0`` .. ``tau_5``
 [N m] and ``dynamics_age`` [s]. Values are written exactly (shortest round-trip decimal),
 NaN as ``nan``. With several bags, one file per bag: ``FILE`` with ``-<label>`` before its
 suffix (``servo.csv`` -> ``servo-sliding.csv``, ``servo-pd.csv``).
@@ -53,8 +53,7 @@ time (when the recorder received it) minus its header stamp (the stamp of the jo
 answers). In realtime both are on the ROS wall clock, so this is the joint state -> torque
 delay seen by the recorder (it includes DDS delivery to the recorder). In lockstep a recorder
 on sim time logs the sim clock, which stands still while the servo computes: the latency is
-0, or one tick (10 ms) when the recorder got the next /clock first - a count of sim ticks,
-not a measurement of compute time; with the recorder on the system clock and sim-time stamps
+not a measurement of compute time, so it is reported as null for lockstep runs; with the recorder on the system clock and sim-time stamps
 the difference is meaningless and is reported as null (``latency_clock``: 'mismatched').
 Otherwise ``latency_clock`` is 'system' or 'sim' as the recorder noted in the bag's metadata,
 else 'unknown'.
@@ -245,8 +244,8 @@ def unique_labels(labels: List[str]) -> List[str]:
 def csv_columns(m: int) -> List[str]:
     """The header of the CSV export for m operational axes (see the module doc)."""
     cols = ['t']
-    for name in CSV_AXIS_FIELDS:
-        cols += [f'{name}_{i}' for i in range(m)]
+    for i in range(m):  # axis by axis: x_0, xdot_0, ..., F_0, x_1, ...
+        cols += [f'{name}_{i}' for name in CSV_AXIS_FIELDS]
     cols += [f'tau_{j}' for j in range(N_JOINTS)] + ['dynamics_age']
     return cols
 
@@ -256,7 +255,8 @@ def write_csv(path: Path, series: analysis.ServoSeries) -> int:
     m = series.m
     k0 = analysis.goal_segment(series.column('goal_seq'))
     t = analysis.relative_time(series.stamp_ns, series.stamp_ns[k0])
-    blocks = [t[:, None]] + [series.fields[name] for name in CSV_AXIS_FIELDS] + \
+    blocks = [t[:, None]] + [series.fields[name][:, i:i + 1] for i in range(m)
+                             for name in CSV_AXIS_FIELDS] + \
         [series.fields['tau'], series.fields['dynamics_age']]
     table = np.hstack(blocks)
     if table.shape[1] != len(csv_columns(m)):
@@ -377,6 +377,9 @@ def analyze(opts) -> int:
             metrics['metadata_from']['vmax_mps'] = 'data'
         if bag.latencies_ms.size and metrics['latency_p50_ms'] is None:
             metrics['latency_clock'] = 'mismatched'
+        if metrics['mode'] == 'lockstep' or metrics['latency_clock'] == 'sim':
+            # the sim clock stands still while the graph computes: no latency to measure
+            metrics['latency_p50_ms'] = metrics['latency_p99_ms'] = None
         runs.append(metrics)
         if metrics['goal_seq'] == 0:
             print(f'analyze: {bag.path}: no goal was accepted; the whole bag is analysed as a '

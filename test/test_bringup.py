@@ -1,0 +1,90 @@
+"""bringup runs the paper experiment end to end; its lockstep metrics meet the targets."""
+
+import csv
+import json
+import subprocess
+
+import pytest
+
+from graph import executable
+
+PNG = b'\x89PNG\r\n\x1a\n'
+
+
+@pytest.fixture(scope='module')
+def paper_lockstep(tmp_path_factory):
+    """One lockstep bringup of the paper experiment (sliding and pd): (result, out dir)."""
+    import os
+    import random
+    out = tmp_path_factory.mktemp('paper')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    domain = random.SystemRandom().randrange(1, 101)
+    r = subprocess.run([executable('bringup'), '--experiment', 'paper', '--mode', 'lockstep',
+                        '--out', str(out), '--domain-id', str(domain)], env=env,
+                       capture_output=True, text=True, timeout=300)
+    return r, out
+
+
+def metrics(out):
+    runs = json.loads((out / 'metrics.json').read_text())['runs']
+    return {r['controller']: r for r in runs}
+
+
+def test_bringup_starts_and_stops_the_whole_graph_cleanly(paper_lockstep):
+    """Every phase is reported, every process exits 0 and each run's bag is closed."""
+    r, out = paper_lockstep
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    for controller in ('sliding', 'pd'):
+        assert f'{controller}: all processes exited 0, bag closed' in r.stdout
+        assert (out / 'bags' / controller / 'metadata.yaml').exists()
+    assert 'graph ready' in r.stdout and 'arrived' in r.stdout
+
+
+def test_lockstep_sliding_run_meets_the_fidelity_targets(paper_lockstep):
+    """Sliding: starts outside the layer and enters within 0.1 s, straight to 0.5 mm, cruises
+    within 3 % of V_max, final error <= 0.1 mm, settles to 1 mm within 1.2 s, no saturation."""
+    _, out = paper_lockstep
+    m = metrics(out)['sliding']
+    assert m['starts_outside_boundary_layer'] is True
+    assert m['boundary_layer_entry_s'] <= 0.1
+    assert m['path_deviation_max_m'] <= 0.5e-3
+    assert abs(m['cruise_speed_mps'] / m['vmax_mps'] - 1.0) <= 0.03
+    assert m['final_error_m'] <= 0.1e-3
+    assert m['settle_time_s'] <= 1.2
+    assert m['saturation_fraction'] == 0.0
+    assert m['servo_rate_hz'] == pytest.approx(100.0, rel=1e-3)
+    assert m['parameter_rate_hz'] == pytest.approx(50.0, rel=1e-3)
+
+
+def test_pd_run_shows_the_poor_coordination(paper_lockstep):
+    """PD of eq. (13): path deviation >= 10 mm and at least 20 times the sliding run's."""
+    _, out = paper_lockstep
+    m = metrics(out)
+    assert m['pd']['path_deviation_max_m'] >= 10e-3
+    assert m['pd']['path_deviation_max_m'] >= 20 * m['sliding']['path_deviation_max_m']
+
+
+def test_figures_and_csv_are_written(paper_lockstep):
+    """The paper's figures are PNG files; the CSV has the documented header."""
+    _, out = paper_lockstep
+    for name in ('trajectory', 'velocity_horizontal', 'velocity_vertical', 'nu',
+                 'sliding_surface', 'u_hat', 'u_r', 'u_L', 'u_total', 'x2'):
+        data = (out / f'{name}.png').read_bytes()
+        assert data.startswith(PNG) and len(data) > 5000, name
+    with open(out / 'signals-sliding.csv') as f:
+        header = next(csv.reader(f))
+    assert header[:3] == ['t', 'x_0', 'xdot_0'] and header[-1] == 'dynamics_age'
+    assert len(header) == 1 + 3 * 14 + 6 + 1
+
+
+def test_a_node_that_dies_is_reported_and_the_rest_stopped(tmp_path, ros_env):
+    """A servo that exits at start-up is named with its last log lines; bringup exits 1."""
+    scenario = tmp_path / 'broken.yaml'
+    scenario.write_text('servo: {cond_slow: 200.0, cond_hold: 100.0}\n')
+    r = subprocess.run([executable('bringup'), '--experiment', 'paper', '--mode', 'lockstep',
+                        '--controllers', 'sliding', '--scenario', str(scenario), '--out',
+                        str(tmp_path / 'out'), '--domain-id', ros_env['ROS_DOMAIN_ID']],
+                       env=ros_env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1
+    assert 'servo' in r.stderr and 'cond_hold must be larger than cond_slow' in r.stderr
+    assert 'Traceback' not in r.stdout
