@@ -73,7 +73,8 @@ def pose_to_x(osm: OperationalSpaceModel, position, quaternion, plane_y: float) 
                                 f'{position.tolist()}, orientation {quat.tolist()}')
     norm = float(np.linalg.norm(quat))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
-        raise InvalidInputError(f'goal: the orientation quaternion must have norm 1, has {norm:.6g}')
+        raise InvalidInputError(
+            f'goal: the orientation quaternion must have norm 1, has {norm:.6g}')
     R = quaternion_to_matrix(*(quat / norm))
     if osm.coords == 'planar':
         off = position[1] - plane_y

@@ -59,7 +59,7 @@ def main(args=None):
         q = robot.Q_PAPER_START.copy()
         if coords == 'spatial':
             q[3], q[5] = 0.3, 0.2
-        ev = _times(lambda: osm.evaluate(q), ns.n)
+        ev = _times(lambda osm=osm, q=q: osm.evaluate(q), ns.n)
         fl = _times(_floor_fn(osm, q), ns.n)
         med, p99, fmed = np.median(ev), np.percentile(ev, 99), np.median(fl)
         print(f'{coords:8} {med:8.1f}us {p99:8.1f}us {fmed:9.1f}us {med / fmed:6.2f}  '
