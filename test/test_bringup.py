@@ -4,9 +4,8 @@ import csv
 import json
 import subprocess
 
-import pytest
-
 from graph import executable
+import pytest
 
 PNG = b'\x89PNG\r\n\x1a\n'
 
