@@ -129,6 +129,7 @@ class ServoNode(Node):
         self.dt = 1.0 / self.rate_hz
         self.law = ServoLaw(self.controller, self.gains, self.layout, self.dt)
         self.param_period_ns = int(round(1e9 / self.parameter_rate_hz))
+        self.dynamics_timeout_ns = int(round(self.dynamics_timeout * 1e9))
 
         self.latest_state = None  # (msg, wall time received)
         self.dynamics = {}  # stamp_ns -> Dynamics (the last few)
@@ -343,7 +344,8 @@ class ServoNode(Node):
             self._hold(STATUS_WAITING, 'no dynamics received yet', msg, kin)
             return
         age = (stamp - dyn.stamp_ns) * 1e-9
-        if abs(age) > self.dynamics_timeout:
+        # In whole nanoseconds: 60 ms = 3 periods is not older than a 60 ms timeout.
+        if abs(stamp - dyn.stamp_ns) > self.dynamics_timeout_ns:
             self._hold(STATUS_HOLD_NO_DATA, f'dynamics are {age * 1e3:.0f} ms old (timeout '
                        f'{self.dynamics_timeout * 1e3:g} ms)', msg, kin, age)
             return
