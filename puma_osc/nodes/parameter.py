@@ -13,6 +13,7 @@ defined is not published (the servo then holds when its dynamics grow old) and i
 
 import sys
 
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -111,7 +112,7 @@ class ParameterNode(Node):
 
 
 def main(args=None):
-    sys.exit(run(ParameterNode, args))
+    sys.exit(run(ParameterNode, args, executor_class=EventsExecutor))
 
 
 if __name__ == '__main__':

@@ -29,6 +29,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -423,7 +424,7 @@ class ServoNode(Node):
 
 
 def main(args=None):
-    sys.exit(run(ServoNode, args))
+    sys.exit(run(ServoNode, args, executor_class=EventsExecutor))
 
 
 if __name__ == '__main__':
