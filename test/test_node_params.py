@@ -90,7 +90,7 @@ def _cases():
             yield pytest.param(name, param, id=f'{name}.{param}', marks=marks)
 
 
-@pytest.mark.parametrize('name, param', _cases())
+@pytest.mark.parametrize('name, param', list(_cases()))
 def test_code_default_matches_the_yaml(declared, name, param):
     """The node's code default of the parameter equals the value in config/<node>.yaml."""
     documented = yaml_parameters(name)[param]
