@@ -26,7 +26,7 @@ servo:
     # would start inside it, against the paper's own report. We use ten times less,
     # 0.2 /in = 7.874 /m; `bounds` derives the value the theory asks for from the model error.
     alpha_1_position: 7.874015748031496      # [1/m]                  Table 1: 2.0 /in (see above)
-    alpha_1_orientation: 20.666708000000003  # [rad/m^2]             (7.874 x 2.625)
+    alpha_1_orientation: 20.66670800008267   # [rad/m^2]             (7.874 x 2.625)
     beta_0: 1.2                    # beta_0, gain margin [-]           Table 1: 1.2
     g_0: 1.0                       # g_0, gain estimate [-]            Table 1: 1.0
     eta_position: 0.1              # eta [m/s^2]                       not in Table 1 (ours)
@@ -36,7 +36,7 @@ servo:
     k_L_position: 7.62             # k_L [m/s^2]                       Table 1: 300.0 in/s^2
     k_L_orientation: 20.0          # [rad/s^2]                         (7.62 x 2.625)
     alpha_L_position: 0.07366      # alpha_L [m/s]                     Table 1: 2.9 in/s
-    alpha_L_orientation: 0.19333333333333333 # [rad/s]                (0.07366 x 2.625)
+    alpha_L_orientation: 0.1933333333333333  # [rad/s]                (0.07366 x 2.625)
     # --- PD baselines ---
     kv: 35.0                       # k_v [1/s] of eqs. (13)-(14): lambda, equal bandwidth
     kp: 1225.0                     # k_p [1/s^2] of eq. (13): lambda k_v, so k_p / k_v = lambda
