@@ -41,8 +41,6 @@ GOAL_DOWN = PAPER['goals'][0]  # 0.30 m straight down from the start pose, pitch
 PLANE_Y = GOAL_DOWN['xyz'][1]
 X_START = OperationalSpaceModel(build_model(), 'planar').forward(robot.Q_PAPER_START)
 GOAL_UP_FROM_BOTTOM = {'xyz': [X_START[0], PLANE_Y, X_START[1]], 'pitch': float(X_START[2])}
-GOAL_UP_FROM_START = {'xyz': [X_START[0], PLANE_Y, X_START[1] + 0.30],
-                      'pitch': float(X_START[2])}
 
 
 def env_for_graph() -> dict:
@@ -212,10 +210,14 @@ class Graph:
 def start_lockstep_move(name, log_dir, goal, sim=None, servo=None) -> Graph:
     """A lockstep graph whose servo has ``goal`` from tick 0."""
     g = Graph(name, log_dir, 'lockstep', sim=sim, servo=servo)
-    g.start('sim')
-    g.start('servo')
-    g.preset_goal(goal)
-    g.start('parameter')
+    try:
+        g.start('sim')
+        g.start('servo')
+        g.preset_goal(goal)
+        g.start('parameter')
+    except BaseException:
+        g.stop()
+        raise
     return g
 
 
@@ -261,7 +263,10 @@ def paper_run(tmp_path_factory):
     """Lockstep graph with the paper goal from tick 0, run until 1 s after the move's end."""
     g = start_lockstep_move('paper', tmp_path_factory.mktemp('paper'), GOAL_DOWN)
     n = ticks_for_move(0.30)
-    assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0), g.logs()
+    if not g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0):
+        logs = g.logs()
+        g.stop()
+        raise AssertionError(f'the paper move did not run its {n} ticks\n{logs}')
     g.compared_ticks = n
     yield g
     codes = g.stop()
@@ -486,7 +491,10 @@ def realtime_graph(tmp_path_factory):
     g = Graph('realtime', tmp_path_factory.mktemp('realtime'), 'realtime', joint_states=False)
     for node in ('sim', 'parameter', 'servo'):
         g.start(node)
-    assert g.peer.spin_until(lambda: len(g.peer.records) > 20, 60.0), g.logs()
+    if not g.peer.spin_until(lambda: len(g.peer.records) > 20, 60.0):
+        logs = g.logs()
+        g.stop()
+        raise AssertionError(f'no /osc/state from the realtime graph\n{logs}')
     yield g
     codes = g.stop()
     assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
