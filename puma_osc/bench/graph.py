@@ -1,0 +1,495 @@
+"""Benchmark of the controller nodes: compute per tick in-process, then the live graph.
+
+    python -m puma_osc.bench.graph [--seconds 10] [--skip-graph]
+
+(a) In-process (rclpy initialised, nothing spinning): a closed loop of the PyBullet plant
+    (1 kHz, joints 1, 4, 6 held), ``ParameterNode._evaluate`` every 20 ms and
+    ``ServoNode._tick`` every 10 ms records the inputs of the paper move down and back up; the
+    recorded (joint state, dynamics) pairs are then replayed into a fresh ServoNode and timed:
+    ``_tick`` whole, and its parts (kinematics, the law alone, F and J^T F, encoding the
+    /osc/state record, the two publishes - publishers without subscribers); the parameter
+    node's ``_evaluate`` per evaluation and the model evaluation alone.
+(b) REALTIME graph: sim, parameter and servo in their own processes (loopback, a random
+    ROS_DOMAIN_ID in 150-200), the paper move down and up again while a subscriber in this
+    process records /osc/state, /osc/dynamics and /joint_torques for ``--seconds``. Figures:
+      - rates: messages per second of /osc/state and /osc/dynamics, counted by their receive
+        times, and from their stamps (records over the stamp span);
+      - tick jitter: |interval - 10 ms| of consecutive /joint_torques, with the DDS receive
+        timestamps of this subscriber (MessageInfo.received_timestamp, system clock) - the
+        servo's own stamps are joint-state stamps, quantised to the sim's 1 ms samples;
+      - latency: received_timestamp of a /joint_torques minus its header.stamp (the stamp of
+        the joint state it answers, the sim's ROS clock = the system clock in realtime).
+    The servo's own compute summary (its log line at exit) and the sim's real-time factor are
+    printed too.
+Targets (issue 4): servo compute p99 <= 100 us; rates >= 99.5 % of nominal; jitter p99 <= 1 ms;
+latency p50 <= 1 ms, p99 <= 2 ms. No asserts: the figures depend on the machine and its load.
+"""
+
+import argparse
+import os
+from pathlib import Path
+import random
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from puma_osc import goals, robot
+from puma_osc.opspace import velocity_products
+from puma_osc.ros import qos
+from puma_osc.ros.joints import joint_state_msg, read_joint_state
+from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_state
+
+NS = 1_000_000_000
+SERVO_PERIOD_NS = 10_000_000
+PARAMETER_PERIOD_NS = 20_000_000
+PLANE_Y = -0.15005
+MOVE = 0.30  # [m]
+TARGETS = {'compute_p99_us': 100.0, 'rate_fraction': 0.995, 'jitter_p99_ms': 1.0,
+           'latency_p50_ms': 1.0, 'latency_p99_ms': 2.0}
+
+
+def _stats(us) -> str:
+    us = np.asarray(us, dtype=float)
+    return f'median {np.median(us):8.1f}   p99 {np.percentile(us, 99):8.1f}'
+
+
+def _row(label: str, us, target=None):
+    line = f'  {label:44} {_stats(us)} us'
+    if target is not None:
+        p99 = float(np.percentile(us, 99))
+        line += f'   (target p99 <= {target:g} us: {"met" if p99 <= target else "MISSED"})'
+    print(line)
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+def _goal_msg(x_goal) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = 'base_link'
+    msg.header.stamp = _stamp(time.time_ns())
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = \
+        float(x_goal[0]), PLANE_Y, float(x_goal[1])
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = goals.pitch_quaternion(float(x_goal[2]))
+    return msg
+
+
+# -- (a) in-process -------------------------------------------------------------------------
+
+
+def record_inputs(seconds_per_move: float = 2.0):
+    """Closed loop plant + parameter + servo in this process; the servo's inputs per tick.
+
+    Returns [(joint-state msg, Dynamics, goal msg or None)] and the parameter node's inputs.
+    """
+    from puma_osc.nodes.parameter import ParameterNode
+    from puma_osc.nodes.servo import ServoNode
+    from sim_bridge.plant import Plant, PlantOptions
+
+    servo, param = ServoNode(), ParameterNode()
+    plant = Plant(PlantOptions(held_joints=tuple(robot.PLANAR_HELD)))
+    try:
+        plant.release_brakes()
+        x0 = servo.osm.forward(robot.Q_PAPER_START)
+        goal_list = [x0 - np.array([0.0, MOVE, 0.0]), x0]
+        ticks_per_move = int(seconds_per_move * NS / SERVO_PERIOD_NS)
+        inputs, dyn = [], None
+        for k in range(ticks_per_move * len(goal_list)):
+            s = plant.state()
+            js = joint_state_msg(_stamp(k * SERVO_PERIOD_NS), s.q, s.qdot, s.effort)
+            if (k * SERVO_PERIOD_NS) % PARAMETER_PERIOD_NS == 0:
+                param._evaluate(js)
+                dyn = decode_dynamics(param.last_msg)
+            goal = None
+            if k % ticks_per_move == 0 and k > 0 or k == 1:
+                goal = _goal_msg(goal_list[(k // ticks_per_move)])
+                servo._on_goal(goal)
+            servo._tick(js, dyn)
+            inputs.append((js, dyn, goal))
+            plant.set_command(np.array(servo.last_torque_msg.effort))
+            plant.step(10)
+        return inputs, servo.goal_seq
+    finally:
+        plant.close()
+        servo.destroy_node()
+        param.destroy_node()
+
+
+def _timed(fn, args_list, repeat: int = 1) -> np.ndarray:
+    clock = time.perf_counter
+    out = []
+    for _ in range(repeat):
+        for args in args_list:
+            t0 = clock()
+            fn(*args)
+            out.append(clock() - t0)
+    return np.array(out) * 1e6
+
+
+def bench_in_process(repeat: int = 5):
+    from puma_osc.nodes.parameter import ParameterNode
+    from puma_osc.nodes.servo import ServoLaw, ServoNode
+
+    inputs, n_goals = record_inputs()
+    print(f'(a) in-process, {len(inputs)} recorded servo ticks (paper move down and up, '
+          f'{n_goals} goals accepted), replayed {repeat} times')
+    servo = ServoNode()
+    try:
+        # _tick whole: a fresh node, the goals at the same ticks as recorded; and the part up
+        # to the /joint_torques publish (what the joint state -> torque latency sees).
+        times, to_torque = [], []
+        clock = time.perf_counter
+        publish = servo.torque_pub.publish
+        published_at = []
+
+        def timed_publish(msg):
+            published_at.append(clock())
+            publish(msg)
+
+        servo.torque_pub.publish = timed_publish
+        for r in range(repeat):
+            servo.law.reset()
+            for js, dyn, goal in inputs:
+                if goal is not None:
+                    servo._on_goal(goal)
+                published_at.clear()
+                t0 = clock()
+                servo._tick(js, dyn)
+                times.append(clock() - t0)
+                if published_at:
+                    to_torque.append(published_at[0] - t0)
+            if r == 0:
+                ticks_ok = servo.ticks
+        servo.torque_pub.publish = publish
+        skip = len(inputs)  # the first pass warms up
+        _row('servo ServoNode._tick (whole)', np.array(times[skip:] or times) * 1e6,
+             TARGETS['compute_p99_us'])
+        _row('  _tick up to the /joint_torques publish',
+             np.array(to_torque[skip:] or to_torque) * 1e6)
+        print(f'    ({ticks_ok} of {len(inputs)} ticks of the first pass published torques)')
+
+        # Its parts, on the same inputs.
+        osm = servo.osm
+        states = [read_joint_state(js) for js, _, _ in inputs]
+        _row('  read_joint_state', _timed(read_joint_state, [(js,) for js, _, _ in inputs],
+                                          repeat))
+        _row('  osm.kinematics (x, xdot, J, cond)', _timed(osm.kinematics, states, repeat))
+        kins = [osm.kinematics(q, qdot) for q, qdot in states]
+        goal_x = [r['x_goal'] for r in _replay_records(inputs)]
+        x_tildes = [osm.task_error(k.x, g) for k, g in zip(kins, goal_x, strict=True)]
+        law = ServoLaw(servo.controller, servo.gains, servo.layout, servo.dt)
+        law_args = [(xt, k.xdot, 1.0) for xt, k in zip(x_tildes, kins, strict=True)]
+        _row('  ServoLaw.step (the law alone)', _timed(law.step, law_args, repeat),
+             TARGETS['compute_p99_us'])
+        sig = law.step(*law_args[len(law_args) // 4])
+        dyns = [d for _, d, _ in inputs]
+
+        def force(dyn, kin):
+            F = dyn.Lambda @ sig['u'] + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
+            tau = osm.joint_torques(kin.J, F)
+            np.clip(tau, -robot.TAU_MAX, robot.TAU_MAX)
+
+        _row('  F (8), J^T F (7), clip', _timed(force, list(zip(dyns, kins, strict=True)),
+                                                repeat))
+        fields = _replay_records(inputs)
+        _row('  encode_state (/osc/state record)',
+             _timed(lambda f: encode_state(f), [(f,) for f in fields], repeat))
+        torque = joint_state_msg(_stamp(0), effort=np.zeros(6))
+        _row('  joint_state_msg (torque message)',
+             _timed(lambda: joint_state_msg(_stamp(0), effort=np.zeros(6)), [()] * len(fields),
+                    repeat))
+        _row('  publish /joint_torques', _timed(servo.torque_pub.publish,
+                                                [(torque,)] * len(fields), repeat))
+        state_msg = encode_state(fields[len(fields) // 4])
+        _row('  publish /osc/state', _timed(servo.state_pub.publish,
+                                            [(state_msg,)] * len(fields), repeat))
+    finally:
+        servo.destroy_node()
+
+    param = ParameterNode()
+    try:
+        evals = [(js,) for js, _, _ in inputs
+                 if int(js.header.stamp.nanosec) % PARAMETER_PERIOD_NS == 0]
+        times = []
+        for _ in range(repeat):
+            param.last_evaluated_ns = None
+            times.append(_timed(lambda js: (setattr(param, 'last_evaluated_ns', None),
+                                            param._evaluate(js)), evals))
+        _row('parameter ParameterNode._evaluate (whole)', np.concatenate(times))
+        qs = [(read_joint_state(js)[0],) for (js,) in evals]
+        _row('  osm.evaluate (Lambda, Pi, p)', _timed(param.osm.evaluate, qs, repeat))
+    finally:
+        param.destroy_node()
+
+
+def _replay_records(inputs):
+    """The /osc/state fields of the recorded ticks (decoded from a replay)."""
+    cache = getattr(_replay_records, 'cache', None)
+    if cache is not None and cache[0] is inputs:
+        return cache[1]
+    from puma_osc.nodes.servo import ServoNode
+    servo = ServoNode()
+    out = []
+    try:
+        published = []
+        servo.state_pub.publish = published.append  # capture instead of sending
+        for js, dyn, goal in inputs:
+            if goal is not None:
+                servo._on_goal(goal)
+            n = len(published)
+            servo._tick(js, dyn)
+            if len(published) > n:
+                r = decode_state(published[-1])
+                r['stamp'] = r.pop('stamp_ns')
+                out.append(r)
+    finally:
+        servo.destroy_node()
+    _replay_records.cache = (inputs, out)
+    return out
+
+
+# -- (b) the realtime graph -------------------------------------------------------------------
+
+
+def _executable(name: str) -> str:
+    path = Path(sys.executable).parent / name
+    if not path.exists():
+        raise SystemExit(f'{path} not found: install the package first')
+    return str(path)
+
+
+def _config_dir() -> Path:
+    for candidate in (Path(sys.prefix) / 'share' / 'puma_osc' / 'config',
+                      Path(__file__).resolve().parents[2] / 'config'):
+        if (candidate / 'servo.yaml').exists():
+            return candidate
+    raise SystemExit('config/servo.yaml not found')
+
+
+class Recorder:
+    """This process's node on the graph's domain: goals out; receive times and stamps in."""
+
+    def __init__(self, domain_id: int):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('bench_graph', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)  # (EventsExecutor
+        # of rclpy 7.1 fails on callbacks that take a MessageInfo)
+        self.executor.add_node(self.node)
+        self.recording = False
+        self.state, self.dynamics, self.torques = [], [], []  # (stamp_ns, received_ns)
+        self.last_state = None
+        self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
+        self.node.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
+                                      qos.STATE)
+        self.node.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
+                                      qos.DYNAMICS)
+        self.node.create_subscription(JointState, '/joint_torques', self._on_torque,
+                                      qos.JOINT_TORQUES)
+
+    @staticmethod
+    def _received(info) -> int:
+        t = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
+        return t or time.time_ns()
+
+    def _on_state(self, msg, info):
+        self.last_state = msg
+        if self.recording:
+            s = msg.layout.dim[0]  # 'stamp' (sec, nanosec)
+            sec, nsec = msg.data[s.stride], msg.data[s.stride + 1]
+            self.state.append((int(sec) * NS + int(nsec), self._received(info)))
+
+    def _on_dynamics(self, msg, info):
+        if self.recording:
+            s = msg.layout.dim[0]
+            sec, nsec = msg.data[s.stride], msg.data[s.stride + 1]
+            self.dynamics.append((int(sec) * NS + int(nsec), self._received(info)))
+
+    def _on_torque(self, msg, info):
+        if self.recording:
+            self.torques.append((msg.header.stamp.sec * NS + msg.header.stamp.nanosec,
+                                 self._received(info)))
+
+    def spin_for(self, seconds: float, until=None):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+            if until is not None and until():
+                return True
+        return False
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _rate(pairs, nominal_hz: float, seconds: float) -> str:
+    if len(pairs) < 2:
+        return 'no messages'
+    stamps = np.array([s for s, _ in pairs], dtype=np.int64)
+    recv = np.array([r for _, r in pairs], dtype=np.int64)
+    by_recv = (len(pairs) - 1) / ((recv[-1] - recv[0]) / NS)
+    unique = np.unique(stamps)
+    by_stamp = (len(unique) - 1) / ((unique[-1] - unique[0]) / NS)
+    ok = min(by_recv, by_stamp) >= TARGETS['rate_fraction'] * nominal_hz
+    return (f'{by_recv:7.2f} Hz by receive time, {by_stamp:7.2f} Hz by stamps '
+            f'({len(pairs)} messages, {len(unique)} distinct stamps in {seconds:g} s; '
+            f'target >= {TARGETS["rate_fraction"] * nominal_hz:g} Hz: '
+            f'{"met" if ok else "MISSED"})')
+
+
+EXECUTORS = {'single': 'rclpy.executors.SingleThreadedExecutor',
+             'events': 'rclpy.experimental.EventsExecutor'}
+NODE_CLASSES = {'servo': 'puma_osc.nodes.servo.ServoNode',
+                'parameter': 'puma_osc.nodes.parameter.ParameterNode'}
+
+
+def _node_command(node: str, executor: str) -> list:
+    """The installed console script, or the node class run with a chosen executor."""
+    if executor == 'installed':
+        return [_executable(node)]
+    (cmod, cname), (emod, ename) = (s.rsplit('.', 1) for s in (NODE_CLASSES[node],
+                                                                 EXECUTORS[executor]))
+    code = (f'import sys; from {cmod} import {cname}; from {emod} import {ename}; '
+            f'from puma_osc.nodes.common import run; '
+            f'sys.exit(run({cname}, sys.argv, executor_class={ename}))')
+    return [sys.executable, '-c', code]
+
+
+def _free_domain(tries: int = 10):
+    """(Recorder, domain id) of a domain in 150-200 where no other node shows up in 1.5 s."""
+    rng = random.SystemRandom()
+    for _ in range(tries):
+        domain = rng.randrange(150, 201)
+        rec = Recorder(domain)
+        rec.spin_for(1.5)
+        others = [n for n, _ in rec.node.get_node_names_and_namespaces() if n != 'bench_graph']
+        if not others:
+            return rec, domain
+        rec.close()
+    raise SystemExit('no free ROS domain id in 150-200')
+
+
+def bench_graph(seconds: float, executor: str = 'installed'):
+    rec, domain = _free_domain()
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
+    env.pop('ROS_STATIC_PEERS', None)
+    config = _config_dir()
+    logdir = Path(tempfile.mkdtemp(prefix='bench_graph_'))
+    cmds = {
+        'sim': [_executable('sim'), '--ros-args', '-p', 'held_joints:=[1,4,6]'],
+        'parameter': _node_command('parameter', executor) + [
+            '--ros-args', '--params-file', str(config / 'parameter.yaml')],
+        'servo': _node_command('servo', executor) + [
+            '--ros-args', '--params-file', str(config / 'servo.yaml')],
+    }
+    how = 'as installed' if executor == 'installed' else f'with the {executor} executor'
+    print(f'\n(b) REALTIME graph: sim, parameter, servo ({how}) in their own processes, domain '
+          f'{domain}, logs in {logdir}')
+    procs = {}
+    try:
+        for name, cmd in cmds.items():
+            log = open(logdir / f'{name}.log', 'w')
+            procs[name] = (subprocess.Popen(cmd, env=env,
+                                            stdout=log, stderr=subprocess.STDOUT,
+                                            start_new_session=True), log)
+        if not rec.spin_for(60.0, until=lambda: rec.last_state is not None):
+            raise SystemExit('no /osc/state within 60 s')
+        rec.spin_for(2.0)  # warm-up
+        x0 = decode_state(rec.last_state)['x'].copy()
+        goal_list = [x0 - np.array([0.0, MOVE, 0.0]), x0]
+        rec.recording = True
+        t0 = time.monotonic()
+        k = 0
+        while time.monotonic() - t0 < seconds:
+            rec.goal_pub.publish(_goal_msg(goal_list[k % 2]))
+            k += 1
+            rec.spin_for(min(2.5, seconds - (time.monotonic() - t0)))
+        rec.recording = False
+    finally:
+        rec.close()
+        for popen, _ in procs.values():
+            if popen.poll() is None:
+                popen.send_signal(signal.SIGINT)
+        for popen, log in procs.values():
+            try:
+                popen.wait(15.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(popen.pid, signal.SIGKILL)
+                popen.wait()
+            log.close()
+    logs = {name: (logdir / f'{name}.log').read_text() for name in procs}
+    print(f'  {k} goals sent during {seconds:g} s (the paper move down, then up, ...)')
+    print(f'  servo rate:      {_rate(rec.state, 100.0, seconds)}')
+    print(f'  parameter rate:  {_rate(rec.dynamics, 50.0, seconds)}')
+    print(f'  torque rate:     {_rate(rec.torques, 100.0, seconds)}')
+    if len(rec.torques) > 2:
+        stamps = np.array([s for s, _ in rec.torques], dtype=np.int64)
+        recv = np.array([r for _, r in rec.torques], dtype=np.int64)
+        jitter_ms = np.abs(np.diff(recv) - SERVO_PERIOD_NS) / 1e6
+        stamp_jitter_ms = np.abs(np.diff(stamps) - SERVO_PERIOD_NS) / 1e6
+        latency_ms = (recv - stamps) / 1e6
+        p99j = np.percentile(jitter_ms, 99)
+        print(f'  tick jitter |interval - 10 ms|, /joint_torques receive times: median '
+              f'{np.median(jitter_ms):.3f} ms, p99 {p99j:.3f} ms, max {jitter_ms.max():.3f} ms '
+              f'(target p99 <= 1 ms: {"met" if p99j <= 1.0 else "MISSED"})')
+        print(f'    the same on the stamps (1 ms joint-state samples): median '
+              f'{np.median(stamp_jitter_ms):.3f} ms, p99 {np.percentile(stamp_jitter_ms, 99):.3f}'
+              f' ms')
+        p50, p99 = np.percentile(latency_ms, [50, 99])
+        print(f'  latency joint state -> torque (receive time - stamp): p50 {p50:.3f} ms '
+              f'(target <= 1 ms: {"met" if p50 <= 1.0 else "MISSED"}), p99 {p99:.3f} ms '
+              f'(target <= 2 ms: {"met" if p99 <= 2.0 else "MISSED"}), max '
+              f'{latency_ms.max():.3f} ms')
+    m = re.search(r'(\d+) ticks; compute per tick median (\d+) us, p99 (\d+) us', logs['servo'])
+    if m:
+        print(f'  as the servo logs it at exit (whole run): {m.group(1)} ticks, '
+              f'compute per tick median {m.group(2)} us, p99 {m.group(3)} us')
+    m = re.search(r'realtime summary: RTF ([\d.]+).*?overruns (\d+)', logs['sim'])
+    if m:
+        print(f'  sim: real-time factor {m.group(1)}, overruns {m.group(2)}')
+    for name, text in logs.items():
+        if 'Traceback' in text:
+            print(f'  {name} log has a Traceback: see {logdir / (name + ".log")}')
+
+
+def main(args=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--seconds', type=float, default=10.0, help='realtime recording [s]')
+    ap.add_argument('--repeat', type=int, default=5, help='in-process replays of the inputs')
+    ap.add_argument('--skip-graph', action='store_true', help='only the in-process part')
+    ap.add_argument('--skip-in-process', action='store_true', help='only the graph part')
+    ap.add_argument('--executor', choices=['installed', *EXECUTORS], default='installed',
+                    help='executor of the parameter and servo processes: as their console '
+                         'scripts have it, or single (SingleThreadedExecutor) / events '
+                         '(EventsExecutor) for a comparison')
+    ns = ap.parse_args(args)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randrange(150, 201)))
+    if not ns.skip_in_process:
+        rclpy.init(args=[])
+        try:
+            bench_in_process(ns.repeat)
+        finally:
+            rclpy.try_shutdown()
+    if not ns.skip_graph:
+        bench_graph(ns.seconds, ns.executor)
+
+
+if __name__ == '__main__':
+    main()
