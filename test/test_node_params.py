@@ -75,19 +75,10 @@ def test_the_yaml_lists_exactly_the_declared_parameters(declared, name):
     assert sorted(declared[name]) == sorted(yaml_parameters(name))
 
 
-# Found by this test; the fix belongs in config/servo.yaml (print the code's value there).
-KNOWN_MISMATCHES = {
-    ('servo', 'alpha_1_orientation'): 'config/servo.yaml has 20.666708000000003, the code '
-                                      '7.874015748031496 * omega_max / V_max = 20.66670800008267',
-}
-
-
 def _cases():
     for name in sorted(NODES):
         for param in yaml_parameters(name):
-            reason = KNOWN_MISMATCHES.get((name, param))
-            marks = [pytest.mark.xfail(reason=reason, strict=True)] if reason else []
-            yield pytest.param(name, param, id=f'{name}.{param}', marks=marks)
+            yield pytest.param(name, param, id=f'{name}.{param}')
 
 
 @pytest.mark.parametrize('name, param', list(_cases()))
