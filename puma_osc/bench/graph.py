@@ -26,6 +26,7 @@ latency p50 <= 1 ms, p99 <= 2 ms. No asserts: the figures depend on the machine 
 """
 
 import argparse
+import json
 import os
 from pathlib import Path
 import random
@@ -42,7 +43,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from puma_osc import goals, robot
 from puma_osc.opspace import velocity_products
@@ -291,6 +292,8 @@ class Recorder:
         self.executor.add_node(self.node)
         self.recording = False
         self.state, self.dynamics, self.torques = [], [], []  # (stamp_ns, received_ns)
+        self.goals_sent = []  # system time [ns]
+        self.goal_answers = {}  # goal stamp [ns] -> receive time of its /osc/goal_status
         self.last_state = None
         self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
         self.node.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
@@ -299,6 +302,8 @@ class Recorder:
                                       qos.DYNAMICS)
         self.node.create_subscription(JointState, '/joint_torques', self._on_torque,
                                       qos.JOINT_TORQUES)
+        self.node.create_subscription(String, '/osc/goal_status', self._on_status,
+                                      qos.GOAL_STATUS)
 
     @staticmethod
     def _received(info) -> int:
@@ -317,6 +322,9 @@ class Recorder:
             s = msg.layout.dim[0]
             sec, nsec = msg.data[s.stride], msg.data[s.stride + 1]
             self.dynamics.append((int(sec) * NS + int(nsec), self._received(info)))
+
+    def _on_status(self, msg, info):
+        self.goal_answers[int(json.loads(msg.data)['stamp_ns'])] = self._received(info)
 
     def _on_torque(self, msg, info):
         if self.recording:
@@ -370,6 +378,34 @@ def _node_command(node: str, executor: str) -> list:
     return [sys.executable, '-c', code]
 
 
+GOAL_SHADOW_NS = 100_000_000  # [ns] after a goal, left out of the second set of figures
+
+
+def _timing(torques, label: str, shadow=None):
+    """Tick jitter and latency of /joint_torques (stamp, receive time) pairs; ``shadow``:
+    goal times [ns] whose next GOAL_SHADOW_NS are left out (intervals ending there too)."""
+    stamps = np.array([s for s, _ in torques], dtype=np.int64)
+    recv = np.array([r for _, r in torques], dtype=np.int64)
+    keep = np.ones(recv.size, bool)
+    for g in shadow or ():
+        keep &= ~((recv >= g) & (recv < g + GOAL_SHADOW_NS))
+    interval_keep = keep[1:] & keep[:-1]
+    jitter_ms = (np.abs(np.diff(recv) - SERVO_PERIOD_NS) / 1e6)[interval_keep]
+    stamp_jitter_ms = (np.abs(np.diff(stamps) - SERVO_PERIOD_NS) / 1e6)[interval_keep]
+    latency_ms = ((recv - stamps) / 1e6)[keep]
+    print(f'  {label} ({int(keep.sum())} torques):')
+    p99j = np.percentile(jitter_ms, 99)
+    print(f'    tick jitter |interval - 10 ms|, receive times: median {np.median(jitter_ms):.3f} '
+          f'ms, p99 {p99j:.3f} ms, max {jitter_ms.max():.3f} ms (target p99 <= 1 ms: '
+          f'{"met" if p99j <= 1.0 else "MISSED"})')
+    print(f'    the same on the stamps (1 ms joint-state samples): median '
+          f'{np.median(stamp_jitter_ms):.3f} ms, p99 {np.percentile(stamp_jitter_ms, 99):.3f} ms')
+    p50, p99 = np.percentile(latency_ms, [50, 99])
+    print(f'    latency joint state -> torque (receive time - stamp): p50 {p50:.3f} ms (target '
+          f'<= 1 ms: {"met" if p50 <= 1.0 else "MISSED"}), p99 {p99:.3f} ms (target <= 2 ms: '
+          f'{"met" if p99 <= 2.0 else "MISSED"}), max {latency_ms.max():.3f} ms')
+
+
 def _free_domain(tries: int = 10):
     """(Recorder, domain id) of a domain in 150-200 where no other node shows up in 1.5 s."""
     rng = random.SystemRandom()
@@ -417,7 +453,9 @@ def bench_graph(seconds: float, executor: str = 'installed'):
         t0 = time.monotonic()
         k = 0
         while time.monotonic() - t0 < seconds:
-            rec.goal_pub.publish(_goal_msg(goal_list[k % 2]))
+            goal = _goal_msg(goal_list[k % 2])
+            rec.goals_sent.append(goal.header.stamp.sec * NS + goal.header.stamp.nanosec)
+            rec.goal_pub.publish(goal)
             k += 1
             rec.spin_for(min(2.5, seconds - (time.monotonic() - t0)))
         rec.recording = False
@@ -438,24 +476,14 @@ def bench_graph(seconds: float, executor: str = 'installed'):
     print(f'  servo rate:      {_rate(rec.state, 100.0, seconds)}')
     print(f'  parameter rate:  {_rate(rec.dynamics, 50.0, seconds)}')
     print(f'  torque rate:     {_rate(rec.torques, 100.0, seconds)}')
+    answers = [(rec.goal_answers[g] - g) / 1e6 for g in rec.goals_sent if g in rec.goal_answers]
+    if answers:
+        print(f'  goal -> /osc/goal_status round trip (the servo checks the straight path in '
+              f'its executor): {", ".join(f"{a:.1f}" for a in answers)} ms')
     if len(rec.torques) > 2:
-        stamps = np.array([s for s, _ in rec.torques], dtype=np.int64)
-        recv = np.array([r for _, r in rec.torques], dtype=np.int64)
-        jitter_ms = np.abs(np.diff(recv) - SERVO_PERIOD_NS) / 1e6
-        stamp_jitter_ms = np.abs(np.diff(stamps) - SERVO_PERIOD_NS) / 1e6
-        latency_ms = (recv - stamps) / 1e6
-        p99j = np.percentile(jitter_ms, 99)
-        print(f'  tick jitter |interval - 10 ms|, /joint_torques receive times: median '
-              f'{np.median(jitter_ms):.3f} ms, p99 {p99j:.3f} ms, max {jitter_ms.max():.3f} ms '
-              f'(target p99 <= 1 ms: {"met" if p99j <= 1.0 else "MISSED"})')
-        print(f'    the same on the stamps (1 ms joint-state samples): median '
-              f'{np.median(stamp_jitter_ms):.3f} ms, p99 {np.percentile(stamp_jitter_ms, 99):.3f}'
-              f' ms')
-        p50, p99 = np.percentile(latency_ms, [50, 99])
-        print(f'  latency joint state -> torque (receive time - stamp): p50 {p50:.3f} ms '
-              f'(target <= 1 ms: {"met" if p50 <= 1.0 else "MISSED"}), p99 {p99:.3f} ms '
-              f'(target <= 2 ms: {"met" if p99 <= 2.0 else "MISSED"}), max '
-              f'{latency_ms.max():.3f} ms')
+        _timing(rec.torques, 'all ticks')
+        _timing(rec.torques, f'ticks more than {GOAL_SHADOW_NS / 1e6:g} ms after a goal',
+                rec.goals_sent)
     m = re.search(r'(\d+) ticks; compute per tick median (\d+) us, p99 (\d+) us', logs['servo'])
     if m:
         print(f'  as the servo logs it at exit (whole run): {m.group(1)} ticks, '
