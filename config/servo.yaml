@@ -15,6 +15,8 @@ servo:
     lockstep_dynamics_wait_s: 0.5  # [s] wall: longest wait for a tick's dynamics in lockstep
     cond_slow: 60.0                # [-] cond(J) above which the speed limits shrink
     cond_hold: 150.0               # [-] cond(J) at which the servo holds
+    goal_path_samples: 12          # [-] points of a goal's straight path checked by IK
+    lockstep_state_timeout_s: 2.0  # [s] wall: lockstep, say so when joint states stop
     # --- Table 1 ---
     lam: 35.0                      # lambda [1/s]                      Table 1: 35.0
     v_max: 0.381                   # V_max [m/s]                       Table 1: 15.0 in/s

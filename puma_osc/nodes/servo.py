@@ -22,6 +22,7 @@ within the joint limits and away from singularities is rejected on /osc/goal_sta
 moves the robot. Without a goal the servo holds the pose it found at its first tick.
 """
 
+import collections
 import dataclasses
 import json
 import sys
@@ -121,6 +122,9 @@ class ServoNode(Node):
         self.cond_slow = d('cond_slow', 60.0, 'cond(J) above which the speed limits shrink '
                            'linearly [-]', lo=1.0)
         self.cond_hold = d('cond_hold', 150.0, 'cond(J) at which the servo holds [-]', lo=1.0)
+        self.goal_path_samples = d('goal_path_samples', 12,
+                                   "points of a goal's straight path checked by inverse "
+                                   'kinematics (joint limits, singularities) [-]', lo=1, hi=1000)
         if self.cond_hold <= self.cond_slow:
             raise ValueError('cond_hold must be larger than cond_slow')
         self.osm = OperationalSpaceModel(pm.build_model(), coords)
@@ -145,8 +149,9 @@ class ServoNode(Node):
         self.pending = None
         self.wait_timer = None
         self.ticks = 0
+        self.skipped_ticks = 0
         self.throttle = Throttle()
-        self.compute_us = []
+        self.compute_us = collections.deque(maxlen=100_000)  # the last ~17 min at 100 Hz
 
         self.torque_pub = self.create_publisher(JointState, '/joint_torques', qos.JOINT_TORQUES)
         self.state_pub = self.create_publisher(Float64MultiArray, '/osc/state', qos.STATE)
@@ -156,8 +161,14 @@ class ServoNode(Node):
         self.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
                                  qos.DYNAMICS)
         self.create_subscription(PoseStamped, '/osc/goal', self._on_goal, qos.GOAL)
+        self.lockstep_silence = d('lockstep_state_timeout_s', 2.0,
+                                  'lockstep: say so when no joint state came for this long '
+                                  '[s] (wall; the sim re-publishes every 0.1 s while it waits)',
+                                  lo=0.1, hi=3600.0)
         if self.clock_mode == 'realtime':
             self.create_timer(self.dt, self._on_timer)
+        else:
+            self.create_timer(min(1.0, self.lockstep_silence / 2), self._on_lockstep_watch)
         self.get_logger().info(
             f'servo: {self.controller}, {coords}, {self.rate_hz:g} Hz, {self.clock_mode}; '
             f'dynamics_timeout {self.dynamics_timeout * 1e3:g} ms, cond slow/hold '
@@ -283,6 +294,17 @@ class ServoNode(Node):
             dyn = self.dynamics[max(older)] if older else None
         self._tick(msg, dyn)
 
+    def _on_lockstep_watch(self):
+        """Lockstep has no servo timer: say once when the joint states stop (sim gone)."""
+        if self.latest_state is None:
+            return
+        silent = time.monotonic() - self.latest_state[1]
+        if silent > self.lockstep_silence and self.status != STATUS_HOLD_NO_DATA:
+            self.status = STATUS_HOLD_NO_DATA
+            self.get_logger().warning(
+                f'holding ({STATUS_NAMES[STATUS_HOLD_NO_DATA]}): no joint state for '
+                f'{silent:.1f} s (wall) - is the sim running?')
+
     def _on_timer(self):
         if self.latest_state is None:
             return
@@ -290,6 +312,11 @@ class ServoNode(Node):
         if time.monotonic() - received > self.state_timeout:
             self._hold(STATUS_HOLD_NO_DATA, f'no joint state for more than '
                        f'{self.state_timeout * 1e3:g} ms', msg, None)
+            return
+        if stamp_to_ns(msg.header.stamp) == self.last_stamp and self.status == STATUS_TRACKING:
+            # No new sample since the last tick (the sim lags): the sim holds the last command;
+            # stepping the law again on the same sample would integrate time that did not pass.
+            self.skipped_ticks += 1
             return
         self._tick(msg, self.latest_dynamics)
 
@@ -304,7 +331,8 @@ class ServoNode(Node):
             p, o = msg.pose.position, msg.pose.orientation
             x_goal = goals.pose_to_x(self.osm, [p.x, p.y, p.z], [o.x, o.y, o.z, o.w],
                                      self.plane_y)
-            goals.check_straight_path(self.osm, self.last_q, x_goal, self.cond_slow)
+            goals.check_straight_path(self.osm, self.last_q, x_goal, self.cond_slow,
+                                      samples=self.goal_path_samples)
         except (InvalidInputError, SingularConfigurationError) as e:
             self.get_logger().warning(f'goal rejected: {e}')
             self._goal_status(stamp_ns, False, str(e), None)
@@ -419,7 +447,8 @@ class ServoNode(Node):
         if self.compute_us:
             c = np.array(self.compute_us)
             self.get_logger().info(
-                f'{self.ticks} ticks; compute per tick median {np.median(c):.0f} us, '
+                f'{self.ticks} ticks ({self.skipped_ticks} skipped: no new joint state); '
+                f'compute per tick median {np.median(c):.0f} us, '
                 f'p99 {np.percentile(c, 99):.0f} us')
 
 
