@@ -1,0 +1,219 @@
+"""The bounds of eqs. (24)-(26) (puma_osc.bounds) and the ``bounds`` tool, without ROS."""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from puma_osc import bounds as B
+from puma_osc import robot
+from puma_osc.control import gains as G
+from puma_osc.errors import InvalidInputError
+from puma_osc.model import ModelOptions, build_model
+from puma_osc.opspace import OperationalSpaceModel
+from puma_osc.tools import bounds as tool
+
+SMALL = B.Workspace(nx=3, nz=3)
+"""A 3 x 3 grid over the same region: enough for the identities, fast."""
+
+
+def _bounds(**kw):
+    return B.compute_bounds(B.ModelError(**kw), SMALL)
+
+
+def test_exact_model_has_no_error():
+    """Exact model, fresh estimate: G = I, sigma = beta_0 = g_0 = 1, alpha_0 = alpha_1 = 0."""
+    b = _bounds()
+    assert b.sigma_min == pytest.approx(1.0, abs=1e-9)
+    assert b.sigma_max == pytest.approx(1.0, abs=1e-9)
+    assert b.beta_0 == pytest.approx(1.0, abs=1e-9) and b.g_0 == pytest.approx(1.0, abs=1e-9)
+    assert np.allclose(b.alpha_0_axis, 0.0, atol=1e-9)
+    assert np.allclose(b.alpha_1_axis, 0.0, atol=1e-9)
+    assert b.alpha_0_eq24 == pytest.approx(0.0, abs=1e-9) and b.coupling < 1e-9
+    assert np.all(b.friction_axis == 0.0)
+
+
+@pytest.mark.parametrize('scale', [0.8, 1.2])
+def test_pure_mass_scale_without_rotor_inertia_is_a_scalar_gain(scale):
+    """With no rotor inertia anywhere, a mass scale c makes Lambda-hat = c Lambda, Pi~ =
+    (c - 1) Pi, p~ = (c - 1) p: G = c I, sigma_min = sigma_max = c, beta_0 = 1, g_0 = c,
+    alpha_0 = |c - 1| max |(Lambda^-1 p)_i|, alpha_1 = |c - 1| max ||(Lambda^-1 Pi)_i||."""
+    truth = ModelOptions(rotor_inertia=False)
+    b = _bounds(truth=truth, estimate=ModelOptions(rotor_inertia=False, mass_scale=scale))
+    assert b.sigma_min == pytest.approx(scale, rel=1e-9)
+    assert b.sigma_max == pytest.approx(scale, rel=1e-9)
+    assert b.beta_0 == pytest.approx(1.0, abs=1e-9) and b.g_0 == pytest.approx(scale, rel=1e-9)
+    models = B.BoundsModels(B.ModelError(truth=truth))
+    points, qs = B.grid_configurations(models.truth, SMALL)
+    a0 = np.zeros(3)
+    a1 = np.zeros(3)
+    for q in qs:
+        d = models.truth.evaluate(q)
+        a0 = np.maximum(a0, np.abs(np.linalg.solve(d.Lambda, d.p)))
+        a1 = np.maximum(a1, np.linalg.norm(np.linalg.solve(d.Lambda, d.Pi), axis=1))
+    assert np.allclose(b.alpha_0_axis, abs(scale - 1) * a0, rtol=1e-7)
+    assert np.allclose(b.alpha_1_axis, abs(scale - 1) * a1, rtol=1e-7)
+
+
+def test_mass_scale_with_rotor_inertia_gives_a_gain_between_one_and_the_scale():
+    """With the (unscaled) rotor inertia in both models, G = I + (c - 1) J M^-1 M_links J^-1:
+    its eigenvalues lie between 1 and c at every point, and the margin is below c's."""
+    err = B.ModelError(estimate=ModelOptions(mass_scale=1.2))
+    models = B.BoundsModels(err)
+    _, qs = B.grid_configurations(models.truth, SMALL)
+    for q in qs:
+        ev = np.linalg.eigvals(models.at(models.truth.forward(q), q).G).real
+        assert np.all(ev > 1.0 - 1e-9) and np.all(ev < 1.2 + 1e-9)
+    b = B.compute_bounds(err, SMALL)
+    assert 1.0 < b.beta_0 < 1.2 and 1.0 < b.g_0 < 1.2
+
+
+def test_unknown_payload_is_a_plant_error_with_a_vertical_gravity_error():
+    """A payload at the task point (the tool frame origin) changes the plant's gravity by a pure
+    vertical force m g: p~ = (0, -m g, 0), so eps0 = Lambda_true^-1 (0, -m g, 0)."""
+    m = 2.0
+    err = B.ModelError(truth=ModelOptions(payload_mass=m))
+    models = B.BoundsModels(err)
+    q = robot.Q_PAPER_START
+    pe = models.at(models.truth.forward(q), q)
+    Lam = models.truth.evaluate(q).Lambda
+    assert np.allclose(pe.eps0, np.linalg.solve(Lam, [0.0, -m * 9.81, 0.0]), atol=1e-9)
+    b = B.compute_bounds(err, SMALL)
+    assert b.sigma_min < 1.0 < b.beta_0
+
+
+def test_payload_bounds_grow_with_the_payload():
+    """alpha_0 (Z) and beta_0 grow monotonically with the unknown payload."""
+    rows = [_bounds(truth=ModelOptions(payload_mass=m)) for m in (0.5, 1.0, 2.0, 2.5)]
+    assert all(a.alpha_0_axis[1] < b.alpha_0_axis[1] for a, b in zip(rows, rows[1:], strict=False))
+    assert all(a.beta_0 < b.beta_0 for a, b in zip(rows, rows[1:], strict=False))
+
+
+def test_stale_estimate_error_grows_with_its_age():
+    """An estimate evaluated 10, 30, 90 ms earlier along the path: beta_0 and alpha_1 grow."""
+    rows = [_bounds(estimate_age_s=age) for age in (0.01, 0.03, 0.09)]
+    assert 1.0 < rows[0].beta_0 < rows[1].beta_0 < rows[2].beta_0
+    assert rows[0].alpha_1_axis[1] < rows[1].alpha_1_axis[1] < rows[2].alpha_1_axis[1]
+
+
+def test_friction_bound_is_the_worst_case_over_the_coulomb_signs():
+    """The friction disturbance d = J (M + A)^-1 tau_f bound equals the largest |d_i| over all
+    sign combinations of the joint friction at the path's speed, and leaves eps alone."""
+    err = B.ModelError(friction=True)
+    models = B.BoundsModels(err)
+    q = robot.Q_PAPER_START
+    pe = models.at(models.truth.forward(q), q)
+    a = models.truth.active
+    d = models.truth.evaluate(q)
+    from puma_osc.model import mass_matrix
+    M = mass_matrix(models.truth.model, models.truth.data, q)[np.ix_(a, a)]
+    A = d.J @ np.linalg.inv(M)
+    qdot = np.linalg.solve(d.J, [0.0, -err.v_max, 0.0])
+    tc = np.maximum(robot.JOINT_COULOMB_POS, -robot.JOINT_COULOMB_NEG)[a]
+    mag = robot.JOINT_VISCOUS[a] * np.abs(qdot) + tc
+    worst = np.zeros(3)
+    for signs in itertools.product((-1.0, 1.0), repeat=3):
+        worst = np.maximum(worst, np.abs(A @ (np.array(signs) * mag)))
+    assert np.allclose(pe.friction, worst, rtol=1e-9)
+    assert np.allclose(pe.eps0, 0.0, atol=1e-9)
+
+
+def test_grid_points_are_reached_by_their_configurations():
+    """The IK of every grid point reproduces it (the bounds are evaluated where they say)."""
+    osm = OperationalSpaceModel(build_model(ModelOptions()), 'planar')
+    points, qs = B.grid_configurations(osm, SMALL)
+    for x, q in zip(points, qs, strict=True):
+        assert np.allclose(osm.forward(q), x, atol=1e-9)
+
+
+def test_table1_gains_keep_the_unit_mass_in_the_layer_and_the_filter_needs_a_share():
+    """On the exact unit mass Table 1's gains keep s in the layer through the nu switch; with
+    alpha_0 = alpha_1 = 0 they do not, and the filter's share of alpha_0 restores it."""
+    t1 = G.SlidingGains.from_table1(3, (0, 1), (2,))
+    assert B.unit_mass_run(t1).excursion <= 0.0
+    bare = G.SlidingGains.from_table1(3, (0, 1), (2,), alpha_0=np.zeros(3), alpha_1=np.zeros(3))
+    assert B.unit_mass_run(bare).excursion > 0.0
+    a = B.filter_allowance(bare, safety=1.0)
+    assert a > 0.0
+    rot = np.array([1.0, 1.0, G.OMEGA_MAX / G.V_MAX])
+    fixed = G.SlidingGains.from_table1(3, (0, 1), (2,), alpha_0=a * rot, alpha_1=np.zeros(3))
+    assert B.unit_mass_run(fixed).excursion <= 0.0
+    assert B.unit_mass_run(fixed).final_error_m < 1e-6
+
+
+def test_servo_gains_add_model_friction_and_filter_shares():
+    """alpha_0_position = model + friction + filter; beta_0, g_0 are eq. (25)'s."""
+    b = B.compute_bounds(B.ModelError(friction=True, truth=ModelOptions(payload_mass=1.0)),
+                         SMALL)
+    g = B.servo_gains(b)
+    parts = g.parts
+    assert g.params['alpha_0_position'] == pytest.approx(
+        parts['alpha_0_model'][0] + parts['alpha_0_friction'][0] + parts['alpha_0_filter'][0])
+    assert g.params['beta_0'] == b.beta_0 and g.params['g_0'] == b.g_0
+    assert parts['alpha_0_friction'][0] > 0.0 and parts['alpha_0_model'][0] > 0.0
+
+
+def test_bad_inputs_are_rejected_with_a_message():
+    """A non-unit direction, a negative age, an empty grid are refused."""
+    with pytest.raises(InvalidInputError, match='direction'):
+        B.ModelError(direction=(0.0, -2.0))
+    with pytest.raises(InvalidInputError, match='estimate_age_s'):
+        B.ModelError(estimate_age_s=-0.01)
+    with pytest.raises(InvalidInputError, match='nx, nz'):
+        B.Workspace(nx=0)
+    with pytest.raises(InvalidInputError, match='at least one'):
+        B.bounds_from_points([])
+
+
+# -- the tool -------------------------------------------------------------------------------
+
+def test_tool_prints_the_bounds_beside_table1(capsys):
+    """``bounds payload_2kg`` prints beta_0, g_0, alpha_0, alpha_1 and Table 1's values."""
+    assert tool.main(['payload_2kg', '--nx', '3', '--nz', '3']) == 0
+    out = capsys.readouterr().out
+    for text in ('beta_0 = sqrt(smax/smin) (25)', 'g_0 = sqrt(smin smax) (25)',
+                 'alpha_0 per axis', 'alpha_1 per axis', '100 in/s^2', '2.0 /in',
+                 'friction |d_i|', 'alpha_0_position'):
+        assert text in out, text
+
+
+def test_tool_json_has_the_bounds_and_the_gains(capsys):
+    """``bounds --json nominal friction``: one record per scenario with bounds and gains."""
+    assert tool.main(['--json', 'nominal', 'friction', '--nx', '3', '--nz', '3']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    names = [s['scenario'] for s in doc['scenarios']]
+    assert names == ['nominal', 'friction']
+    for s in doc['scenarios']:
+        assert set(tool.GAIN_KEYS) <= set(s['gains'])
+        assert s['bounds']['beta_0'] >= 1.0
+    assert doc['scenarios'][1]['bounds']['friction_axis'][1] > 0.0
+    assert doc['table1']['beta_0'] == 1.2
+
+
+def test_unknown_scenario_is_an_error(capsys):
+    """A scenario name that does not exist: exit 1 and the known names in the message."""
+    assert tool.main(['no_such_scenario']) == 1
+    assert 'no scenario' in capsys.readouterr().err
+
+
+def test_write_keeps_the_hand_written_part(tmp_path, capsys):
+    """--write replaces only the generated block, and a second write changes nothing."""
+    f = tmp_path / 'mine.yaml'
+    f.write_text('# my scenario\ndescription: test\nsim:\n  payload_mass: 1.0\n')
+    assert tool.main([str(f), '--write', '--nx', '3', '--nz', '3']) == 0
+    first = f.read_text()
+    assert first.startswith('# my scenario\ndescription: test\n') and tool.MARKER in first
+    assert tool.main([str(f), '--write', '--nx', '3', '--nz', '3']) == 0
+    assert f.read_text() == first
+
+
+def test_scenario_files_hold_current_gains():
+    """Every config/scenarios file's generated block holds the gains ``bounds`` computes now
+    (else: ``bounds --all --write``)."""
+    names = tool.all_scenarios()
+    assert len(names) == 13
+    for name in names:
+        r = tool.evaluate(name, B.Workspace(), 1.2)
+        _, doc = tool.load_scenario(name)
+        assert tool.stale_gains(doc, r['gains']) == [], name
