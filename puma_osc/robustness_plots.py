@@ -49,7 +49,7 @@ def payload_sweep(points: Mapping[str, Sequence[tuple]], path: Path,
     phi/lambda [mm])] of the sliding runs, drawn as the layer's guaranteed precision."""
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.4), dpi=DPI)
     for ax, idx, title in ((axes[0], 1, 'largest distance from the straight line'),
-                           (axes[1], 2, 'final position error (1.5 s after arrival)')):
+                           (axes[1], 2, 'final position error (end of the run)')):
         for c, pts in points.items():
             pts = sorted(pts)
             x = [p[0] for p in pts]
@@ -58,7 +58,7 @@ def payload_sweep(points: Mapping[str, Sequence[tuple]], path: Path,
                     lw=1.6, ms=4)
         ax.set_yscale('log')
         ax.set_xlabel('unknown payload at the tool [kg]')
-        ax.set_ylabel('[mm]')
+        ax.set_ylabel('[mm] (<= 0.001 mm drawn at 0.001)')
         ax.set_title(title, fontsize=11)
         ax.grid(True, which='both', alpha=0.3)
     if bounds_mm:
@@ -217,7 +217,7 @@ def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
         ax.set_xticks([10, 25, 50, 100])
         ax.set_xticklabels(['10', '25', '50', '100'])
         ax.set_xlabel('parameter level rate [Hz] (servo at 100 Hz)')
-        ax.set_ylabel('[mm]')
+        ax.set_ylabel('[mm] (<= 0.001 mm drawn at 0.001)')
         ax.set_title(title, fontsize=11)
         ax.grid(True, which='both', alpha=0.3)
         ax.legend(fontsize=8)

@@ -98,11 +98,11 @@ def robustness_start() -> np.ndarray:
 
 
 def nominal_start() -> np.ndarray:
-    """The task point (X, Z) [m] of the experiment's start pose (robot.Q_PAPER_START)."""
+    """x = (X [m], Z [m], theta [rad]) of the experiment's start pose (Q_PAPER_START)."""
     from puma_osc import robot
     from puma_osc.model import build_model
     from puma_osc.opspace import OperationalSpaceModel
-    return OperationalSpaceModel(build_model(), 'planar').forward(robot.Q_PAPER_START)[:2]
+    return OperationalSpaceModel(build_model(), 'planar').forward(robot.Q_PAPER_START)
 
 
 def robustness_metrics(series: analysis.ServoSeries, lam: float, start=None) -> dict:
@@ -114,7 +114,7 @@ def robustness_metrics(series: analysis.ServoSeries, lam: float, start=None) -> 
     * final_x_tilde: x - x_goal at the last tick (X [m], Z [m], theta [rad]);
     * start_offset_m: |x - start| [m] over the position axes at the goal's first tick, start
       = ``start`` (default: ``nominal_start``): how far the arm drifted while the servo held
-      the start pose before the goal;
+      the start pose before the goal; start_theta_offset_rad: the same for the orientation;
     * layer_bound_m: |(phi_X, phi_Z)| / lambda at the last tracking tick: the position error
       the boundary layer guarantees at rest (s = lambda x~ there), None without a layer;
       within_layer_bound: |x~_i| <= phi_i / lambda on both position axes at the last tick;
@@ -131,7 +131,9 @@ def robustness_metrics(series: analysis.ServoSeries, lam: float, start=None) -> 
     start = nominal_start() if start is None else np.asarray(start, dtype=float)
     out = {'torque_tv_window_nm_per_s': _window_tv(t, f['tau']),
            'final_x_tilde': f['x_tilde'][-1].tolist(),
-           'start_offset_m': float(np.linalg.norm(f['x'][0, pos] - start))}
+           'start_offset_m': float(np.linalg.norm(f['x'][0, pos] - start[pos])),
+           'start_theta_offset_rad': float(np.max(np.abs(
+               f['x'][0, len(pos):] - start[len(pos):])))}
     phi = f['phi'][tracking]
     if phi.size and np.any(phi > 0):
         last = phi[-1, pos]
@@ -428,8 +430,7 @@ FIGURE_CAPTIONS = {
     'sliding_surface_layer': "s_Z and the boundary layer +-phi_Z: the bounds' gains (shaded) and "
     "Table 1's (dashed). At the nu switch (t ~ 0.8 s) the nudot filter's lag pushes s towards "
     "-phi; Table 1's layer is reached there (payload_0.5kg, mass_low, rate_10hz), the bounds' is "
-    'not. With 2 kg and Table 1 gains the arm has already sagged before the goal (s starts '
-    'near 0) and never arrives.',
+    'not.',
     'path_deviation_overview': 'Path deviation of every law in every scenario.',
     'final_error_overview': 'Final error of every law in every scenario.',
 }
@@ -458,6 +459,17 @@ def findings(results) -> list:
 
     def sat(name, c):
         return _v(results, name, c, 'saturation_fraction', 100, '.0f')
+
+    def deg(name, c):
+        return _v(results, name, c, 'final_orientation_error_rad', 180 / np.pi, '.2g')
+
+    def hold(c, name='payload_2kg'):
+        drift = _get(results, name, c, 'start_offset_m')
+        if not drift or drift < 1e-3:
+            return ''
+        return (f', and it has drifted {1e3 * drift:.3g} mm and the wrist '
+                f'{np.degrees(_get(results, name, c, "start_theta_offset_rad")):.2g} deg while '
+                'the servo held the start pose before the goal')
 
     t1 = TABLE1_VARIANT
     pd_devs = [1e3 * r['runs']['pd']['path_deviation_max_m'] for r in results
@@ -505,9 +517,10 @@ def findings(results) -> list:
         '* **Where sliding stops being robust, and why.**',
         '  1. *Outside its bounds the gain inside the layer collapses.* With Table 1 gains and '
         f'an unknown 2 kg payload the arm stalls {fe("payload_2kg", t1)} mm short '
-        f'({fe("payload_2.5kg", t1)} mm at 2.5 kg), and it has drifted '
-        f'{_v(results, "payload_2kg", t1, "start_offset_m")} mm already while the servo held the '
-        "start pose. The payload's eps on the wrist axis (10.9 rad/s^2) exceeds Table 1's "
+        f'({fe("payload_2.5kg", t1)} mm at 2.5 kg){hold(t1)}; at 1 kg it ends '
+        f'{fe("payload_1kg", t1)} mm and {deg("payload_1kg", t1)} deg off. The payload\'s eps '
+        'on the '
+        "wrist axis (10.9 rad/s^2) exceeds Table 1's "
         'alpha_0 there (6.67 rad/s^2): the wrist gives way, its desired rate saturates at '
         'omega_max = 1 rad/s, |v(xdot_d)| grows to about 1.1 and k - k_d = beta_0 alpha_1 '
         '(|v(xdot)| - |v(xdot_d)|) to -10 m/s^2, so kbar = k - k_d + (lambda/beta_0) phi is '
@@ -520,11 +533,13 @@ def findings(results) -> list:
         f'{b("no_rotor_inertia", "g_0")}. 1/g_0 amplifies every term of u '
         f'{amplify} times: torques saturate on '
         f'{sat("no_rotor_inertia", "sliding")} % of '
-        "the ticks, the torque variation is as high as sgn(s)'s and the final error is "
-        f'{fe("no_rotor_inertia", "sliding")} mm, where velocity PD '
-        f'ends at {fe("no_rotor_inertia", "velocity_pd")} mm and '
-        f'sliding with Table 1 gains at {fe("no_rotor_inertia", t1)}'
-        ' mm. all_errors inherits this. One g_0 for all axes (eq. 25) cannot represent an '
+        "the ticks, the torque variation is as high as sgn(s)'s and the arm ends "
+        f'{fe("no_rotor_inertia", "sliding")} mm and {deg("no_rotor_inertia", "sliding")} deg '
+        f'off, where velocity PD ends {fe("no_rotor_inertia", "velocity_pd")} mm and '
+        f'{deg("no_rotor_inertia", "velocity_pd")} deg off and sliding with Table 1 gains '
+        f'{fe("no_rotor_inertia", t1)} mm and {deg("no_rotor_inertia", t1)} deg (the wrist axis '
+        'is all but uncontrolled by every law on this estimate). all_errors inherits this. '
+        'One g_0 for all axes (eq. 25) cannot represent an '
         'anisotropic G; the remedy is to model the rotor inertia, not a wider margin.',
         '  3. *The precision is set by lambda, not by the bounds.* Inside the layer the law is a '
         "linear velocity servo of gain lambda/beta_0 (kbar/phi at the layer's equilibrium), "
@@ -567,9 +582,11 @@ def findings(results) -> list:
         "sliding's own grows (payloads of 2 kg and more, friction, all errors at once).",
         '* **Reproducibility.** Lockstep makes each run a deterministic function of the tick at '
         'which the goal arrives, but that tick depends on the wall clock, and its phase against '
-        'the parameter period matters: in our runs of the exact model PD gave 47.6 or 51.5 mm, '
-        'sliding 0.033 or 0.0325 mm, depending on whether the goal came on an even or an odd '
-        '10 ms tick of the 50 Hz parameter clock.',
+        "the parameter period matters. Between two runs of this matrix PD's path deviation "
+        'changed by up to 7 % at 50 Hz (exact model: 47.6 or 51.5 mm, whether the goal came on '
+        "an even or an odd 10 ms tick) and from 100 to 159 mm at 10 Hz; sliding's by under "
+        '3 %, except without rotor inertia (9.4 or 12 mm), where the loop is near its limits. '
+        'Compare PD numbers to tens of %, not to the digit.',
     ]
 
 
