@@ -22,11 +22,15 @@ def runs(tmp_path_factory):
         d = tmp_path_factory.mktemp(name)
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
                    ROS_DOMAIN_ID=str(next_domain_id()))
-        r = subprocess.run([executable('bringup'), '--experiment', 'paper', '--mode',
-                            'lockstep', '--scenario', name, '--controllers', *controllers,
-                            '--out', str(d), '--domain-id', env['ROS_DOMAIN_ID'],
-                            '--no-analyze'], env=env, capture_output=True, text=True,
-                           timeout=240)
+        argv = [executable('bringup'), '--experiment', 'paper', '--mode', 'lockstep',
+                '--scenario', name, '--controllers', *controllers, '--out', str(d),
+                '--domain-id', env['ROS_DOMAIN_ID'], '--no-analyze']
+        r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=240)
+        if 'bringup: FAILED' in r.stderr:
+            # a graph that failed to come up or lost a message (bringup's own tests cover
+            # that): the properties checked here need the runs, so try once more
+            r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=240)
+        assert 'bringup: FAILED' not in r.stderr, r.stdout[-3000:] + r.stderr[-3000:]
         for c in controllers:
             assert (d / 'bags' / c / 'metadata.yaml').exists(), \
                 f'{name}/{c}: no bag (bringup exit {r.returncode}):\n' + r.stdout[-3000:] + \

@@ -26,8 +26,8 @@ scenario) and the figures (``puma_osc.robustness_plots``). ``--reuse`` skips the
 exist already (to redraw). DDS stays on loopback; --domain-id (default: random in 1..100) is
 passed to every bringup. Lockstep: each run is a deterministic function of the tick at which
 the goal arrives (which the wall clock decides: its phase against the parameter period can
-change PD's numbers by a few %); the wall time is not deterministic. A bringup that leaves a
-controller without a bag (a node that failed to start) is retried once for those controllers.
+change PD's numbers by a few %); the wall time is not deterministic. A controller whose bringup
+run FAILED (a node that did not come up, a lost message) or left no bag is run once more.
 """
 
 import argparse
@@ -180,23 +180,29 @@ def scenario_document(name: str, gains: dict) -> dict:
 
 
 def _bringup(scenario_file: Path, out: Path, controllers, domain_id: int, log: Path,
-             say=print) -> int:
-    """Run bringup (a subprocess, its output in ``log``); echo its one-line outcomes."""
+             say=print) -> tuple:
+    """Run bringup (a subprocess, its output in ``log``); echo its one-line outcomes.
+    Returns (exit code, the controller whose run bringup reported FAILED, or None)."""
     exe = Path(sys.executable).parent / 'bringup'
     argv = [str(exe) if exe.exists() else 'bringup', '--experiment', EXPERIMENT,
             '--scenario', str(scenario_file), '--mode', 'lockstep', '--controllers',
             *controllers, '--out', str(out), '--domain-id', str(domain_id), '--no-analyze']
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)
+    current, failed = None, None
     with open(log, 'w') as f:
         proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
         for line in proc.stdout:
             f.write(line)
             s = line.strip()
+            if s.endswith('record started (lockstep)'):
+                current = s.split(':', 1)[0]
+            if 'bringup: FAILED' in s:
+                failed = current
             if ('goal 1/1:' in s and 'arrive' in s) or 'FAILED' in s or 'error:' in s:
                 say(f'      {s}')
-        return proc.wait()
+        return proc.wait(), failed
 
 
 def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
@@ -223,12 +229,12 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
     t0 = time.monotonic()
     code = None
     if todo:
-        code = _bringup(scen_file, sdir, todo, domain_id, sdir / 'bringup.log', say)
-        missing = [c for c in todo if not (bag_of[c] / 'metadata.yaml').exists()]
-        if missing:
-            say(f'    no bag for {missing} (bringup exit code {code}): retrying once')
-            code = _bringup(scen_file, sdir, missing, domain_id, sdir / 'bringup-retry.log',
-                            say)
+        code, failed = _bringup(scen_file, sdir, todo, domain_id, sdir / 'bringup.log', say)
+        again = [c for c in todo if c == failed or not (bag_of[c] / 'metadata.yaml').exists()]
+        if again:
+            say(f'    bringup failed for {again} (exit code {code}): retrying once')
+            code, _ = _bringup(scen_file, sdir, again, domain_id, sdir / 'bringup-retry.log',
+                               say)
     ran = bool(todo)
     labels = {c: c for c in controllers}
     if table1:
@@ -246,8 +252,8 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
         if not (reuse and (bag_of[TABLE1_VARIANT] / 'metadata.yaml').exists()):
             say('    sliding with the Table 1 gains:')
             for attempt in ('bringup.log', 'bringup-retry.log'):
-                _bringup(t1_file, tdir, ['sliding'], domain_id, tdir / attempt, say)
-                if (bag_of[TABLE1_VARIANT] / 'metadata.yaml').exists():
+                _, failed = _bringup(t1_file, tdir, ['sliding'], domain_id, tdir / attempt, say)
+                if failed is None and (bag_of[TABLE1_VARIANT] / 'metadata.yaml').exists():
                     break
             ran = True
     timing = sdir / 'timing.json'
