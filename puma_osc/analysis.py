@@ -139,6 +139,17 @@ def series_from_records(records: Sequence[Mapping[str, np.ndarray]]) -> ServoSer
     return ServoSeries(stamp_ns, fields)
 
 
+def window(series: ServoSeries, seconds: float) -> ServoSeries:
+    """The ticks up to ``seconds`` of stamp time after the goal's first tick (and all before).
+
+    A fixed window makes the analysis of a lockstep run independent of how long the recording
+    went on after arrival (that depends on the wall clock).
+    """
+    k0 = goal_segment(series.fields['goal_seq'][:, 0])
+    keep = series.stamp_ns <= series.stamp_ns[k0] + int(round(seconds * 1e9))
+    return ServoSeries(series.stamp_ns[keep], {k: v[keep] for k, v in series.fields.items()})
+
+
 def goal_segment(goal_seq) -> int:
     """Index of the goal's first tick: the first tick whose goal_seq equals its final value.
 
@@ -338,9 +349,10 @@ def torque_total_variation_rate(t, tau) -> Optional[float]:
 # -- timing -----------------------------------------------------------------------------
 
 def rate_hz(stamps_ns) -> Optional[float]:
-    """Message rate [Hz] from stamps: (number of messages - 1) / (last stamp - first stamp),
-    i.e. intervals per second. None with fewer than two messages or a zero span."""
-    st = np.sort(np.asarray(stamps_ns, dtype=np.int64))
+    """Message rate [Hz] from stamps: (number of distinct stamps - 1) / (last stamp - first
+    stamp), i.e. intervals per second; a message re-sent with the same stamp (lockstep
+    recovery of a lost message) counts once. None with fewer than two stamps or a zero span."""
+    st = np.unique(np.asarray(stamps_ns, dtype=np.int64))
     if st.size < 2 or st[-1] == st[0]:
         return None
     return float((st.size - 1) / ((st[-1] - st[0]) * 1e-9))

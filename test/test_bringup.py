@@ -87,3 +87,21 @@ def test_a_node_that_dies_is_reported_and_the_rest_stopped(tmp_path, ros_env):
     assert r.returncode == 1
     assert 'servo' in r.stderr and 'cond_hold must be larger than cond_slow' in r.stderr
     assert 'Traceback' not in r.stdout
+
+
+def test_lockstep_bringup_gives_the_same_csv_and_metrics_every_time(paper_lockstep, tmp_path,
+                                                                    ros_env):
+    """A second lockstep run of the sliding controller writes the same CSV and metrics."""
+    _, first = paper_lockstep
+    r = subprocess.run([executable('bringup'), '--experiment', 'paper', '--mode', 'lockstep',
+                        '--controllers', 'sliding', '--out', str(tmp_path),
+                        '--domain-id', ros_env['ROS_DOMAIN_ID']], env=ros_env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert (tmp_path / 'signals.csv').read_bytes() == \
+        (first / 'signals-sliding.csv').read_bytes()
+    again = json.loads((tmp_path / 'metrics.json').read_text())['runs'][0]
+    before = metrics(first)['sliding']
+    for key, value in again.items():
+        if key not in ('bag', 'label'):
+            assert value == before[key], key

@@ -10,7 +10,9 @@ goals:
   - {xyz: [0.6709662599, -0.15005, 0.5790197058], pitch: 1.5707963267948966}
 tolerance_m: 0.001
 goal_timeout_s: 8.0
-settle_s: 1.5
+settle_s: 2.5          # [s] sim time recorded after arrival
+analysis_window_s: 3.0 # [s] metrics, CSV and figures cover the goal's first 3 s (lockstep:
+                       # the same numbers on every run, whatever the recording's length)
 sim:
   held_joints: [1, 4, 6]
   initial_pose_deg: [0.0, 60.0, -170.0, 0.0, 20.0, 0.0]

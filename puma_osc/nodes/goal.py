@@ -132,6 +132,21 @@ class GoalClient(Node):
             executor.spin_once(timeout_sec=0.02)
         return bool(predicate())
 
+    def send(self, executor, msg: PoseStamped, timeout: float = 10.0,
+             resend_period: float = 0.5):
+        """Publish a goal until the servo's answer for its stamp arrives; the answer or None.
+
+        Re-sending is safe: the servo identifies a goal by its stamp and applies it once.
+        """
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.pub.publish(msg)
+            if self.spin_until(executor, lambda: stamp_ns in self.statuses,
+                               min(resend_period, max(0.0, deadline - time.monotonic()))):
+                return self.statuses[stamp_ns]
+        return self.statuses.get(stamp_ns)
+
     def make_goal(self, wp: Waypoint) -> PoseStamped:
         """PoseStamped of a waypoint; the current orientation when it gives none."""
         msg = PoseStamped()
@@ -144,6 +159,9 @@ class GoalClient(Node):
         elif wp.rpy is not None:
             quat = rpy_to_quaternion(*wp.rpy)
         else:
+            if self.state is None:
+                raise InvalidInputError('goal: give --pitch or --rpy (no /osc/state yet to '
+                                        'keep the current orientation)')
             x = self.state['x']
             if x.size == 3:
                 quat = goals.pitch_quaternion(float(x[2]))
@@ -166,13 +184,10 @@ class GoalClient(Node):
 def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool, timeout: float,
                   tolerance: float, out=print) -> int:
     """Send one goal; wait for acceptance and, if ``wait``, arrival. Returns an exit code."""
-    msg = client.make_goal(wp)
-    stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    client.pub.publish(msg)
-    if not client.spin_until(executor, lambda: stamp_ns in client.statuses, 5.0):
+    status = client.send(executor, client.make_goal(wp), timeout=5.0)
+    if status is None:
         out('goal: no answer from the servo on /osc/goal_status within 5 s')
         return EXIT_NO_SERVO
-    status = client.statuses[stamp_ns]
     if not status['accepted']:
         out(f'goal rejected: {status["reason"]}')
         return EXIT_REJECTED

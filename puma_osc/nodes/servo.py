@@ -141,6 +141,7 @@ class ServoNode(Node):
         self.latest_dynamics = None
         self.goal = None
         self.goal_seq = 0
+        self.goal_answers = {}  # stamp_ns -> the /osc/goal_status answer sent
         self.plane_y = None
         self.last_q = None
         self.status = None
@@ -165,6 +166,11 @@ class ServoNode(Node):
                                   'lockstep: say so when no joint state came for this long '
                                   '[s] (wall; the sim re-publishes every 0.1 s while it waits)',
                                   lo=0.1, hi=3600.0)
+        self.start_on_goal = d('lockstep_start_on_goal', False,
+                               'lockstep: answer no tick before the first goal, so the motion '
+                               'starts at t = 0 whatever the wall time it arrives at (bringup '
+                               'sets it; makes a whole run a function of its inputs) [bool]')
+        self.first_state = None  # lockstep_start_on_goal: the state the sim waits on
         if self.clock_mode == 'realtime':
             self.create_timer(self.dt, self._on_timer)
         else:
@@ -253,6 +259,18 @@ class ServoNode(Node):
         if self.clock_mode != 'lockstep':
             return
         stamp = stamp_to_ns(msg.header.stamp)
+        if self.start_on_goal and self.goal_seq == 0:
+            if self.first_state is None:
+                self.get_logger().info('lockstep: waiting for the first goal before tick '
+                                       f'{stamp * 1e-9:.3f} s')
+            self.first_state = msg  # the sim re-publishes it while it waits
+            try:
+                self.last_q = read_joint_state(msg)[0]
+                if self.plane_y is None:
+                    self.plane_y = float(self._task_point_y(self.last_q))
+            except InvalidInputError:
+                pass
+            return
         if self.last_stamp is not None and stamp <= self.last_stamp:
             if stamp < self.last_stamp:
                 return
@@ -322,6 +340,11 @@ class ServoNode(Node):
 
     def _on_goal(self, msg: PoseStamped):
         stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns in self.goal_answers:
+            # A goal is identified by its stamp: a client re-sends it until it hears the
+            # answer (discovery may lose either); answer again, do not apply it twice.
+            self.status_pub.publish(self.goal_answers[stamp_ns])
+            return
         try:
             if msg.header.frame_id not in ('', 'base_link'):
                 raise InvalidInputError(f'goal: frame_id must be base_link (or empty), got '
@@ -342,12 +365,19 @@ class ServoNode(Node):
         self.law.reset()
         self.get_logger().info(f'goal {self.goal_seq} accepted: x = {np.round(x_goal, 5)}')
         self._goal_status(stamp_ns, True, '', x_goal)
+        if self.first_state is not None and self.goal_seq == 1:
+            first, self.first_state = self.first_state, None
+            self._on_joint_state(first)  # start at the tick the sim has been waiting on
 
     def _goal_status(self, stamp_ns: int, accepted: bool, reason: str, x_goal):
-        self.status_pub.publish(String(data=json.dumps({
+        answer = String(data=json.dumps({
             'stamp_ns': stamp_ns, 'accepted': accepted, 'reason': reason,
             'goal': None if x_goal is None else [float(v) for v in x_goal],
-            'goal_seq': self.goal_seq})))
+            'goal_seq': self.goal_seq}))
+        self.goal_answers[stamp_ns] = answer
+        if len(self.goal_answers) > 64:
+            del self.goal_answers[min(self.goal_answers)]
+        self.status_pub.publish(answer)
 
     # -- the tick -------------------------------------------------------------------------
 

@@ -53,7 +53,8 @@ time (when the recorder received it) minus its header stamp (the stamp of the jo
 answers). In realtime both are on the ROS wall clock, so this is the joint state -> torque
 delay seen by the recorder (it includes DDS delivery to the recorder). In lockstep a recorder
 on sim time logs the sim clock, which stands still while the servo computes: the latency is
-not a measurement of compute time, so it is reported as null for lockstep runs; with the recorder on the system clock and sim-time stamps
+not a measurement of compute time, so it is reported as null for lockstep runs; with the
+recorder on the system clock and sim-time stamps
 the difference is meaningless and is reported as null (``latency_clock``: 'mismatched').
 Otherwise ``latency_clock`` is 'system' or 'sim' as the recorder noted in the bag's metadata,
 else 'unknown'.
@@ -349,6 +350,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--mode', nargs='+', metavar='M', help='clock mode of each bag '
                    '(realtime, lockstep)')
     p.add_argument('--vmax', nargs='+', type=float, metavar='V', help='V_max of each bag [m/s]')
+    p.add_argument('--window', type=float, metavar='S',
+                   help='analyse only the ticks up to S seconds (stamp time) after the goal: '
+                        'metrics, CSV and figures (bringup sets it from the experiment)')
     p.add_argument('--t-max', type=float, metavar='S', help='end of the time axis of the '
                    'figures [s after the goal]')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
@@ -364,6 +368,14 @@ def analyze(opts) -> int:
     vmaxes = _per_bag('vmax', opts.vmax, n)
 
     loaded = [LoadedBag(path) for path in paths]
+    if opts.window is not None:
+        if not opts.window > 0:
+            print('analyze: error: --window must be > 0 [s]', file=sys.stderr)
+            return 2
+        for bag in loaded:
+            bag.series = analysis.window(bag.series, opts.window)
+            end = int(bag.series.stamp_ns[-1])
+            bag.dynamics_stamps_ns = bag.dynamics_stamps_ns[bag.dynamics_stamps_ns <= end]
     metas = [resolve_metadata(*args) for args in
              zip(loaded, controllers, modes, vmaxes, labels, strict=True)]
     runs = []

@@ -163,13 +163,16 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
     logs.mkdir(parents=True, exist_ok=True)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     common = {'clock_mode': mode}
+    # lockstep: the servo answers no tick before the first goal, so the motion starts at
+    # t = 0 whatever wall time the goal arrives at: the same metrics and CSV on every run.
+    start = {'lockstep_start_on_goal': mode == 'lockstep'}
     servo_extra = (scenario.get('servo_by_controller') or {}).get(controller, {})
     layers = {
         'sim': [exp.get('sim'), scenario.get('sim'), {'mode': mode}],
         'parameter': [{'coords': exp.get('coords', 'planar')}, exp.get('parameter'),
                       scenario.get('parameter'), common],
         'servo': [{'coords': exp.get('coords', 'planar')}, exp.get('servo'),
-                  scenario.get('servo'), servo_extra, common, {'controller': controller}],
+                  scenario.get('servo'), servo_extra, common, start, {'controller': controller}],
     }
     param_rate = node_params('parameter', layers['parameter']).get('rate_hz', 50.0)
     layers['servo'].append({'parameter_rate_hz': float(param_rate)})
@@ -247,8 +250,16 @@ def _drive(exp: dict, procs: dict, env: dict, controller: str, say) -> dict:
     executor.add_node(client)
     try:
         deadline = time.monotonic() + 60.0
-        while not (client.state is not None and int(client.state['status'][0]) == 0
-                   and client.pub.get_subscription_count() > 0):
+        servo_log = procs['servo'].log_path
+
+        def ready():
+            if client.pub.get_subscription_count() == 0:
+                return False
+            if 'lockstep: waiting for the first goal' in servo_log.read_text(errors='replace'):
+                return True
+            return client.state is not None and int(client.state['status'][0]) == 0
+
+        while not ready():
             _check_alive(procs)
             if time.monotonic() > deadline:
                 raise BringupError('the servo did not start tracking within 60 s')
@@ -259,16 +270,10 @@ def _drive(exp: dict, procs: dict, env: dict, controller: str, say) -> dict:
         arrived = []
         for i, entry in enumerate(exp['goals']):
             wp = parse_waypoint(entry)
-            msg = client.make_goal(wp)
-            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            client.pub.publish(msg)
-            t_end = time.monotonic() + 10.0
-            while stamp_ns not in client.statuses:
-                _check_alive(procs)
-                if time.monotonic() > t_end:
-                    raise BringupError('no answer from the servo on /osc/goal_status')
-                executor.spin_once(timeout_sec=0.02)
-            status = client.statuses[stamp_ns]
+            status = client.send(executor, client.make_goal(wp), timeout=15.0)
+            _check_alive(procs)
+            if status is None:
+                raise BringupError('no answer from the servo on /osc/goal_status in 15 s')
             if not status['accepted']:
                 raise BringupError(f'goal {i + 1} rejected: {status["reason"]}')
             seq = status['goal_seq']
@@ -356,8 +361,10 @@ def main(args=None) -> int:
         return EXIT_OK if all(r['arrived'] for r in runs) else EXIT_FAILED
     print('bringup: analysing the bags')
     from puma_osc.tools import analyze
+    window = ['--window', str(float(exp['analysis_window_s']))] \
+        if exp.get('analysis_window_s') else []
     code = analyze.main([*(r['bag'] for r in runs), '--out', str(out),
-                         '--csv', str(out / 'signals.csv')])
+                         '--csv', str(out / 'signals.csv'), *window])
     return code if code else (EXIT_OK if all(r['arrived'] for r in runs) else EXIT_FAILED)
 
 
