@@ -586,13 +586,12 @@ def findings(results) -> list:
         f'* **PD of eq. (13)** is {pd_lo}-{pd_hi} mm off the line in every scenario (torque '
         "saturation from the first tick): at least 10 times sliding's deviation except where "
         "sliding's own grows (payloads of 2 kg and more, friction, all errors at once).",
-        '* **Reproducibility.** Lockstep makes each run a deterministic function of the tick at '
-        'which the goal arrives, but that tick depends on the wall clock, and its phase against '
-        "the parameter period matters. Between two runs of this matrix PD's path deviation "
-        'changed by up to 7 % at 50 Hz (exact model: 47.6 or 51.5 mm, whether the goal came on '
-        "an even or an odd 10 ms tick) and from 100 to 159 mm at 10 Hz; sliding's by under "
-        '3 %, except without rotor inertia (9.4 or 12 mm), where the loop is near its limits. '
-        'Compare PD numbers to tens of %, not to the digit.',
+        '* **Reproducibility.** Every run is in lockstep and starts at t = 0 on its goal (the '
+        'servo answers no tick before it, `lockstep_start_on_goal`), and the analysis covers a '
+        'fixed window after the goal, so the matrix is a deterministic function of its inputs: '
+        'the same numbers on every run (test_bringup checks it for the paper experiment). '
+        "Before that change PD's path deviation moved by up to 7 % at 50 Hz between runs, with "
+        "the phase of the goal's tick against the parameter period.",
     ]
 
 
