@@ -37,6 +37,7 @@ bench: install
 	$(PY) -m puma_osc.bench.model
 	$(PY) -m sim_bridge.bench
 	$(PY) -m puma_osc.bench.control
+	$(PY) -m puma_osc.bench.graph
 
 lint: $(DEPS)
 	$(VENV)/bin/ruff check puma_osc sim_bridge test
