@@ -35,26 +35,23 @@ releases them. Invalid commands are rejected, counted and logged (throttled per 
 
 from dataclasses import dataclass
 import math
-import signal
 import threading
 import time
 
 from builtin_interfaces.msg import Time
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from puma_osc import robot
-from puma_osc.errors import ConfigError, PumaOscError
+from puma_osc.errors import ConfigError
+from puma_osc.nodes.common import run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
 from sim_bridge.commands import CommandRejected, RejectLog, check_stamp_order, torques_from_command
@@ -445,6 +442,8 @@ class SimNode(Node):
         if not self.cfg.lockstep:
             self._thread.start()
 
+    on_start = start  # hooks of puma_osc.nodes.common.run
+
     def stop(self):
         """Stop the physics thread and log the summary."""
         if not self.cfg.lockstep and self._thread.is_alive():
@@ -464,6 +463,9 @@ class SimNode(Node):
                 f'late steps {self._late}, max lag {self._max_lag * 1e3:.1f} ms, joint states '
                 f'{self._published}, {self._counters()}')
         self.plant.close()
+
+
+    on_shutdown = stop
 
     def _realtime_command(self, tau, stamp_ns: int):
         """Executor thread: check the stamp, hand the command to the physics thread."""
@@ -548,33 +550,9 @@ class SimNode(Node):
 
 
 def main(args=None):
-    # Our own SIGINT/SIGTERM handlers only raise a flag: the loop below ends, the node logs its
-    # summary while the context is still valid, and the process exits 0.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    node = None
-    code = 0
-    try:
-        node = SimNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        node.start()
-        # (EventsExecutor.spin() would not return on a signal in rclpy 7.1.)
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PumaOscError as err:  # a bad parameter: say which, exit 2
-        rclpy.logging.get_logger('sim').fatal(f'sim: {err}')
-        code = 2
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # EventsExecutor.spin() would not return on a signal in rclpy 7.1; run() spins once at a
+    # time under its own signal handlers, so the summary is logged while the context is valid.
+    return run(SimNode, args, executor_class=EventsExecutor)
 
 
 if __name__ == '__main__':

@@ -56,6 +56,9 @@ class Throttle:
 def run(node_class, args=None, executor_class=None) -> int:
     """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0.
 
+    The node may define ``on_start()`` (called once it is in the executor) and
+    ``on_shutdown()`` (called before it is destroyed, with the context still valid).
+
     Our own signal handlers only raise a flag, so the loop ends between callbacks and the node
     says its summary while the context is still valid (rclpy's default handler would
     invalidate the context under a running callback). Bad parameters exit 2 with a message.
@@ -70,6 +73,9 @@ def run(node_class, args=None, executor_class=None) -> int:
         node = node_class()
         executor = (executor_class or SingleThreadedExecutor)()
         executor.add_node(node)
+        start = getattr(node, 'on_start', None)
+        if start is not None:
+            start()
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
