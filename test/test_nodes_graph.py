@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 import yaml
@@ -36,6 +37,7 @@ PAPER = yaml.safe_load((CONFIG / 'experiments' / 'paper.yaml').read_text())
 NS = 1_000_000_000
 TICK_NS = 10_000_000  # lockstep control period
 V_MAX = 0.381  # [m/s], Table 1
+PEER_DEPTH = 20_000  # samples the test's readers keep (minutes of a lockstep run)
 SETTLE_S = 1.0  # [s] of sim time after the nominal end of a move
 GOAL_DOWN = PAPER['goals'][0]  # 0.30 m straight down from the start pose, pitch pi/2
 PLANE_Y = GOAL_DOWN['xyz'][1]
@@ -58,6 +60,12 @@ def ros_args(params: dict) -> list:
     return out
 
 
+def deep(profile: QoSProfile, depth: int = PEER_DEPTH) -> QoSProfile:
+    """A reader QoS compatible with ``profile`` that keeps ``depth`` samples."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=profile.reliability, durability=profile.durability)
+
+
 class Peer:
     """The test's node on a graph's domain: goals out; /osc/state, torques, joint states in."""
 
@@ -74,12 +82,16 @@ class Peer:
         self.statuses = {}  # goal stamp_ns -> status dict
         self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
         n = self.node
-        n.create_subscription(Float64MultiArray, '/osc/state', self._on_state, qos.STATE)
-        n.create_subscription(JointState, '/joint_torques', self._on_torque, qos.JOINT_TORQUES)
+        # Deep readers: a lockstep graph outruns this Python executor on a busy machine, and a
+        # reader of the publishers' depth would drop the oldest samples (KEEP_LAST).
+        n.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
+                              deep(qos.STATE))
+        n.create_subscription(JointState, '/joint_torques', self._on_torque,
+                              deep(qos.JOINT_TORQUES))
         n.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
         if joint_states:
             n.create_subscription(JointState, '/joint_states', self._on_joint_state,
-                                  qos.JOINT_STATES)
+                                  deep(qos.JOINT_STATES))
 
     def _on_state(self, msg):
         r = decode_state(msg)
@@ -298,7 +310,9 @@ def test_two_lockstep_runs_give_identical_state_streams(paper_run, tmp_path_fact
     assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
     stamps = [k * TICK_NS for k in range(n + 1)]
     first, second = paper_run.peer.by_stamp, g.peer.by_stamp
-    assert all(s in first and s in second for s in stamps)  # no tick lost, none extra before
+    lost = {run: [s // TICK_NS for s in stamps if s not in seen]
+            for run, seen in (('first', first), ('second', second))}
+    assert lost == {'first': [], 'second': []}, f'ticks not received: {lost}'
     differing = [s // TICK_NS for s in stamps if first[s][1:] != second[s][1:]]
     assert differing == [], f'{len(differing)} ticks differ, first {differing[:5]}'
     for log in (paper_run.procs['sim'].log(), g.procs['sim'].log()):
