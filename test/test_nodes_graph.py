@@ -16,7 +16,7 @@ import time
 
 from conftest import next_domain_id
 from geometry_msgs.msg import PoseStamped
-from graph import Proc, executable, wait_for
+from graph import Proc, executable
 import numpy as np
 import pytest
 import rclpy
@@ -77,6 +77,7 @@ class Peer:
         self.executor.add_node(self.node)
         self.records = []  # every /osc/state record, decoded, in arrival order
         self.by_stamp = {}  # stamp_ns -> (first record, raw data bytes, labels)
+        self.moves = {}  # goal_seq -> {stamp_ns: first record}
         self.torques = []  # (stamp_ns, receive time [ns, system clock])
         self.q = {}  # joint-state stamp_ns -> (position, velocity), first sample
         self.statuses = {}  # goal stamp_ns -> status dict
@@ -98,6 +99,7 @@ class Peer:
         self.records.append(r)
         labels = tuple((d.label, d.size, d.stride) for d in msg.layout.dim)
         self.by_stamp.setdefault(r['stamp_ns'], (r, bytes(msg.data), labels))
+        self.moves.setdefault(int(r['goal_seq'][0]), {}).setdefault(r['stamp_ns'], r)
 
     def _on_torque(self, msg, info):
         stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
@@ -113,9 +115,20 @@ class Peer:
 
     # -- helpers ----------------------------------------------------------------------------
 
-    def spin_until(self, predicate, timeout: float) -> bool:
-        return wait_for(lambda: self.executor.spin_once(timeout_sec=0.01) or predicate(),
-                        timeout, period=0.0)
+    def spin_until(self, predicate, timeout: float, check_period: float = 0.02) -> bool:
+        """Spin until ``predicate()``; it is checked at most every ``check_period`` [s], so
+        that a costly predicate cannot make this reader fall behind a fast lockstep graph."""
+        deadline = time.monotonic() + timeout
+        next_check = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= next_check:
+                if predicate():
+                    return True
+                next_check = now + check_period
+            if now >= deadline:
+                return bool(predicate())
+            self.executor.spin_once(timeout_sec=0.005)
 
     def spin_for(self, seconds: float):
         self.spin_until(lambda: False, seconds)
@@ -150,10 +163,7 @@ class Peer:
 
     def move(self, seq: int) -> list:
         """The records of accepted goal ``seq``, one per stamp, in stamp order."""
-        rows = {}
-        for r in self.records:
-            if int(r['goal_seq'][0]) == seq:
-                rows.setdefault(r['stamp_ns'], r)
+        rows = self.moves.get(seq, {})
         return [rows[k] for k in sorted(rows)]
 
     def close(self):
@@ -370,7 +380,7 @@ def test_lockstep_move_straight_up_is_straight_at_v_max_and_arrives(paper_run):
     assert status['accepted'], status
     seq = status['goal_seq']
     n = ticks_for_move(0.30)
-    assert peer.spin_until(lambda: len(peer.move(seq)) > n, 60.0), paper_run.logs()
+    assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, 60.0), paper_run.logs()
     records = peer.move(seq)
     assert all(int(r['status'][0]) == STATUS_TRACKING for r in records)
     fig = move_figures(records)
