@@ -280,7 +280,7 @@ def assert_straight_at_v_max_arriving(fig: dict, distance: float = 0.30):
 # -- lockstep: the paper move, determinism, bad goals, the move up --------------------------
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='class')
 def paper_run(tmp_path_factory):
     """Lockstep graph with the paper goal from tick 0, run until 1 s after the move's end."""
     g = start_lockstep_move('paper', tmp_path_factory.mktemp('paper'), GOAL_DOWN)
@@ -293,40 +293,6 @@ def paper_run(tmp_path_factory):
     yield g
     codes = g.stop()
     assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
-
-
-def test_lockstep_paper_move_is_straight_at_v_max_and_arrives(paper_run):
-    """Lockstep, 0.30 m down: deviation < 0.5 mm, cruise within 3 % of V_max, error < 0.1 mm."""
-    records = paper_run.peer.move(1)
-    assert [r['stamp_ns'] for r in records[:3]] == [0, TICK_NS, 2 * TICK_NS]  # goal at tick 0
-    assert all(int(r['status'][0]) == STATUS_TRACKING for r in records), paper_run.logs()
-    np.testing.assert_allclose(records[0]['x'], X_START, rtol=0, atol=1e-9)
-    fig = move_figures(records)
-    print('paper move (down):', fig)
-    assert_straight_at_v_max_arriving(fig)
-    goal = GOAL_DOWN['xyz']
-    np.testing.assert_allclose(records[-1]['x_goal'], [goal[0], goal[2], GOAL_DOWN['pitch']],
-                               rtol=0, atol=1e-9)
-
-
-def test_two_lockstep_runs_give_identical_state_streams(paper_run, tmp_path_factory):
-    """Lockstep: a second run of the paper move gives the same /osc/state, bit for bit."""
-    g = start_lockstep_move('paper_again', tmp_path_factory.mktemp('paper_again'), GOAL_DOWN)
-    n = paper_run.compared_ticks
-    try:
-        assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0), g.logs()
-    finally:
-        codes = g.stop()
-    assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
-    stamps = [k * TICK_NS for k in range(n + 1)]
-    first, second = paper_run.peer.by_stamp, g.peer.by_stamp
-    lost = {run: [s // TICK_NS for s in stamps if s not in seen]
-            for run, seen in (('first', first), ('second', second))}
-    assert lost == {'first': [], 'second': []}, f'ticks not received: {lost}'
-    differing = [s // TICK_NS for s in stamps if first[s][1:] != second[s][1:]]
-    assert differing == [], f'{len(differing)} ticks differ, first {differing[:5]}'
-    for log in (paper_run.procs['sim'].log(), g.procs['sim'].log()):
-        assert 'no answer to tick' not in log  # the sim never advanced without an answer
 
 
 BAD_GOALS = {
@@ -349,43 +315,79 @@ BAD_GOALS = {
 }
 
 
-def test_every_bad_goal_is_rejected_and_nothing_moves(paper_run):
-    """Bad goals get accepted=false with a reason; joints and x_goal stay as they were."""
-    peer = paper_run.peer
-    before = peer.last
-    q_before = peer.latest_q()[0]
-    here = [before['x'][0], PLANE_Y, before['x'][1]]
-    for what, (goal, extra, reason) in BAD_GOALS.items():
-        goal = dict(goal, xyz=goal['xyz'] or here)
-        status = peer.goal_status(goal, **extra)
-        assert status['accepted'] is False, (what, status)
-        assert reason in status['reason'], (what, status)
-        assert status['goal'] is None and status['goal_seq'] == 1, (what, status)
-    peer.spin_for(0.5)  # ~1 s of sim time: a goal taken by mistake would show
-    after = peer.last
-    assert after['stamp_ns'] > before['stamp_ns'] + 50 * TICK_NS
-    later = [r for r in peer.records if r['stamp_ns'] > before['stamp_ns']]
-    assert all(np.array_equal(r['x_goal'], before['x_goal']) for r in later)
-    assert all(int(r['goal_seq'][0]) == 1 for r in later)
-    q_after = peer.latest_q()[0]
-    assert np.max(np.abs(q_after - q_before)) < 1e-6, q_after - q_before
-    log = paper_run.procs['servo'].log()
-    assert log.count('goal rejected') >= len(BAD_GOALS)
+class TestPaperMove:
+    """The paper move and what follows it on one lockstep graph (torn down after the
+    class, so that it does not load the machine under the tests after it)."""
 
+    def test_lockstep_paper_move_is_straight_at_v_max_and_arrives(self, paper_run):
+        """Lockstep, 0.30 m down: deviation < 0.5 mm, cruise within 3 % of V_max,
+        error < 0.1 mm."""
+        records = paper_run.peer.move(1)
+        assert [r['stamp_ns'] for r in records[:3]] == [0, TICK_NS, 2 * TICK_NS]  # goal at tick 0
+        assert all(int(r['status'][0]) == STATUS_TRACKING for r in records), paper_run.logs()
+        np.testing.assert_allclose(records[0]['x'], X_START, rtol=0, atol=1e-9)
+        fig = move_figures(records)
+        print('paper move (down):', fig)
+        assert_straight_at_v_max_arriving(fig)
+        goal = GOAL_DOWN['xyz']
+        np.testing.assert_allclose(records[-1]['x_goal'], [goal[0], goal[2], GOAL_DOWN['pitch']],
+                                   rtol=0, atol=1e-9)
 
-def test_lockstep_move_straight_up_is_straight_at_v_max_and_arrives(paper_run):
-    """Lockstep, 0.30 m straight up (back to the start pose): straight, at V_max, arriving."""
-    peer = paper_run.peer
-    status = peer.goal_status(GOAL_UP_FROM_BOTTOM)
-    assert status['accepted'], status
-    seq = status['goal_seq']
-    n = ticks_for_move(0.30)
-    assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, 60.0), paper_run.logs()
-    records = peer.move(seq)
-    assert all(int(r['status'][0]) == STATUS_TRACKING for r in records)
-    fig = move_figures(records)
-    print('move up:', fig)
-    assert_straight_at_v_max_arriving(fig)
+    def test_two_lockstep_runs_give_identical_state_streams(self, paper_run, tmp_path_factory):
+        """Lockstep: a second run of the paper move gives the same /osc/state, bit for bit."""
+        g = start_lockstep_move('paper_again', tmp_path_factory.mktemp('paper_again'), GOAL_DOWN)
+        n = paper_run.compared_ticks
+        try:
+            assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0), g.logs()
+        finally:
+            codes = g.stop()
+        assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
+        stamps = [k * TICK_NS for k in range(n + 1)]
+        first, second = paper_run.peer.by_stamp, g.peer.by_stamp
+        lost = {run: [s // TICK_NS for s in stamps if s not in seen]
+                for run, seen in (('first', first), ('second', second))}
+        assert lost == {'first': [], 'second': []}, f'ticks not received: {lost}'
+        differing = [s // TICK_NS for s in stamps if first[s][1:] != second[s][1:]]
+        assert differing == [], f'{len(differing)} ticks differ, first {differing[:5]}'
+        for log in (paper_run.procs['sim'].log(), g.procs['sim'].log()):
+            assert 'no answer to tick' not in log  # the sim never advanced without an answer
+
+    def test_every_bad_goal_is_rejected_and_nothing_moves(self, paper_run):
+        """Bad goals get accepted=false with a reason; joints and x_goal stay as they were."""
+        peer = paper_run.peer
+        before = peer.last
+        q_before = peer.latest_q()[0]
+        here = [before['x'][0], PLANE_Y, before['x'][1]]
+        for what, (goal, extra, reason) in BAD_GOALS.items():
+            goal = dict(goal, xyz=goal['xyz'] or here)
+            status = peer.goal_status(goal, **extra)
+            assert status['accepted'] is False, (what, status)
+            assert reason in status['reason'], (what, status)
+            assert status['goal'] is None and status['goal_seq'] == 1, (what, status)
+        peer.spin_for(0.5)  # ~1 s of sim time: a goal taken by mistake would show
+        after = peer.last
+        assert after['stamp_ns'] > before['stamp_ns'] + 50 * TICK_NS
+        later = [r for r in peer.records if r['stamp_ns'] > before['stamp_ns']]
+        assert all(np.array_equal(r['x_goal'], before['x_goal']) for r in later)
+        assert all(int(r['goal_seq'][0]) == 1 for r in later)
+        q_after = peer.latest_q()[0]
+        assert np.max(np.abs(q_after - q_before)) < 1e-6, q_after - q_before
+        log = paper_run.procs['servo'].log()
+        assert log.count('goal rejected') >= len(BAD_GOALS)
+
+    def test_lockstep_move_straight_up_is_straight_at_v_max_and_arrives(self, paper_run):
+        """Lockstep, 0.30 m straight up (back to the start pose): straight, at V_max, arriving."""
+        peer = paper_run.peer
+        status = peer.goal_status(GOAL_UP_FROM_BOTTOM)
+        assert status['accepted'], status
+        seq = status['goal_seq']
+        n = ticks_for_move(0.30)
+        assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, 60.0), paper_run.logs()
+        records = peer.move(seq)
+        assert all(int(r['status'][0]) == STATUS_TRACKING for r in records)
+        fig = move_figures(records)
+        print('move up:', fig)
+        assert_straight_at_v_max_arriving(fig)
 
 
 # -- lockstep: the parameter node killed mid-move and restarted ----------------------------
