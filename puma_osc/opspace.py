@@ -188,12 +188,9 @@ class OperationalSpaceModel:
         self.active = np.array(robot.PLANAR_ACTIVE if coords == 'planar' else range(6))
         self.m = len(self.active)
         self._pairs = pair_indices(self.m)
-        self._ix_aa = np.ix_(self.active, self.active)
-        self._ix_planar_rows = np.ix_((0, 2, 4), self.active)
-        self._upper = np.triu(np.ones((self.m, self.m), dtype=bool))
+        # rows of the LOCAL_WORLD_ALIGNED frame Jacobian (vx vy vz wx wy wz) behind xdot
+        self._task_rows = (0, 2, 4) if coords == 'planar' else tuple(range(6))
         self._units = [np.eye(6)[k] for k in self.active]
-        self._ix_aa3 = np.ix_(self.active, self.active, np.arange(self.m))
-        self._ix_planar_rows3 = np.ix_((0, 2, 4), self.active, np.arange(self.m))
         # S[(a, b)] -> Pi column of the pair (a <= b): weight 1 for (a, b) and, off the
         # diagonal, 1 for (b, a) as well (eq. 5's factor 2 on mixed terms).
         npairs = len(self._pairs)
@@ -209,6 +206,23 @@ class OperationalSpaceModel:
                     self._rot_pairs[(j - 3) * 3 + (k - 3), col] = 1.0
                     self._rot_pairs[(k - 3) * 3 + (j - 3), col] = 1.0
         self._zero6 = np.zeros(6)
+        # Flat indices for ndarray.take (one call each, no fancy-index temporaries):
+        # the task rows and moving columns of the 6x6 frame Jacobian,
+        self._idx_J = (np.array(self._task_rows)[:, None] * 6 + self.active[None, :])
+        # the moving block of M read from the upper triangle CRBA fills (M[i, j], i > j, is
+        # read at [j, i]),
+        lo, hi = np.minimum.outer(self.active, self.active), np.maximum.outer(self.active,
+                                                                               self.active)
+        self._idx_M = lo * 6 + hi
+        # and, in a buffer raw[0, k] = C(q, e_k), raw[1, k] = dJ(q, e_k) (6x6 each), the
+        # tensors B[i, j * n + k] = C(q, e_k)[a_i, a_j] and D[l, j * n + k] = dJ(q, e_k)[r_l, a_j]
+        # (a: moving joints, r: task rows).
+        n = self.m
+        self._raw = np.zeros((2, n, 6, 6))
+        i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
+        self._idx_B = (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n)
+        rows = np.array(self._task_rows)
+        self._idx_D = (n * 36 + k * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)
 
     # -- coordinates --------------------------------------------------------------------
 
@@ -222,26 +236,18 @@ class OperationalSpaceModel:
         return q
 
     def _x_from_placement(self, oMf: pin.SE3) -> np.ndarray:
-        R, t = oMf.rotation, oMf.translation
         if self.coords == 'planar':
-            return np.array([t[0], t[2], math.atan2(R[0, 2], R[2, 2])])
-        return np.concatenate([t, euler_yxz(R)])
+            h = oMf.homogeneous.ravel().tolist()  # row-major 4x4: R[0, 2] = h[2], R[2, 2] = h[10]
+            return np.array([h[3], h[11], math.atan2(h[2], h[10])])
+        return np.concatenate([oMf.translation, euler_yxz(oMf.rotation)])
 
     def _select(self, J6: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns."""
         if self.coords == 'planar':
-            return J6[self._ix_planar_rows]
-        Jx = np.empty((6, 6))
-        Jx[:3] = J6[:3]
+            return J6.take(self._idx_J)
+        Jx = J6.copy()
         Jx[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ J6[3:]
         return Jx
-
-    def _pair_products(self, Jinv: np.ndarray) -> np.ndarray:
-        """K[(j, k), col(a, b)] = Jinv[j, a] Jinv[k, b] + Jinv[j, b] Jinv[k, a] (a < b), or
-        Jinv[j, a] Jinv[k, a] (a = b): T_i K gives Pi's row i in the column order of eq. (5)."""
-        n = self.m
-        return (Jinv[:, None, :, None] * Jinv[None, :, None, :]).reshape(n * n, n * n) \
-            @ self._pair_map
 
     def _check_spatial_representation(self, x: np.ndarray):
         if self.coords == 'spatial' and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
@@ -250,10 +256,10 @@ class OperationalSpaceModel:
                 'base y axis), where the y-x-z Euler representation is singular', math.inf)
 
     def _condition(self, J: np.ndarray) -> float:
-        if not np.all(np.isfinite(J)):
+        if not math.isfinite(J.sum()):  # an SVD of a non-finite matrix returns garbage
             raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
-        sv = eigenpy.NoPrecondJacobiSVD(J).singularValues()
-        cond = math.inf if sv[-1] <= 0.0 else float(sv[0] / sv[-1])
+        sv = eigenpy.NoPrecondJacobiSVD(J).singularValues().tolist()  # descending
+        cond = math.inf if sv[-1] <= 0.0 else sv[0] / sv[-1]
         if not cond <= self.cond_max:
             raise SingularConfigurationError(
                 f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
@@ -276,7 +282,7 @@ class OperationalSpaceModel:
         self._check_spatial_representation(x)
         J = self._select(J6, x)
         cond = self._condition(J)
-        return Kinematics(x=x, xdot=J @ qdot[self.active], J=J, condition_number=cond)
+        return Kinematics(x=x, xdot=J @ qdot.take(self.active), J=J, condition_number=cond)
 
     # -- dynamics -----------------------------------------------------------------------
 
@@ -318,44 +324,43 @@ class OperationalSpaceModel:
         J = self._select(J6, x)
         cond = self._condition(J)
         Jinv = eigenpy.PartialPivLU(J).inverse()
-        M = pin.crba(model, data, q)[self._ix_aa]
-        M = np.where(self._upper, M, M.T)  # crba fills only the upper triangle
-        g = pin.computeGeneralizedGravity(model, data, q)[self.active]
-        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
         JinvT = Jinv.T
+        M = pin.crba(model, data, q).take(self._idx_M)  # the moving block, symmetric
+        g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
+        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
         Lambda = JinvT @ M @ Jinv
-        Lambda = 0.5 * (Lambda + Lambda.T)
+        Lambda += Lambda.T
+        Lambda *= 0.5
         p = JinvT @ g
         # Quadratic terms (eqs. 2-5): one Coriolis matrix and one Jacobian derivative per
-        # moving joint k, stacked on the last axis.
+        # moving joint k, into the buffer that B and D are taken from.
         n = self.m
         lwa = pin.LOCAL_WORLD_ALIGNED
-        C_stack, dJ_stack = [], []
-        for e_k in self._units:
-            C_stack.append(pin.computeCoriolisMatrix(model, data, q, e_k))
+        raw = self._raw
+        for k, e_k in enumerate(self._units):
+            raw[0, k] = pin.computeCoriolisMatrix(model, data, q, e_k)
             pin.computeJointJacobiansTimeVariation(model, data, q, e_k)
-            dJ_stack.append(pin.getFrameJacobianTimeVariation(model, data, fid, lwa))
-        B = np.stack(C_stack, axis=2)[self._ix_aa3]  # B[i, j, k] = C(q, e_k)[i, j]
-        dJ = np.stack(dJ_stack, axis=2)
-        if self.coords == 'planar':
-            D = dJ[self._ix_planar_rows3]  # D[l, j, k] = dJ(q, e_k)[l, j]
-        else:
-            Einv = _euler_rate_matrix_inv(x[3], x[4])
-            D = np.concatenate([dJ[:3], np.tensordot(Einv, dJ[3:], 1)])
-        # mu_i = qdot^T T_i qdot with T = J^-T B - Lambda D, and qdot = J^-1 xdot, so Pi's
-        # column (a, b) is T_i contracted with the columns a and b of J^-1 (eq. 5 weights).
-        T = JinvT @ B.reshape(n, n * n) - Lambda @ D.reshape(n, n * n)
-        Pi = T @ self._pair_products(Jinv)
+            raw[1, k] = pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
+        B = raw.take(self._idx_B)  # B[i, j * n + k] = C(q, e_k)[i, j]
+        D = raw.take(self._idx_D)  # D[l, j * n + k] = dJ(q, e_k)[l, j]
+        if self.coords == 'spatial':
+            D[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ D[3:]  # rates of the Euler angles
+        # mu_i = qdot^T T_i qdot with T = J^-T B - Lambda D, and qdot = J^-1 xdot, so
+        # mu_i = xdot^T S_i xdot with S_i = J^-T T_i J^-1 (one batched product over i), and
+        # Pi's column (a, b) is S_i,aa for a = b and S_i,ab + S_i,ba for a < b (eq. 5).
+        T = (JinvT @ B - Lambda @ D).reshape(n, n, n)
+        Pi = (JinvT @ T @ Jinv).reshape(n, n * n) @ self._pair_map
         if self.coords == 'spatial':
             # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
             # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
+            Einv = _euler_rate_matrix_inv(x[3], x[4])
             Q = _euler_rate_matrix_partials(x[3], x[4])  # Q[l, a, b] = dE/dr_a [l, b]
             Pi += (Lambda[:, 3:] @ Einv) @ (Q.reshape(3, 9) @ self._rot_pairs)
         mu = None
         Jdot_qdot = np.zeros(n)
         if qdot is not None:
-            qa = qdot[self.active]
-            Jdot_qdot = D.reshape(n, n * n) @ np.outer(qa, qa).ravel()
+            qa = qdot.take(self.active)
+            Jdot_qdot = D @ np.outer(qa, qa).ravel()
             Einv = None
             xdot = J @ qa
             if self.coords == 'spatial':

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from puma_osc.control import filters
 from puma_osc.control import sliding as sl
 from puma_osc.control.gains import (
     ALPHA_1,
@@ -372,6 +373,41 @@ def test_step_equals_the_composition_of_the_equation_functions():
                                   k_d=k_d, u_r=u_r, u_L=u_L, u=u).items():
                 np.testing.assert_allclose(getattr(out, name), ref, rtol=1e-12, atol=1e-14,
                                            err_msg=name)
+
+
+@pytest.mark.parametrize('filter_on', ['sigma', 'nu_dot'])
+@pytest.mark.parametrize('layout', [PLANAR, SPATIAL], ids=['planar', 'spatial'])
+def test_step_filter_equals_lowpass_step_over_a_run(layout, filter_on):
+    """Over 40 ticks the fused nudot filter equals filters.lowpass_step on block_scaling's
+    sigma (or nu^2 sigma), with per-axis lambda: nu_dot, nu_dot_raw and u_hat agree."""
+    m, pos, ori = layout
+    lam = np.linspace(8.0, 12.0, m)  # per axis: the position block's |lambda x~| mixes them
+    g = _gains(layout, filter_on=filter_on, lam=lam)
+    lay = axis_layout(m, pos, ori)
+    design = filters.design_lowpass(g.omega_c, g.zeta_c, DT)
+    rng = np.random.default_rng(11)
+    state = SlidingState.create(m)
+    ref = None
+    x_tilde = rng.normal(size=m) * 0.2
+    for tick in range(40):
+        xdot = rng.normal(size=m) * 0.3
+        out = _step(g, state, x_tilde, xdot, layout)
+        nu_b, sigma_b = sl.block_scaling(g.lam, g.v_max, g.omega_max, lay, x_tilde, xdot)
+        raw_b = nu_b * nu_b * sigma_b
+        u = sigma_b if filter_on == 'sigma' else raw_b
+        if ref is None:
+            ref = filters.LowPassState.at_rest(u)
+        y = filters.lowpass_step(design, ref, u).copy()
+        nu_dot_b = nu_b * nu_b * y if filter_on == 'sigma' else y
+        idx = lay.block_index
+        np.testing.assert_allclose(out.nu, nu_b[idx], rtol=1e-14, err_msg=f'tick {tick}')
+        np.testing.assert_allclose(out.nu_dot_raw, raw_b[idx], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(out.nu_dot, nu_dot_b[idx], rtol=1e-12, atol=1e-14,
+                                   err_msg=f'tick {tick}')
+        np.testing.assert_allclose(state.nu_filter.z, ref.z, rtol=1e-12, atol=1e-14)
+        u_hat = sl.equivalent_control(g.lam, nu_b[idx], nu_dot_b[idx], x_tilde, xdot)
+        np.testing.assert_allclose(out.u_hat, u_hat, rtol=1e-12, atol=1e-14)
+        x_tilde = x_tilde + DT * xdot
 
 
 def test_inside_the_layer_u_r_interpolates_and_u_is_the_sum_over_g0():

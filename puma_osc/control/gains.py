@@ -83,6 +83,8 @@ class AxisLayout:
         position_mask, orientation_mask: the same as boolean vectors (m,).
         block_index: (m,) 0 on position axes, 1 on orientation axes: ``np.array([value_p,
             value_o])[block_index]`` spreads one value per block over the axes.
+        position_tuple, orientation_tuple, block_tuple: the same indices as tuples of ints
+            (for loops in Python floats).
     """
 
     m: int
@@ -91,6 +93,9 @@ class AxisLayout:
     position_mask: np.ndarray
     orientation_mask: np.ndarray
     block_index: np.ndarray
+    position_tuple: tuple
+    orientation_tuple: tuple
+    block_tuple: tuple
 
 
 def _index_tuple(name: str, axes) -> tuple:
@@ -117,7 +122,8 @@ def _make_layout(m: int, position_axes: tuple, orientation_axes: tuple) -> AxisL
               pos, ori, ori.astype(int))
     for a in arrays:
         a.setflags(write=False)
-    return AxisLayout(m, *arrays)
+    return AxisLayout(m, *arrays, tuple(position_axes), tuple(orientation_axes),
+                      tuple(int(b) for b in arrays[4]))
 
 
 _LAYOUTS: dict = {}

@@ -61,7 +61,7 @@ import math
 
 import numpy as np
 
-from puma_osc.control.filters import LowPassState, design_lowpass, lowpass_step
+from puma_osc.control.filters import LowPassState, design_lowpass
 from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout
 from puma_osc.errors import ConfigError, InvalidInputError
 
@@ -354,21 +354,39 @@ def desired_velocity(gains, x_tilde, position_axes, orientation_axes=None) -> np
 
 @dataclass(frozen=True, eq=False)
 class _StepConstants:
-    """What sliding_step derives from (gains, dt) alone, computed once per pair."""
+    """What sliding_step derives from (gains, dt) alone, computed once per pair, as Python
+    floats: for m = 3 or 6 a loop over the axes in floats is several times faster than numpy
+    calls on vectors of that size (``python -m puma_osc.bench.control``)."""
 
-    lowpass: object  # LowPassDesign of the filter on sigma (or nudot)
-    decay_below: np.ndarray  # exp(-lambda dt)                       (28)
-    decay_above: np.ndarray  # exp(-lambda dt / beta_0^2)            (28)
-    neg_lam: np.ndarray  # -lambda                                   (19)
-    margin: np.ndarray  # beta_0 - 1                                 (22)
-    gain_base: np.ndarray  # beta_0 (alpha_0 + eta)                  (22)-(23)
-    gain_slope: np.ndarray  # beta_0 alpha_1                         (22)-(23)
-    b0_over_lam: np.ndarray  # beta_0 / lambda                       (28), (30)
-    lam_over_b0: np.ndarray  # lambda / beta_0                       (29)
-    neg_k_L: np.ndarray  # -k_L                                      (34)
-    alpha_L: np.ndarray  # alpha_L                                   (34)
-    inv_g0: np.ndarray  # 1 / g_0                                    (35)
-    zero: np.ndarray  # 0
+    filter_on: str
+    boundary_layer: bool
+    a00: float  # the filter's Ad and bd (filters.py)
+    a01: float
+    a10: float
+    a11: float
+    b0: float
+    b1: float
+    v_max: float
+    omega_max: float
+    margin: float  # beta_0 - 1                                          (22)
+    inv_g0: float  # 1 / g_0                                             (35)
+    per_m: dict  # m -> per-axis float lists (``_axis_constants``)
+
+
+@dataclass(frozen=True, eq=False)
+class _AxisConstants:
+    """Per-axis constants of one (gains, dt, m), as lists of m floats."""
+
+    lam: list  # lambda                                                  (15)
+    neg_lam: list  # -lambda                                             (19)
+    gain_base: list  # beta_0 (alpha_0 + eta)                            (22)-(23)
+    gain_slope: list  # beta_0 alpha_1                                   (22)-(23)
+    b0_over_lam: list  # beta_0 / lambda                                 (28), (30)
+    lam_over_b0: list  # lambda / beta_0                                 (29)
+    decay_below: list  # exp(-lambda dt)                                 (28)
+    decay_above: list  # exp(-lambda dt / beta_0^2)                      (28)
+    neg_k_L: list  # -k_L                                                (34)
+    alpha_L: list  # alpha_L                                             (34)
 
 
 _CONSTANTS: dict = {}
@@ -376,31 +394,77 @@ _CONSTANTS_MAX = 32
 
 
 def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
-    # SlidingGains is immutable and hashes by identity (eq=False). Scalars are kept as 0-d
-    # arrays: numpy multiplies an array by one faster than by a Python float.
+    # SlidingGains is immutable and hashes by identity (eq=False).
     key = (gains, dt)
     c = _CONSTANTS.get(key)
     if c is None:
         if len(_CONSTANTS) >= _CONSTANTS_MAX:
             _CONSTANTS.clear()
-        lam, b0 = np.asarray(gains.lam, dtype=float), gains.beta_0
-        below, above = boundary_layer_decays(lam, b0, dt)
+        lp = design_lowpass(gains.omega_c, gains.zeta_c, float(dt))
+        (a00, a01), (a10, a11) = lp.Ad.tolist()
         c = _CONSTANTS[key] = _StepConstants(
-            lowpass=design_lowpass(gains.omega_c, gains.zeta_c, float(dt)),
-            decay_below=below, decay_above=above, neg_lam=-lam, margin=np.array(b0 - 1.0),
-            gain_base=b0 * (gains.alpha_0 + gains.eta), gain_slope=b0 * gains.alpha_1,
-            b0_over_lam=b0 / lam, lam_over_b0=lam / b0, neg_k_L=-gains.k_L,
-            alpha_L=gains.alpha_L, inv_g0=np.array(1.0 / gains.g_0), zero=np.array(0.0))
+            filter_on=gains.filter_on, boundary_layer=gains.switching == 'boundary_layer',
+            a00=a00, a01=a01, a10=a10, a11=a11, b0=float(lp.bd[0, 0]), b1=float(lp.bd[1, 0]),
+            v_max=float(gains.v_max), omega_max=float(gains.omega_max),
+            margin=float(gains.beta_0) - 1.0, inv_g0=1.0 / float(gains.g_0), per_m={})
     return c
+
+
+def _axis_constants(c: _StepConstants, gains: SlidingGains, dt: float,
+                    m: int) -> _AxisConstants:
+    a = c.per_m.get(m)
+    if a is None:
+        b0 = float(gains.beta_0)
+
+        def per_axis(value) -> np.ndarray:
+            return np.broadcast_to(np.asarray(value, dtype=float), (m,))
+
+        lam = per_axis(gains.lam)
+        below, above = boundary_layer_decays(lam, b0, dt)
+        a = c.per_m[m] = _AxisConstants(
+            lam=lam.tolist(), neg_lam=(-lam).tolist(),
+            gain_base=(b0 * (per_axis(gains.alpha_0) + per_axis(gains.eta))).tolist(),
+            gain_slope=(b0 * per_axis(gains.alpha_1)).tolist(),
+            b0_over_lam=(b0 / lam).tolist(), lam_over_b0=(lam / b0).tolist(),
+            decay_below=per_axis(below).tolist(), decay_above=per_axis(above).tolist(),
+            neg_k_L=(-per_axis(gains.k_L)).tolist(), alpha_L=per_axis(gains.alpha_L).tolist())
+    return a
+
+
+def _block_scaling_floats(lam: list, xt: list, xd: list, axes: tuple, v_limit: float):
+    """``_block_scaling`` in floats: (nu, sigma) of one block (15)."""
+    if not axes:
+        return 1.0, 0.0
+    n2 = 0.0
+    wdw = 0.0
+    for i in axes:
+        w = lam[i] * xt[i]
+        n2 += w * w
+        wdw += w * (lam[i] * xd[i])
+    if n2 <= v_limit * v_limit:  # unsaturated, including |x~| = 0
+        return 1.0, 0.0
+    norm = math.sqrt(n2)
+    return v_limit / norm, -wdw / (v_limit * norm)
+
+
+def _products_norm_floats(v: list) -> float:
+    """``velocity_products_norm`` in floats."""
+    total = 0.0
+    fourth = 0.0
+    for vi in v:
+        sq = vi * vi
+        total += sq
+        fourth += sq * sq
+    return math.sqrt(0.5 * (total * total + fourth))
 
 
 def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: float,
                  position_axes, orientation_axes=None) -> SlidingOutput:
     """One servo tick of the sliding law (eqs. 15-35); advances ``state`` by dt.
 
-    The arithmetic of the equation-block functions above, fused (constants per (gains, dt)
-    cached, shared subexpressions reused) to keep the tick short; test_control_sliding.py
-    checks that it equals their composition.
+    The arithmetic of the equation-block functions above, fused into one loop over the axes
+    in Python floats (constants per (gains, dt) cached, shared subexpressions reused) to keep
+    the tick short; test_control_sliding.py checks that it equals their composition.
 
     Args:
         gains: SlidingGains.
@@ -421,71 +485,95 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     """
     x_tilde, xdot, layout = check_inputs(gains, x_tilde, xdot, dt, position_axes,
                                          orientation_axes)
-    if state.phi.shape != x_tilde.shape:
+    m = x_tilde.shape[0]
+    if state.phi.shape != (m,):
         if state.initialized or state.phi.shape[0] != 0:
             raise InvalidInputError(
-                f'state: made for {state.phi.shape[0]} axes, x_tilde has {x_tilde.shape[0]}')
-        state.phi = np.zeros(x_tilde.shape[0])  # a fresh state takes the size of its inputs
+                f'state: made for {state.phi.shape[0]} axes, x_tilde has {m}')
+        state.phi = np.zeros(m)  # a fresh state takes the size of its inputs
     c = _step_constants(gains, dt)
-    lam = gains.lam
+    a = _axis_constants(c, gains, dt, m)
     first = not state.initialized
+    xt = x_tilde.tolist()
+    xd = xdot.tolist()
+    lam = a.lam
 
-    # nu (15) and its analytic derivative
+    # nu (15) and its analytic derivative per block (position, orientation);
     # nudot = nu^2 sigma; by default the filter acts on sigma and nu^2 stays exact (module
     # docstring); gains.filter_on selects the alternatives.
-    nu_b, sigma_b = block_scaling(lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot)
-    nu2 = nu_b * nu_b
-    nu_dot_raw_b = nu2 * sigma_b
-    filter_on = gains.filter_on
-    if filter_on == 'sigma':
-        if first:
-            state.nu_filter = LowPassState.at_rest(sigma_b)
-        nu_dot_b = nu2 * lowpass_step(c.lowpass, state.nu_filter, sigma_b)
-    elif filter_on == 'nu_dot':
-        if first:
-            state.nu_filter = LowPassState.at_rest(nu_dot_raw_b)
-        nu_dot_b = lowpass_step(c.lowpass, state.nu_filter, nu_dot_raw_b)
+    nu_p, sig_p = _block_scaling_floats(lam, xt, xd, layout.position_tuple, c.v_max)
+    nu_o, sig_o = _block_scaling_floats(lam, xt, xd, layout.orientation_tuple, c.omega_max)
+    nu2_p, nu2_o = nu_p * nu_p, nu_o * nu_o
+    raw_p, raw_o = nu2_p * sig_p, nu2_o * sig_o
+    filter_on = c.filter_on
+    if filter_on == 'none':
+        nd_p, nd_o = raw_p, raw_o
     else:
-        nu_dot_b = nu_dot_raw_b
-    index = layout.block_index
-    nu, nu_dot, nu_dot_raw = nu_b[index], nu_dot_b[index], nu_dot_raw_b[index]
+        u_p, u_o = (sig_p, sig_o) if filter_on == 'sigma' else (raw_p, raw_o)
+        if first:
+            y_p, y_o, yd_p, yd_o = u_p, u_o, 0.0, 0.0
+        else:
+            (y_p, y_o), (yd_p, yd_o) = state.nu_filter.z.tolist()
+        # z <- Ad z + bd u (filters.lowpass_step), both blocks
+        y_p, yd_p = (c.a00 * y_p + c.a01 * yd_p + c.b0 * u_p,
+                     c.a10 * y_p + c.a11 * yd_p + c.b1 * u_p)
+        y_o, yd_o = (c.a00 * y_o + c.a01 * yd_o + c.b0 * u_o,
+                     c.a10 * y_o + c.a11 * yd_o + c.b1 * u_o)
+        state.nu_filter = LowPassState(np.array(((y_p, y_o), (yd_p, yd_o))))
+        nd_p, nd_o = (nu2_p * y_p, nu2_o * y_o) if filter_on == 'sigma' else (y_p, y_o)
 
-    # Desired velocity (15), surface (17), equivalent control (19).
-    lam_nu_x = (lam * nu) * x_tilde
-    xdot_d = -lam_nu_x
-    s = xdot + lam_nu_x
-    abs_s = np.abs(s)
-    u_hat = c.neg_lam * (nu * xdot + nu_dot * x_tilde)
-
-    # k (22)-(23) on xdot, k_d (31)-(32) on xdot_d; |v(xdot_d)| = |v(lam nu x~)|.
-    v_norm = velocity_products_norm(xdot)
-    v_norm_d = velocity_products_norm(lam_nu_x)
-    k_common = c.margin * np.abs(u_hat) + c.gain_base
-    k = k_common + c.gain_slope * v_norm
-    k_d = k_common + c.gain_slope * v_norm_d
-
-    if gains.switching == 'boundary_layer':
-        # phi(0) = phi* = beta_0 k_d / lambda (30); kbar (29), clipped at 0; u_r (27).
-        phi_eq = c.b0_over_lam * k_d
-        phi = phi_eq if first else state.phi
-        k_bar = np.maximum(c.gain_slope * (v_norm - v_norm_d) + c.lam_over_b0 * phi, c.zero)
-        sat = s / np.maximum(abs_s, phi)
-        u_r = -(k_bar * sat)
-        # u_L (34): sat = sgn(s) wherever d = |s| - phi > 0, and d = 0 inside the layer.
-        d = np.maximum(abs_s - phi, c.zero)
-        u_L = sat * (c.neg_k_L * d / (c.alpha_L + d))
-        # phi over the coming step (28).
-        state.phi = boundary_layer_advance(phi, phi_eq, c.decay_below, c.decay_above)
-    else:
-        # u_r = -k sgn(s) (20); u_L (34) with phi = 0; phi reported as 0.
-        phi = np.zeros_like(s)
-        k_bar = k
-        sgn = np.sign(s)
-        u_r = -(k * sgn)
-        u_L = sgn * (c.neg_k_L * abs_s / (c.alpha_L + abs_s))
+    # |v(xdot)| and |v(xdot_d)| = |v(lam nu x~)| for k (22)-(23) and k_d (31)-(32).
+    block = layout.block_tuple
+    lnx = [lam[i] * (nu_o if block[i] else nu_p) * xt[i] for i in range(m)]
+    v_norm = _products_norm_floats(xd)
+    v_norm_d = _products_norm_floats(lnx)
+    dv = v_norm - v_norm_d
+    phi_prev = None if first else state.phi.tolist()
+    margin, inv_g0, boundary = c.margin, c.inv_g0, c.boundary_layer
+    rows = [[0.0] * m for _ in range(13)]
+    (r_nu, r_nd, r_ndr, r_xdd, r_s, r_phi, r_k, r_kd, r_kbar, r_uh, r_ur, r_uL, r_u) = rows
+    phi_next = [0.0] * m
+    for i in range(m):
+        if block[i]:
+            nu, nd, ndr = nu_o, nd_o, raw_o
+        else:
+            nu, nd, ndr = nu_p, nd_p, raw_p
+        x_i, v_i, l_i = xt[i], xd[i], lnx[i]
+        # desired velocity (15), surface (17), equivalent control (19)
+        s = v_i + l_i
+        abs_s = abs(s)
+        u_hat = a.neg_lam[i] * (nu * v_i + nd * x_i)
+        # k (22)-(23), k_d (31)-(32)
+        k_common = margin * abs(u_hat) + a.gain_base[i]
+        slope = a.gain_slope[i]
+        k = k_common + slope * v_norm
+        k_d = k_common + slope * v_norm_d
+        if boundary:
+            # phi(0) = phi* = beta_0 k_d / lambda (30); kbar (29), clipped at 0; u_r (27).
+            phi_eq = a.b0_over_lam[i] * k_d
+            phi = phi_eq if first else phi_prev[i]
+            k_bar = max(slope * dv + a.lam_over_b0[i] * phi, 0.0)
+            wide = abs_s if abs_s > phi else phi
+            sat = s / wide if wide > 0.0 else 0.0
+            u_r = -(k_bar * sat)
+            # u_L (34): sat = sgn(s) wherever d = |s| - phi > 0, and d = 0 inside the layer.
+            d = abs_s - phi if abs_s > phi else 0.0
+            u_L = sat * (a.neg_k_L[i] * d / (a.alpha_L[i] + d))
+            # phi over the coming step (28).
+            decay = a.decay_above[i] if phi >= phi_eq else a.decay_below[i]
+            phi_next[i] = phi_eq + (phi - phi_eq) * decay
+        else:
+            # u_r = -k sgn(s) (20); u_L (34) with phi = 0; phi reported as 0.
+            phi = 0.0
+            k_bar = k
+            sgn = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+            u_r = -(k * sgn)
+            u_L = sgn * (a.neg_k_L[i] * abs_s / (a.alpha_L[i] + abs_s))
+        r_nu[i], r_nd[i], r_ndr[i], r_xdd[i], r_s[i], r_phi[i] = nu, nd, ndr, -l_i, s, phi
+        r_k[i], r_kd[i], r_kbar[i], r_uh[i], r_ur[i], r_uL[i] = k, k_d, k_bar, u_hat, u_r, u_L
+        r_u[i] = (u_hat + u_r + u_L) * inv_g0  # u (35)
+    if boundary:
+        state.phi = np.array(phi_next)
     state.initialized = True
-
-    # u (35).
-    u = (u_hat + u_r + u_L) * c.inv_g0
-    return SlidingOutput(nu, nu_dot, nu_dot_raw, xdot_d, s, phi, k, k_d, k_bar, u_hat, u_r,
-                         u_L, u)
+    out = np.array(rows)  # one conversion; the fields are its rows
+    return SlidingOutput(*out)
