@@ -9,6 +9,7 @@ servo:
     controller: sliding            # sliding | sliding_sgn | pd | velocity_pd
     coords: planar                 # planar | spatial; must match the parameter node
     clock_mode: realtime           # realtime | lockstep (bringup sets it)
+    realtime_trigger: joint_state  # joint_state (tick on the sample at each 10 ms) | timer
     parameter_rate_hz: 50.0        # [Hz] rate of the parameter level (lockstep schedule)
     dynamics_timeout: 0.06         # [s] hold when the dynamics are older (3 periods at 50 Hz)
     state_timeout: 0.05            # [s] hold when no joint state came for this long

@@ -58,6 +58,10 @@ from puma_osc.ros.records import stamp_to_ns
 
 CONTROLLERS = ('sliding', 'sliding_sgn', 'pd', 'velocity_pd')
 CLOCK_MODES = ('realtime', 'lockstep')
+REALTIME_TRIGGERS = ('joint_state', 'timer')
+# realtime_trigger joint_state: a joint state up to this much before a period boundary starts
+# the tick of that boundary (half a sample of the sim's 1 kHz stream) [ns]
+TRIGGER_SLACK_NS = 500_000
 
 
 class ServoLaw:
@@ -107,6 +111,11 @@ class ServoNode(Node):
         coords = d('coords', 'planar', 'operational coordinates', choices=COORDS)
         self.clock_mode = d('clock_mode', 'realtime', 'realtime: wall timer; lockstep: one '
                             'tick per joint state', choices=CLOCK_MODES)
+        self.trigger = d('realtime_trigger', 'joint_state', 'realtime: joint_state = tick on '
+                         'the first joint state at or after each period boundary of the '
+                         'stamps (least latency; a wall timer only watches for silence); '
+                         'timer = tick on a wall timer with the latest joint state',
+                         choices=REALTIME_TRIGGERS)
         self.parameter_rate_hz = d('parameter_rate_hz', 50.0,
                                    'rate of the parameter level [Hz] (lockstep schedule)',
                                    lo=0.1, hi=1000.0)
@@ -149,6 +158,8 @@ class ServoNode(Node):
         self.last_torque_msg = None
         self.pending = None
         self.wait_timer = None
+        self.period_ns = int(round(1e9 / self.rate_hz))
+        self.next_tick_ns = None  # realtime_trigger joint_state: stamp of the next tick
         self.ticks = 0
         self.skipped_ticks = 0
         self.throttle = Throttle()
@@ -257,6 +268,8 @@ class ServoNode(Node):
     def _on_joint_state(self, msg: JointState):
         self.latest_state = (msg, time.monotonic())
         if self.clock_mode != 'lockstep':
+            if self.trigger == 'joint_state':
+                self._on_realtime_state(msg)
             return
         stamp = stamp_to_ns(msg.header.stamp)
         if self.start_on_goal and self.goal_seq == 0:
@@ -323,6 +336,23 @@ class ServoNode(Node):
                 f'holding ({STATUS_NAMES[STATUS_HOLD_NO_DATA]}): no joint state for '
                 f'{silent:.1f} s (wall) - is the sim running?')
 
+    def _on_realtime_state(self, msg: JointState):
+        """realtime_trigger joint_state: tick on the first sample at or after each period
+        boundary of the stamps (within TRIGGER_SLACK_NS), so the command answers a sample
+        that is one transport old, not up to a sample older (the timer's case)."""
+        stamp = stamp_to_ns(msg.header.stamp)
+        nxt = self.next_tick_ns
+        if nxt is not None and stamp < nxt - TRIGGER_SLACK_NS:
+            if stamp < nxt - 2 * self.period_ns:  # the stamps jumped back (a sim restart)
+                self.next_tick_ns = None
+            else:
+                return
+        if self.next_tick_ns is None or stamp - self.next_tick_ns >= self.period_ns:
+            self.next_tick_ns = stamp + self.period_ns  # the first tick, or a gap: resync
+        else:
+            self.next_tick_ns += self.period_ns  # stay on the grid
+        self._tick(msg, self.latest_dynamics)
+
     def _on_timer(self):
         if self.latest_state is None:
             return
@@ -331,6 +361,8 @@ class ServoNode(Node):
             self._hold(STATUS_HOLD_NO_DATA, f'no joint state for more than '
                        f'{self.state_timeout * 1e3:g} ms', msg, None)
             return
+        if self.trigger == 'joint_state':
+            return  # the joint states trigger the ticks; this timer watches for silence
         if stamp_to_ns(msg.header.stamp) == self.last_stamp and self.status == STATUS_TRACKING:
             # No new sample since the last tick (the sim lags): the sim holds the last command;
             # stepping the law again on the same sample would integrate time that did not pass.
