@@ -4,6 +4,7 @@ servo:
     controller: sliding
     coords: planar
     clock_mode: lockstep
+    realtime_trigger: joint_state
     parameter_rate_hz: 50.0
     dynamics_timeout: 0.06
     state_timeout: 0.05
