@@ -25,6 +25,7 @@ setup(
         share('config', '*.yaml'),
         share('config/experiments', '*.yaml'),
         share('config/scenarios', '*.yaml'),
+        share('launch', '*.launch.py'),
         ('share/' + package_name + '/urdf', ['puma_osc/urdf/puma560.urdf']),
     ],
     install_requires=['setuptools'],
