@@ -9,6 +9,7 @@ limit.
 
 import math
 
+import eigenpy
 import numpy as np
 
 from puma_osc import robot
@@ -93,23 +94,30 @@ def pose_to_x(osm: OperationalSpaceModel, position, quaternion, plane_y: float) 
     return np.concatenate([position, euler_yxz(R)])
 
 
-def solve_ik(osm: OperationalSpaceModel, x_target: np.ndarray, q_seed: np.ndarray,
-             tol: float = 1e-10, max_iter: int = 30, max_step: float = 0.2) -> np.ndarray:
-    """Newton's method on the moving joints from ``q_seed``; InvalidInputError if it fails."""
+def _newton(osm: OperationalSpaceModel, x_target: np.ndarray, q_seed: np.ndarray, tol: float,
+            max_iter: int, max_step: float) -> tuple:
+    """(q, cond(J) at q) by Newton's method on the moving joints from ``q_seed``."""
     q = np.array(q_seed, dtype=float)
     a = osm.active
+    zeros = np.zeros(6)
     for _ in range(max_iter):
-        kin = osm.kinematics(q, np.zeros(6))
+        kin = osm.kinematics(q, zeros)
         err = osm.task_error(x_target, kin.x)
-        if np.linalg.norm(err) < tol:
-            return q
-        dq = np.linalg.solve(kin.J, err)
-        step = np.abs(dq).max()
+        if math.sqrt(float(err.dot(err))) < tol:
+            return q, kin.condition_number
+        dq = eigenpy.PartialPivLU(kin.J).solve(err)  # J is square and regular (checked)
+        step = float(np.abs(dq).max())
         if step > max_step:
             dq *= max_step / step
         q[a] += dq
     raise InvalidInputError(f'goal: no inverse-kinematics solution near the current '
                             f'configuration (residual {np.linalg.norm(err):.3g})')
+
+
+def solve_ik(osm: OperationalSpaceModel, x_target: np.ndarray, q_seed: np.ndarray,
+             tol: float = 1e-10, max_iter: int = 30, max_step: float = 0.2) -> np.ndarray:
+    """Newton's method on the moving joints from ``q_seed``; InvalidInputError if it fails."""
+    return _newton(osm, x_target, q_seed, tol, max_iter, max_step)[0]
 
 
 def check_straight_path(osm: OperationalSpaceModel, q_start: np.ndarray, x_goal: np.ndarray,
@@ -122,11 +130,14 @@ def check_straight_path(osm: OperationalSpaceModel, q_start: np.ndarray, x_goal:
     x_start = osm.forward(q_start)
     step = osm.task_error(x_goal, x_start)
     q = np.array(q_start, dtype=float)
+    q_prev = q
     for i in range(1, samples + 1):
         x_i = x_start + step * (i / samples)
+        # seed: the previous samples extrapolated linearly (equal steps along the line), so
+        # Newton needs one or two iterations; its final Jacobian gives cond(J) at the sample.
+        seed = q if i == 1 else q + (q - q_prev)
         try:
-            q = solve_ik(osm, x_i, q)
-            cond = osm.kinematics(q, np.zeros(6)).condition_number
+            q_prev, (q, cond) = q, _newton(osm, x_i, seed, 1e-10, 30, 0.2)
         except SingularConfigurationError as e:
             raise InvalidInputError(
                 f'goal: the straight path passes through a singular configuration at '
