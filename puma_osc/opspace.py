@@ -159,6 +159,28 @@ def euler_yxz_to_matrix(r) -> np.ndarray:
     return Ry @ Rx @ Rz
 
 
+def _largest_eigenvalue_gram3(A) -> float:
+    """Largest eigenvalue of A^T A for a 3x3 A given as rows (= |A|_2^2), in closed form.
+
+    Symmetric S = A^T A: lambda_max = q + 2 p cos(phi) with q = tr(S) / 3,
+    p^2 = (|S - q I|_F^2) / 6, phi = acos(det((S - q I) / p) / 2) / 3 (the trigonometric
+    solution of the characteristic cubic).
+    """
+    (a, b, c), (d, e, f), (g, h, i) = A
+    s00, s11, s22 = a * a + d * d + g * g, b * b + e * e + h * h, c * c + f * f + i * i
+    s01, s02, s12 = a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i
+    q = (s00 + s11 + s22) / 3.0
+    off = s01 * s01 + s02 * s02 + s12 * s12
+    t0, t1, t2 = s00 - q, s11 - q, s22 - q
+    p = math.sqrt((t0 * t0 + t1 * t1 + t2 * t2 + 2.0 * off) / 6.0)
+    if p == 0.0:
+        return q  # S = q I
+    r = (t0 * (t1 * t2 - s12 * s12) - s01 * (s01 * t2 - s12 * s02)
+         + s02 * (s01 * s12 - t1 * s02)) / (2.0 * p * p * p)
+    r = -1.0 if r < -1.0 else (1.0 if r > 1.0 else r)
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0)
+
+
 class OperationalSpaceModel:
     """x(q), J(q), Jdot qdot, Lambda, Pi, p and mu of a Pinocchio model of the PUMA 560.
 
@@ -256,6 +278,40 @@ class OperationalSpaceModel:
                 'base y axis), where the y-x-z Euler representation is singular', math.inf)
 
     def _condition(self, J: np.ndarray) -> float:
+        """cond(J) (2-norm), checked against cond_max."""
+        return self._inverse_and_condition(J)[1]
+
+    def _inverse_and_condition(self, J: np.ndarray) -> tuple:
+        """(J^-1, cond(J)) with cond(J) = sigma_max / sigma_min (2-norm); raises
+        SingularConfigurationError when J is not finite or cond(J) > cond_max.
+
+        3x3 (planar): in Python floats, J^-1 = adj(J) / det(J) and cond(J) = |J|_2 |J^-1|_2,
+        each 2-norm the square root of the largest eigenvalue of a symmetric 3x3 (closed form,
+        ``_largest_eigenvalue_sym3``): a few microseconds instead of an SVD and an LU. The
+        largest eigenvalue is well conditioned, so this stays accurate to ~cond * 1e-16.
+        Otherwise an Eigen SVD and LU (eigenpy).
+        """
+        if self.m == 3:
+            (a, b, c), (d, e, f), (g, h, i) = J.tolist()
+            if not math.isfinite(a + b + c + d + e + f + g + h + i):
+                raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
+            c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g  # cofactors of row 0
+            det = a * c0 + b * c1 + c * c2
+            if det == 0.0:
+                cond = math.inf
+            else:
+                r = 1.0 / det
+                inv = ((c0 * r, (c * h - b * i) * r, (b * f - c * e) * r),
+                       (c1 * r, (a * i - c * g) * r, (c * d - a * f) * r),
+                       (c2 * r, (b * g - a * h) * r, (a * e - b * d) * r))
+                norm2_J = _largest_eigenvalue_gram3(((a, b, c), (d, e, f), (g, h, i)))
+                norm2_inv = _largest_eigenvalue_gram3(inv)
+                cond = math.sqrt(norm2_J * norm2_inv)
+            if not cond <= self.cond_max:
+                raise SingularConfigurationError(
+                    f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
+                    f'{self.cond_max:.4g}', cond)
+            return np.array(inv), cond
         if not math.isfinite(J.sum()):  # an SVD of a non-finite matrix returns garbage
             raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
         sv = eigenpy.NoPrecondJacobiSVD(J).singularValues().tolist()  # descending
@@ -264,7 +320,7 @@ class OperationalSpaceModel:
             raise SingularConfigurationError(
                 f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
                 f'{self.cond_max:.4g}', cond)
-        return cond
+        return eigenpy.PartialPivLU(J).inverse(), cond
 
     def forward(self, q) -> np.ndarray:
         """x(q) (no Jacobian, no singularity check)."""
@@ -322,8 +378,7 @@ class OperationalSpaceModel:
         x = self._x_from_placement(data.oMf[fid])
         self._check_spatial_representation(x)
         J = self._select(J6, x)
-        cond = self._condition(J)
-        Jinv = eigenpy.PartialPivLU(J).inverse()
+        Jinv, cond = self._inverse_and_condition(J)
         JinvT = Jinv.T
         M = pin.crba(model, data, q).take(self._idx_M)  # the moving block, symmetric
         g = pin.computeGeneralizedGravity(model, data, q).take(self.active)

@@ -178,6 +178,34 @@ def test_singular_configurations_raise_with_condition_number(q, coords):
     assert info.value.condition_number > osm.cond_max
 
 
+def test_condition_number_and_inverse_match_numpy(osm):
+    """cond(J) (2-norm) and J^-1 equal numpy's SVD-based cond and inverse (the planar path is
+    closed form in floats), on the model and on random matrices of cond up to 1e4; an exactly
+    singular 3x3 raises with cond = inf."""
+    for q in regular_q(osm.coords, 6):
+        J = osm.kinematics(q, np.zeros(6)).J
+        inv, cond = osm._inverse_and_condition(J)
+        assert cond == pytest.approx(np.linalg.cond(J), rel=1e-12)
+        np.testing.assert_allclose(inv, np.linalg.inv(J), rtol=1e-11, atol=1e-12)
+        assert osm.evaluate(q).condition_number == pytest.approx(cond, rel=1e-12)
+    rng = np.random.default_rng(2)
+    m = osm.m
+    for scale in (1e-3, 1.0, 1e3):
+        for target in (1.0, 30.0, 1e3, 9e3):
+            U, _ = np.linalg.qr(rng.normal(size=(m, m)))
+            V, _ = np.linalg.qr(rng.normal(size=(m, m)))
+            J = scale * U @ np.diag(np.geomspace(target, 1.0, m)) @ V.T
+            inv, cond = osm._inverse_and_condition(J)
+            assert cond == pytest.approx(target, rel=1e-9)
+            np.testing.assert_allclose(inv @ J, np.eye(m), atol=1e-11 * target)
+    if m == 3:
+        with pytest.raises(SingularConfigurationError) as info:
+            osm._inverse_and_condition(np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0, 1, 0]]))
+        assert info.value.condition_number == math.inf
+        with pytest.raises(SingularConfigurationError, match='not finite'):
+            osm._inverse_and_condition(np.array([[1.0, 0, 0], [0, np.nan, 0], [0, 0, 1]]))
+
+
 def test_spatial_euler_singularity_is_reported():
     """Where the tool z axis points along base y, the Euler representation is singular."""
     osm = OperationalSpaceModel(pm.build_model(), 'spatial')
