@@ -1,5 +1,6 @@
 """Plumbing shared by the nodes: typed parameters with descriptions, the main() pattern."""
 
+import gc
 import signal
 import sys
 import threading
@@ -53,6 +54,19 @@ class Throttle:
         return False
 
 
+def freeze_garbage_collector():
+    """Collect once, then move every object that exists to the collector's permanent
+    generation (gc.freeze), so that no later full collection walks them.
+
+    A full collection of a node with numpy, Pinocchio, PyBullet and rclpy loaded walks ~40,000
+    objects: about 10 ms on a quiet machine, which would stall a 100 Hz loop once in a while.
+    After the freeze a collection only sees what the loop allocates (well under 1 ms).
+    Cyclic garbage created later is still collected; the frozen start-up objects are kept.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run(node_class, args=None, executor_class=None) -> int:
     """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0.
 
@@ -76,6 +90,7 @@ def run(node_class, args=None, executor_class=None) -> int:
         start = getattr(node, 'on_start', None)
         if start is not None:
             start()
+        freeze_garbage_collector()
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
