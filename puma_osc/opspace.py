@@ -278,49 +278,48 @@ class OperationalSpaceModel:
                 'base y axis), where the y-x-z Euler representation is singular', math.inf)
 
     def _condition(self, J: np.ndarray) -> float:
-        """cond(J) (2-norm), checked against cond_max."""
-        return self._inverse_and_condition(J)[1]
+        """cond(J) (2-norm), checked against cond_max (no inverse formed)."""
+        return self._inverse_and_condition(J, inverse=False)[1]
 
-    def _inverse_and_condition(self, J: np.ndarray) -> tuple:
-        """(J^-1, cond(J)) with cond(J) = sigma_max / sigma_min (2-norm); raises
-        SingularConfigurationError when J is not finite or cond(J) > cond_max.
+    def _check_condition(self, cond: float) -> float:
+        if not cond <= self.cond_max:
+            raise SingularConfigurationError(
+                f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
+                f'{self.cond_max:.4g}', cond)
+        return cond
+
+    def _inverse_and_condition(self, J: np.ndarray, inverse: bool = True) -> tuple:
+        """(J^-1, cond(J)) with cond(J) = sigma_max / sigma_min (2-norm); J^-1 is None when
+        ``inverse`` is false. Raises SingularConfigurationError when J is not finite or
+        cond(J) > cond_max.
 
         3x3 (planar): in Python floats, J^-1 = adj(J) / det(J) and cond(J) = |J|_2 |J^-1|_2,
         each 2-norm the square root of the largest eigenvalue of a symmetric 3x3 (closed form,
-        ``_largest_eigenvalue_sym3``): a few microseconds instead of an SVD and an LU. The
+        ``_largest_eigenvalue_gram3``): a few microseconds instead of an SVD and an LU. The
         largest eigenvalue is well conditioned, so this stays accurate to ~cond * 1e-16.
         Otherwise an Eigen SVD and LU (eigenpy).
         """
         if self.m == 3:
-            (a, b, c), (d, e, f), (g, h, i) = J.tolist()
+            rows = J.tolist()
+            (a, b, c), (d, e, f), (g, h, i) = rows
             if not math.isfinite(a + b + c + d + e + f + g + h + i):
                 raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
             c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g  # cofactors of row 0
             det = a * c0 + b * c1 + c * c2
             if det == 0.0:
-                cond = math.inf
-            else:
-                r = 1.0 / det
-                inv = ((c0 * r, (c * h - b * i) * r, (b * f - c * e) * r),
-                       (c1 * r, (a * i - c * g) * r, (c * d - a * f) * r),
-                       (c2 * r, (b * g - a * h) * r, (a * e - b * d) * r))
-                norm2_J = _largest_eigenvalue_gram3(((a, b, c), (d, e, f), (g, h, i)))
-                norm2_inv = _largest_eigenvalue_gram3(inv)
-                cond = math.sqrt(norm2_J * norm2_inv)
-            if not cond <= self.cond_max:
-                raise SingularConfigurationError(
-                    f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
-                    f'{self.cond_max:.4g}', cond)
-            return np.array(inv), cond
+                self._check_condition(math.inf)  # raises: exactly singular
+            r = 1.0 / det
+            inv = ((c0 * r, (c * h - b * i) * r, (b * f - c * e) * r),
+                   (c1 * r, (a * i - c * g) * r, (c * d - a * f) * r),
+                   (c2 * r, (b * g - a * h) * r, (a * e - b * d) * r))
+            cond = self._check_condition(
+                math.sqrt(_largest_eigenvalue_gram3(rows) * _largest_eigenvalue_gram3(inv)))
+            return (np.array(inv) if inverse else None), cond
         if not math.isfinite(J.sum()):  # an SVD of a non-finite matrix returns garbage
             raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
         sv = eigenpy.NoPrecondJacobiSVD(J).singularValues().tolist()  # descending
-        cond = math.inf if sv[-1] <= 0.0 else sv[0] / sv[-1]
-        if not cond <= self.cond_max:
-            raise SingularConfigurationError(
-                f'singular configuration: cond(J) = {cond:.4g} exceeds cond_max = '
-                f'{self.cond_max:.4g}', cond)
-        return eigenpy.PartialPivLU(J).inverse(), cond
+        cond = self._check_condition(math.inf if sv[-1] <= 0.0 else sv[0] / sv[-1])
+        return (eigenpy.PartialPivLU(J).inverse() if inverse else None), cond
 
     def forward(self, q) -> np.ndarray:
         """x(q) (no Jacobian, no singularity check)."""

@@ -16,8 +16,6 @@ import os
 from pathlib import Path
 import random
 import re
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -27,6 +25,7 @@ import pinocchio as pin
 
 from puma_osc import robot
 from puma_osc.model import build_model
+from puma_osc.tools.bringup import Process
 from sim_bridge.plant import Plant, PlantOptions
 
 
@@ -92,22 +91,9 @@ class _Graph:
         self.rclpy.try_shutdown(context=self.context)
 
 
-def _start_sim(args, env, log_path):
+def _start_sim(args, env, log_path: Path) -> Process:
     exe = Path(sys.executable).parent / 'sim'
-    log = open(log_path, 'w')
-    return subprocess.Popen([str(exe), '--ros-args'] + args, env=env, stdout=log,
-                            stderr=subprocess.STDOUT, start_new_session=True), log
-
-
-def _stop_sim(proc, log):
-    proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(15)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    log.close()
-    return proc.returncode
+    return Process(log_path.stem, [str(exe), '--ros-args'] + args, env, log_path.parent)
 
 
 def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
@@ -119,7 +105,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
 
     print(f'== realtime mode, 1 kHz physics and /joint_states, ~{seconds:g} s')
     log_path = tmp / 'sim_realtime.log'
-    proc, log = _start_sim(['-p', 'mode:=realtime', '-p', 'report_period_s:=1.0'], env,
+    proc = _start_sim(['-p', 'mode:=realtime', '-p', 'report_period_s:=1.0'], env,
                            log_path)
     graph = _Graph(domain_id, 'bench_realtime_client')
     model = build_model()
@@ -144,7 +130,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
     graph.spin_for(20.0, until=lambda: len(arrivals) > 0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = _stop_sim(proc, log)
+    code = proc.stop(15.0)
     graph.close()
     text = log_path.read_text()
     rtf = [float(x) for x in re.findall(r'realtime: RTF ([0-9.]+)', text)]
@@ -174,7 +160,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     args = ['-p', 'mode:=lockstep', '-p', 'report_period_s:=1.0']
     for p in params:
         args += ['-p', p]
-    proc, log = _start_sim(args, env, log_path)
+    proc = _start_sim(args, env, log_path)
     graph = _Graph(domain_id, 'bench_lockstep_responder')
     model = build_model()
     data = model.createData()
@@ -191,7 +177,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     graph.spin_for(20.0, until=lambda: len(arrivals) > 100)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = _stop_sim(proc, log)
+    code = proc.stop(15.0)
     graph.close()
     text = log_path.read_text()
     rates = [float(x) for x in re.findall(r'lockstep: tick \d+ .*?, ([0-9.]+) ticks/s', text)]

@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 import yaml
@@ -31,6 +30,7 @@ from puma_osc.model import build_model
 from puma_osc.opspace import OperationalSpaceModel
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import STATUS_HOLD_NO_DATA, STATUS_TRACKING, decode_state
+from puma_osc.tools.record import reader_qos
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PAPER = yaml.safe_load((CONFIG / 'experiments' / 'paper.yaml').read_text())
@@ -60,12 +60,6 @@ def ros_args(params: dict) -> list:
     return out
 
 
-def deep(profile: QoSProfile, depth: int = PEER_DEPTH) -> QoSProfile:
-    """A reader QoS compatible with ``profile`` that keeps ``depth`` samples."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=profile.reliability, durability=profile.durability)
-
-
 class Peer:
     """The test's node on a graph's domain: goals out; /osc/state, torques, joint states in."""
 
@@ -86,13 +80,13 @@ class Peer:
         # Deep readers: a lockstep graph outruns this Python executor on a busy machine, and a
         # reader of the publishers' depth would drop the oldest samples (KEEP_LAST).
         n.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
-                              deep(qos.STATE))
+                              reader_qos(qos.STATE, PEER_DEPTH))
         n.create_subscription(JointState, '/joint_torques', self._on_torque,
-                              deep(qos.JOINT_TORQUES))
+                              reader_qos(qos.JOINT_TORQUES, PEER_DEPTH))
         n.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
         if joint_states:
             n.create_subscription(JointState, '/joint_states', self._on_joint_state,
-                                  deep(qos.JOINT_STATES))
+                                  reader_qos(qos.JOINT_STATES, PEER_DEPTH))
 
     def _on_state(self, msg):
         r = decode_state(msg)

@@ -32,7 +32,6 @@ from pathlib import Path
 import random
 import re
 import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -50,6 +49,7 @@ from puma_osc.opspace import velocity_products
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_state
+from puma_osc.tools.bringup import Process
 
 NS = 1_000_000_000
 SERVO_PERIOD_NS = 10_000_000
@@ -440,10 +440,7 @@ def bench_graph(seconds: float, executor: str = 'installed'):
     procs = {}
     try:
         for name, cmd in cmds.items():
-            log = open(logdir / f'{name}.log', 'w')
-            procs[name] = (subprocess.Popen(cmd, env=env,
-                                            stdout=log, stderr=subprocess.STDOUT,
-                                            start_new_session=True), log)
+            procs[name] = Process(name, cmd, env, logdir)
         if not rec.spin_for(60.0, until=lambda: rec.last_state is not None):
             raise SystemExit('no /osc/state within 60 s')
         rec.spin_for(2.0)  # warm-up
@@ -461,16 +458,11 @@ def bench_graph(seconds: float, executor: str = 'installed'):
         rec.recording = False
     finally:
         rec.close()
-        for popen, _ in procs.values():
-            if popen.poll() is None:
-                popen.send_signal(signal.SIGINT)
-        for popen, log in procs.values():
-            try:
-                popen.wait(15.0)
-            except subprocess.TimeoutExpired:
-                os.killpg(popen.pid, signal.SIGKILL)
-                popen.wait()
-            log.close()
+        for proc in procs.values():  # all at once, then wait for each
+            if proc.alive():
+                proc.popen.send_signal(signal.SIGINT)
+        for proc in procs.values():
+            proc.stop(15.0)
     logs = {name: (logdir / f'{name}.log').read_text() for name in procs}
     print(f'  {k} goals sent during {seconds:g} s (the paper move down, then up, ...)')
     print(f'  servo rate:      {_rate(rec.state, 100.0, seconds)}')

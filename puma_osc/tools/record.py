@@ -100,12 +100,12 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
                bool(profile.avoid_ros_namespace_conventions))
 
 
-def reader_qos(profile: QoSProfile) -> QoSProfile:
+def reader_qos(profile: QoSProfile, depth: int = READER_DEPTH) -> QoSProfile:
     """Reader QoS for a publisher offering ``profile``: its reliability and durability, deeper.
 
-    KEEP_LAST with at least READER_DEPTH samples, so a busy executor loses nothing.
+    KEEP_LAST with at least ``depth`` samples, so a busy executor loses nothing.
     """
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(profile.depth), READER_DEPTH),
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(profile.depth), depth),
                       reliability=profile.reliability, durability=profile.durability)
 
 
