@@ -16,8 +16,8 @@ def share(subdir: str, pattern: str):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=['puma_osc', 'puma_osc.control', 'puma_osc.ros', 'puma_osc.nodes',
-              'puma_osc.tools', 'puma_osc.bench', 'sim_bridge'],
+    packages=['puma_osc', 'puma_osc.core', 'puma_osc.control', 'puma_osc.ros', 'puma_osc.nodes',
+              'puma_osc.tools', 'puma_osc.bench', 'sim_bridge', 'sim_bridge.core'],
     package_data={'puma_osc': ['urdf/*.urdf']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

@@ -11,8 +11,8 @@ servo:
     clock_mode: realtime           # realtime | lockstep (bringup sets it)
     realtime_trigger: joint_state  # joint_state (tick on the sample at each 10 ms) | timer
     parameter_rate_hz: 50.0        # [Hz] rate of the parameter level (lockstep schedule)
-    dynamics_timeout: 0.06         # [s] hold when the dynamics are older (3 periods at 50 Hz)
-    state_timeout: 0.05            # [s] hold when no joint state came for this long
+    dynamics_timeout_s: 0.06         # [s] hold when the dynamics are older (3 periods at 50 Hz)
+    state_timeout_s: 0.05            # [s] hold when no joint state came for this long
     lockstep_dynamics_wait_s: 0.5  # [s] wall: longest wait for a tick's dynamics in lockstep
     cond_slow: 60.0                # [-] cond(J) above which the speed limits shrink
     cond_hold: 150.0               # [-] cond(J) at which the servo holds

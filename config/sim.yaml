@@ -2,14 +2,14 @@
 # `ros2 run puma_osc sim --ros-args --params-file config/sim.yaml`
 sim:
   ros__parameters:
-    mode: realtime                # 'realtime' (wall-clock paced) or 'lockstep' (publishes /clock)
+    clock_mode: realtime          # 'realtime' (wall-clock paced) or 'lockstep' (publishes /clock)
     gui: false                    # PyBullet GUI instead of headless DIRECT [bool]
     physics_rate_hz: 1000.0       # physics rate 1/dt [Hz]
     publish_rate_hz: 1000.0       # realtime: /joint_states rate [Hz] (divides physics_rate_hz)
     control_period_s: 0.01        # lockstep: t_k = k * control_period_s [s] (whole physics steps)
     lockstep_republish_s: 0.1     # lockstep: re-publish the waiting tick every .. wall [s]
     lockstep_timeout_s: 1.0       # lockstep: advance with the held command after .. wall [s]
-    command_timeout: 0.05         # watchdog: brakes on after .. without a valid command [s]
+    command_timeout_s: 0.05         # watchdog: brakes on after .. without a valid command [s]
                                   #   (wall time in realtime, sim time in lockstep)
     rotor_inertia: true           # reflected rotor inertia A = Jm G^2 [C94] in the plant [bool]
     friction: false               # [C94] viscous B G^2 + asymmetric Coulomb |G| Tc+- [bool]
@@ -18,7 +18,7 @@ sim:
     payload_com: [0.0, 0.0, 0.0]  # payload centre of mass in the tool frame [m]
     held_joints: []               # braked at all times, 1-based joint numbers (planar: [1, 4, 6])
     initial_pose_deg: [0.0, 60.0, -170.0, 0.0, 20.0, 0.0]  # q_0 = Q_PAPER_START, DEGREES [deg]
-    brake_time_constant: 0.02     # T_b: decay time of a braked joint's position drift [s]
+    brake_time_constant_s: 0.02     # T_b: decay time of a braked joint's position drift [s]
     max_catch_up_s: 0.02          # realtime: later than this, drop the lag (overrun) [s]
     report_period_s: 5.0          # status line (RTF, overruns, counters) every .. wall [s]
     reject_log_period_s: 1.0      # at most one log line per rejection reason per .. [s]

@@ -1,4 +1,4 @@
-"""ros2 launch puma_osc puma_osc.launch.py [mode:=realtime|lockstep] [controller:=sliding] ...
+"""ros2 launch puma_osc puma_osc.launch.py [clock_mode:=realtime|lockstep] [controller:=sliding] ...
 
 Starts the three nodes of the control graph with the package's YAML files (share/puma_osc/
 config), as `bringup` does, for use on a ROS 2 Jazzy install:
@@ -7,7 +7,7 @@ config), as `bringup` does, for use on a ROS 2 Jazzy install:
     parameter  Lambda, Pi, p at 50 Hz
     servo      the sliding law (or a PD baseline) at 100 Hz
 
-Arguments: mode (realtime | lockstep; sets the sim's mode and both controllers' clock_mode),
+Arguments: clock_mode (realtime | lockstep; sets the sim's mode and both controllers' clock_mode),
 controller (sliding | sliding_sgn | pd | velocity_pd), coords (planar | spatial), held_joints
 (1-based, '[1,4,6]' for planar), start_on_goal (lockstep: the servo answers no tick before the
 first goal). Launch substitutions are read as YAML, so '[1,4,6]' becomes a list of integers
@@ -34,10 +34,10 @@ PACKAGE = 'puma_osc'
 
 def generate_launch_description():
     config = os.path.join(get_package_share_directory(PACKAGE), 'config')
-    mode = LaunchConfiguration('mode')
+    mode = LaunchConfiguration('clock_mode')
     coords = LaunchConfiguration('coords')
     args = [
-        DeclareLaunchArgument('mode', default_value='realtime',
+        DeclareLaunchArgument('clock_mode', default_value='realtime',
                               choices=['realtime', 'lockstep'],
                               description='clock mode of the sim and both controller levels'),
         DeclareLaunchArgument('controller', default_value='sliding',
@@ -53,7 +53,7 @@ def generate_launch_description():
     sim = Node(
         package=PACKAGE, executable='sim', name='sim', output='screen',
         parameters=[os.path.join(config, 'sim.yaml'),
-                    {'mode': mode, 'held_joints': LaunchConfiguration('held_joints')}])
+                    {'clock_mode': mode, 'held_joints': LaunchConfiguration('held_joints')}])
     parameter = Node(
         package=PACKAGE, executable='parameter', name='parameter', output='screen',
         parameters=[os.path.join(config, 'parameter.yaml'),

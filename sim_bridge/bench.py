@@ -23,10 +23,10 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from puma_osc import robot
-from puma_osc.model import build_model
+from puma_osc.core import robot
+from puma_osc.core.model import build_model
 from puma_osc.tools.bringup import Process
-from sim_bridge.plant import Plant, PlantOptions
+from sim_bridge.core.plant import Plant, PlantOptions
 
 
 def _pct(values, unit='', scale=1.0, fmt='.3f') -> str:
@@ -105,7 +105,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
 
     print(f'== realtime mode, 1 kHz physics and /joint_states, ~{seconds:g} s')
     log_path = tmp / 'sim_realtime.log'
-    proc = _start_sim(['-p', 'mode:=realtime', '-p', 'report_period_s:=1.0'], env,
+    proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'report_period_s:=1.0'], env,
                            log_path)
     graph = _Graph(domain_id, 'bench_realtime_client')
     model = build_model()
@@ -157,7 +157,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
 
     print(f'== lockstep mode, {label} (control period 10 ms = 10 physics steps), ~{seconds:g} s')
     log_path = tmp / f'sim_lockstep_{len(params)}.log'
-    args = ['-p', 'mode:=lockstep', '-p', 'report_period_s:=1.0']
+    args = ['-p', 'clock_mode:=lockstep', '-p', 'report_period_s:=1.0']
     for p in params:
         args += ['-p', p]
     proc = _start_sim(args, env, log_path)

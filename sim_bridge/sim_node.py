@@ -1,4 +1,4 @@
-"""The ``sim`` node: the PyBullet PUMA 560 (``sim_bridge.plant``) on ROS 2.
+"""The ``sim`` node: the PyBullet PUMA 560 (``sim_bridge.core.plant``) on ROS 2.
 
 Topics and services (contracts in docs/design.md, QoS in ``puma_osc.ros.qos``):
 
@@ -13,7 +13,7 @@ Topics and services (contracts in docs/design.md, QoS in ``puma_osc.ros.qos``):
 * service ``~/reset`` (std_srvs/Trigger): initial pose, at rest, brakes on every joint until
   the next valid command.
 
-Clock modes (parameter ``mode``):
+Clock modes (parameter ``clock_mode``):
 
 * ``realtime``: a dedicated thread steps the physics paced by the wall clock (sleep to the
   next deadline, catch up when late, drop time when more than ``max_catch_up_s`` late) and
@@ -29,7 +29,7 @@ Clock modes (parameter ``mode``):
   how long the controllers take to start.
 
 Safety: the brakes hold every joint at start, after ``~/reset`` and when no valid command came
-for ``command_timeout`` (wall time in realtime, sim time in lockstep); the next valid command
+for ``command_timeout_s`` (wall time in realtime, sim time in lockstep); the next valid command
 releases them. Invalid commands are rejected, counted and logged (throttled per reason).
 """
 
@@ -49,19 +49,24 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from puma_osc import robot
-from puma_osc.errors import ConfigError
+from puma_osc.core import robot
+from puma_osc.core.errors import ConfigError
+from puma_osc.core.stamps import NS_PER_S as NS
+from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
 from puma_osc.nodes.common import run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
-from sim_bridge.commands import CommandRejected, RejectLog, check_stamp_order, torques_from_command
-from sim_bridge.plant import Plant, PlantOptions
-
-NS = 1_000_000_000
+from sim_bridge.core.commands import (
+    CommandRejected,
+    RejectLog,
+    check_stamp_order,
+    torques_from_command,
+)
+from sim_bridge.core.plant import Plant, PlantOptions
 
 # name -> (default, description). Every default is mirrored in config/sim.yaml.
 PARAMETERS = {
-    'mode': ('realtime', "clock mode: 'realtime' (wall-clock paced) or 'lockstep' "
+    'clock_mode': ('realtime', "clock mode: 'realtime' (wall-clock paced) or 'lockstep' "
                          '(waits for the command answering each control tick, publishes /clock)'),
     'gui': (False, 'open the PyBullet GUI instead of the headless DIRECT server [bool]'),
     'physics_rate_hz': (1000.0, 'physics rate 1/dt [Hz]'),
@@ -74,7 +79,7 @@ PARAMETERS = {
     'lockstep_timeout_s': (1.0, 'lockstep: advance with the held command when no answer came '
                                 'for this many wall seconds (once a controller has answered) '
                                 '[s]'),
-    'command_timeout': (0.05, 'watchdog: brakes on when no valid command came for this long '
+    'command_timeout_s': (0.05, 'watchdog: brakes on when no valid command came for this long '
                               '[s] (wall time in realtime, sim time in lockstep)'),
     'rotor_inertia': (True, 'reflected rotor inertia A = Jm G^2 of [C94] in the plant [bool]'),
     'friction': (False, '[C94] joint friction in the plant: viscous B G^2 and asymmetric '
@@ -87,7 +92,7 @@ PARAMETERS = {
                           '(the planar experiment holds [1, 4, 6]); empty or unset = none'),
     'initial_pose_deg': ([float(v) for v in np.degrees(robot.Q_PAPER_START).round(9)],
                          'initial and reset pose q_0 in DEGREES [deg] (default Q_PAPER_START)'),
-    'brake_time_constant': (0.02, 'T_b: decay time of the position drift of a braked joint '
+    'brake_time_constant_s': (0.02, 'T_b: decay time of the position drift of a braked joint '
                                   '(its velocity is zeroed every step) [s]'),
     'max_catch_up_s': (0.02, 'realtime: when the loop is later than this, it drops the lag '
                              '(an overrun) instead of catching up [s]'),
@@ -102,7 +107,7 @@ PARAMETERS = {
 class SimConfig:
     """The node's validated parameters (see ``PARAMETERS`` for units)."""
 
-    mode: str
+    clock_mode: str
     plant: PlantOptions
     publish_every: int  # physics steps per /joint_states sample (realtime)
     steps_per_tick: int  # physics steps per control period (lockstep)
@@ -110,14 +115,14 @@ class SimConfig:
     period_ns: int
     lockstep_republish_s: float
     lockstep_timeout_s: float
-    command_timeout: float
+    command_timeout_s: float
     max_catch_up_s: float
     report_period_s: float
     reject_log_period_s: float
 
     @property
     def lockstep(self) -> bool:
-        return self.mode == 'lockstep'
+        return self.clock_mode == 'lockstep'
 
 
 def _number(name: str, value) -> float:
@@ -156,9 +161,9 @@ def _ratio(name: str, big: float, small: float) -> int:
 
 def make_config(p: dict) -> SimConfig:
     """Validate the raw parameter values ``p`` (name -> value); raises ConfigError."""
-    mode = p['mode']
+    mode = p['clock_mode']
     if mode not in ('realtime', 'lockstep'):
-        raise ConfigError(f"mode: expected 'realtime' or 'lockstep', got {mode!r}")
+        raise ConfigError(f"clock_mode: expected 'realtime' or 'lockstep', got {mode!r}")
     rate = _positive('physics_rate_hz', p['physics_rate_hz'])
     dt = 1.0 / rate
     dt_ns = round(dt * NS)
@@ -180,24 +185,25 @@ def make_config(p: dict) -> SimConfig:
         payload_mass=_number('payload_mass', p['payload_mass']),
         payload_com=_numbers('payload_com', p['payload_com'], 3, 'm'),
         held_joints=tuple(j - 1 for j in held), q_initial=tuple(np.radians(pose)),
-        brake_time_constant=_number('brake_time_constant', p['brake_time_constant']),
+        brake_time_constant_s=_number('brake_time_constant_s', p['brake_time_constant_s']),
         gui=_flag('gui', p['gui']))
     catch_up = _positive('max_catch_up_s', p['max_catch_up_s'])
     if catch_up < dt:
         raise ConfigError(f'max_catch_up_s: expected at least one physics step ({dt} s)')
     return SimConfig(
-        mode=mode, plant=plant, publish_every=publish_every, steps_per_tick=steps_per_tick,
+        clock_mode=mode, plant=plant, publish_every=publish_every, steps_per_tick=steps_per_tick,
         dt_ns=dt_ns, period_ns=steps_per_tick * dt_ns,
         lockstep_republish_s=_positive('lockstep_republish_s', p['lockstep_republish_s']),
         lockstep_timeout_s=_positive('lockstep_timeout_s', p['lockstep_timeout_s']),
-        command_timeout=_positive('command_timeout', p['command_timeout']),
+        command_timeout_s=_positive('command_timeout_s', p['command_timeout_s']),
         max_catch_up_s=catch_up,
         report_period_s=_positive('report_period_s', p['report_period_s']),
         reject_log_period_s=_positive('reject_log_period_s', p['reject_log_period_s']))
 
 
 def _stamp(ns: int) -> Time:
-    return Time(sec=ns // NS, nanosec=ns % NS)
+    sec, nanosec = ns_to_sec_nanosec(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def _fmt(v, digits=3) -> str:
@@ -293,8 +299,9 @@ class SimNode(Node):
         friction = f'on (v_s {o.friction_velocity_scale:g} rad/s)' if o.friction else 'off'
         rotor = f'on, A = {_fmt(self.plant.armature)} kg m^2' if o.rotor_inertia else 'off'
         self.get_logger().info(
-            f'sim: mode {c.mode}, {rates}, held joints {held}, payload {payload}, friction '
-            f'{friction}, rotor inertia {rotor}, command_timeout {c.command_timeout:g} s, '
+            f'sim: clock_mode {c.clock_mode}, {rates}, held joints {held}, payload {payload}, '
+            f'friction {friction}, rotor inertia {rotor}, command_timeout_s '
+            f'{c.command_timeout_s:g} s, '
             f'initial pose {_fmt(np.degrees(o.q_initial), 1)} deg, brakes on until the first '
             'valid command')
 
@@ -314,7 +321,7 @@ class SimNode(Node):
         # No message may kill the node: everything that goes wrong is a rejection.
         try:
             tau = torques_from_command(msg.name, msg.effort)
-            stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+            stamp_ns = stamp_to_ns(msg.header.stamp)
             if self.cfg.lockstep:
                 self._lockstep_command(tau, stamp_ns)
             else:
@@ -339,8 +346,8 @@ class SimNode(Node):
         self._brakes_on = True
         self._watchdog_trips += 1
         self.get_logger().warning(
-            f'brakes on: no valid command for {age:.3f} s (command_timeout '
-            f'{self.cfg.command_timeout:g} s, {"sim" if self.cfg.lockstep else "wall"} time), '
+            f'brakes on: no valid command for {age:.3f} s (command_timeout_s '
+            f'{self.cfg.command_timeout_s:g} s, {"sim" if self.cfg.lockstep else "wall"} time), '
             f'sim time {self.plant.time:.3f} s; a fresh command releases them')
 
     def _reset_plant(self):
@@ -402,7 +409,7 @@ class SimNode(Node):
 
     def _advance(self):
         """Apply the held command for one control period and publish the next tick."""
-        timeout_ns = round(self.cfg.command_timeout * NS)
+        timeout_ns = round(self.cfg.command_timeout_s * NS)
         for _ in range(self.cfg.steps_per_tick):
             if not self._brakes_on and self._last_valid is not None:
                 age_ns = (self.plant.step_count - self._last_valid) * self.cfg.dt_ns
@@ -518,7 +525,7 @@ class SimNode(Node):
             self._apply(*command)
         if not self._brakes_on and self._last_valid is not None:
             age = now - self._last_valid
-            if age >= self.cfg.command_timeout:
+            if age >= self.cfg.command_timeout_s:
                 self._engage_brakes(age)
         self.plant.step()
         self._steps += 1

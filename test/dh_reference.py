@@ -7,7 +7,7 @@ Jacobians. Used to check the URDF and the Pinocchio model.
 
 import numpy as np
 
-from puma_osc import robot
+from puma_osc.core import robot
 
 
 def frames(q):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from puma_osc import analysis
+from puma_osc.core import analysis
 from puma_osc.ros.bag import jazzy_typestore
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, encode_dynamics, encode_state
 

@@ -1,4 +1,4 @@
-"""The bounds of eqs. (24)-(26) (puma_osc.bounds) and the ``bounds`` tool, without ROS."""
+"""The bounds of eqs. (24)-(26) (puma_osc.core.bounds) and the ``bounds`` tool, without ROS."""
 
 import itertools
 import json
@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from puma_osc import bounds as B
-from puma_osc import robot
 from puma_osc.control import gains as G
-from puma_osc.errors import InvalidInputError
-from puma_osc.model import ModelOptions, build_model
-from puma_osc.opspace import OperationalSpaceModel
+from puma_osc.core import bounds as B
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.model import ModelOptions, build_model
+from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.tools import bounds as tool
 
 SMALL = B.Workspace(nx=3, nz=3)
@@ -106,7 +106,7 @@ def test_friction_bound_is_the_worst_case_over_the_coulomb_signs():
     pe = models.at(models.truth.forward(q), q)
     a = models.truth.active
     d = models.truth.evaluate(q)
-    from puma_osc.model import mass_matrix
+    from puma_osc.core.model import mass_matrix
     M = mass_matrix(models.truth.model, models.truth.data, q)[np.ix_(a, a)]
     A = d.J @ np.linalg.inv(M)
     qdot = np.linalg.solve(d.J, [0.0, -err.v_max, 0.0])

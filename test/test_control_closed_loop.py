@@ -18,10 +18,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from puma_osc import robot
 from puma_osc.control import PDGains, SlidingGains, SlidingState, pd_law, sliding_step
-from puma_osc.model import build_model
-from puma_osc.opspace import OperationalSpaceModel, velocity_products
+from puma_osc.core import robot
+from puma_osc.core.model import build_model
+from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
 
 PLANT_DT = 1e-3  # [s]
 SERVO_EVERY = 10  # plant steps per servo tick (100 Hz)

@@ -11,7 +11,7 @@ from puma_osc.control.filters import (
     lowpass_step,
     transition_matrix,
 )
-from puma_osc.errors import ConfigError, InvalidInputError
+from puma_osc.core.errors import ConfigError, InvalidInputError
 
 W, DT = 20.0, 0.01  # Table 1 omega_c [rad/s], servo period [s]
 

@@ -8,7 +8,7 @@ import pytest
 from puma_osc.control.gains import PDGains, SlidingGains, VelocityPDGains
 from puma_osc.control.pd import pd_law, velocity_pd_law
 from puma_osc.control.sliding import SlidingState, desired_velocity, sliding_step
-from puma_osc.errors import ConfigError, InvalidInputError
+from puma_osc.core.errors import ConfigError, InvalidInputError
 
 POS, ORI = np.array([0, 1]), np.array([2])
 

@@ -17,7 +17,7 @@ from puma_osc.control.gains import (
     axis_layout,
 )
 from puma_osc.control.sliding import SlidingState, desired_velocity, sliding_step
-from puma_osc.errors import ConfigError, InvalidInputError
+from puma_osc.core.errors import ConfigError, InvalidInputError
 
 DT = 0.01  # servo period [s]
 PLANAR = (3, np.array([0, 1]), np.array([2]))
@@ -152,7 +152,7 @@ def test_nu_dot_is_the_time_derivative_of_nu():
 
 def test_velocity_products_norm_matches_eq6():
     """|v(xdot)| computed without forming v equals the norm of opspace.velocity_products."""
-    from puma_osc.opspace import velocity_products
+    from puma_osc.core.opspace import velocity_products
 
     rng = np.random.default_rng(4)
     for m in (3, 6):

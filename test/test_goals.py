@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from puma_osc import goals, robot
-from puma_osc import model as pm
-from puma_osc.errors import InvalidInputError
-from puma_osc.opspace import OperationalSpaceModel, euler_yxz_to_matrix
+from puma_osc.core import goals, robot
+from puma_osc.core import model as pm
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.opspace import OperationalSpaceModel, euler_yxz_to_matrix
 
 PLANE_Y = -0.15005
 START = robot.Q_PAPER_START

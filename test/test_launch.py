@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from puma_osc.core.opspace import COORDS
 from puma_osc.nodes import servo
-from puma_osc.opspace import COORDS
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'launch' / 'puma_osc.launch.py'
@@ -79,7 +79,7 @@ def test_every_launch_configuration_is_declared_with_the_nodes_choices(tree):
     args = _arguments(tree)
     used = {c.args[0].value for c in _calls(tree, 'LaunchConfiguration')}
     assert used == set(args)
-    assert args['mode'] == ('realtime', list(servo.CLOCK_MODES))
+    assert args['clock_mode'] == ('realtime', list(servo.CLOCK_MODES))
     assert args['controller'] == ('sliding', list(servo.CONTROLLERS))
     assert args['coords'] == ('planar', list(COORDS))
     assert yaml.safe_load(args['held_joints'][0]) == [1, 4, 6]

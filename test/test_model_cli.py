@@ -7,7 +7,7 @@ import dh_reference as dh
 from graph import executable
 import numpy as np
 
-from puma_osc import robot
+from puma_osc.core import robot
 
 
 def run(*args):

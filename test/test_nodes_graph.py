@@ -25,11 +25,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 import yaml
 
-from puma_osc import goals, robot
-from puma_osc.model import build_model
-from puma_osc.opspace import OperationalSpaceModel
+from puma_osc.core import goals, robot
+from puma_osc.core.model import build_model
+from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.core.status import Status
 from puma_osc.ros import qos
-from puma_osc.ros.osc_msgs import STATUS_HOLD_NO_DATA, STATUS_TRACKING, decode_state
+from puma_osc.ros.osc_msgs import decode_state
 from puma_osc.tools.record import reader_qos
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -176,8 +177,8 @@ class Graph:
         self.mode = mode
         self.procs = {}
         lock = mode == 'lockstep'
-        self.sim_params = {'held_joints': '[1,4,6]', **({'mode': 'lockstep'} if lock else {}),
-                           **(sim or {})}
+        self.sim_params = {'held_joints': '[1,4,6]',
+                           **({'clock_mode': 'lockstep'} if lock else {}), **(sim or {})}
         self.servo_params = {**({'clock_mode': 'lockstep'} if lock else {}), **(servo or {})}
         self.parameter_params = {**({'clock_mode': 'lockstep'} if lock else {}),
                                  **(parameter or {})}
@@ -318,7 +319,7 @@ class TestPaperMove:
         error < 0.1 mm."""
         records = paper_run.peer.move(1)
         assert [r['stamp_ns'] for r in records[:3]] == [0, TICK_NS, 2 * TICK_NS]  # goal at tick 0
-        assert all(int(r['status'][0]) == STATUS_TRACKING for r in records), paper_run.logs()
+        assert all(int(r['status'][0]) == Status.TRACKING for r in records), paper_run.logs()
         np.testing.assert_allclose(records[0]['x'], X_START, rtol=0, atol=1e-9)
         fig = move_figures(records)
         print('paper move (down):', fig)
@@ -378,7 +379,7 @@ class TestPaperMove:
         n = ticks_for_move(0.30)
         assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, 60.0), paper_run.logs()
         records = peer.move(seq)
-        assert all(int(r['status'][0]) == STATUS_TRACKING for r in records)
+        assert all(int(r['status'][0]) == Status.TRACKING for r in records)
         fig = move_figures(records)
         print('move up:', fig)
         assert_straight_at_v_max_arriving(fig)
@@ -401,7 +402,7 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
         killed_at = peer.last['stamp_ns']
         travelled = X_START[1] - peer.last['x'][1]
         holding = lambda: [r for r in peer.records  # noqa: E731
-                           if int(r['status'][0]) == STATUS_HOLD_NO_DATA]
+                           if int(r['status'][0]) == Status.HOLD_NO_DATA]
         assert peer.spin_until(lambda: holding(), 30.0), g.logs()
         first_hold = holding()[0]
         hold_stamp = first_hold['stamp_ns']
@@ -419,14 +420,14 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
             np.testing.assert_allclose(peer.q[k][0], q_held, rtol=0, atol=1e-9)
             np.testing.assert_allclose(peer.q[k][1], 0.0, rtol=0, atol=1e-9)
         after_hold = [r for r in peer.records if r['stamp_ns'] >= hold_stamp]
-        assert all(int(r['status'][0]) == STATUS_HOLD_NO_DATA for r in after_hold)
+        assert all(int(r['status'][0]) == Status.HOLD_NO_DATA for r in after_hold)
         assert all(not np.any(r['tau']) for r in after_hold)
         assert not [s for s, _ in peer.torques if s >= hold_stamp]  # no new /joint_torques
-        # dynamics_timeout 60 ms = 3 parameter periods: older dynamics hold, 60 ms still drives.
+        # dynamics_timeout_s 60 ms = 3 parameter periods: older dynamics hold, 60 ms still drives.
         ages = [(int(r['status'][0]), float(r['dynamics_age'][0])) for r in peer.records
                 if r['stamp_ns'] >= killed_at]
-        assert max(a for s, a in ages if s == STATUS_TRACKING) == pytest.approx(0.06), ages
-        assert min(a for s, a in ages if s == STATUS_HOLD_NO_DATA) > 0.06, ages
+        assert max(a for s, a in ages if s == Status.TRACKING) == pytest.approx(0.06), ages
+        assert min(a for s, a in ages if s == Status.HOLD_NO_DATA) > 0.06, ages
         log = g.procs['servo'].log()
         assert 'holding (hold: no fresh data): dynamics are 70 ms old' in log, log
         print(f'killed at t = {killed_at / NS:.2f} s after {travelled * 1e3:.0f} mm; hold from '
@@ -435,7 +436,7 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
         g.start('parameter', 'parameter_restarted')
         resumed = lambda: [r for r in peer.records  # noqa: E731
                            if r['stamp_ns'] > hold_stamp
-                           and int(r['status'][0]) == STATUS_TRACKING]
+                           and int(r['status'][0]) == Status.TRACKING]
         assert peer.spin_until(lambda: resumed(), 30.0), g.logs()
         t_resume = resumed()[0]['stamp_ns']
         n = ticks_for_move(X_START[1] - resumed()[0]['x'][1])
@@ -446,7 +447,7 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
                            x_goal=first_hold['x_goal'])
         print('after the restart:', fig)
         assert fig['final_error_mm'] < 0.1, fig
-        assert int(peer.last['status'][0]) == STATUS_TRACKING
+        assert int(peer.last['status'][0]) == Status.TRACKING
     finally:
         codes = g.stop()
     assert codes['sim'] == 0 and codes['servo'] == 0 and codes['parameter_restarted'] == 0, \
@@ -464,19 +465,19 @@ def test_servo_without_joint_states_sends_no_torques_and_says_why(tmp_path):
         for node in ('sim', 'parameter', 'servo'):
             g.start(node)
         tracking = lambda: len(peer.torques) >= 50 and sum(  # noqa: E731
-            int(r['status'][0]) == STATUS_TRACKING for r in peer.records) >= 50
+            int(r['status'][0]) == Status.TRACKING for r in peer.records) >= 50
         assert peer.spin_until(tracking, 60.0), g.logs()
         g.procs['sim'].popen.send_signal(signal.SIGKILL)
         g.procs['sim'].popen.wait()
         killed = time.time_ns()
         peer.spin_for(1.0)
-        timeout_ns = 50_000_000  # state_timeout of config/servo.yaml
+        timeout_ns = 50_000_000  # state_timeout_s of config/servo.yaml
         late = [r for s, r in peer.torques if r > killed + timeout_ns + 100_000_000]
         assert late == [], f'{len(late)} torques more than 150 ms after the sim died'
         assert g.procs['servo'].alive()
         log = g.procs['servo'].log()
         assert 'holding (hold: no fresh data): no joint state for more than 50 ms' in log, log
-        assert int(peer.last['status'][0]) == STATUS_HOLD_NO_DATA
+        assert int(peer.last['status'][0]) == Status.HOLD_NO_DATA
         assert not np.any(peer.last['tau'])
         # A new sim: fresh joint states, the servo resumes (the arm starts braked at q_0).
         n_torques = len(peer.torques)

@@ -7,10 +7,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from puma_osc import model as pm
-from puma_osc import robot
-from puma_osc.errors import InvalidInputError, SingularConfigurationError
-from puma_osc.opspace import OperationalSpaceModel, pair_indices, velocity_products, wrap_angle
+from puma_osc.core import model as pm
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core.opspace import (
+    OperationalSpaceModel,
+    pair_indices,
+    velocity_products,
+    wrap_angle,
+)
 
 RNG = np.random.default_rng(7)
 

@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from puma_osc import model as pm
-from puma_osc import robot
+from puma_osc.core import model as pm
+from puma_osc.core import robot
 
 RNG = np.random.default_rng(20261213)
 
@@ -163,6 +163,6 @@ def test_mass_scale_scales_link_inertia_not_rotors():
                                     {'payload_mass': -1.0}, {'payload_com': (0, 0)}])
 def test_model_options_reject_invalid_values(kwargs):
     """Invalid model options raise ConfigError with the expected range."""
-    from puma_osc.errors import ConfigError
+    from puma_osc.core.errors import ConfigError
     with pytest.raises(ConfigError):
         pm.ModelOptions(**kwargs)

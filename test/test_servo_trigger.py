@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import rclpy
 
-from puma_osc import robot
+from puma_osc.core import robot
 from puma_osc.nodes.servo import TRIGGER_SLACK_NS, ServoNode
 from puma_osc.ros.joints import joint_state_msg
 

@@ -19,9 +19,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 import yaml
 
-from puma_osc import robot
-from puma_osc.errors import ConfigError
-from puma_osc.model import build_model
+from puma_osc.core import robot
+from puma_osc.core.errors import ConfigError
+from puma_osc.core.model import build_model
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from sim_bridge.sim_node import PARAMETERS, make_config
@@ -146,7 +146,7 @@ def test_config_yaml_lists_every_parameter_with_the_code_default():
     expected['held_joints'] = []  # declared without a default: unset or [] = none
     assert params == expected
     cfg = make_config(_defaults())
-    assert cfg.mode == 'realtime' and cfg.publish_every == 1 and cfg.steps_per_tick == 10
+    assert cfg.clock_mode == 'realtime' and cfg.publish_every == 1 and cfg.steps_per_tick == 10
     np.testing.assert_allclose(cfg.plant.q_initial, Q0, rtol=0, atol=1e-12)
     assert cfg.plant.held_joints == ()
     assert make_config({**_defaults(), 'held_joints': [1, 4, 6]}).plant.held_joints == (0, 3, 5)
@@ -154,11 +154,11 @@ def test_config_yaml_lists_every_parameter_with_the_code_default():
 
 
 @pytest.mark.parametrize('name, value', [
-    ('mode', 'fast'), ('physics_rate_hz', 0.0), ('publish_rate_hz', 300.0),
+    ('clock_mode', 'fast'), ('physics_rate_hz', 0.0), ('publish_rate_hz', 300.0),
     ('control_period_s', 0.0105), ('held_joints', [0]), ('held_joints', [2, 2]),
     ('initial_pose_deg', [0.0] * 5), ('initial_pose_deg', [0.0, 0, 0, 0, 0, 300.0]),
     ('friction', 1), ('payload_mass', -1.0), ('payload_com', [0.0, 0.0]),
-    ('command_timeout', float('nan')), ('max_catch_up_s', 1e-4), ('gui', 'no'),
+    ('command_timeout_s', float('nan')), ('max_catch_up_s', 1e-4), ('gui', 'no'),
 ])
 def test_invalid_parameters_are_rejected_with_a_message(name, value):
     """A parameter of the wrong type or out of range is a ConfigError naming it."""
@@ -200,7 +200,7 @@ def test_node_starts_publishes_and_exits_0_on_sigint(start_sim, peer):
 
 def _lockstep_run(start_sim, env, name: str, ticks: int):
     """A lockstep run with a deterministic state-feedback responder; its first ``ticks``."""
-    sim = start_sim(name, mode='lockstep', held_joints='[1,4,6]', friction='true',
+    sim = start_sim(name, clock_mode='lockstep', held_joints='[1,4,6]', friction='true',
                     payload_mass=1.5)
     peer = Peer(env, name=f'{name}_responder')
 
@@ -238,9 +238,9 @@ def test_two_lockstep_runs_give_bit_identical_streams(start_sim, ros_env):
 
 
 def test_watchdog_engages_within_one_period_and_releases_cleanly(start_sim, peer):
-    """Lockstep: brakes on within one control period of command_timeout, released w/o a jump."""
-    sim = start_sim(mode='lockstep', lockstep_timeout_s=0.25, lockstep_republish_s=0.05,
-                    command_timeout=0.05)
+    """Lockstep: brakes on within one control period of command_timeout_s, released w/o a jump."""
+    sim = start_sim(clock_mode='lockstep', lockstep_timeout_s=0.25, lockstep_republish_s=0.05,
+                    command_timeout_s=0.05)
     last_answered = 19  # answer ticks 0..19 with a push on joint 2, then fall silent
     mode = {'answer': 'push'}
 
@@ -295,7 +295,7 @@ def test_watchdog_engages_within_one_period_and_releases_cleanly(start_sim, peer
 
 def test_malformed_and_non_finite_commands_are_rejected_with_the_node_alive(start_sim, peer):
     """Lockstep: malformed, non-finite and future-stamped commands are rejected and counted."""
-    sim = start_sim(mode='lockstep', lockstep_timeout_s=60.0, reject_log_period_s=60.0)
+    sim = start_sim(clock_mode='lockstep', lockstep_timeout_s=60.0, reject_log_period_s=60.0)
     stream = Stream(peer)
     assert peer.spin_until(lambda: stream.samples, 30.0), sim.log()
     t0 = Time(sec=0, nanosec=0)

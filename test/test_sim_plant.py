@@ -1,4 +1,4 @@
-"""The simulated plant alone (sim_bridge.plant, sim_bridge.commands): no ROS, no DDS."""
+"""The simulated plant alone (sim_bridge.core.plant, sim_bridge.core.commands): no ROS, no DDS."""
 
 import subprocess
 import sys
@@ -7,11 +7,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from puma_osc import robot
-from puma_osc.errors import ConfigError
-from puma_osc.model import ModelOptions, build_model, mass_matrix
-from sim_bridge.commands import CommandRejected, RejectLog, check_stamp_order, torques_from_command
-from sim_bridge.plant import Plant, PlantOptions
+from puma_osc.core import robot
+from puma_osc.core.errors import ConfigError
+from puma_osc.core.model import ModelOptions, build_model, mass_matrix
+from sim_bridge.core.commands import (
+    CommandRejected,
+    RejectLog,
+    check_stamp_order,
+    torques_from_command,
+)
+from sim_bridge.core.plant import Plant, PlantOptions
 
 Q0 = robot.Q_PAPER_START
 DT = 1e-3
@@ -44,7 +49,7 @@ def gravity(q, options=None):
 
 def test_plant_module_imports_no_rclpy():
     """The plant and the command checks are pure: importing them loads no rclpy."""
-    code = ('import sys, sim_bridge.plant, sim_bridge.commands; '
+    code = ('import sys, sim_bridge.core.plant, sim_bridge.core.commands; '
             'sys.exit(1 if any(m.startswith("rclpy") for m in sys.modules) else 0)')
     assert subprocess.run([sys.executable, '-c', code], capture_output=True).returncode == 0
 
@@ -167,7 +172,7 @@ def test_brakes_engage_rigidly_from_motion_and_release_without_a_jump(free_plant
 
 def test_brake_drift_decays_with_the_brake_time_constant():
     """A braked joint pushed off its hold position returns with e' = (1 - dt / T_b) e."""
-    plant = Plant(PlantOptions(brake_time_constant=0.02))
+    plant = Plant(PlantOptions(brake_time_constant_s=0.02))
     plant.reset(Q0)
     plant._q_hold[1] += 1e-3  # as if the joint had drifted by -1 mrad
     e0 = plant.state().q[1] - plant._q_hold[1]
@@ -273,7 +278,7 @@ def test_reset_returns_to_the_initial_pose_at_rest_with_brakes_on(free_plant):
 @pytest.mark.parametrize('options', [
     dict(held_joints=(6,)), dict(held_joints=(1, 1)), dict(dt=0.0), dict(payload_mass=-1.0),
     dict(q_initial=(0.0, 0.0, 0.0, 0.0, 0.0, 10.0)), dict(friction_velocity_scale=0.0),
-    dict(brake_time_constant=1e-4), dict(q_initial=(0.0,) * 5),
+    dict(brake_time_constant_s=1e-4), dict(q_initial=(0.0,) * 5),
 ])
 def test_invalid_plant_options_are_rejected(options):
     """Out-of-range options raise ConfigError with a message, before PyBullet starts."""

@@ -44,14 +44,15 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from puma_osc import goals, robot
-from puma_osc.opspace import velocity_products
+from puma_osc.core import goals, robot
+from puma_osc.core.opspace import velocity_products
+from puma_osc.core.stamps import NS_PER_S as NS
+from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_state
 from puma_osc.tools.bringup import Process
 
-NS = 1_000_000_000
 SERVO_PERIOD_NS = 10_000_000
 PARAMETER_PERIOD_NS = 20_000_000
 PLANE_Y = -0.15005
@@ -98,7 +99,7 @@ def record_inputs(seconds_per_move: float = 2.0):
     """
     from puma_osc.nodes.parameter import ParameterNode
     from puma_osc.nodes.servo import ServoNode
-    from sim_bridge.plant import Plant, PlantOptions
+    from sim_bridge.core.plant import Plant, PlantOptions
 
     servo, param = ServoNode(), ParameterNode()
     plant = Plant(PlantOptions(held_joints=tuple(robot.PLANAR_HELD)))
@@ -313,15 +314,13 @@ class Recorder:
     def _on_state(self, msg, info):
         self.last_state = msg
         if self.recording:
-            s = msg.layout.dim[0]  # 'stamp' (sec, nanosec)
-            sec, nsec = msg.data[s.stride], msg.data[s.stride + 1]
-            self.state.append((int(sec) * NS + int(nsec), self._received(info)))
+            s = msg.layout.dim[0].stride  # 'stamp' (sec, nanosec)
+            self.state.append((stamp_fields_to_ns(msg.data[s:s + 2]), self._received(info)))
 
     def _on_dynamics(self, msg, info):
         if self.recording:
-            s = msg.layout.dim[0]
-            sec, nsec = msg.data[s.stride], msg.data[s.stride + 1]
-            self.dynamics.append((int(sec) * NS + int(nsec), self._received(info)))
+            s = msg.layout.dim[0].stride
+            self.dynamics.append((stamp_fields_to_ns(msg.data[s:s + 2]), self._received(info)))
 
     def _on_status(self, msg, info):
         self.goal_answers[int(json.loads(msg.data)['stamp_ns'])] = self._received(info)

@@ -14,9 +14,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from puma_osc import model as pm
-from puma_osc import robot
-from puma_osc.opspace import OperationalSpaceModel
+from puma_osc.core import model as pm
+from puma_osc.core import robot
+from puma_osc.core.opspace import OperationalSpaceModel
 
 
 def _times(fn, n: int) -> np.ndarray:

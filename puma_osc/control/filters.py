@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from puma_osc.errors import ConfigError, InvalidInputError
+from puma_osc.core.errors import ConfigError, InvalidInputError
 
 
 @dataclass(frozen=True, eq=False)

@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 
-from puma_osc.errors import ConfigError
+from puma_osc.core.errors import ConfigError
 
 INCH = 0.0254  # [m]
 

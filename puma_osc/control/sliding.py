@@ -63,7 +63,7 @@ import numpy as np
 
 from puma_osc.control.filters import LowPassState, design_lowpass
 from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout
-from puma_osc.errors import ConfigError, InvalidInputError
+from puma_osc.core.errors import ConfigError, InvalidInputError
 
 # -- state and output ------------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from puma_osc.errors import PumaOscError
+from puma_osc.core.errors import PumaOscError
 
 
 def declare(node, name: str, default, description: str, lo=None, hi=None, choices=None):

@@ -35,9 +35,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 import yaml
 
-from puma_osc import goals
-from puma_osc.errors import InvalidInputError
-from puma_osc.opspace import euler_yxz_to_matrix
+from puma_osc.core import goals
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.opspace import euler_yxz_to_matrix
+from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
 
@@ -138,7 +139,7 @@ class GoalClient(Node):
 
         Re-sending is safe: the servo identifies a goal by its stamp and applies it once.
         """
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.pub.publish(msg)
@@ -152,7 +153,7 @@ class GoalClient(Node):
         msg = PoseStamped()
         msg.header.frame_id = 'base_link'
         stamp_ns = time.time_ns()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_sec_nanosec(stamp_ns)
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = wp.xyz
         if wp.pitch is not None:
             quat = goals.pitch_quaternion(wp.pitch)

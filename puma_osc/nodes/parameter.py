@@ -18,14 +18,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from puma_osc import model as pm
-from puma_osc.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core import model as pm
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core.opspace import COORDS, DEFAULT_COND_MAX, OperationalSpaceModel
+from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.nodes.common import Throttle, declare, run
-from puma_osc.opspace import COORDS, DEFAULT_COND_MAX, OperationalSpaceModel
 from puma_osc.ros import qos
 from puma_osc.ros.joints import read_joint_state
 from puma_osc.ros.osc_msgs import encode_dynamics
-from puma_osc.ros.records import stamp_to_ns
 
 CLOCK_MODES = ('realtime', 'lockstep')
 

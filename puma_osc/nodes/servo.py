@@ -9,8 +9,8 @@ Laws: ``sliding`` (section 3, eqs. 15-35), ``sliding_sgn`` (the same with the sw
 k sgn(s) of eq. 20 in place of the boundary layer), ``pd`` (eq. 13), ``velocity_pd``
 (eqs. 14-16).
 
-Safe behaviour: with no joint state for ``state_timeout``, dynamics older than
-``dynamics_timeout``, cond(J) >= ``cond_hold`` or a non-finite torque, the servo stops
+Safe behaviour: with no joint state for ``state_timeout_s``, dynamics older than
+``dynamics_timeout_s``, cond(J) >= ``cond_hold`` or a non-finite torque, the servo stops
 publishing torques (the simulator's watchdog then engages the brakes), says why once, keeps
 publishing /osc/state with the reason in ``status``, and resumes - with the law's memory reset -
 when fresh data comes. Between ``cond_slow`` and ``cond_hold`` the speed limits are scaled down
@@ -35,26 +35,19 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from puma_osc import goals, robot
-from puma_osc import model as pm
 from puma_osc.control import gains as G
 from puma_osc.control import pd as pd_laws
 from puma_osc.control import sliding
-from puma_osc.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core import goals, robot
+from puma_osc.core import model as pm
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core.opspace import COORDS, OperationalSpaceModel, velocity_products
+from puma_osc.core.stamps import stamp_to_ns
+from puma_osc.core.status import Status
 from puma_osc.nodes.common import Throttle, declare, run
-from puma_osc.opspace import COORDS, OperationalSpaceModel, velocity_products
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
-from puma_osc.ros.osc_msgs import (
-    STATUS_HOLD_NO_DATA,
-    STATUS_HOLD_SINGULAR,
-    STATUS_NAMES,
-    STATUS_TRACKING,
-    STATUS_WAITING,
-    decode_dynamics,
-    encode_state,
-)
-from puma_osc.ros.records import stamp_to_ns
+from puma_osc.ros.osc_msgs import decode_dynamics, encode_state
 
 CONTROLLERS = ('sliding', 'sliding_sgn', 'pd', 'velocity_pd')
 CLOCK_MODES = ('realtime', 'lockstep')
@@ -119,10 +112,10 @@ class ServoNode(Node):
         self.parameter_rate_hz = d('parameter_rate_hz', 50.0,
                                    'rate of the parameter level [Hz] (lockstep schedule)',
                                    lo=0.1, hi=1000.0)
-        self.dynamics_timeout = d('dynamics_timeout', 0.06,
+        self.dynamics_timeout_s = d('dynamics_timeout_s', 0.06,
                                   'hold when the dynamics are older than this [s] '
                                   '(3 parameter periods at 50 Hz)', lo=0.0, hi=10.0)
-        self.state_timeout = d('state_timeout', 0.05,
+        self.state_timeout_s = d('state_timeout_s', 0.05,
                                'hold when no joint state came for this long [s] (wall clock)',
                                lo=0.0, hi=10.0)
         self.lockstep_wait = d('lockstep_dynamics_wait_s', 0.5,
@@ -143,7 +136,7 @@ class ServoNode(Node):
         self.dt = 1.0 / self.rate_hz
         self.law = ServoLaw(self.controller, self.gains, self.layout, self.dt)
         self.param_period_ns = int(round(1e9 / self.parameter_rate_hz))
-        self.dynamics_timeout_ns = int(round(self.dynamics_timeout * 1e9))
+        self.dynamics_timeout_ns = int(round(self.dynamics_timeout_s * 1e9))
 
         self.latest_state = None  # (msg, wall time received)
         self.dynamics = {}  # stamp_ns -> Dynamics (the last few)
@@ -188,7 +181,7 @@ class ServoNode(Node):
             self.create_timer(min(1.0, self.lockstep_silence / 2), self._on_lockstep_watch)
         self.get_logger().info(
             f'servo: {self.controller}, {coords}, {self.rate_hz:g} Hz, {self.clock_mode}; '
-            f'dynamics_timeout {self.dynamics_timeout * 1e3:g} ms, cond slow/hold '
+            f'dynamics_timeout_s {self.dynamics_timeout_s * 1e3:g} ms, cond slow/hold '
             f'{self.cond_slow:g}/{self.cond_hold:g}')
 
     # -- parameters -----------------------------------------------------------------------
@@ -330,10 +323,10 @@ class ServoNode(Node):
         if self.latest_state is None:
             return
         silent = time.monotonic() - self.latest_state[1]
-        if silent > self.lockstep_silence and self.status != STATUS_HOLD_NO_DATA:
-            self.status = STATUS_HOLD_NO_DATA
+        if silent > self.lockstep_silence and self.status != Status.HOLD_NO_DATA:
+            self.status = Status.HOLD_NO_DATA
             self.get_logger().warning(
-                f'holding ({STATUS_NAMES[STATUS_HOLD_NO_DATA]}): no joint state for '
+                f'holding ({Status.HOLD_NO_DATA.label}): no joint state for '
                 f'{silent:.1f} s (wall) - is the sim running?')
 
     def _on_realtime_state(self, msg: JointState):
@@ -357,13 +350,13 @@ class ServoNode(Node):
         if self.latest_state is None:
             return
         msg, received = self.latest_state
-        if time.monotonic() - received > self.state_timeout:
-            self._hold(STATUS_HOLD_NO_DATA, f'no joint state for more than '
-                       f'{self.state_timeout * 1e3:g} ms', msg, None)
+        if time.monotonic() - received > self.state_timeout_s:
+            self._hold(Status.HOLD_NO_DATA, f'no joint state for more than '
+                       f'{self.state_timeout_s * 1e3:g} ms', msg, None)
             return
         if self.trigger == 'joint_state':
             return  # the joint states trigger the ticks; this timer watches for silence
-        if stamp_to_ns(msg.header.stamp) == self.last_stamp and self.status == STATUS_TRACKING:
+        if stamp_to_ns(msg.header.stamp) == self.last_stamp and self.status == Status.TRACKING:
             # No new sample since the last tick (the sim lags): the sim holds the last command;
             # stepping the law again on the same sample would integrate time that did not pass.
             self.skipped_ticks += 1
@@ -424,7 +417,7 @@ class ServoNode(Node):
                 self.get_logger().warning(f'ignored /joint_states: {e}')
             return
         except SingularConfigurationError as e:
-            self._hold(STATUS_HOLD_SINGULAR, str(e), msg, None)
+            self._hold(Status.HOLD_SINGULAR, str(e), msg, None)
             return
         self.last_q = q
         if self.plane_y is None:
@@ -432,32 +425,32 @@ class ServoNode(Node):
         if self.goal is None:
             self.goal = kin.x.copy()  # hold the pose found at the first tick
         if dyn is None:
-            self._hold(STATUS_WAITING, 'no dynamics received yet', msg, kin)
+            self._hold(Status.WAITING, 'no dynamics received yet', msg, kin)
             return
         age = (stamp - dyn.stamp_ns) * 1e-9
         # In whole nanoseconds: 60 ms = 3 periods is not older than a 60 ms timeout.
         if abs(stamp - dyn.stamp_ns) > self.dynamics_timeout_ns:
-            self._hold(STATUS_HOLD_NO_DATA, f'dynamics are {age * 1e3:.0f} ms old (timeout '
-                       f'{self.dynamics_timeout * 1e3:g} ms)', msg, kin, age)
+            self._hold(Status.HOLD_NO_DATA, f'dynamics are {age * 1e3:.0f} ms old (timeout '
+                       f'{self.dynamics_timeout_s * 1e3:g} ms)', msg, kin, age)
             return
         cond = kin.condition_number
         if cond >= self.cond_hold:
-            self._hold(STATUS_HOLD_SINGULAR, f'cond(J) = {cond:.3g} >= cond_hold', msg, kin, age)
+            self._hold(Status.HOLD_SINGULAR, f'cond(J) = {cond:.3g} >= cond_hold', msg, kin, age)
             return
         scale = min(1.0, (self.cond_hold - cond) / (self.cond_hold - self.cond_slow))
         x_tilde = self.osm.task_error(kin.x, self.goal)
-        if self.status != STATUS_TRACKING:
+        if self.status != Status.TRACKING:
             if self.status is not None:
                 self.get_logger().info('fresh data: resuming control')
             self.law.reset()
-            self.status = STATUS_TRACKING
+            self.status = Status.TRACKING
         sig = self.law.step(x_tilde, kin.xdot, scale)
         u = sig['u']
         # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
         F = dyn.Lambda @ u + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
         tau = self.osm.joint_torques(kin.J, F)
         if not np.isfinite(tau).all():
-            self._hold(STATUS_HOLD_SINGULAR, 'the law gave a non-finite torque', msg, kin, age)
+            self._hold(Status.HOLD_SINGULAR, 'the law gave a non-finite torque', msg, kin, age)
             return
         clipped = np.clip(tau, -robot.TAU_MAX, robot.TAU_MAX)
         saturated = int(np.count_nonzero(clipped != tau))
@@ -467,7 +460,7 @@ class ServoNode(Node):
         self.last_stamp = stamp
         self.ticks += 1
         self._publish_state(stamp, kin.x, kin.xdot, x_tilde, sig, F, clipped, age,
-                            STATUS_TRACKING, cond, saturated)
+                            Status.TRACKING, cond, saturated)
         self.compute_us.append((time.perf_counter() - t0) * 1e6)
 
     def _task_point_y(self, q) -> float:
@@ -478,7 +471,7 @@ class ServoNode(Node):
 
     def _hold(self, status: int, reason: str, msg: JointState, kin, age=float('nan')):
         if status != self.status:
-            self.get_logger().warning(f'holding ({STATUS_NAMES[status]}): {reason}')
+            self.get_logger().warning(f'holding ({Status(status).label}): {reason}')
             self.status = status
         stamp = stamp_to_ns(msg.header.stamp)
         self.last_stamp = stamp
@@ -492,7 +485,7 @@ class ServoNode(Node):
         sig = dict.fromkeys(('nu', 'nu_dot', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u'),
                             zeros)
         cond = kin.condition_number if kin is not None else float('nan')
-        if status == STATUS_WAITING and self.clock_mode == 'lockstep':
+        if status == Status.WAITING and self.clock_mode == 'lockstep':
             return  # a transport delay, not a control state: the tick is retried
         self._publish_state(stamp, x, xdot, x_tilde, sig, zeros, np.zeros(6), age, status,
                             cond, 0)

@@ -27,7 +27,8 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from puma_osc.errors import PumaOscError
+from puma_osc.core.errors import PumaOscError
+from puma_osc.core.stamps import stamp_fields_to_ns, stamp_to_ns
 
 
 class BagError(PumaOscError):
@@ -48,23 +49,18 @@ def message_stamp_ns(msg) -> Optional[int]:
     """
     header = getattr(msg, 'header', None)
     if header is not None and hasattr(header, 'stamp'):
-        return _time_ns(header.stamp)
+        return stamp_to_ns(header.stamp)
     clock = getattr(msg, 'clock', None)
     if clock is not None and hasattr(clock, 'nanosec'):
-        return _time_ns(clock)
+        return stamp_to_ns(clock)
     layout = getattr(msg, 'layout', None)
     if layout is not None:
         for dim in layout.dim:
             if dim.label == 'stamp' and int(dim.size) == 2:
                 start = int(dim.stride)
                 if start + 2 <= len(msg.data):
-                    sec, nanosec = msg.data[start], msg.data[start + 1]
-                    return int(round(sec)) * 1_000_000_000 + int(round(nanosec))
+                    return stamp_fields_to_ns(msg.data[start:start + 2])
     return None
-
-
-def _time_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class BagMessage(NamedTuple):

@@ -3,8 +3,8 @@
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from puma_osc.errors import InvalidInputError
-from puma_osc.robot import JOINT_NAMES
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.robot import JOINT_NAMES
 
 
 def joint_state_msg(stamp, position=None, velocity=None, effort=None,

@@ -4,26 +4,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from puma_osc.errors import InvalidInputError
-from puma_osc.ros.records import (
-    decode_record,
-    encode_record,
-    ns_to_stamp_fields,
-    stamp_fields_to_ns,
-)
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.stamps import stamp_fields_to_ns
+from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields
 
 DYNAMICS_FIELDS = ('stamp', 'q', 'x', 'Lambda', 'Pi', 'p', 'cond')
 STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 's', 'phi', 'k', 'k_d',
                      'u_hat', 'u_r', 'u_L', 'u', 'F')
 STATE_FIELDS = ('stamp',) + STATE_AXIS_FIELDS + (
     'tau', 'dynamics_age', 'status', 'goal_seq', 'cond', 'saturated')
-
-STATUS_TRACKING = 0
-STATUS_HOLD_NO_DATA = 1
-STATUS_HOLD_SINGULAR = 2
-STATUS_WAITING = 3
-STATUS_NAMES = {0: 'tracking', 1: 'hold: no fresh data', 2: 'hold: singular',
-                3: 'waiting for dynamics'}
 
 
 @dataclass(frozen=True)

@@ -14,22 +14,13 @@ import array
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from puma_osc.errors import InvalidInputError
-
-
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+from puma_osc.core import stamps
+from puma_osc.core.errors import InvalidInputError
 
 
 def ns_to_stamp_fields(ns: int) -> np.ndarray:
-    """Integer nanoseconds -> (sec, nanosec) as exact floats."""
-    return np.array([float(ns // 1_000_000_000), float(ns % 1_000_000_000)])
-
-
-def stamp_fields_to_ns(fields) -> int:
-    """(sec, nanosec) floats -> integer nanoseconds."""
-    return int(round(fields[0])) * 1_000_000_000 + int(round(fields[1]))
+    """Integer nanoseconds -> the record's ``stamp`` field (sec, nanosec) as exact floats."""
+    return np.array(stamps.ns_to_stamp_fields(ns))
 
 
 _LAYOUTS = {}

@@ -12,7 +12,7 @@ the bags (or end a list option with ``--``). Exit codes: 0 ok, 1 a bag cannot be
 What is analysed: the motion after the LAST goal the servo accepted, i.e. the ticks from the
 first /osc/state record whose ``goal_seq`` equals its final value to the end of the bag. Time
 t = 0 at that tick ("the goal's first tick"), from the message stamps (the stamp of the joint
-state each tick used). Definitions of every metric: ``puma_osc.analysis``.
+state each tick used). Definitions of every metric: ``puma_osc.core.analysis``.
 
 Run metadata (controller, mode, V_max, label), first found wins:
 1. the options ``--label``, ``--controller``, ``--mode``, ``--vmax``: one value per bag, or one
@@ -72,8 +72,8 @@ from typing import List, Optional
 import numpy as np
 import yaml
 
-from puma_osc import analysis
-from puma_osc.errors import PumaOscError
+from puma_osc.core import analysis
+from puma_osc.core.errors import PumaOscError
 from puma_osc.ros import bag as rbag
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, decode_state
 
@@ -416,7 +416,8 @@ def analyze(opts) -> int:
             print(f'analyze: wrote {path} ({rows} ticks)')
 
     if not opts.no_figures:
-        from puma_osc import plots, robot
+        from puma_osc import plots
+        from puma_osc.core import robot
         if len({b.series.m for b in loaded}) > 1:
             raise AnalyzeError('planar and spatial runs cannot share the figures: analyse them '
                                'separately or use --no-figures')

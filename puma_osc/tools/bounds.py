@@ -10,8 +10,9 @@ rotor_inertia, friction), the controller's estimate from its ``parameter`` overr
 servo rate from ``servo``. The estimate's largest age is 1 / rate_hz - 1 / servo rate_hz (the
 lockstep schedule: the servo uses the dynamics of the latest parameter tick).
 
-For each scenario it prints, over a grid of the task's workspace (``puma_osc.bounds.Workspace``:
-X 0.60..0.75 m, Z 0.55..0.90 m, tool horizontal; every definition in ``puma_osc.bounds``):
+For each scenario it prints, over a grid of the task's workspace
+(``puma_osc.core.bounds.Workspace``: X 0.60..0.75 m, Z 0.55..0.90 m, tool horizontal; every
+definition in ``puma_osc.core.bounds``):
 sigma_min and sigma_max of G = Lambda^-1 Lambda-hat (26), beta_0 and g_0 (25), alpha_0 and
 alpha_1 of eq. (24) as printed and per axis, the friction disturbance d (not part of eq. 9's
 eps), and the sliding gains that follow, beside Table 1's values.
@@ -33,10 +34,10 @@ import time
 
 import yaml
 
-from puma_osc import bounds as B
 from puma_osc.control import gains as G
-from puma_osc.errors import PumaOscError
-from puma_osc.model import ModelOptions
+from puma_osc.core import bounds as B
+from puma_osc.core.errors import PumaOscError
+from puma_osc.core.model import ModelOptions
 from puma_osc.paths import config_path
 from puma_osc.tools.bringup import BringupError, node_params, resolve
 
@@ -191,7 +192,7 @@ def generated_block(r: dict, name: str) -> str:
     gains = {k: float(f'{r["gains"][k]:.6g}') for k in GAIN_KEYS}
     head = (f'{MARKER} {name}` from the bounds of eqs. (24)-(26): do not edit below ---\n'
             '# sliding and sliding_sgn with the gains the model error asks for '
-            '(puma_osc.bounds):\n'
+            '(puma_osc.core.bounds):\n'
             f'# beta_0 = {r["bounds"]["beta_0"]:.4g}, g_0 = {r["bounds"]["g_0"]:.4g}; alpha_0 = '
             'model + friction + filter share\n')
     body = yaml.safe_dump({'servo_by_controller': {c: dict(gains) for c in SLIDING_CONTROLLERS}},
@@ -227,7 +228,7 @@ def stale_gains(doc: dict, gains: dict) -> list:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bounds', description=__doc__.split('\n')[0].split(': ')[1],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog='Definitions: python -m pydoc puma_osc.bounds')
+                                 epilog='Definitions: python -m pydoc puma_osc.core.bounds')
     ap.add_argument('scenarios', nargs='*', metavar='SCENARIO',
                     help='names in config/scenarios or YAML files (default: nominal)')
     ap.add_argument('--all', action='store_true', help='every scenario in config/scenarios')

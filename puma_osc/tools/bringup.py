@@ -168,7 +168,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
     start = {'lockstep_start_on_goal': mode == 'lockstep'}
     servo_extra = (scenario.get('servo_by_controller') or {}).get(controller, {})
     layers = {
-        'sim': [exp.get('sim'), scenario.get('sim'), {'mode': mode}],
+        'sim': [exp.get('sim'), scenario.get('sim'), {'clock_mode': mode}],
         'parameter': [{'coords': exp.get('coords', 'planar')}, exp.get('parameter'),
                       scenario.get('parameter'), common],
         'servo': [{'coords': exp.get('coords', 'planar')}, exp.get('servo'),

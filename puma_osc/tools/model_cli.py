@@ -11,10 +11,10 @@ import sys
 
 import numpy as np
 
-from puma_osc import model as pm
-from puma_osc import robot
-from puma_osc.errors import InvalidInputError, SingularConfigurationError
-from puma_osc.opspace import COORDS, OperationalSpaceModel
+from puma_osc.core import model as pm
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core.opspace import COORDS, OperationalSpaceModel
 
 EXIT_BAD_INPUT = 2
 EXIT_SINGULAR = 3

@@ -17,7 +17,7 @@ dynamics at 10, 25, 50 (= the exact-model run) and 100 Hz, and all errors at onc
 3. runs sliding once more with the servo's own Table 1 gains (``TABLE1_VARIANT``, label
    sliding_table1; skipped with --no-table1): the same law inside the bounds where Table 1's
    values exceed the model error, outside them where they do not;
-4. analyses each bag (``puma_osc.analysis.run_metrics``) and adds the robustness metrics of
+4. analyses each bag (``puma_osc.core.analysis.run_metrics``) and adds the robustness metrics of
    ``robustness_metrics``.
 
 Then it writes OUT/robustness.md (the table: a row per scenario and controller, and the issue's
@@ -43,8 +43,9 @@ import time
 import numpy as np
 import yaml
 
-from puma_osc import analysis
-from puma_osc import bounds as B
+from puma_osc.core import analysis
+from puma_osc.core import bounds as B
+from puma_osc.core.status import Status
 from puma_osc.tools import bounds as bounds_tool
 
 SCENARIOS = ('nominal', 'payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_2.5kg',
@@ -99,9 +100,9 @@ def robustness_start() -> np.ndarray:
 
 def nominal_start() -> np.ndarray:
     """x = (X [m], Z [m], theta [rad]) of the experiment's start pose (Q_PAPER_START)."""
-    from puma_osc import robot
-    from puma_osc.model import build_model
-    from puma_osc.opspace import OperationalSpaceModel
+    from puma_osc.core import robot
+    from puma_osc.core.model import build_model
+    from puma_osc.core.opspace import OperationalSpaceModel
     return OperationalSpaceModel(build_model(), 'planar').forward(robot.Q_PAPER_START)
 
 
@@ -127,7 +128,7 @@ def robustness_metrics(series: analysis.ServoSeries, lam: float, start=None) -> 
     pos = analysis.position_axes(series.m)
     err = np.linalg.norm(f['x'][:, pos] - f['x_goal'][:, pos], axis=1)
     speed = np.linalg.norm(f['xdot'][:, pos], axis=1)
-    tracking = f['status'][:, 0] == analysis.STATUS_TRACKING
+    tracking = f['status'][:, 0] == Status.TRACKING
     start = nominal_start() if start is None else np.asarray(start, dtype=float)
     out = {'torque_tv_window_nm_per_s': _window_tv(t, f['tau']),
            'final_x_tilde': f['x_tilde'][-1].tolist(),
@@ -628,7 +629,8 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures):
               'm/rad; alpha per axis = max over the grid of |(Lambda^-1 p~)_i| [m/s^2, rad/s^2] '
               'and ||(Lambda^-1 Pi~)_i|| [1/m, rad/m^2]; friction d = worst-case |(Lambda^-1 '
               'J^-T tau_f)_i| at V_max (a disturbance, not part of eps). alpha_0 set = model + '
-              "friction + the nudot filter's share (puma_osc.bounds).", ''] + bounds_rows(results)
+              "friction + the nudot filter's share (puma_osc.core.bounds).", ''] \
+        + bounds_rows(results)
     lines += ['', '## Figures', '']
     for p in figures:
         lines += [f'![{p.stem}]({p.name})', '', FIGURE_CAPTIONS.get(p.stem, ''), '']
@@ -699,7 +701,7 @@ def draw(out: Path, results, kept) -> list:
                 s = kept[n][c]
                 k0 = analysis.goal_segment(s.column('goal_seq'))
                 t = analysis.relative_time(s.stamp_ns[k0:], s.stamp_ns[k0])
-                tr = s.fields['status'][k0:, 0] == analysis.STATUS_TRACKING
+                tr = s.fields['status'][k0:, 0] == Status.TRACKING
                 panels[n][c] = (t[tr], s.fields['s'][k0:, 1][tr], s.fields['phi'][k0:, 1][tr])
     if panels:
         figs.append(P.sliding_surface_panels(panels, out / 'sliding_surface_layer.png'))

@@ -25,7 +25,8 @@ from typing import Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
-from puma_osc.errors import InvalidInputError
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.status import Status
 
 # -- named thresholds ---------------------------------------------------------------------
 
@@ -36,8 +37,6 @@ LATENCY_CLOCK_MISMATCH_S = 60.0
 """[s] a median log-time-minus-stamp beyond this means the two come from different clocks
 (e.g. a recorder on the system clock in a lockstep run, whose stamps are sim time from 0)."""
 
-STATUS_TRACKING = 0
-"""/osc/state ``status`` of a tick where the law ran (1, 2, 3 are holds; see docs/design.md)."""
 
 CONTROLLERS_WITH_BOUNDARY_LAYER = ('sliding',)
 """Controllers whose ``phi`` is a boundary layer (sliding_sgn has phi = 0, PD has none)."""
@@ -384,7 +383,7 @@ def infer_controller(series: ServoSeries) -> Optional[str]:
     phi > 0 somewhere -> 'sliding'; k != 0 but phi = 0 -> 'sliding_sgn'; s = 0 and nu = 1
     everywhere -> 'pd'; otherwise (s recorded, no gain k) -> 'velocity_pd'. None when no
     tick was tracking."""
-    tracking = series.column('status') == STATUS_TRACKING
+    tracking = series.column('status') == Status.TRACKING
     if not tracking.any():
         return None
     f = {k: series.fields[k][tracking] for k in ('phi', 'k', 's', 'nu')}
@@ -458,7 +457,7 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
     t = relative_time(stamps, stamps[0])
     f = {name: value[k0:] for name, value in series.fields.items()}
     status = f['status'][:, 0]
-    tracking = status == STATUS_TRACKING
+    tracking = status == Status.TRACKING
 
     x_pos = f['x'][:, pos]
     finite = np.isfinite(x_pos).all(axis=1)

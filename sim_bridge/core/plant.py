@@ -22,7 +22,7 @@ Equation of motion of the true robot, joint side [N m]:
   with a larger dt or a smaller v_s, check this bound.
 * brakes: a held joint set ``H`` is held rigidly: ``qdd_H`` is imposed so that the velocity of
   every held joint is zero after the step and its position drift ``e = q_H - q_hold`` decays
-  with the time constant ``brake_time_constant`` (semi-implicit Euler: qdot' = -e / T_b,
+  with the time constant ``brake_time_constant_s`` (semi-implicit Euler: qdot' = -e / T_b,
   e' = (1 - dt / T_b) e). The free joints then follow the constrained dynamics
   ``(M + A)_FF qdd_F = tau_F - h_F - (M + A)_FH qdd_H``, and the brake torque is what the held
   rows of the equation of motion need: both come from one KKT solve
@@ -38,7 +38,7 @@ Integration: PyBullet's semi-implicit Euler at ``dt`` (qdot += dt qdd, then q +=
 Commands are held between calls (zero-order hold, as a DAC) and clipped to ``robot.TAU_MAX``.
 
 Symbols -> code: M + A -> ``model`` (armature = A), A -> ``armature``, H -> ``_held_idx``,
-S_H -> ``_S_held``, q_hold -> ``_q_hold``, T_b -> ``brake_time_constant``, v_s ->
+S_H -> ``_S_held``, q_hold -> ``_q_hold``, T_b -> ``brake_time_constant_s``, v_s ->
 ``friction_velocity_scale``.
 """
 
@@ -51,9 +51,9 @@ import numpy as np
 import pinocchio as pin
 import pybullet
 
-from puma_osc import robot
-from puma_osc.errors import ConfigError, InvalidInputError, check_vector
-from puma_osc.model import ModelOptions, build_model
+from puma_osc.core import robot
+from puma_osc.core.errors import ConfigError, InvalidInputError, check_vector
+from puma_osc.core.model import ModelOptions, build_model
 
 NJ = len(robot.JOINT_NAMES)
 
@@ -71,7 +71,7 @@ class PlantOptions:
         payload_com: the payload's centre of mass in the tool frame [m].
         held_joints: joints held by the brakes at all times, 0-based indices.
         q_initial: initial pose [rad] (reset pose).
-        brake_time_constant: T_b, decay time of the position drift of a held joint [s].
+        brake_time_constant_s: T_b, decay time of the position drift of a held joint [s].
         gravity: magnitude of gravity along -z of the base [m/s^2].
         gui: open the PyBullet GUI instead of the headless DIRECT server [bool].
     """
@@ -84,7 +84,7 @@ class PlantOptions:
     payload_com: tuple = (0.0, 0.0, 0.0)
     held_joints: tuple = ()
     q_initial: tuple = tuple(robot.Q_PAPER_START)
-    brake_time_constant: float = 0.02
+    brake_time_constant_s: float = 0.02
     gravity: float = 9.81
     gui: bool = False
 
@@ -107,9 +107,9 @@ class PlantOptions:
             raise ConfigError(f'q_initial: expected a pose inside the joint limits '
                               f'[{robot.Q_MIN.tolist()}, {robot.Q_MAX.tolist()}] [rad], '
                               f'got {q.tolist()}')
-        if not (np.isfinite(self.brake_time_constant) and self.brake_time_constant >= self.dt):
-            raise ConfigError(f'brake_time_constant: expected a time >= dt = {self.dt} [s], '
-                              f'got {self.brake_time_constant}')
+        if not (np.isfinite(self.brake_time_constant_s) and self.brake_time_constant_s >= self.dt):
+            raise ConfigError(f'brake_time_constant_s: expected a time >= dt = {self.dt} [s], '
+                              f'got {self.brake_time_constant_s}')
         # payload_mass, payload_com and gravity are validated by ModelOptions.
         self.model_options()
 
@@ -348,7 +348,7 @@ class Plant:
         held = self._held_idx
         # Rigid hold: zero velocity after this step, drift decaying with T_b (whole vectors and
         # an index array: numpy's per-call overhead is most of the cost at this size).
-        qdd_hold = (-qdot - (q - self._q_hold) / self.options.brake_time_constant) / self.dt
+        qdd_hold = (-qdot - (q - self._q_hold) / self.options.brake_time_constant_s) / self.dt
         # Constrained dynamics (KKT, Pinocchio): (M + A) qdd + h = tau_in + S_H^T tau_brake,
         # S_H qdd = qdd_hold[H]; the motor is off on a braked joint.
         tau_in = self._tau * self._free_mask + fric

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from puma_osc.errors import InvalidInputError
-from puma_osc.robot import JOINT_NAMES
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.robot import JOINT_NAMES
 
 # Why a command was rejected (the keys of the counters and of the throttled log).
 REASONS = ('length', 'names', 'nonfinite', 'stamp_backwards', 'stamp_future', 'error')

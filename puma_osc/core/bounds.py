@@ -65,13 +65,13 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from puma_osc import robot
 from puma_osc.control import gains as G
 from puma_osc.control import sliding
-from puma_osc.errors import InvalidInputError
-from puma_osc.goals import solve_ik
-from puma_osc.model import ModelOptions, build_model, mass_matrix
-from puma_osc.opspace import OperationalSpaceModel
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.goals import solve_ik
+from puma_osc.core.model import ModelOptions, build_model, mass_matrix
+from puma_osc.core.opspace import OperationalSpaceModel
 
 # -- the task's workspace and the model error ---------------------------------------------
 

@@ -1,6 +1,6 @@
 """Pinocchio models of the PUMA 560: the nominal robot and deliberately wrong estimates of it.
 
-The nominal model is the URDF of ``puma_osc.robot`` with the rotor inertia ``Jm G^2`` as
+The nominal model is the URDF of ``puma_osc.core.robot`` with the rotor inertia ``Jm G^2`` as
 ``model.armature``. ``ModelOptions`` describes a model that differs from it on purpose: the
 controller's estimate (mass and inertia scale, payload estimate, rotor inertia on or off) or the
 simulated plant's truth (payload that the controller does not know about).
@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from puma_osc import robot
-from puma_osc.errors import ConfigError
+from puma_osc.core import robot
+from puma_osc.core.errors import ConfigError
 
 
 @dataclass(frozen=True)

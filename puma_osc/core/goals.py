@@ -12,9 +12,9 @@ import math
 import eigenpy
 import numpy as np
 
-from puma_osc import robot
-from puma_osc.errors import InvalidInputError, SingularConfigurationError
-from puma_osc.opspace import OperationalSpaceModel, euler_yxz, euler_yxz_to_matrix
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core.opspace import OperationalSpaceModel, euler_yxz, euler_yxz_to_matrix
 
 PLANE_TOLERANCE = 1e-3  # [m] distance of a planar goal from the plane of motion
 ORIENTATION_TOLERANCE = 1e-3  # [rad] out-of-plane rotation allowed in a planar goal

@@ -44,8 +44,8 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from puma_osc import robot
-from puma_osc.errors import InvalidInputError, SingularConfigurationError, check_vector
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError, check_vector
 
 COORDS = ('planar', 'spatial')
 DEFAULT_COND_MAX = 1.0e4
@@ -185,7 +185,7 @@ class OperationalSpaceModel:
     """x(q), J(q), Jdot qdot, Lambda, Pi, p and mu of a Pinocchio model of the PUMA 560.
 
     Args:
-        model: a Pinocchio model from ``puma_osc.model.build_model`` (its armature counts).
+        model: a Pinocchio model from ``puma_osc.core.model.build_model`` (its armature counts).
         coords: ``planar`` or ``spatial`` (see the module docstring).
         frame: the task frame (default: the tool frame).
         cond_max: largest cond(J) accepted before SingularConfigurationError [-].

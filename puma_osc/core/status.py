@@ -1,0 +1,34 @@
+"""What the servo is doing at a tick: the ``status`` field of ``/osc/state`` (one definition).
+
+The values are part of the record's contract (docs/design.md): 0 means the law ran and its
+torque was published; every other value is a hold (no torque published, so the simulator's
+watchdog brakes the arm) or a wait.
+"""
+
+from enum import IntEnum
+
+
+class Status(IntEnum):
+    """The servo's state at a tick (``/osc/state`` ``status``)."""
+
+    TRACKING = 0
+    """The law ran; its torque was published."""
+    HOLD_NO_DATA = 1
+    """No fresh joint state or dynamics (older than their time-outs): no torque."""
+    HOLD_SINGULAR = 2
+    """cond(J) >= cond_hold, or the law gave a non-finite torque: no torque."""
+    WAITING = 3
+    """No dynamics received yet (lockstep: the tick is retried when they come)."""
+
+    @property
+    def label(self) -> str:
+        """A short human-readable name, as the logs print it."""
+        return _LABELS[self]
+
+
+_LABELS = {
+    Status.TRACKING: 'tracking',
+    Status.HOLD_NO_DATA: 'hold: no fresh data',
+    Status.HOLD_SINGULAR: 'hold: singular',
+    Status.WAITING: 'waiting for dynamics',
+}
