@@ -53,7 +53,7 @@ from puma_osc.core import robot
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
-from puma_osc.nodes.common import run
+from puma_osc.nodes.common import counted_publisher, run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
 from sim_bridge.core.commands import (
@@ -226,12 +226,12 @@ class SimNode(Node):
         self._published = 0
         self._watchdog_trips = 0
 
-        self._state_pub = self.create_publisher(JointState, '/joint_states', qos.JOINT_STATES)
-        self._description_pub = self.create_publisher(String, '/robot_description',
+        self._state_pub = counted_publisher(self, JointState, '/joint_states', qos.JOINT_STATES)
+        self._description_pub = counted_publisher(self, String, '/robot_description',
                                                       qos.ROBOT_DESCRIPTION)
         with open(robot.urdf_path()) as f:
             self._description_pub.publish(String(data=f.read()))
-        self._clock_pub = (self.create_publisher(Clock, '/clock', qos.CLOCK)
+        self._clock_pub = (counted_publisher(self, Clock, '/clock', qos.CLOCK)
                            if self.cfg.lockstep else None)
         self.create_subscription(JointState, '/joint_torques', self._on_command,
                                  qos.JOINT_TORQUES)

@@ -1,6 +1,8 @@
-"""Plumbing shared by the nodes: typed parameters with descriptions, the main() pattern."""
+"""Plumbing shared by the nodes: typed parameters with descriptions, counted publishers, the
+main() pattern."""
 
 import gc
+import json
 import signal
 import sys
 import threading
@@ -35,6 +37,61 @@ def declare(node, name: str, default, description: str, lo=None, hi=None, choice
     if choices and value not in choices:
         raise ValueError(f'parameter {name}: expected one of {list(choices)}, got {value!r}')
     return value
+
+
+PUBLISHED_PREFIX = 'published: '
+"""Start of the line each node logs at shutdown with its publication counts (JSON)."""
+
+
+class CountedPublisher:
+    """An rclpy publisher that counts what it publishes (the run record compares the counts
+    with what the bag holds). ``publish`` costs one Python call more than rclpy's."""
+
+    def __init__(self, publisher, topic: str):
+        self.publisher = publisher
+        self.topic = topic
+        self.count = 0
+
+    def publish(self, msg):
+        self.publisher.publish(msg)
+        self.count += 1
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+
+def counted_publisher(node, msg_type, topic: str, qos_profile) -> CountedPublisher:
+    """``node.create_publisher`` whose publications are counted under ``topic``; the node's
+    counters are listed by ``published_counts(node)``."""
+    pub = CountedPublisher(node.create_publisher(msg_type, topic, qos_profile), topic)
+    registry = node.__dict__.setdefault('_puma_osc_counted', {})
+    if topic in registry:
+        raise ValueError(f'{topic}: a node counts one publisher per topic')
+    registry[topic] = pub
+    return pub
+
+
+def published_counts(node) -> dict:
+    """``{topic: messages published}`` of the node's counted publishers."""
+    return {t: p.count for t, p in sorted(node.__dict__.get('_puma_osc_counted', {}).items())}
+
+
+def published_line(counts: dict) -> str:
+    """The shutdown log line with the counts: ``published: {"/topic": n, ...}``."""
+    return PUBLISHED_PREFIX + json.dumps(counts, sort_keys=True)
+
+
+def parse_published_lines(text: str) -> dict:
+    """The counts of the last ``published:`` line in a node's log text ({} if none)."""
+    counts = {}
+    for line in text.splitlines():
+        at = line.find(PUBLISHED_PREFIX)
+        if at >= 0:
+            try:
+                counts = json.loads(line[at + len(PUBLISHED_PREFIX):])
+            except json.JSONDecodeError:
+                continue
+    return counts
 
 
 class Throttle:
@@ -103,6 +160,8 @@ def run(node_class, args=None, executor_class=None) -> int:
             shutdown = getattr(node, 'on_shutdown', None)
             if shutdown is not None:
                 shutdown()
+            if '_puma_osc_counted' in node.__dict__:
+                node.get_logger().info(published_line(published_counts(node)))
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -39,6 +39,7 @@ from puma_osc.core import goals
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
+from puma_osc.nodes.common import counted_publisher
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
 
@@ -104,7 +105,7 @@ class GoalClient(Node):
 
     def __init__(self, name: str = 'goal', **kwargs):
         super().__init__(name, **kwargs)
-        self.pub = self.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
+        self.pub = counted_publisher(self, PoseStamped, '/osc/goal', qos.GOAL)
         self.statuses = {}
         self.state = None
         self.states_seen = 0

@@ -22,7 +22,7 @@ from puma_osc.core import model as pm
 from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import COORDS, DEFAULT_COND_MAX, OperationalSpaceModel
 from puma_osc.core.stamps import stamp_to_ns
-from puma_osc.nodes.common import Throttle, declare, run
+from puma_osc.nodes.common import Throttle, counted_publisher, declare, run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import read_joint_state
 from puma_osc.ros.osc_msgs import encode_dynamics
@@ -62,7 +62,7 @@ class ParameterNode(Node):
         self.last_msg = None
         self.evaluations = 0
         self.throttle = Throttle()
-        self.pub = self.create_publisher(Float64MultiArray, '/osc/dynamics', qos.DYNAMICS)
+        self.pub = counted_publisher(self, Float64MultiArray, '/osc/dynamics', qos.DYNAMICS)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
                                  qos.JOINT_STATES)
         if self.clock_mode == 'realtime':

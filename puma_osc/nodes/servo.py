@@ -44,7 +44,7 @@ from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import COORDS, OperationalSpaceModel, velocity_products
 from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.core.status import Status
-from puma_osc.nodes.common import Throttle, declare, run
+from puma_osc.nodes.common import Throttle, counted_publisher, declare, run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, encode_state
@@ -158,9 +158,10 @@ class ServoNode(Node):
         self.throttle = Throttle()
         self.compute_us = collections.deque(maxlen=100_000)  # the last ~17 min at 100 Hz
 
-        self.torque_pub = self.create_publisher(JointState, '/joint_torques', qos.JOINT_TORQUES)
-        self.state_pub = self.create_publisher(Float64MultiArray, '/osc/state', qos.STATE)
-        self.status_pub = self.create_publisher(String, '/osc/goal_status', qos.GOAL_STATUS)
+        self.torque_pub = counted_publisher(self, JointState, '/joint_torques',
+                                            qos.JOINT_TORQUES)
+        self.state_pub = counted_publisher(self, Float64MultiArray, '/osc/state', qos.STATE)
+        self.status_pub = counted_publisher(self, String, '/osc/goal_status', qos.GOAL_STATUS)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
                                  qos.JOINT_STATES)
         self.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
