@@ -73,8 +73,14 @@ class ServoLaw:
     def step(self, x_tilde: np.ndarray, xdot: np.ndarray, speed_scale: float) -> dict:
         gains = self.gains
         if speed_scale < 1.0:
-            gains = dataclasses.replace(gains, v_max=gains.v_max * speed_scale,
-                                        omega_max=gains.omega_max * speed_scale)
+            # every law slows down near a singularity: the speed limits shrink, and PD of
+            # eq. (13), which has none, servoes to a desired velocity -(k_p / k_v) x~ scaled
+            # the same way (k_p scaled)
+            if self.controller == 'pd':
+                gains = dataclasses.replace(gains, kp=gains.kp * speed_scale)
+            else:
+                gains = dataclasses.replace(gains, v_max=gains.v_max * speed_scale,
+                                            omega_max=gains.omega_max * speed_scale)
         zeros = np.zeros_like(x_tilde)
         if self.state is not None:
             out = sliding.sliding_step(gains, self.state, x_tilde, xdot, self.dt, self.layout)
@@ -445,11 +451,16 @@ class ServoNode(Node):
                 self.get_logger().info('fresh data: resuming control')
             self.law.reset()
             self.status = Status.TRACKING
-        sig = self.law.step(x_tilde, kin.xdot, scale)
-        u = sig['u']
-        # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
-        F = dyn.Lambda @ u + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
-        tau = self.osm.joint_torques(kin.J, F)
+        try:
+            sig = self.law.step(x_tilde, kin.xdot, scale)
+            u = sig['u']
+            # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
+            F = dyn.Lambda @ u + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
+            tau = self.osm.joint_torques(kin.J, F)
+        except Exception as e:  # noqa: BLE001 - a failing law must not kill the servo: hold
+            self._hold(Status.HOLD_SINGULAR, f'the law failed: {type(e).__name__}: {e}', msg,
+                       kin, age)
+            return
         if not np.isfinite(tau).all():
             self._hold(Status.HOLD_SINGULAR, 'the law gave a non-finite torque', msg, kin, age)
             return
