@@ -85,7 +85,7 @@ def test_a_node_that_dies_is_reported_and_the_rest_stopped(tmp_path, ros_env):
                         str(tmp_path / 'out'), '--domain-id', ros_env['ROS_DOMAIN_ID']],
                        env=ros_env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 1
-    assert 'servo' in r.stderr and 'cond_hold must be larger than cond_slow' in r.stderr
+    assert 'servo' in r.stderr and 'must be larger than cond_slow' in r.stderr
     assert 'Traceback' not in r.stdout
 
 

@@ -3,9 +3,9 @@
 The paper's planar experiment (section 4): joints 2, 3, 5 move, joints 1, 4, 6 are held; the
 operational-space model (Lambda, Pi, p) is evaluated at 50 Hz, the servo runs at 100 Hz with a
 zero-order hold on the torques, the plant is integrated at 1 kHz (semi-implicit Euler on the
-reduced dynamics M_aa qddot_a = tau_a - h_a). F = Lambda u + Pi v(xdot) + p (8),
-Gamma = J^T F (7), clipped to TAU_MAX. The task: 0.30 m straight up in Z from Q_PAPER_START at
-constant X and theta, at V_max = 0.381 m/s.
+reduced dynamics M_aa qddot_a = tau_a - h_a). The servo is the production ``ServoRule``:
+F = Lambda u + Pi v(xdot) + p (8), Gamma = J^T F (7), clipped to TAU_MAX. The task: 0.30 m
+straight up in Z from Q_PAPER_START at constant X and theta, at V_max = 0.381 m/s.
 
 PD of eq. (13) with "comparable" gains: the same lambda = k_p / k_v = 35 /s as the sliding law
 (eq. 15 reads eq. 13 as a velocity servo towards lambda (x_d - x)) and k_v = lambda, the
@@ -18,10 +18,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from puma_osc.control import PDGains, SlidingGains, SlidingState, pd_law, sliding_step
+from puma_osc.control import PDGains, SlidingGains
+from puma_osc.control.rule import Dynamics, RuleConfig, ServoRule
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
+from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.core.status import Status
 
 PLANT_DT = 1e-3  # [s]
 SERVO_EVERY = 10  # plant steps per servo tick (100 Hz)
@@ -40,13 +42,14 @@ class Run:
     xdot: np.ndarray  # (n, 3)
     x_start: np.ndarray
     x_goal: np.ndarray
-    tau_cmd: np.ndarray  # (n, 6) before clipping [N m]
-    tau: np.ndarray  # (n, 6) applied
-    outputs: list
+    saturated: np.ndarray  # (n,) joints clipped by the rule [-]
+    tau: np.ndarray  # (n, 6) applied (clipped) [N m]
+    outputs: list  # LawSignals of each tick
 
 
 def simulate(law: str, gains=None) -> Run:
-    """Run the planar experiment with ``law`` = 'sliding' or 'pd' for DURATION seconds."""
+    """Run the planar experiment with ``law`` = 'sliding' or 'pd' for DURATION seconds, the
+    servo being the production ServoRule (the node's tick without ROS)."""
     model = build_model()  # rotor inertia on
     data = model.createData()
     osm = OperationalSpaceModel(model, 'planar')
@@ -57,28 +60,28 @@ def simulate(law: str, gains=None) -> Run:
     x_goal = x_start + np.array([0.0, RISE, 0.0])
     if law == 'sliding':
         gains = gains or SlidingGains.from_table1(3, pos, ori)
-        state = SlidingState.create(3)
     else:
         gains = gains or PDGains(kp=LAM**2, kv=LAM)
     dt_servo = SERVO_EVERY * PLANT_DT
+    rule = ServoRule(osm, RuleConfig(controller=law, gains=gains, dt=dt_servo,
+                                     dynamics_timeout_ns=60_000_000, cond_slow=60.0,
+                                     cond_hold=150.0))
     zero = np.zeros(6)
     tau = np.zeros(6)
-    log = dict(t=[], x=[], xdot=[], tau_cmd=[], tau=[], outputs=[])
+    log = dict(t=[], x=[], xdot=[], saturated=[], tau=[], outputs=[])
     for i in range(int(round(DURATION / PLANT_DT)) + 1):
+        stamp_ns = i * 1_000_000
         if i % SERVO_EVERY == 0:
             if i % DYNAMICS_EVERY == 0:
-                dyn = osm.evaluate(q)
-            kin = osm.kinematics(q, qdot)
-            x_tilde = osm.task_error(kin.x, x_goal)
-            if law == 'sliding':
-                out = sliding_step(gains, state, x_tilde, kin.xdot, dt_servo, pos, ori)
-            else:
-                out = pd_law(gains, x_tilde, kin.xdot)
-            F = dyn.Lambda @ out.u + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
-            tau_cmd = osm.joint_torques(kin.J, F)
-            tau = np.clip(tau_cmd, -robot.TAU_MAX, robot.TAU_MAX)
-            for key, value in (('t', i * PLANT_DT), ('x', kin.x), ('xdot', kin.xdot),
-                               ('tau_cmd', tau_cmd), ('tau', tau), ('outputs', out)):
+                d = osm.evaluate(q)
+                dyn = Dynamics(stamp_ns, q.copy(), d.x, d.Lambda, d.Pi, d.p,
+                               d.condition_number)
+            out = rule.update(q, qdot, stamp_ns, dyn, x_goal)
+            assert out.status == Status.TRACKING, out.reason
+            tau = out.tau
+            for key, value in (('t', i * PLANT_DT), ('x', out.x), ('xdot', out.xdot),
+                               ('saturated', out.saturated), ('tau', tau),
+                               ('outputs', out.signals)):
                 log[key].append(value)
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
@@ -140,14 +143,15 @@ def test_sliding_starts_outside_the_layer_and_enters_within_0_1_s(sliding_run):
 
 
 def test_sliding_stays_within_the_torque_limits(sliding_run):
-    """The commanded torques of the sliding law never reach TAU_MAX."""
-    assert np.all(np.abs(sliding_run.tau_cmd) < robot.TAU_MAX)
+    """The rule never clips a torque of the sliding law (the commands stay below TAU_MAX)."""
+    assert not sliding_run.saturated.any()
+    assert np.all(np.abs(sliding_run.tau) < robot.TAU_MAX)
 
 
 def test_pd_deviates_ten_times_more(sliding_run, pd_run):
     """PD of eq. (13) saturates the torques, bows the path 10x more than the sliding law and
     overshoots the goal by more than 1 cm."""
-    assert np.any(np.abs(pd_run.tau_cmd) > robot.TAU_MAX)
+    assert pd_run.saturated.any()
     assert path_deviation(pd_run) > 10.0 * max(path_deviation(sliding_run), 1e-4)
     assert (pd_run.x[:, 1] - pd_run.x_goal[1]).max() > 0.01
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from puma_osc.control import servo_config as servo
 from puma_osc.core.opspace import COORDS
-from puma_osc.nodes import servo
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'launch' / 'puma_osc.launch.py'

@@ -8,11 +8,16 @@ carry a description (unit, paper symbol).
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
+from rclpy.parameter import Parameter
 import yaml
 
+from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config
+from puma_osc.core.errors import ConfigError
+from puma_osc.core.parameter_level import PARAMETER_NODE_PARAMETERS
 from puma_osc.nodes.parameter import ParameterNode
 from puma_osc.nodes.servo import ServoNode
 from sim_bridge.sim_node import SimNode
@@ -98,3 +103,74 @@ def test_every_declared_parameter_has_a_description(declared, name):
     """No parameter of the node is declared without a description."""
     empty = [p for p, (_, description) in declared[name].items() if not description.strip()]
     assert empty == []
+
+
+# -- the tables without ROS, and live changes ---------------------------------------------------
+
+TABLES = {'servo': SERVO_PARAMETERS, 'parameter': PARAMETER_NODE_PARAMETERS}
+
+
+@pytest.mark.parametrize('name', sorted(TABLES))
+def test_the_table_is_the_yaml(name):
+    """The node's parameter table has exactly the YAML's names and defaults, every one with a
+    unit in its description (no rclpy needed)."""
+    table = TABLES[name]
+    documented = yaml_parameters(name)
+    assert [p.name for p in table] == list(documented)
+    for p in table:
+        assert same(p.default, documented[p.name]), p.name
+        assert p.kind in ('str', 'bool') or '[' in p.description, p.name
+        p.check(documented[p.name])  # the YAML's value passes the table's own check
+
+
+def test_the_servo_configuration_refuses_what_its_table_refuses():
+    """Out of bounds, unknown choice, cond_hold <= cond_slow: ConfigError with the name."""
+    base = {p.name: p.default for p in SERVO_PARAMETERS}
+    for name, value, words in (('lam', -1.0, 'lam'), ('controller', 'lqr', 'controller'),
+                               ('cond_hold', 50.0, 'cond_hold'), ('goal_path_samples', 1.5,
+                                                                   'integer')):
+        with pytest.raises(ConfigError, match=words):
+            make_servo_config({**base, name: value})
+
+
+@pytest.fixture
+def live_servo(ros_env):
+    rclpy.init(args=[], domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    node = ServoNode()
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def test_a_live_gain_change_takes_effect(live_servo):
+    """``ros2 param set /servo lam 10`` reaches the law: the rule's gains have lambda 10 (an
+    integer is taken as a float)."""
+    result = live_servo.set_parameters([Parameter('lam', value=10)])[0]
+    assert result.successful, result.reason
+    np.testing.assert_array_equal(live_servo.rule.config.gains.lam, [10.0, 10.0, 10.0])
+    assert live_servo.cfg.values['lam'] == 10.0
+
+
+def test_read_only_and_invalid_changes_are_refused_with_the_reason(live_servo):
+    """A parameter that cannot change live is refused (not silently ignored), as is a value
+    out of bounds or one the configuration refuses; nothing changes."""
+    before = live_servo.rule.config
+    for name, value, words in (('controller', 'pd', 'read-only'), ('lam', -5.0, 'lam'),
+                               ('cond_slow', 500.0, 'cond_hold')):
+        result = live_servo.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and words in result.reason, (name, result.reason)
+    assert live_servo.rule.config is before
+
+
+def test_an_unknown_override_is_an_error_with_a_hint(ros_env):
+    """A misspelt or old parameter name (here the old ``dynamics_timeout``) stops the node
+    with the name it probably meant, instead of being ignored."""
+    rclpy.init(args=['--ros-args', '-p', 'dynamics_timeout:=0.1'],
+               domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        with pytest.raises(ConfigError, match='dynamics_timeout_s'):
+            ServoNode()
+    finally:
+        rclpy.try_shutdown()

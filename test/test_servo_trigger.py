@@ -1,9 +1,8 @@
-"""The servo's realtime trigger on joint states (in-process, no DDS traffic needed).
+"""The servo node's wiring of its realtime triggers (in-process, no DDS traffic needed).
 
-With ``realtime_trigger: joint_state`` the servo ticks on the first joint state at or after
-each period boundary of the stamps, so the command answers a sample one transport old. The
-node is built with rclpy initialised and nothing spinning; joint states with chosen stamps
-are handed to its subscription callback and the ticks it takes are recorded.
+The grid itself (jitter, gaps, stamps going back) is tested without ROS in test_schedule.py;
+here the node is built with rclpy initialised and nothing spinning, joint states with chosen
+stamps are handed to its subscription callback and the ticks it takes are recorded.
 """
 
 from builtin_interfaces.msg import Time
@@ -12,7 +11,7 @@ import pytest
 import rclpy
 
 from puma_osc.core import robot
-from puma_osc.nodes.servo import TRIGGER_SLACK_NS, ServoNode
+from puma_osc.nodes.servo import ServoNode
 from puma_osc.ros.joints import joint_state_msg
 
 MS = 1_000_000
@@ -58,30 +57,6 @@ def test_one_tick_per_period_on_the_stamp_grid(servo):
     t0 = 1_700_000_000 * 10**9 + 123 * MS
     feed(servo, [t0 + k * MS for k in range(1000)])
     assert servo.ticks_seen == [t0 + 10 * k * MS for k in range(100)]
-
-
-def test_stamp_jitter_within_half_a_sample_keeps_the_grid(servo):
-    """Samples +-0.4 ms off their millisecond still give one tick per 10 ms, none doubled."""
-    rng = np.random.default_rng(3)
-    t0 = 5 * 10**9
-    stamps = [t0 + k * MS + int(rng.uniform(-0.4, 0.4) * MS) if k else t0 for k in range(500)]
-    feed(servo, stamps)
-    ticks = np.array(servo.ticks_seen)
-    assert len(ticks) == 50
-    assert np.all(np.abs(np.diff(ticks) - 10 * MS) <= 0.8 * MS + 1)
-    assert TRIGGER_SLACK_NS < MS  # a sample half a millisecond early is the boundary's
-
-
-def test_a_gap_resynchronises_and_stamps_going_back_restart(servo):
-    """A 55 ms gap: the next sample ticks and the grid restarts there; a sim restarted with
-    earlier stamps is followed too."""
-    t0 = 10**10
-    feed(servo, [t0 + k * MS for k in range(21)])  # ticks at 0, 10, 20 ms
-    feed(servo, [t0 + (75 + k) * MS for k in range(21)])  # ticks at 75, 85, 95 ms
-    assert servo.ticks_seen == [t0 + d * MS for d in (0, 10, 20, 75, 85, 95)]
-    t1 = t0 - 10**9
-    feed(servo, [t1 + k * MS for k in range(11)])
-    assert servo.ticks_seen[-2:] == [t1, t1 + 10 * MS]
 
 
 def test_timer_trigger_takes_no_tick_from_the_subscription(ros_env):

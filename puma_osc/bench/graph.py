@@ -45,9 +45,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from puma_osc.core import goals, robot
-from puma_osc.core.opspace import velocity_products
 from puma_osc.core.stamps import NS_PER_S as NS
-from puma_osc.core.stamps import stamp_fields_to_ns
+from puma_osc.core.stamps import stamp_fields_to_ns, stamp_to_ns
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_state
@@ -142,8 +141,10 @@ def _timed(fn, args_list, repeat: int = 1) -> np.ndarray:
 
 
 def bench_in_process(repeat: int = 5):
+    from puma_osc.control.rule import ServoRule
+    from puma_osc.control.servo_config import rule_config
     from puma_osc.nodes.parameter import ParameterNode
-    from puma_osc.nodes.servo import ServoLaw, ServoNode
+    from puma_osc.nodes.servo import ServoNode
 
     inputs, n_goals = record_inputs()
     print(f'(a) in-process, {len(inputs)} recorded servo ticks (paper move down and up, '
@@ -163,7 +164,7 @@ def bench_in_process(repeat: int = 5):
 
         servo.torque_pub.publish = timed_publish
         for r in range(repeat):
-            servo.law.reset()
+            servo.rule.reset()
             for js, dyn, goal in inputs:
                 if goal is not None:
                     servo._on_goal(goal)
@@ -192,20 +193,17 @@ def bench_in_process(repeat: int = 5):
         kins = [osm.kinematics(q, qdot) for q, qdot in states]
         goal_x = [r['x_goal'] for r in _replay_records(inputs)]
         x_tildes = [osm.task_error(k.x, g) for k, g in zip(kins, goal_x, strict=True)]
-        law = ServoLaw(servo.controller, servo.gains, servo.layout, servo.dt)
+        # the production rule, as the node calls it (ServoRule: kinematics, the law, eqs. 7-8,
+        # the clip), and the law alone
+        rule = ServoRule(osm, rule_config(servo.cfg))
         law_args = [(xt, k.xdot, 1.0) for xt, k in zip(x_tildes, kins, strict=True)]
-        _row('  ServoLaw.step (the law alone)', _timed(law.step, law_args, repeat),
+        _row('  ServoRule.law (the law alone)', _timed(rule.law, law_args, repeat),
              TARGETS['compute_p99_us'])
-        sig = law.step(*law_args[len(law_args) // 4])
-        dyns = [d for _, d, _ in inputs]
-
-        def force(dyn, kin):
-            F = dyn.Lambda @ sig['u'] + dyn.Pi @ velocity_products(kin.xdot) + dyn.p
-            tau = osm.joint_torques(kin.J, F)
-            np.clip(tau, -robot.TAU_MAX, robot.TAU_MAX)
-
-        _row('  F (8), J^T F (7), clip', _timed(force, list(zip(dyns, kins, strict=True)),
-                                                repeat))
+        rule_args = [(q, qdot, stamp_to_ns(js.header.stamp), dyn, g)
+                     for (q, qdot), (js, dyn, _), g in zip(states, inputs, goal_x, strict=True)]
+        rule.reset()
+        _row('  ServoRule.update (kinematics, law, F (8), J^T F (7), clip)',
+             _timed(rule.update, rule_args, repeat))
         fields = _replay_records(inputs)
         _row('  encode_state (/osc/state record)',
              _timed(lambda f: encode_state(f), [(f,) for f in fields], repeat))
@@ -225,12 +223,8 @@ def bench_in_process(repeat: int = 5):
     try:
         evals = [(js,) for js, _, _ in inputs
                  if int(js.header.stamp.nanosec) % PARAMETER_PERIOD_NS == 0]
-        times = []
-        for _ in range(repeat):
-            param.last_evaluated_ns = None
-            times.append(_timed(lambda js: (setattr(param, 'last_evaluated_ns', None),
-                                            param._evaluate(js)), evals))
-        _row('parameter ParameterNode._evaluate (whole)', np.concatenate(times))
+        _row('parameter ParameterNode._evaluate (whole)', _timed(param._evaluate, evals,
+                                                                 repeat))
         qs = [(read_joint_state(js)[0],) for (js,) in evals]
         _row('  osm.evaluate (Lambda, Pi, p)', _timed(param.osm.evaluate, qs, repeat))
     finally:

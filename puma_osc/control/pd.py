@@ -48,19 +48,25 @@ class VelocityPDOutput:
     u: np.ndarray
 
 
-def pd_law(gains: PDGains, x_tilde, xdot) -> PDOutput:
+def pd_law(gains: PDGains, x_tilde, xdot, speed_scale: float = 1.0) -> PDOutput:
     """u = -k_v xdot - k_p x~ (13).
+
+    ``speed_scale`` in (0, 1] scales k_p, i.e. the desired velocity -(k_p / k_v) x~ that the
+    law servoes to (the singularity band of the servo: every law slows down there).
 
     Raises:
         InvalidInputError: x_tilde, xdot not finite 1-D vectors of the same (gains') size.
     """
     x_tilde, xdot = check_error_and_rate(gains, x_tilde, xdot)
-    return PDOutput(np.ones_like(x_tilde), -gains.kv * xdot - gains.kp * x_tilde)
+    kp = gains.kp if speed_scale == 1.0 else gains.kp * speed_scale
+    return PDOutput(np.ones_like(x_tilde), -gains.kv * xdot - kp * x_tilde)
 
 
 def velocity_pd_law(gains: VelocityPDGains, x_tilde, xdot, position_axes,
-                    orientation_axes=None) -> VelocityPDOutput:
+                    orientation_axes=None, speed_scale: float = 1.0) -> VelocityPDOutput:
     """u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~ (14)-(16).
+
+    ``speed_scale`` in (0, 1] scales V_max and omega_max (the servo's singularity band).
 
     position_axes, orientation_axes: indices of the two blocks of x, or an AxisLayout as
     position_axes and orientation_axes omitted.
@@ -71,7 +77,10 @@ def velocity_pd_law(gains: VelocityPDGains, x_tilde, xdot, position_axes,
     """
     x_tilde, xdot, layout = check_inputs(gains, x_tilde, xdot, 1.0, position_axes,
                                           orientation_axes)
-    nu, _ = velocity_scaling(gains.lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot)
+    v_max, omega_max = gains.v_max, gains.omega_max
+    if speed_scale != 1.0:
+        v_max, omega_max = v_max * speed_scale, omega_max * speed_scale
+    nu, _ = velocity_scaling(gains.lam, v_max, omega_max, layout, x_tilde, xdot)
     s = sliding_surface(xdot, desired_velocity_of(gains.lam, nu, x_tilde))
     return VelocityPDOutput(nu, s, -gains.kv * s)
 

@@ -459,7 +459,8 @@ def _products_norm_floats(v: list) -> float:
 
 
 def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: float,
-                 position_axes, orientation_axes=None) -> SlidingOutput:
+                 position_axes, orientation_axes=None, speed_scale: float = 1.0
+                 ) -> SlidingOutput:
     """One servo tick of the sliding law (eqs. 15-35); advances ``state`` by dt.
 
     The arithmetic of the equation-block functions above, fused into one loop over the axes
@@ -475,6 +476,8 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
             inputs (zero-order hold).
         position_axes, orientation_axes: indices of the two blocks of x, or an AxisLayout
             (``axis_layout(m, ...)``) as position_axes and orientation_axes omitted.
+        speed_scale: factor in (0, 1] on V_max and omega_max (the servo slows down near a
+            singularity); 1 leaves the gains as they are.
 
     Returns:
         SlidingOutput; its u is the command of eq. (35) for F = Lambda u + Pi v + p (8).
@@ -485,6 +488,8 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     """
     x_tilde, xdot, layout = check_inputs(gains, x_tilde, xdot, dt, position_axes,
                                          orientation_axes)
+    if not 0.0 < speed_scale <= 1.0:
+        raise InvalidInputError(f'speed_scale: expected a number in (0, 1], got {speed_scale!r}')
     m = x_tilde.shape[0]
     if state.phi.shape != (m,):
         if state.initialized or state.phi.shape[0] != 0:
@@ -501,8 +506,11 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     # nu (15) and its analytic derivative per block (position, orientation);
     # nudot = nu^2 sigma; by default the filter acts on sigma and nu^2 stays exact (module
     # docstring); gains.filter_on selects the alternatives.
-    nu_p, sig_p = _block_scaling_floats(lam, xt, xd, layout.position_tuple, c.v_max)
-    nu_o, sig_o = _block_scaling_floats(lam, xt, xd, layout.orientation_tuple, c.omega_max)
+    v_max, omega_max = c.v_max, c.omega_max
+    if speed_scale != 1.0:
+        v_max, omega_max = v_max * speed_scale, omega_max * speed_scale
+    nu_p, sig_p = _block_scaling_floats(lam, xt, xd, layout.position_tuple, v_max)
+    nu_o, sig_o = _block_scaling_floats(lam, xt, xd, layout.orientation_tuple, omega_max)
     nu2_p, nu2_o = nu_p * nu_p, nu_o * nu_o
     raw_p, raw_o = nu2_p * sig_p, nu2_o * sig_o
     filter_on = c.filter_on

@@ -327,6 +327,12 @@ class OperationalSpaceModel:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self._x_from_placement(self.data.oMf[self.frame_id])
 
+    def tool_position(self, q) -> np.ndarray:
+        """Position of the task point in base_link (3,) [m] (no singularity check)."""
+        q = self._check_q(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.frame_id].translation.copy()
+
     def kinematics(self, q, qdot) -> Kinematics:
         """x, xdot = J qdot and J at a joint state (held joints' rates are ignored)."""
         q = self._check_q(q)

@@ -1,6 +1,7 @@
 """Plumbing shared by the nodes: typed parameters with descriptions, counted publishers, the
 main() pattern."""
 
+import functools
 import gc
 import json
 import signal
@@ -8,35 +9,102 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from puma_osc.core.errors import PumaOscError
+from puma_osc.core.errors import ConfigError, PumaOscError
+from puma_osc.core.params import Param, closest_name, table_names
+
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+"""Parameters every rclpy node declares itself (also qos_overrides.*)."""
 
 
-def declare(node, name: str, default, description: str, lo=None, hi=None, choices=None):
-    """Declare a parameter with a description (unit and paper symbol) and validated bounds.
-
-    Returns the value; raises ConfigError-like ValueError when the value is out of bounds.
-    """
-    desc = ParameterDescriptor(description=description)
-    if isinstance(default, bool):
-        pass
-    elif isinstance(default, float) and (lo is not None or hi is not None):
+def _descriptor(p: Param) -> ParameterDescriptor:
+    desc = ParameterDescriptor(description=p.description, read_only=not p.live,
+                               dynamic_typing=p.kind == 'float')
+    if p.kind in ('float', 'float_list') and (p.lo is not None or p.hi is not None):
         desc.floating_point_range = [FloatingPointRange(
-            from_value=float(-1e300 if lo is None else lo),
-            to_value=float(1e300 if hi is None else hi), step=0.0)]
-    elif isinstance(default, int) and (lo is not None or hi is not None):
-        desc.integer_range = [IntegerRange(from_value=int(-2**62 if lo is None else lo),
-                                           to_value=int(2**62 if hi is None else hi), step=0)]
-    if choices:
-        desc.additional_constraints = f'one of {list(choices)}'
-    value = node.declare_parameter(name, default, desc).value
-    if choices and value not in choices:
-        raise ValueError(f'parameter {name}: expected one of {list(choices)}, got {value!r}')
-    return value
+            from_value=float(-1e300 if p.lo is None else p.lo),
+            to_value=float(1e300 if p.hi is None else p.hi), step=0.0)]
+    elif p.kind in ('int', 'int_list') and (p.lo is not None or p.hi is not None):
+        desc.integer_range = [IntegerRange(from_value=int(-2**62 if p.lo is None else p.lo),
+                                           to_value=int(2**62 if p.hi is None else p.hi),
+                                           step=0)]
+    notes = []
+    if p.choices:
+        notes.append(f'one of {list(p.choices)}')
+    if p.size is not None:
+        notes.append(f'{p.size} values')
+    notes.append('changes take effect at the next tick' if p.live else
+                 'read-only: set it at start')
+    desc.additional_constraints = '; '.join(notes)
+    return desc
+
+
+def declare_table(node, table, on_change=None) -> dict:
+    """Declare every Param of ``table`` on ``node``; return ``{name: checked value}``.
+
+    * read-only unless ``live``; a value out of its bounds or choices raises ConfigError (the
+      node then exits 2 with the message);
+    * an override that names no parameter of the table (a typo, an old name) is an error too,
+      with the closest known name, instead of being ignored silently;
+    * ``on_change(values)``, if given, is called with the complete checked values after a
+      live change was accepted; before that it is called as ``on_change(values,
+      check_only=True)`` and may raise ConfigError to refuse the change (with its reason).
+    """
+    values = {}
+    for p in table:
+        try:
+            param = node.declare_parameter(p.name, p.default, _descriptor(p))
+        except Exception as err:  # noqa: BLE001 - rclpy's type errors, reported plainly
+            raise ConfigError(f'{p.name}: {err}') from err
+        values[p.name] = p.check(param.value)
+    names = table_names(table)
+    # rclpy keeps the overrides it was given (--ros-args -p, params files) in this dict; one
+    # that no declared parameter consumed would otherwise be ignored without a word.
+    given = getattr(node, '_parameter_overrides', {})
+    unknown = sorted(n for n in given if n not in names and n not in RCLPY_PARAMETERS
+                     and not n.startswith('qos_overrides.'))
+    if unknown:
+        hints = [f'{n!r}' + (f' (did you mean {closest_name(n, names)!r}?)'
+                             if closest_name(n, names) else '') for n in unknown]
+        raise ConfigError(f'{node.get_name()}: unknown parameter(s) {", ".join(hints)}')
+    by_name = {p.name: p for p in table}
+    current = dict(values)
+
+    def check_request(params) -> SetParametersResult:
+        candidate = dict(current)
+        try:
+            for prm in params:
+                spec = by_name.get(prm.name)
+                if spec is None:
+                    continue  # rclpy's own parameters
+                if not spec.live:
+                    raise ConfigError(f'{prm.name} is read-only (set it at start)')
+                candidate[prm.name] = spec.check(prm.value)
+            if on_change is not None:
+                on_change(candidate, check_only=True)
+        except (ConfigError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def apply(params):
+        for prm in params:
+            if prm.name in by_name:
+                current[prm.name] = by_name[prm.name].check(prm.value)
+        if on_change is not None:
+            on_change(dict(current))
+
+    node.add_on_set_parameters_callback(check_request)
+    node.add_post_set_parameters_callback(apply)
+    return values
 
 
 PUBLISHED_PREFIX = 'published: '
@@ -92,6 +160,26 @@ def parse_published_lines(text: str) -> dict:
             except json.JSONDecodeError:
                 continue
     return counts
+
+
+def guarded(method):
+    """Wrap a node callback so that an unexpected exception is logged (throttled per
+    callback) instead of killing the node: a malformed message must never stop it. The node
+    needs a ``throttle`` (Throttle) attribute."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        try:
+            return method(self, *args)
+        except Exception as err:  # noqa: BLE001 - deliberately broad: log, keep running
+            key = f'callback:{method.__name__}'
+            if self.throttle(key):
+                self.get_logger().error(
+                    f'{method.__name__} failed ({self.throttle.counts[key]} so far): '
+                    f'{type(err).__name__}: {err}')
+            return None
+
+    return wrapper
 
 
 class Throttle:

@@ -1,9 +1,8 @@
 """The /osc/dynamics and /osc/state records (layouts in docs/design.md and the README)."""
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from puma_osc.control.rule import Dynamics
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields
@@ -13,19 +12,6 @@ STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 's', 'phi
                      'u_hat', 'u_r', 'u_L', 'u', 'F')
 STATE_FIELDS = ('stamp',) + STATE_AXIS_FIELDS + (
     'tau', 'dynamics_age', 'status', 'goal_seq', 'cond', 'saturated')
-
-
-@dataclass(frozen=True)
-class Dynamics:
-    """A decoded /osc/dynamics message: the parameter level's model at ``stamp_ns``."""
-
-    stamp_ns: int
-    q: np.ndarray
-    x: np.ndarray
-    Lambda: np.ndarray
-    Pi: np.ndarray
-    p: np.ndarray
-    cond: float
 
 
 def encode_dynamics(stamp_ns: int, q, x, Lambda, Pi, p, cond: float):
@@ -55,6 +41,19 @@ def encode_state(fields: dict):
     for name in STATE_FIELDS[1:]:
         out[name] = np.atleast_1d(fields[name])
     return encode_record(out)
+
+
+def encode_output(out, goal_seq: int):
+    """The /osc/state record of one servo tick (a ``puma_osc.control.rule.ServoOutput``) and
+    the number of goals accepted so far."""
+    s = out.signals
+    return encode_state({
+        'stamp': out.stamp_ns, 'x': out.x, 'xdot': out.xdot, 'x_goal': out.x_goal,
+        'x_tilde': out.x_tilde, 'nu': s.nu, 'nu_dot': s.nu_dot, 's': s.s, 'phi': s.phi,
+        'k': s.k, 'k_d': s.k_d, 'u_hat': s.u_hat, 'u_r': s.u_r, 'u_L': s.u_L, 'u': s.u,
+        'F': out.F, 'tau': out.tau_record, 'dynamics_age': out.dynamics_age_s,
+        'status': float(out.status), 'goal_seq': float(goal_seq), 'cond': out.cond,
+        'saturated': float(out.saturated)})
 
 
 def decode_state(msg) -> dict:

@@ -1,0 +1,250 @@
+"""The servo rule: one tick of the servo level on arrays (no ROS). The node, the closed-loop
+test and the benchmark all call ``ServoRule.update``, so the equations below exist once.
+
+Each tick: the joint state -> x, xdot, J and cond(J) (the servo's own kinematics) -> the checks
+that make it hold -> the law chosen by ``controller`` on x~ = x - x_goal (16) ->
+F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8) with the parameter level's newest evaluation ->
+Gamma = J^T F (7), clipped to the peak torques.
+
+It holds (no torque: the simulator's watchdog then brakes the arm) when:
+    * J is singular or cond(J) >= cond_hold            Status.HOLD_SINGULAR
+    * the dynamics are older than dynamics_timeout     Status.HOLD_NO_DATA
+    * there are no dynamics yet                        Status.WAITING
+    * the law gives a non-finite torque, or fails      Status.HOLD_SINGULAR
+and resumes with the law's memory reset when the condition clears. Between cond_slow and
+cond_hold every law's speed is scaled down linearly to 0 (``speed_scale``): the sliding law and
+velocity PD scale V_max and omega_max, PD of eq. (13) scales k_p (its desired velocity
+-(k_p / k_v) x~); none of them ever raises there.
+
+Memory: the law's state (phi, the filter), the status, the pose held before the first goal.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from puma_osc.control import gains as G
+from puma_osc.control import pd as pd_laws
+from puma_osc.control import sliding
+from puma_osc.core import robot
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
+from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
+from puma_osc.core.status import Status
+
+SIGNAL_NAMES = ('nu', 'nu_dot', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u')
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """One evaluation of the parameter level: the estimated model at the joint state of
+    ``stamp_ns`` [ns]: q (6,) [rad], x (m,), Lambda (m, m), Pi (m, m(m+1)/2), p (m,),
+    cond = cond(J) [-] (units of eqs. 1-6)."""
+
+    stamp_ns: int
+    q: np.ndarray
+    x: np.ndarray
+    Lambda: np.ndarray
+    Pi: np.ndarray
+    p: np.ndarray
+    cond: float
+
+
+@dataclass(frozen=True, slots=True)
+class LawSignals:
+    """The law's signals of one tick, (m,) each (units: puma_osc.control.sliding). PD laws
+    report nu (1 for eq. 13), s (velocity PD) and u; their other signals are 0."""
+
+    nu: np.ndarray
+    nu_dot: np.ndarray
+    s: np.ndarray
+    phi: np.ndarray
+    k: np.ndarray
+    k_d: np.ndarray
+    u_hat: np.ndarray
+    u_r: np.ndarray
+    u_L: np.ndarray
+    u: np.ndarray
+
+    @classmethod
+    def zeros(cls, m: int) -> 'LawSignals':
+        z = np.zeros(m)
+        return cls(z, z, z, z, z, z, z, z, z, z)
+
+
+@dataclass(frozen=True, slots=True)
+class ServoOutput:
+    """What one tick decided.
+
+    tau: the torques to publish (6,) [N m], clipped; None when holding (publish none).
+    status, reason: Status and why (empty when tracking).
+    x, xdot, x_goal, x_tilde, F: (m,) (NaN where unknown, e.g. no kinematics); F [N | N m].
+    tau_record: the torques for the record (zeros when holding) (6,) [N m].
+    signals: LawSignals (zeros when holding).
+    dynamics_age_s: stamp of the joint state minus that of the dynamics used [s] (NaN: none).
+    cond: cond(J) [-] (NaN: unknown); saturated: number of clipped joints [-].
+    event: (level, text) to log once when the status changed, else None.
+    """
+
+    stamp_ns: int
+    status: Status
+    reason: str
+    tau: 'np.ndarray | None'
+    x: np.ndarray
+    xdot: np.ndarray
+    x_goal: np.ndarray
+    x_tilde: np.ndarray
+    signals: LawSignals
+    F: np.ndarray
+    tau_record: np.ndarray
+    dynamics_age_s: float
+    cond: float
+    saturated: int
+    event: 'tuple | None' = None
+
+
+@dataclass(frozen=True)
+class RuleConfig:
+    """What the rule needs of the servo's configuration (see ServoConfig for units)."""
+
+    controller: str
+    gains: object
+    dt: float  # the nominal servo period 1 / rate_hz [s]
+    dynamics_timeout_ns: int
+    cond_slow: float
+    cond_hold: float
+    tau_max: np.ndarray = field(default_factory=lambda: robot.TAU_MAX)
+
+    def __post_init__(self):
+        if self.controller not in ('sliding', 'sliding_sgn', 'pd', 'velocity_pd'):
+            raise InvalidInputError(f'controller: unknown law {self.controller!r}')
+        if not self.cond_hold > self.cond_slow >= 1.0:
+            raise InvalidInputError(f'expected cond_hold > cond_slow >= 1, got '
+                                    f'{self.cond_hold:g}, {self.cond_slow:g}')
+
+
+class ServoRule:
+    """The servo tick on arrays (see the module docstring)."""
+
+    def __init__(self, osm: OperationalSpaceModel, config: RuleConfig):
+        self.osm = osm
+        self.layout = G.axis_layout(osm.m, osm.position_axes, osm.orientation_axes)
+        self.status = None
+        self.hold_x = None  # the pose held before the first goal (the first tick's x)
+        self._zeros = LawSignals.zeros(osm.m)
+        self._nan_m = np.full(osm.m, np.nan)
+        self.configure(config)
+
+    def configure(self, config: RuleConfig):
+        """Take new gains or thresholds (a live parameter change); the law's memory stays."""
+        self.config = config
+        self.dt = config.dt
+        self.sliding = config.controller.startswith('sliding')
+        if not self.sliding:
+            self.state = None
+        elif getattr(self, 'state', None) is None:
+            self.state = sliding.SlidingState()
+
+    def reset(self):
+        """Forget the law's memory (a new goal, or resuming after a hold)."""
+        if self.sliding:
+            self.state = sliding.SlidingState()
+
+    # -- the law ----------------------------------------------------------------------
+
+    def law(self, x_tilde: np.ndarray, xdot: np.ndarray, speed_scale: float) -> LawSignals:
+        """The chosen law's signals for x~, xdot [m | rad, m/s | rad/s] and the speed scale
+        in [0, 1] of the singularity band."""
+        c = self.config
+        if self.sliding:
+            o = sliding.sliding_step(c.gains, self.state, x_tilde, xdot, self.dt, self.layout,
+                                     speed_scale=speed_scale)
+            return LawSignals(o.nu, o.nu_dot, o.s, o.phi, o.k, o.k_d, o.u_hat, o.u_r, o.u_L,
+                              o.u)
+        z = self._zeros.u
+        if c.controller == 'pd':
+            o = pd_laws.pd_law(c.gains, x_tilde, xdot, speed_scale=speed_scale)
+            return LawSignals(np.ones_like(x_tilde), z, z, z, z, z, z, z, z, o.u)
+        o = pd_laws.velocity_pd_law(c.gains, x_tilde, xdot, self.layout,
+                                    speed_scale=speed_scale)
+        return LawSignals(o.nu, z, o.s, z, z, z, z, z, z, o.u)
+
+    # -- one tick -----------------------------------------------------------------------
+
+    def update(self, q, qdot, stamp_ns: int, dynamics: 'Dynamics | None',
+               goal: 'np.ndarray | None') -> ServoOutput:
+        """One tick at the joint state (q [rad], qdot [rad/s], stamp [ns]) with the newest
+        dynamics (or None) towards ``goal`` (x_goal (m,), or None: hold the first tick's pose).
+
+        Raises:
+            InvalidInputError: q or qdot not 6 finite values, or (planar) held joints off 0.
+        """
+        c = self.config
+        try:
+            kin = self.osm.kinematics(q, qdot)
+        except SingularConfigurationError as e:
+            return self._hold(Status.HOLD_SINGULAR, str(e), stamp_ns, None, goal)
+        if goal is None:
+            if self.hold_x is None:
+                self.hold_x = kin.x.copy()
+            goal = self.hold_x
+        if dynamics is None:
+            return self._hold(Status.WAITING, 'no dynamics received yet', stamp_ns, kin, goal)
+        age = (stamp_ns - dynamics.stamp_ns) * 1e-9
+        # In whole nanoseconds: 60 ms = 3 periods is not older than a 60 ms timeout.
+        if abs(stamp_ns - dynamics.stamp_ns) > c.dynamics_timeout_ns:
+            return self._hold(Status.HOLD_NO_DATA, f'dynamics are {age * 1e3:.0f} ms old '
+                              f'(timeout {c.dynamics_timeout_ns * 1e-6:g} ms)', stamp_ns, kin,
+                              goal, age)
+        cond = kin.condition_number
+        if cond >= c.cond_hold:
+            return self._hold(Status.HOLD_SINGULAR, f'cond(J) = {cond:.3g} >= cond_hold',
+                              stamp_ns, kin, goal, age)
+        scale = min(1.0, (c.cond_hold - cond) / (c.cond_hold - c.cond_slow))
+        x_tilde = self.osm.task_error(kin.x, goal)
+        event = None
+        if self.status != Status.TRACKING:
+            if self.status is not None:
+                event = ('info', 'fresh data: resuming control')
+            self.reset()
+            self.status = Status.TRACKING
+        try:
+            sig = self.law(x_tilde, kin.xdot, scale)
+            # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
+            F = dynamics.Lambda @ sig.u + dynamics.Pi @ velocity_products(kin.xdot) + \
+                dynamics.p
+            tau = self.osm.joint_torques(kin.J, F)
+        except Exception as e:  # noqa: BLE001 - a law that fails must not kill the servo: hold
+            return self._hold(Status.HOLD_SINGULAR, f'the law failed: {type(e).__name__}: {e}',
+                              stamp_ns, kin, goal, age)
+        if not math.isfinite(float(tau.dot(tau))):
+            return self._hold(Status.HOLD_SINGULAR, 'the law gave a non-finite torque',
+                              stamp_ns, kin, goal, age)
+        clipped = np.clip(tau, -c.tau_max, c.tau_max)
+        saturated = int(np.count_nonzero(clipped != tau))
+        return ServoOutput(stamp_ns, Status.TRACKING, '', clipped, kin.x, kin.xdot, goal,
+                           x_tilde, sig, F, clipped, age, cond, saturated, event)
+
+    def hold_without_state(self, status: Status, reason: str, stamp_ns: int,
+                           goal=None) -> ServoOutput:
+        """A hold with no usable joint state (e.g. the joint states stopped); ``goal`` None
+        means the pose held before the first goal."""
+        return self._hold(status, reason, stamp_ns, None,
+                          goal if goal is not None else self.hold_x)
+
+    def _hold(self, status: Status, reason: str, stamp_ns: int, kin, goal,
+              age: float = float('nan')) -> ServoOutput:
+        event = None
+        if status != self.status:
+            event = ('warning', f'holding ({status.label}): {reason}')
+            self.status = status
+        m = self.osm.m
+        nan = self._nan_m
+        x = kin.x if kin is not None else nan
+        xdot = kin.xdot if kin is not None else nan
+        known = kin is not None and goal is not None
+        x_tilde = self.osm.task_error(x, goal) if known else nan
+        x_goal = goal if goal is not None else nan
+        cond = kin.condition_number if kin is not None else float('nan')
+        return ServoOutput(stamp_ns, status, reason, None, x, xdot, x_goal, x_tilde,
+                           self._zeros, np.zeros(m), np.zeros(6), age, cond, 0, event)

@@ -1,0 +1,195 @@
+"""The servo's parameters: one table (``SERVO_PARAMETERS``) and the frozen ``ServoConfig``.
+
+config/servo.yaml documents every entry with its default (test_node_params.py checks it). The
+Table 1 values are in SI with the paper's value and unit beside them in the descriptions
+(1 in = 0.0254 m, see ``puma_osc.control.gains``). ``live=True`` parameters take effect at the
+next tick when changed with ``ros2 param set`` (the gains, the singularity thresholds, the
+time-outs); the others are read-only, so a change is refused instead of ignored.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from puma_osc.control import gains as G
+from puma_osc.control.rule import RuleConfig
+from puma_osc.core.errors import ConfigError
+from puma_osc.core.opspace import COORDS
+from puma_osc.core.params import Param, check_values
+
+CONTROLLERS = ('sliding', 'sliding_sgn', 'pd', 'velocity_pd')
+CLOCK_MODES = ('realtime', 'lockstep')
+REALTIME_TRIGGERS = ('joint_state', 'timer')
+
+_ROT = G.OMEGA_MAX / G.V_MAX  # [rad/m] Table 1 values carried to the orientation axes
+
+SERVO_PARAMETERS = (
+    Param('rate_hz', 100.0, 'servo rate [Hz] (paper: 100 Hz)', lo=1.0, hi=2000.0),
+    Param('controller', 'sliding', 'control law: sliding (eqs. 15-35), sliding_sgn (eq. 20), '
+          'pd (eq. 13), velocity_pd (eqs. 14-16)', kind='str', choices=CONTROLLERS),
+    Param('coords', 'planar', 'operational coordinates (must match the parameter node)',
+          kind='str', choices=COORDS),
+    Param('clock_mode', 'realtime', 'realtime: ticks on the joint-state stamps or a wall '
+          'timer; lockstep: one tick per joint state', kind='str', choices=CLOCK_MODES),
+    Param('realtime_trigger', 'joint_state', 'realtime: joint_state = tick on the first joint '
+          'state at or after each period boundary of the stamps (least latency; a wall timer '
+          'only watches for silence); timer = tick on a wall timer with the latest joint '
+          'state', kind='str', choices=REALTIME_TRIGGERS),
+    Param('parameter_rate_hz', 50.0, 'rate of the parameter level [Hz] (lockstep schedule)',
+          lo=0.1, hi=1000.0),
+    Param('dynamics_timeout_s', 0.06, 'hold when the dynamics are older than this [s] '
+          '(3 parameter periods at 50 Hz)', lo=0.0, hi=10.0, live=True),
+    Param('state_timeout_s', 0.05, 'hold when no joint state came for this long [s] '
+          '(wall clock)', lo=0.0, hi=10.0, live=True),
+    Param('lockstep_dynamics_wait_s', 0.5, 'lockstep: longest wait for the dynamics of a '
+          'tick [s] (wall)', lo=0.0, hi=60.0, live=True),
+    Param('cond_slow', 60.0, 'cond(J) above which the speed limits shrink linearly [-]',
+          lo=1.0, live=True),
+    Param('cond_hold', 150.0, 'cond(J) at which the servo holds [-]', lo=1.0, live=True),
+    Param('goal_path_samples', 12, "points of a goal's straight path checked by inverse "
+          'kinematics (joint limits, singularities) [-]', kind='int', lo=1, hi=1000,
+          live=True),
+    Param('lockstep_state_timeout_s', 2.0, 'lockstep: say so when no joint state came for this '
+          'long [s] (wall; the sim re-publishes every 0.1 s while it waits)', lo=0.1,
+          hi=3600.0, live=True),
+    Param('lockstep_start_on_goal', False, 'lockstep: answer no tick before the first goal, so '
+          'the motion starts at t = 0 whatever the wall time it arrives at (bringup sets it; '
+          'makes a whole run a function of its inputs) [bool]', kind='bool'),
+    # --- Table 1 (sliding law) ---
+    Param('lam', G.TABLE1_LAMBDA, 'lambda = k_p / k_v [1/s], bandwidth (Table 1: 35)', lo=0.0,
+          live=True),
+    Param('v_max', G.V_MAX, 'V_max [m/s] (Table 1: 15 in/s = 0.381 m/s)', lo=0.0, live=True),
+    Param('omega_max', G.OMEGA_MAX, 'speed limit of the orientation block [rad/s] (not in the '
+          'paper)', lo=0.0, live=True),
+    Param('alpha_0_position', G.ALPHA_0, 'alpha_0 of eq. (23) [m/s^2 | rad/s^2] (Table 1: '
+          '100 in/s^2) on the position axes', live=True),
+    Param('alpha_0_orientation', G.ALPHA_0 * _ROT, 'alpha_0 of eq. (23) [m/s^2 | rad/s^2] '
+          '(Table 1: 100 in/s^2) on the orientation axes', live=True),
+    Param('alpha_1_position', G.ALPHA_1, 'alpha_1 of eq. (23) [1/m] (Table 1: 2.0 /in; used '
+          '0.2 /in) on the position axes', live=True),
+    Param('alpha_1_orientation', G.ALPHA_1 * _ROT, 'alpha_1 of eq. (23) [1/m] (Table 1: '
+          '2.0 /in; used 0.2 /in) on the orientation axes', live=True),
+    Param('beta_0', G.TABLE1_BETA_0, 'beta_0, gain margin [-] (Table 1: 1.2)', lo=1.0,
+          live=True),
+    Param('g_0', G.TABLE1_G_0, 'g_0, gain estimate [-] (Table 1: 1.0)', lo=0.0, live=True),
+    Param('eta_position', G.ETA, 'eta of eq. (21) [m/s^2 | rad/s^2] (not in Table 1) on the '
+          'position axes', live=True),
+    Param('eta_orientation', G.ETA * _ROT, 'eta of eq. (21) [m/s^2 | rad/s^2] (not in '
+          'Table 1) on the orientation axes', live=True),
+    Param('omega_c', G.TABLE1_OMEGA_C, 'omega_c, cutoff of the nudot filter [rad/s] '
+          '(Table 1: 20)', lo=0.0, live=True),
+    Param('zeta_c', G.ZETA_C, 'damping ratio of the nudot filter [-]', lo=0.0, live=True),
+    Param('k_L_position', G.K_L, 'k_L of eq. (34) [m/s^2 | rad/s^2] (Table 1: 300 in/s^2) on '
+          'the position axes', live=True),
+    Param('k_L_orientation', G.K_L * _ROT, 'k_L of eq. (34) [m/s^2 | rad/s^2] (Table 1: '
+          '300 in/s^2) on the orientation axes', live=True),
+    Param('alpha_L_position', G.ALPHA_L, 'alpha_L of eq. (34) [m/s | rad/s] (Table 1: '
+          '2.9 in/s) on the position axes', live=True),
+    Param('alpha_L_orientation', G.ALPHA_L * _ROT, 'alpha_L of eq. (34) [m/s | rad/s] '
+          '(Table 1: 2.9 in/s) on the orientation axes', live=True),
+    # --- PD baselines ---
+    Param('kv', 35.0, 'k_v of eqs. (13), (14) [1/s] (equal bandwidth: lambda)', lo=0.0,
+          live=True),
+    Param('kp', 1225.0, 'k_p of eq. (13) [1/s^2] (lambda k_v)', lo=0.0, live=True),
+)
+
+
+
+def layout_of(coords: str) -> G.AxisLayout:
+    """The position / orientation split of x in ``coords`` (as OperationalSpaceModel has it):
+    planar (X, Z | theta), spatial (X, Y, Z | a, b, c)."""
+    if coords == 'planar':
+        return G.axis_layout(3, (0, 1), (2,))
+    if coords == 'spatial':
+        return G.axis_layout(6, (0, 1, 2), (3, 4, 5))
+    raise ConfigError(f'coords: expected one of {COORDS}, got {coords!r}')
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """The servo's checked parameters; ``gains`` is the dataclass of the chosen law."""
+
+    rate_hz: float
+    period_ns: int
+    controller: str
+    coords: str
+    clock_mode: str
+    realtime_trigger: str
+    parameter_rate_hz: float
+    parameter_period_ns: int
+    dynamics_timeout_s: float
+    state_timeout_s: float
+    lockstep_dynamics_wait_s: float
+    cond_slow: float
+    cond_hold: float
+    goal_path_samples: int
+    lockstep_state_timeout_s: float
+    lockstep_start_on_goal: bool
+    gains: object
+    values: dict  # every checked value by name (for a live change: changed copy -> new config)
+
+    @property
+    def lockstep(self) -> bool:
+        return self.clock_mode == 'lockstep'
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def dynamics_timeout_ns(self) -> int:
+        return int(round(self.dynamics_timeout_s * 1e9))
+
+
+def make_gains(v: dict, layout: G.AxisLayout):
+    """The gains dataclass of ``v['controller']`` from the checked values ``v``."""
+    m = layout.m
+    pos = layout.position_mask
+
+    def pair(name):
+        return np.where(pos, v[f'{name}_position'], v[f'{name}_orientation'])
+
+    controller = v['controller']
+    if controller in ('sliding', 'sliding_sgn'):
+        return G.SlidingGains(
+            lam=np.full(m, v['lam']), v_max=v['v_max'], omega_max=v['omega_max'],
+            alpha_0=pair('alpha_0'), alpha_1=pair('alpha_1'), beta_0=v['beta_0'],
+            g_0=v['g_0'], eta=pair('eta'), omega_c=v['omega_c'], zeta_c=v['zeta_c'],
+            k_L=pair('k_L'), alpha_L=pair('alpha_L'),
+            switching='sgn' if controller == 'sliding_sgn' else 'boundary_layer')
+    if controller == 'pd':
+        return G.PDGains(kp=np.full(m, v['kp']), kv=np.full(m, v['kv']))
+    return G.VelocityPDGains(kv=np.full(m, v['kv']), lam=np.full(m, v['lam']),
+                             v_max=v['v_max'], omega_max=v['omega_max'])
+
+
+def make_servo_config(values: dict) -> ServoConfig:
+    """Check ``values`` (every name of SERVO_PARAMETERS) and build the configuration.
+
+    Raises:
+        ConfigError: a value out of its bounds or choices, cond_hold <= cond_slow, a rate
+            whose period is not a whole number of nanoseconds, or gains the law refuses.
+    """
+    v = check_values(SERVO_PARAMETERS, values)
+    if v['cond_hold'] <= v['cond_slow']:
+        raise ConfigError(f'cond_hold ({v["cond_hold"]:g}) must be larger than cond_slow '
+                          f'({v["cond_slow"]:g})')
+    return ServoConfig(
+        rate_hz=v['rate_hz'], period_ns=int(round(1e9 / v['rate_hz'])),
+        controller=v['controller'], coords=v['coords'], clock_mode=v['clock_mode'],
+        realtime_trigger=v['realtime_trigger'], parameter_rate_hz=v['parameter_rate_hz'],
+        parameter_period_ns=int(round(1e9 / v['parameter_rate_hz'])),
+        dynamics_timeout_s=v['dynamics_timeout_s'], state_timeout_s=v['state_timeout_s'],
+        lockstep_dynamics_wait_s=v['lockstep_dynamics_wait_s'], cond_slow=v['cond_slow'],
+        cond_hold=v['cond_hold'], goal_path_samples=v['goal_path_samples'],
+        lockstep_state_timeout_s=v['lockstep_state_timeout_s'],
+        lockstep_start_on_goal=v['lockstep_start_on_goal'],
+        gains=make_gains(v, layout_of(v['coords'])),
+        values=v)
+
+
+def rule_config(cfg: ServoConfig) -> RuleConfig:
+    """What ``ServoRule`` takes of a ServoConfig."""
+    return RuleConfig(controller=cfg.controller, gains=cfg.gains, dt=1.0 / cfg.rate_hz,
+                      dynamics_timeout_ns=cfg.dynamics_timeout_ns, cond_slow=cfg.cond_slow,
+                      cond_hold=cfg.cond_hold)
