@@ -64,6 +64,7 @@ def simulate(law: str, gains=None) -> Run:
         gains = gains or PDGains(kp=LAM**2, kv=LAM)
     dt_servo = SERVO_EVERY * PLANT_DT
     rule = ServoRule(osm, RuleConfig(controller=law, gains=gains, dt=dt_servo,
+                                     period_ns=SERVO_EVERY * 1_000_000,
                                      dynamics_timeout_ns=60_000_000, cond_slow=60.0,
                                      cond_hold=150.0))
     zero = np.zeros(6)

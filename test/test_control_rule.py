@@ -31,7 +31,7 @@ def _gains(controller):
 
 
 def make_rule(controller='sliding', **kw) -> ServoRule:
-    cfg = dict(controller=controller, gains=_gains(controller), dt=0.01,
+    cfg = dict(controller=controller, gains=_gains(controller), dt=0.01, period_ns=10 * MS,
                dynamics_timeout_ns=60 * MS, cond_slow=60.0, cond_hold=150.0)
     cfg.update(kw)
     return ServoRule(OSM, RuleConfig(**cfg))
@@ -145,3 +145,43 @@ def test_bad_joint_states_raise_invalid_input():
     from puma_osc.core.errors import InvalidInputError
     with pytest.raises(InvalidInputError):
         make_rule().update(np.full(6, np.nan), np.zeros(6), 0, None, None)
+
+
+def test_a_late_tick_integrates_the_time_that_passed():
+    """Real time, a tick 40 ms after the last one (three missed): the boundary layer used at
+    that tick has relaxed over the 40 ms between the stamps (eq. 28 with the last tick's k_d
+    held), not over the nominal 10 ms (the time lost before the fix)."""
+    rule = make_rule()
+    qdot = np.array([0.0, 0.2, -0.4, 0.0, 0.1, 0.0])
+    rule.update(Q0, np.zeros(6), 0, dynamics_at(Q0, 0), GOAL)
+    rule.update(Q0, qdot, 10 * MS, dynamics_at(Q0, 0), GOAL)
+    phi, phi_eq = rule.state.copy().phi, np.array(rule.state.phi_eq)  # phi advanced by 10 ms
+    assert np.all(phi != phi_eq)
+    late = rule.update(Q0, qdot, 50 * MS, dynamics_at(Q0, 40 * MS), GOAL)
+    gains = rule.config.gains
+    # phi was phi_10 = eq + (phi_at_tick - eq) r(10 ms); at 50 ms it is eq + (phi_at_tick - eq)
+    # r(40 ms): from the advanced value, r(30 ms) more, on the same branch
+    rate = np.where(phi >= phi_eq, 35.0 / gains.beta_0 ** 2, 35.0)
+    np.testing.assert_allclose(late.signals.phi, phi_eq + (phi - phi_eq) * np.exp(-rate * 0.03),
+                               rtol=1e-13)
+    on_time = make_rule()
+    on_time.update(Q0, np.zeros(6), 0, dynamics_at(Q0, 0), GOAL)
+    on_time.update(Q0, qdot, 10 * MS, dynamics_at(Q0, 0), GOAL)
+    next_tick = on_time.update(Q0, qdot, 20 * MS, dynamics_at(Q0, 20 * MS), GOAL)
+    np.testing.assert_array_equal(next_tick.signals.phi, phi)  # one period: no catch-up
+    assert np.all(np.abs(late.signals.phi - phi) > 1e-6)
+
+
+def test_a_gap_longer_than_the_bound_integrates_only_the_bound():
+    """A 200 ms interval is integrated as MAX_GAP_PERIODS periods (the arm was braked)."""
+    from puma_osc.control.rule import MAX_GAP_PERIODS
+    a, b, c = make_rule(), make_rule(), make_rule()
+    qdot = np.array([0.0, 0.2, -0.4, 0.0, 0.1, 0.0])
+    outs = []
+    for rule, gap in ((a, 200 * MS), (b, MAX_GAP_PERIODS * 10 * MS), (c, 30 * MS)):
+        rule.update(Q0, np.zeros(6), 0, dynamics_at(Q0, 0), GOAL)
+        rule.update(Q0, qdot, 10 * MS, dynamics_at(Q0, 0), GOAL)
+        t = 10 * MS + gap
+        outs.append(rule.update(Q0, qdot, t, dynamics_at(Q0, t - 10 * MS), GOAL).signals.phi)
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert np.all(outs[0] != outs[2])

@@ -16,7 +16,12 @@ from puma_osc.control.gains import (
     SlidingGains,
     axis_layout,
 )
-from puma_osc.control.sliding import SlidingState, desired_velocity, sliding_step
+from puma_osc.control.sliding import (
+    SlidingState,
+    desired_velocity,
+    sliding_catch_up,
+    sliding_step,
+)
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
 DT = 0.01  # servo period [s]
@@ -501,3 +506,44 @@ def test_reset_restarts_and_copy_replays():
     again = _step(g, state, x_tilde, xdot)
     np.testing.assert_array_equal(again.phi, first.phi)
     np.testing.assert_array_equal(again.u, first.u)
+
+
+# -- irregular intervals (lost time after a gap) ------------------------------------------------
+
+@pytest.mark.parametrize('filter_on', ('sigma', 'nu_dot'))
+@pytest.mark.parametrize('delta', (0.03, -0.002))
+def test_a_catch_up_integrates_the_held_inputs_over_dt_plus_delta(filter_on, delta):
+    """A step of dt followed by sliding_catch_up(delta) leaves phi and the filter where the
+    exact solution with that step's inputs held over dt + delta puts them: phi (28) relaxes
+    towards its equilibrium beta_0 k_d / lambda at the rate of its branch, and the filter state
+    is Ad(dt + delta) z + bd(dt + delta) u (filters.design_lowpass, the matrix form)."""
+    gains = SlidingGains.from_table1(3, [0, 1], [2], filter_on=filter_on)
+    state = SlidingState.create(3)
+    sliding_step(gains, state, [0.0, 0.30, 0.0], [0.0, 0.0, 0.0], DT, [0, 1], [2])
+    sliding_step(gains, state, [0.005, 0.29, 0.001], [0.05, -0.2, 0.02], DT, [0, 1], [2])
+    before = state.copy()
+    sliding_step(gains, state, [0.01, 0.25, 0.002], [0.02, -0.30, 0.01], DT, [0, 1], [2])
+    phi_eq, u = np.array(state.phi_eq), np.array(state.filter_input)
+    sliding_catch_up(gains, state, delta)
+    t = DT + delta
+    lam, b0 = 35.0, gains.beta_0
+    rate = np.where(before.phi >= phi_eq, lam / b0**2, lam)
+    assert np.any(before.phi != phi_eq)
+    np.testing.assert_allclose(state.phi, phi_eq + (before.phi - phi_eq) * np.exp(-rate * t),
+                               rtol=1e-13)
+    lp = filters.design_lowpass(gains.omega_c, gains.zeta_c, t)
+    np.testing.assert_allclose(state.nu_filter.z, lp.Ad @ before.nu_filter.z + lp.bd * u,
+                               rtol=1e-12, atol=1e-14)
+
+
+def test_a_catch_up_of_zero_or_before_the_first_step_changes_nothing():
+    """No step yet, or delta = 0: the state is left as it is (bit for bit)."""
+    gains = SlidingGains.from_table1(3, [0, 1], [2])
+    s = SlidingState.create(3)
+    sliding_catch_up(gains, s, 0.02)
+    assert not s.initialized and not s.phi.any()
+    sliding_step(gains, s, [0.0, 0.30, 0.0], [0.0, 0.0, 0.0], 0.01, [0, 1], [2])
+    phi, z = s.phi.copy(), s.nu_filter.z.copy()
+    sliding_catch_up(gains, s, 0.0)
+    np.testing.assert_array_equal(s.phi, phi)
+    np.testing.assert_array_equal(s.nu_filter.z, z)

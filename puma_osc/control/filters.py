@@ -53,6 +53,13 @@ class LowPassDesign:
 
 def transition_matrix(omega_c: float, zeta: float, t: float) -> np.ndarray:
     """e^{A t} of the filter in closed form (see the module docstring) [-, s; 1/s, -]."""
+    a00, a01, a10, a11 = transition_entries(omega_c, zeta, t)
+    return np.array([[a00, a01], [a10, a11]])
+
+
+def transition_entries(omega_c: float, zeta: float, t: float) -> tuple:
+    """The four entries (a00, a01, a10, a11) of e^{A t} as Python floats, for any t (also
+    negative: e^{-A t} is the inverse). The servo uses them to integrate an irregular step."""
     w = omega_c
     s = zeta * w
     if zeta == 1.0:
@@ -64,7 +71,7 @@ def transition_matrix(omega_c: float, zeta: float, t: float) -> np.ndarray:
         wd = w * math.sqrt(zeta * zeta - 1.0)
         c, S = math.cosh(wd * t), math.sinh(wd * t) / wd
     e = math.exp(-s * t)
-    return e * np.array([[c + s * S, S], [-w * w * S, c - s * S]])
+    return e * (c + s * S), e * S, e * (-w * w * S), e * (c - s * S)
 
 
 @lru_cache(maxsize=32)

@@ -16,7 +16,15 @@ cond_hold every law's speed is scaled down linearly to 0 (``speed_scale``): the 
 velocity PD scale V_max and omega_max, PD of eq. (13) scales k_p (its desired velocity
 -(k_p / k_v) x~); none of them ever raises there.
 
-Memory: the law's state (phi, the filter), the status, the pose held before the first goal.
+Time: the law's memory (phi of eq. 28 and the filter) advances by the nominal period at each
+tick. When two consecutive tracking ticks are not one period apart (real time: ticks missed in
+a stall, stamps that jitter), the next tick first stretches or shrinks that advance to the real
+interval between the stamps (``sliding.sliding_catch_up``), at most ``MAX_GAP_PERIODS`` periods:
+the time that passed is integrated, not lost. In lockstep the interval is always one period,
+so nothing changes there.
+
+Memory: the law's state (phi, the filter), the status, the pose held before the first goal, the
+stamp of the last tracking tick.
 """
 
 from dataclasses import dataclass, field
@@ -33,6 +41,11 @@ from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
 from puma_osc.core.status import Status
 
 SIGNAL_NAMES = ('nu', 'nu_dot', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u')
+
+MAX_GAP_PERIODS = 5
+"""The longest interval between two tracking ticks that the law integrates, in periods (50 ms at
+100 Hz, the watchdog's time-out): beyond it the arm was braked, and the extra time is not
+integrated."""
 
 
 @dataclass(frozen=True)
@@ -110,6 +123,7 @@ class RuleConfig:
     controller: str
     gains: object
     dt: float  # the nominal servo period 1 / rate_hz [s]
+    period_ns: int  # the same in whole nanoseconds
     dynamics_timeout_ns: int
     cond_slow: float
     cond_hold: float
@@ -131,6 +145,7 @@ class ServoRule:
         self.layout = G.axis_layout(osm.m, osm.position_axes, osm.orientation_axes)
         self.status = None
         self.hold_x = None  # the pose held before the first goal (the first tick's x)
+        self.last_tick_ns = None  # stamp of the last tick the law ran on
         self._zeros = LawSignals.zeros(osm.m)
         self._nan_m = np.full(osm.m, np.nan)
         self.configure(config)
@@ -147,6 +162,7 @@ class ServoRule:
 
     def reset(self):
         """Forget the law's memory (a new goal, or resuming after a hold)."""
+        self.last_tick_ns = None
         if self.sliding:
             self.state = sliding.SlidingState()
 
@@ -209,6 +225,12 @@ class ServoRule:
             self.reset()
             self.status = Status.TRACKING
         try:
+            if self.sliding and self.last_tick_ns is not None:
+                gap = stamp_ns - self.last_tick_ns
+                if gap != c.period_ns and gap > 0:
+                    gap = min(gap, MAX_GAP_PERIODS * c.period_ns)
+                    sliding.sliding_catch_up(c.gains, self.state, (gap - c.period_ns) * 1e-9)
+            self.last_tick_ns = stamp_ns
             sig = self.law(x_tilde, kin.xdot, scale)
             # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
             F = dynamics.Lambda @ sig.u + dynamics.Pi @ velocity_products(kin.xdot) + \

@@ -191,5 +191,5 @@ def make_servo_config(values: dict) -> ServoConfig:
 def rule_config(cfg: ServoConfig) -> RuleConfig:
     """What ``ServoRule`` takes of a ServoConfig."""
     return RuleConfig(controller=cfg.controller, gains=cfg.gains, dt=1.0 / cfg.rate_hz,
-                      dynamics_timeout_ns=cfg.dynamics_timeout_ns, cond_slow=cfg.cond_slow,
-                      cond_hold=cfg.cond_hold)
+                      period_ns=cfg.period_ns, dynamics_timeout_ns=cfg.dynamics_timeout_ns,
+                      cond_slow=cfg.cond_slow, cond_hold=cfg.cond_hold)

@@ -61,7 +61,7 @@ import math
 
 import numpy as np
 
-from puma_osc.control.filters import LowPassState, design_lowpass
+from puma_osc.control.filters import LowPassState, design_lowpass, transition_entries
 from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
@@ -79,6 +79,9 @@ class SlidingState:
             z = (value, its rate), shape (2, 2) [1/s, 1/s^2].
         initialized: False until the first step, which applies eq. (30) and puts the filter at
             rest on its first input.
+        phi_eq, filter_input: the inputs the last step held over its interval (the equilibrium
+            beta_0 k_d / lambda of eq. 28 per axis, and the filter's input per block), so that
+            ``sliding_catch_up`` can stretch or shrink that interval exactly.
     ``SlidingState()`` takes the size m of the first x_tilde; ``SlidingState.create(m)`` fixes it.
     nudot is analytic (from x~ and xdot), so no previous nu is kept.
     """
@@ -86,6 +89,8 @@ class SlidingState:
     phi: np.ndarray = field(default_factory=lambda: np.zeros(0))
     nu_filter: LowPassState = field(default_factory=lambda: LowPassState.at_rest(np.zeros(2)))
     initialized: bool = False
+    phi_eq: list = field(default_factory=list)
+    filter_input: tuple = (0.0, 0.0)
 
     @classmethod
     def create(cls, m: int) -> 'SlidingState':
@@ -99,10 +104,13 @@ class SlidingState:
         self.phi = np.zeros_like(self.phi)
         self.nu_filter = LowPassState.at_rest(np.zeros(2))
         self.initialized = False
+        self.phi_eq = []
+        self.filter_input = (0.0, 0.0)
 
     def copy(self) -> 'SlidingState':
         """An independent copy (to replay a tick without advancing this state)."""
-        return SlidingState(self.phi.copy(), self.nu_filter.copy(), self.initialized)
+        return SlidingState(self.phi.copy(), self.nu_filter.copy(), self.initialized,
+                            list(self.phi_eq), self.filter_input)
 
 
 @dataclass(frozen=True, slots=True)
@@ -528,6 +536,7 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
         y_o, yd_o = (c.a00 * y_o + c.a01 * yd_o + c.b0 * u_o,
                      c.a10 * y_o + c.a11 * yd_o + c.b1 * u_o)
         state.nu_filter = LowPassState(np.array(((y_p, y_o), (yd_p, yd_o))))
+        state.filter_input = (u_p, u_o)
         nd_p, nd_o = (nu2_p * y_p, nu2_o * y_o) if filter_on == 'sigma' else (y_p, y_o)
 
     # |v(xdot)| and |v(xdot_d)| = |v(lam nu x~)| for k (22)-(23) and k_d (31)-(32).
@@ -541,6 +550,7 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     rows = [[0.0] * m for _ in range(13)]
     (r_nu, r_nd, r_ndr, r_xdd, r_s, r_phi, r_k, r_kd, r_kbar, r_uh, r_ur, r_uL, r_u) = rows
     phi_next = [0.0] * m
+    phi_eqs = [0.0] * m
     for i in range(m):
         if block[i]:
             nu, nd, ndr = nu_o, nd_o, raw_o
@@ -559,6 +569,7 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
         if boundary:
             # phi(0) = phi* = beta_0 k_d / lambda (30); kbar (29), clipped at 0; u_r (27).
             phi_eq = a.b0_over_lam[i] * k_d
+            phi_eqs[i] = phi_eq
             phi = phi_eq if first else phi_prev[i]
             k_bar = max(slope * dv + a.lam_over_b0[i] * phi, 0.0)
             wide = abs_s if abs_s > phi else phi
@@ -582,6 +593,40 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
         r_u[i] = (u_hat + u_r + u_L) * inv_g0  # u (35)
     if boundary:
         state.phi = np.array(phi_next)
+        state.phi_eq = phi_eqs
     state.initialized = True
     out = np.array(rows)  # one conversion; the fields are its rows
     return SlidingOutput(*out)
+
+
+def sliding_catch_up(gains: SlidingGains, state: SlidingState, delta: float):
+    """Stretch (delta > 0) or shrink (delta < 0) the interval the last step integrated over by
+    ``delta`` [s], holding that step's inputs: the boundary layer phi (28) and the filter move
+    on exactly as if the step's dt had been dt + delta (the exponentials compose:
+    e^{-r dt} e^{-r delta} = e^{-r (dt + delta)}; the filter's zero-order-hold transition
+    likewise).
+
+    The servo calls it when the stamps of two consecutive ticks are not one period apart: a tick
+    that came late (missed ticks, a stall) then integrates the time that passed instead of
+    losing it, an early one does not integrate time twice. |delta| should stay below a few
+    periods (the servo bounds it). A state that has not stepped yet is left as it is.
+    """
+    if not state.initialized or delta == 0.0:
+        return
+    delta = float(delta)
+    if gains.switching == 'boundary_layer' and state.phi_eq:
+        b0 = float(gains.beta_0)
+        lam = np.broadcast_to(np.asarray(gains.lam, dtype=float), state.phi.shape)
+        phi = state.phi.tolist()
+        for i, (p, p_eq) in enumerate(zip(phi, state.phi_eq, strict=True)):
+            rate = lam[i] / (b0 * b0) if p >= p_eq else lam[i]  # the branch of eq. (28)
+            phi[i] = p_eq + (p - p_eq) * math.exp(-rate * delta)
+        state.phi = np.array(phi)
+    if gains.filter_on != 'none':
+        a00, a01, a10, a11 = transition_entries(float(gains.omega_c), float(gains.zeta_c), delta)
+        (y_p, y_o), (yd_p, yd_o) = state.nu_filter.z.tolist()
+        u_p, u_o = state.filter_input
+        # z <- Ad(delta) z + (I - Ad(delta)) [1, 0]^T u: the equilibrium of input u is (u, 0)
+        y_p, yd_p = (u_p + a00 * (y_p - u_p) + a01 * yd_p, a10 * (y_p - u_p) + a11 * yd_p)
+        y_o, yd_o = (u_o + a00 * (y_o - u_o) + a01 * yd_o, a10 * (y_o - u_o) + a11 * yd_o)
+        state.nu_filter = LowPassState(np.array(((y_p, y_o), (yd_p, yd_o))))
