@@ -1,8 +1,8 @@
 # The servo level (the paper's 100 Hz level). Table 1 of the paper in SI units, with the
 # paper's value and unit beside each one (1 in = 0.0254 m). Orientation-axis values are not in
-# the paper: each length-carrying Table 1 value is carried over through omega_max / V_max
-# = 1.0 / 0.381 = 2.625 rad/m, so the orientation block behaves like the position block with
-# 1 rad/s in the place of 0.381 m/s (see puma_osc/control/gains.py).
+# the paper. One principle (puma_osc/control/gains.py): the orientation block is the position
+# block through the length scale L = V_max / omega_max = 0.381 m/rad, so each orientation gain
+# is the position one divided by L (x 2.625), and eq. (23) takes orientation rates times L.
 servo:
   ros__parameters:
     rate_hz: 100.0                 # [Hz] servo rate (paper: 100 Hz)

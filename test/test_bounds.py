@@ -38,7 +38,8 @@ def test_exact_model_has_no_error():
 def test_pure_mass_scale_without_rotor_inertia_is_a_scalar_gain(scale):
     """With no rotor inertia anywhere, a mass scale c makes Lambda-hat = c Lambda, Pi~ =
     (c - 1) Pi, p~ = (c - 1) p: G = c I, sigma_min = sigma_max = c, beta_0 = 1, g_0 = c,
-    alpha_0 = |c - 1| max |(Lambda^-1 p)_i|, alpha_1 = |c - 1| max ||(Lambda^-1 Pi)_i||."""
+    alpha_0 = |c - 1| max |(Lambda^-1 p)_i|, alpha_1 = |c - 1| max ||(Lambda^-1 Pi T)_i|| (T:
+    the products of eq. 6 in length units, each divided by L per orientation rate in it)."""
     truth = ModelOptions(rotor_inertia=False)
     b = _bounds(truth=truth, estimate=ModelOptions(rotor_inertia=False, mass_scale=scale))
     assert b.sigma_min == pytest.approx(scale, rel=1e-9)
@@ -48,10 +49,12 @@ def test_pure_mass_scale_without_rotor_inertia_is_a_scalar_gain(scale):
     points, qs = B.grid_configurations(models.truth, SMALL)
     a0 = np.zeros(3)
     a1 = np.zeros(3)
+    L = 0.381 / 1.0  # V_max / omega_max [m/rad]
+    T = np.diag([1, 1, 1 / L, 1, 1 / L, 1 / L**2])  # pairs (00 01 02 11 12 22), 2 = theta
     for q in qs:
         d = models.truth.evaluate(q)
         a0 = np.maximum(a0, np.abs(np.linalg.solve(d.Lambda, d.p)))
-        a1 = np.maximum(a1, np.linalg.norm(np.linalg.solve(d.Lambda, d.Pi), axis=1))
+        a1 = np.maximum(a1, np.linalg.norm(np.linalg.solve(d.Lambda, d.Pi) @ T, axis=1))
     assert np.allclose(b.alpha_0_axis, abs(scale - 1) * a0, rtol=1e-7)
     assert np.allclose(b.alpha_1_axis, abs(scale - 1) * a1, rtol=1e-7)
 

@@ -355,9 +355,11 @@ def test_step_equals_the_composition_of_the_equation_functions():
             xdot_d = sl.desired_velocity_of(lam, nu, x_tilde)
             s = sl.sliding_surface(xdot, xdot_d)
             u_hat = sl.equivalent_control(lam, nu, nu_dot, x_tilde, xdot)
-            eps = sl.uncertainty_bound(g.alpha_0, g.alpha_1, sl.velocity_products_norm(xdot))
-            eps_d = sl.uncertainty_bound(g.alpha_0, g.alpha_1,
-                                         sl.velocity_products_norm(xdot_d))
+            L = sl.length_scale(g)
+            eps = sl.uncertainty_bound(g.alpha_0, g.alpha_1, sl.velocity_products_norm(
+                sl.length_scaled_rates(xdot, layout, L)))
+            eps_d = sl.uncertainty_bound(g.alpha_0, g.alpha_1, sl.velocity_products_norm(
+                sl.length_scaled_rates(xdot_d, layout, L)))
             k = sl.switching_gain(b0, np.abs(u_hat), eps, g.eta)
             k_d = sl.switching_gain(b0, np.abs(u_hat), eps_d, g.eta)
             if switching == 'boundary_layer':
@@ -547,3 +549,52 @@ def test_a_catch_up_of_zero_or_before_the_first_step_changes_nothing():
     sliding_catch_up(gains, s, 0.0)
     np.testing.assert_array_equal(s.phi, phi)
     np.testing.assert_array_equal(s.nu_filter.z, z)
+
+
+# -- the orientation block is the position block through L = V_max / omega_max ------------------
+
+def _unit_mass_run(gains, x_tilde0, ticks=120):
+    """The law on the decoupled unit mass of eq. (9) (xddot = u, held over each tick)."""
+    m, pos, ori = SPATIAL
+    state = SlidingState.create(m)
+    x, v = np.array(x_tilde0, dtype=float), np.zeros(m)
+    outs = []
+    for _ in range(ticks):
+        o = sliding_step(gains, state, x, v, DT, pos, ori)
+        outs.append(o)
+        x, v = x + v * DT + 0.5 * o.u * DT * DT, v + o.u * DT
+    return outs
+
+
+def test_an_orientation_move_is_the_position_move_it_stands_for():
+    """The principle of the orientation gains: with every orientation gain the position one
+    divided by L = V_max / omega_max [m/rad] and eq. (23)'s rates in length units, a turn of
+    d / L rad behaves exactly as a move of d m: nu, s, phi, k and u of the turning axis are
+    those of the moving axis over L, and the axes at rest mirror each other too."""
+    g = SlidingGains.from_table1(6, [0, 1, 2], [3, 4, 5])
+    L = sl.length_scale(g)
+    assert L == pytest.approx(0.381)
+    move = _unit_mass_run(g, [0.30, 0, 0, 0, 0, 0])
+    turn = _unit_mass_run(g, [0, 0, 0, 0.30 / L, 0, 0])
+    swap = [3, 4, 5, 0, 1, 2]  # position axis i <-> orientation axis i + 3
+    per_length = np.array([1, 1, 1, L, L, L])
+    for a, b in zip(move, turn, strict=True):
+        np.testing.assert_allclose(a.nu, b.nu[swap], rtol=1e-12)
+        for name in ('s', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u'):
+            np.testing.assert_allclose(getattr(a, name) * per_length,
+                                       getattr(b, name)[swap] * per_length[swap],
+                                       rtol=1e-10, atol=1e-12, err_msg=name)
+
+
+def test_the_paper_move_with_a_pitch_change_still_starts_outside_the_layer():
+    """0.30 m down with a 0.2 rad pitch change: the saturated turn (omega_max) counts as V_max
+    in eq. (23), not 2.6 V_max, so phi_Z(0) stays below s_Z(0) = V_max: a reaching phase is
+    left (with the rates in rad/s, phi_Z(0) was 0.46 m/s > 0.381)."""
+    g = SlidingGains.from_table1(3, [0, 1], [2])
+    out = sliding_step(g, SlidingState.create(3), [0.0, 0.30, 0.2], np.zeros(3), DT, [0, 1],
+                       [2])
+    assert abs(out.s[1]) == pytest.approx(V_MAX)
+    assert out.phi[1] < 0.6 * abs(out.s[1])
+    pure = sliding_step(g, SlidingState.create(3), [0.0, 0.30, 0.0], np.zeros(3), DT, [0, 1],
+                        [2])
+    assert out.phi[1] < 1.3 * pure.phi[1]  # the turn widens the layer by less than a third

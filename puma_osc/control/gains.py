@@ -24,12 +24,18 @@ than V_max, so the arm would start inside it, against the paper's report. ``from
 a value ten times smaller, 0.2 /in = 7.874 /m (phi at cruise ~ 0.15 m/s), which reproduces the
 reported behaviour (starts outside, enters the layer within a few hundredths of a second).
 
-Orientation axes (not in the paper's Table 1, which is for the position x2): every Table 1
-quantity that carries the length unit is carried over through the ratio omega_max / V_max, i.e.
-the orientation block behaves like the position block with 1 rad/s in the place of 0.381 m/s:
-alpha_0, alpha_1, eta, k_L and alpha_L are multiplied by omega_max / V_max [rad/m]
-(= 2.625 rad/m for omega_max = 1 rad/s). omega_max = 1 rad/s is about a fifth of the wrist
-joints' speed limits (QDOT_MAX ~ 5 rad/s), a modest tool rotation rate.
+Orientation axes (not in the paper's Table 1, which is for the position x2), one principle:
+the orientation block is the position block measured through the length scale
+L = V_max / omega_max [m/rad] (0.381 m/rad for omega_max = 1 rad/s): an angle theta stands for
+the length L theta. So every orientation gain is the position one divided by L (alpha_0, eta,
+k_L [rad/s^2], alpha_L [rad/s], alpha_1 [rad/m^2]), and eq. (23)'s |v(xdot)| takes the rates
+in length units, (xdot_position, L omega) (puma_osc.control.sliding). Then a turn of d / L rad
+runs exactly like a move of d m: the same nu, reaching time and layer width relative to its
+speed limit (test_control_sliding.py checks it), and a turn at omega_max widens the position
+block's layer as much as a second position axis at V_max would, not 2.6 times more as its
+number in rad/s would. (Numerically an orientation gain is then 2.6 times the position one;
+in length units they are equal.) omega_max = 1 rad/s is about a fifth of the wrist joints'
+speed limits (QDOT_MAX ~ 5 rad/s), a modest tool rotation rate.
 
 zeta_c = 1 (critical damping): the fastest second-order response that does not overshoot, so
 the filtered nudot (and with it uhat) never swings past the value it converges to.

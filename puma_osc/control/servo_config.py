@@ -61,32 +61,32 @@ SERVO_PARAMETERS = (
     Param('v_max', G.V_MAX, 'V_max [m/s] (Table 1: 15 in/s = 0.381 m/s)', lo=0.0, live=True),
     Param('omega_max', G.OMEGA_MAX, 'speed limit of the orientation block [rad/s] (not in the '
           'paper)', lo=0.0, live=True),
-    Param('alpha_0_position', G.ALPHA_0, 'alpha_0 of eq. (23) [m/s^2 | rad/s^2] (Table 1: '
-          '100 in/s^2) on the position axes', live=True),
-    Param('alpha_0_orientation', G.ALPHA_0 * _ROT, 'alpha_0 of eq. (23) [m/s^2 | rad/s^2] '
-          '(Table 1: 100 in/s^2) on the orientation axes', live=True),
-    Param('alpha_1_position', G.ALPHA_1, 'alpha_1 of eq. (23) [1/m] (Table 1: 2.0 /in; used '
-          '0.2 /in) on the position axes', live=True),
-    Param('alpha_1_orientation', G.ALPHA_1 * _ROT, 'alpha_1 of eq. (23) [1/m] (Table 1: '
-          '2.0 /in; used 0.2 /in) on the orientation axes', live=True),
+    Param('alpha_0_position', G.ALPHA_0, 'alpha_0 of eq. (23) on the position axes [m/s^2] '
+          '(Table 1: 100 in/s^2)', live=True),
+    Param('alpha_0_orientation', G.ALPHA_0 * _ROT, 'alpha_0 of eq. (23) on the orientation '
+          'axes [rad/s^2] (the position value / L, L = V_max / omega_max)', live=True),
+    Param('alpha_1_position', G.ALPHA_1, 'alpha_1 of eq. (23) on the position axes [1/m] '
+          '(Table 1: 2.0 /in; used 0.2 /in)', live=True),
+    Param('alpha_1_orientation', G.ALPHA_1 * _ROT, 'alpha_1 of eq. (23) on the orientation '
+          'axes [rad/m^2] (the position value / L)', live=True),
     Param('beta_0', G.TABLE1_BETA_0, 'beta_0, gain margin [-] (Table 1: 1.2)', lo=1.0,
           live=True),
     Param('g_0', G.TABLE1_G_0, 'g_0, gain estimate [-] (Table 1: 1.0)', lo=0.0, live=True),
-    Param('eta_position', G.ETA, 'eta of eq. (21) [m/s^2 | rad/s^2] (not in Table 1) on the '
-          'position axes', live=True),
-    Param('eta_orientation', G.ETA * _ROT, 'eta of eq. (21) [m/s^2 | rad/s^2] (not in '
-          'Table 1) on the orientation axes', live=True),
+    Param('eta_position', G.ETA, 'eta of eq. (21) on the position axes [m/s^2] (not in '
+          'Table 1)', live=True),
+    Param('eta_orientation', G.ETA * _ROT, 'eta of eq. (21) on the orientation axes [rad/s^2] '
+          '(the position value / L)', live=True),
     Param('omega_c', G.TABLE1_OMEGA_C, 'omega_c, cutoff of the nudot filter [rad/s] '
           '(Table 1: 20)', lo=0.0, live=True),
     Param('zeta_c', G.ZETA_C, 'damping ratio of the nudot filter [-]', lo=0.0, live=True),
-    Param('k_L_position', G.K_L, 'k_L of eq. (34) [m/s^2 | rad/s^2] (Table 1: 300 in/s^2) on '
-          'the position axes', live=True),
-    Param('k_L_orientation', G.K_L * _ROT, 'k_L of eq. (34) [m/s^2 | rad/s^2] (Table 1: '
-          '300 in/s^2) on the orientation axes', live=True),
-    Param('alpha_L_position', G.ALPHA_L, 'alpha_L of eq. (34) [m/s | rad/s] (Table 1: '
-          '2.9 in/s) on the position axes', live=True),
-    Param('alpha_L_orientation', G.ALPHA_L * _ROT, 'alpha_L of eq. (34) [m/s | rad/s] '
-          '(Table 1: 2.9 in/s) on the orientation axes', live=True),
+    Param('k_L_position', G.K_L, 'k_L of eq. (34) on the position axes [m/s^2] (Table 1: '
+          '300 in/s^2)', live=True),
+    Param('k_L_orientation', G.K_L * _ROT, 'k_L of eq. (34) on the orientation axes [rad/s^2] '
+          '(the position value / L)', live=True),
+    Param('alpha_L_position', G.ALPHA_L, 'alpha_L of eq. (34) on the position axes [m/s] '
+          '(Table 1: 2.9 in/s)', live=True),
+    Param('alpha_L_orientation', G.ALPHA_L * _ROT, 'alpha_L of eq. (34) on the orientation '
+          'axes [rad/s] (the position value / L)', live=True),
     # --- PD baselines ---
     Param('kv', 35.0, 'k_v of eqs. (13), (14) [1/s] (equal bandwidth: lambda)', lo=0.0,
           live=True),

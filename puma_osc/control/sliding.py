@@ -43,8 +43,12 @@ Readings of the garbled transcription follow shared/reference/paper-notes.md:
       move overshoots by 0.66 mm (none with the filter on nudot, which brakes early instead).
   SlidingOutput.nu_dot is nu^2 sigma_f (what uhat uses), nu_dot_raw is nu^2 sigma.
   ``SlidingGains.filter_on`` = 'nu_dot' or 'none' selects the other placements (for comparison).
-* eps (23) = alpha_0 + alpha_1 |v(xdot)|, |v| the Euclidean norm of the velocity products of
-  eq. (6); computed without forming v: |v|^2 = ((sum xdot_j^2)^2 + sum xdot_j^4) / 2.
+* eps (23) = alpha_0 + alpha_1 |v(xdot_L)|, |v| the Euclidean norm of the velocity products of
+  eq. (6), computed without forming v: |v|^2 = ((sum xdot_j^2)^2 + sum xdot_j^4) / 2. The rates
+  are taken in length units, xdot_L = (xdot_position, L omega) with L = V_max / omega_max
+  [m/rad]: one principle for the orientation block (``puma_osc.control.gains``), so that an
+  orientation rate counts as much as the position speed it stands for (1 rad/s = V_max at
+  omega_max = 1 rad/s), not 2.6 times more as its number in rad/s would.
 * k_d (31)-(32): k with xdot replaced by the desired velocity -lambda nu x~ (uhat is the same).
 * phi (28), integrated exactly over each step with k_d held (both branches relax towards the
   same equilibrium beta_0 k_d / lambda, at the rate lambda / beta_0^2 from above and lambda
@@ -213,6 +217,18 @@ def velocity_products_norm(xdot: np.ndarray) -> float:
     return math.sqrt(0.5 * (total * total + float(sq.dot(sq))))
 
 
+def length_scale(gains) -> float:
+    """L = V_max / omega_max [m/rad]: the length one radian of the orientation block stands
+    for (the principle of ``puma_osc.control.gains``)."""
+    return float(gains.v_max) / float(gains.omega_max)
+
+
+def length_scaled_rates(xdot: np.ndarray, layout: AxisLayout, scale: float) -> np.ndarray:
+    """xdot_L = (xdot on the position axes, L xdot on the orientation axes) [m/s]: the rates in
+    length units whose velocity products eq. (23) bounds."""
+    return np.where(layout.orientation_mask, xdot * scale, xdot)
+
+
 def uncertainty_bound(alpha_0, alpha_1, v_norm: float) -> np.ndarray:
     """eps = alpha_0 + alpha_1 |v(xdot)| (23), per axis [m/s^2 | rad/s^2]."""
     return alpha_0 + alpha_1 * v_norm
@@ -376,6 +392,7 @@ class _StepConstants:
     b1: float
     v_max: float
     omega_max: float
+    length_scale: float  # L = V_max / omega_max [m/rad]                (23) reading
     margin: float  # beta_0 - 1                                          (22)
     inv_g0: float  # 1 / g_0                                             (35)
     per_m: dict  # m -> per-axis float lists (``_axis_constants``)
@@ -414,7 +431,8 @@ def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
             filter_on=gains.filter_on, boundary_layer=gains.switching == 'boundary_layer',
             a00=a00, a01=a01, a10=a10, a11=a11, b0=float(lp.bd[0, 0]), b1=float(lp.bd[1, 0]),
             v_max=float(gains.v_max), omega_max=float(gains.omega_max),
-            margin=float(gains.beta_0) - 1.0, inv_g0=1.0 / float(gains.g_0), per_m={})
+            length_scale=length_scale(gains), margin=float(gains.beta_0) - 1.0,
+            inv_g0=1.0 / float(gains.g_0), per_m={})
     return c
 
 
@@ -542,8 +560,11 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     # |v(xdot)| and |v(xdot_d)| = |v(lam nu x~)| for k (22)-(23) and k_d (31)-(32).
     block = layout.block_tuple
     lnx = [lam[i] * (nu_o if block[i] else nu_p) * xt[i] for i in range(m)]
-    v_norm = _products_norm_floats(xd)
-    v_norm_d = _products_norm_floats(lnx)
+    # the rates in length units (eq. 23 reading): orientation rates times L = V_max / omega_max
+    scale = c.length_scale
+    v_norm = _products_norm_floats([xd[i] * scale if block[i] else xd[i] for i in range(m)])
+    v_norm_d = _products_norm_floats([lnx[i] * scale if block[i] else lnx[i]
+                                      for i in range(m)])
     dv = v_norm - v_norm_d
     phi_prev = None if first else state.phi.tolist()
     margin, inv_g0, boundary = c.margin, c.inv_g0, c.boundary_layer

@@ -32,8 +32,10 @@ Readings and choices (paper-notes.md; the printed eqs. are garbled):
 * Eq. (24) as printed bounds the whole vector with products of 2-norms, ||Lambda^-1|| ||p~||
   and ||Lambda^-1|| ||Pi~||: reported as ``alpha_0_eq24``, ``alpha_1_eq24`` (SI, mixed units).
   What eq. (22) needs is a bound of each |eps_i|, and
-  |eps_i| <= |(Lambda^-1 p~)_i| + ||(Lambda^-1 Pi~)_i,:||_2 |v(xdot)|
-  (Cauchy-Schwarz, with |v| the Euclidean norm of eq. 6's products as the servo computes it);
+  |eps_i| <= |(Lambda^-1 p~)_i| + ||(Lambda^-1 Pi~ T)_i,:||_2 |v(xdot_L)|
+  (Cauchy-Schwarz, with |v| the Euclidean norm of eq. 6's products of the rates in length units
+  xdot_L = (xdot_p, L omega), L = V_max / omega_max, as the servo computes it: v(xdot) =
+  T v(xdot_L) with T = diag(L^-n), n the number of orientation rates in each product);
   ``alpha_0_axis``, ``alpha_1_axis`` are these per-axis maxima over the grid. They satisfy
   eq. (24)'s inequalities too (||Lambda^-1 p~|| <= ||Lambda^-1|| ||p~||) and are the values
   the gains are set from (per block: the largest over the block's axes).
@@ -71,7 +73,7 @@ from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.goals import solve_ik
 from puma_osc.core.model import ModelOptions, build_model, mass_matrix
-from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.core.opspace import OperationalSpaceModel, pair_indices
 
 # -- the task's workspace and the model error ---------------------------------------------
 
@@ -188,6 +190,8 @@ class BoundsModels:
         c = error.orientation_scale
         self.S = np.diag([1.0, 1.0, c])
         self.S_inv = np.diag([1.0, 1.0, 1.0 / c])
+        # v(xdot) = T v(xdot_L): each product of eq. (6) divided by L per orientation rate in it
+        self.T = np.diag([c ** -((j >= 2) + (k >= 2)) for j, k in pair_indices(3)])
         self.coulomb = np.maximum(robot.JOINT_COULOMB_POS, np.abs(robot.JOINT_COULOMB_NEG))
 
     def lagged_point(self, x: np.ndarray) -> np.ndarray:
@@ -208,7 +212,7 @@ class BoundsModels:
         Gm = np.linalg.solve(Lam, est.Lambda)
         eps0 = np.linalg.solve(Lam, est.p - tru.p)
         Pi_err = est.Pi - tru.Pi
-        eps1 = np.linalg.solve(Lam, Pi_err)
+        eps1 = np.linalg.solve(Lam, Pi_err) @ self.T
         lam_inv_norm = 1.0 / float(np.linalg.eigvalsh(Lam)[0])  # ||Lambda^-1||_2, SPD
         a = self.truth.active
         friction = np.zeros(3)
