@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from puma_osc.control import filters
 from puma_osc.control.filters import (
     LowPassState,
     design_lowpass,
@@ -123,3 +124,31 @@ def test_copy_is_independent():
     other = state.copy()
     lowpass_step(d, other, np.ones(1))
     assert state.y[0] == 0.0 and other.y[0] > 0.0
+
+
+@pytest.mark.parametrize('zeta', (0.5, 0.7071, 1.0, 1.5))
+def test_natural_frequency_puts_the_minus_3_db_point_at_the_cutoff(zeta):
+    """|H(j omega_c)| = 1 / sqrt(2) for H = w^2 / (s^2 + 2 zeta w s + w^2), w from
+    natural_frequency(omega_c, zeta); for zeta = 1, w = omega_c / sqrt(sqrt(2) - 1)."""
+    w = filters.natural_frequency(20.0, zeta)
+    s = 20.0j
+    assert abs(w * w / (s * s + 2 * zeta * w * s + w * w)) == pytest.approx(2 ** -0.5,
+                                                                            rel=1e-12)
+    if zeta == 1.0:
+        assert w == pytest.approx(20.0 / math.sqrt(math.sqrt(2) - 1), rel=1e-12)
+
+
+def test_the_laws_filter_has_its_minus_3_db_point_at_table_1s_omega_c():
+    """The paper calls omega_c the cutoff: the discrete filter the sliding law runs (exact
+    zero-order hold at 100 Hz, output one hold ahead) passes 1 / sqrt(2) at omega_c = 20 rad/s
+    (within the 1 % the hold's sinc costs there; it was 0.5 when omega_c was the natural
+    frequency)."""
+    from puma_osc.control import sliding
+    from puma_osc.control.gains import SlidingGains
+    g = SlidingGains.from_table1(3, [0, 1], [2])
+    c = sliding._step_constants(g, DT)
+    Ad = np.array([[c.a00, c.a01], [c.a10, c.a11]])
+    bd = np.array([c.b0, c.b1])
+    z = np.exp(1j * g.omega_c * DT)
+    gain = abs(z * np.linalg.solve(z * np.eye(2) - Ad, bd)[0])  # y_k = z_{k+1}[0]
+    assert gain == pytest.approx(2 ** -0.5, rel=0.01)

@@ -185,7 +185,9 @@ def _kinematic_approach(gains, n=150):
 
 def test_filter_output_is_continuous_through_the_switch():
     """At lambda |x~| = V_max sigma = nudot / nu^2 steps from lambda to 0; the filtered sigma
-    moves by < 10 % of that per tick, and uhat by < 5 % of its unfiltered step lambda V_max."""
+    moves by < 15 % of that per tick (a filter with its -3 dB point at omega_c = 20 rad/s, i.e.
+    a natural frequency of 31 rad/s, at 100 Hz), and uhat by < 5 % of its unfiltered step
+    lambda V_max."""
     g = _gains()
     outs = _kinematic_approach(g)
     nu2 = np.array([o.nu[1] ** 2 for o in outs])
@@ -193,7 +195,7 @@ def test_filter_output_is_continuous_through_the_switch():
     sigma_f = np.array([o.nu_dot[1] for o in outs]) / nu2
     u_hat = np.array([o.u_hat[1] for o in outs])
     assert np.abs(np.diff(sigma)).max() == pytest.approx(35.0, rel=1e-9)
-    assert np.abs(np.diff(sigma_f)).max() < 0.1 * 35.0
+    assert np.abs(np.diff(sigma_f)).max() < 0.15 * 35.0
     assert np.abs(np.diff(u_hat)).max() < 0.05 * 35.0 * V_MAX
     # Without the filter, uhat steps by lambda V_max at the switch.
     u_hat_raw = np.array([o.u_hat[1] for o in _kinematic_approach(_gains(filter_on='none'))])
@@ -391,7 +393,8 @@ def test_step_filter_equals_lowpass_step_over_a_run(layout, filter_on):
     lam = np.linspace(8.0, 12.0, m)  # per axis: the position block's |lambda x~| mixes them
     g = _gains(layout, filter_on=filter_on, lam=lam)
     lay = axis_layout(m, pos, ori)
-    design = filters.design_lowpass(g.omega_c, g.zeta_c, DT)
+    design = filters.design_lowpass(filters.natural_frequency(g.omega_c, g.zeta_c), g.zeta_c,
+                                    DT)
     rng = np.random.default_rng(11)
     state = SlidingState.create(m)
     ref = None
@@ -533,7 +536,8 @@ def test_a_catch_up_integrates_the_held_inputs_over_dt_plus_delta(filter_on, del
     assert np.any(before.phi != phi_eq)
     np.testing.assert_allclose(state.phi, phi_eq + (before.phi - phi_eq) * np.exp(-rate * t),
                                rtol=1e-13)
-    lp = filters.design_lowpass(gains.omega_c, gains.zeta_c, t)
+    lp = filters.design_lowpass(filters.natural_frequency(gains.omega_c, gains.zeta_c),
+                                gains.zeta_c, t)
     np.testing.assert_allclose(state.nu_filter.z, lp.Ad @ before.nu_filter.z + lp.bd * u,
                                rtol=1e-12, atol=1e-14)
 

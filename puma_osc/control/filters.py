@@ -3,10 +3,17 @@
 The paper (section 3, after eq. 32) removes the discontinuities of the command at
 lambda |x~| = V_max "by using a second order digital filter with an adequate cutoff frequency
 omega_c"; the damping ratio is not given (``SlidingGains.zeta_c``). Continuous filter, unit DC
-gain, natural frequency omega_c [rad/s], damping ratio zeta [-]:
+gain, natural frequency w [rad/s], damping ratio zeta [-]:
 
-    yddot + 2 zeta omega_c ydot + omega_c^2 y = omega_c^2 u,    z = (y, ydot),
-    zdot = A z + b u,   A = [[0, 1], [-w^2, -2 zeta w]],   b = [0, w^2]   (w = omega_c).
+    yddot + 2 zeta w ydot + w^2 y = w^2 u,    z = (y, ydot),
+    zdot = A z + b u,   A = [[0, 1], [-w^2, -2 zeta w]],   b = [0, w^2].
+
+The paper's omega_c is a cutoff frequency, so the law takes it as the -3 dB frequency of the
+filter, |H(j omega_c)| = 1 / sqrt(2), and the natural frequency follows from the damping
+(``natural_frequency``): w = omega_c / r with
+r^2 = (2 - 4 zeta^2 + sqrt((4 zeta^2 - 2)^2 + 4)) / 2, i.e.
+w = omega_c / sqrt(sqrt(2) - 1) = 1.554 omega_c for zeta = 1 (31.1 rad/s for Table 1's
+20 rad/s). The functions below take the natural frequency.
 
 With u held constant over a step dt (zero-order hold), z(t + dt) = Ad z(t) + bd u exactly, with
 Ad = e^{A dt} and, because the equilibrium for a constant u is z = (u, 0),
@@ -72,6 +79,17 @@ def transition_entries(omega_c: float, zeta: float, t: float) -> tuple:
         c, S = math.cosh(wd * t), math.sinh(wd * t) / wd
     e = math.exp(-s * t)
     return e * (c + s * S), e * S, e * (-w * w * S), e * (c - s * S)
+
+
+def natural_frequency(cutoff: float, zeta: float) -> float:
+    """The natural frequency w [rad/s] whose filter (module docstring) has its -3 dB point at
+    ``cutoff`` [rad/s] with damping ``zeta``: |H(j cutoff)| = 1 / sqrt(2)."""
+    if not (math.isfinite(cutoff) and cutoff > 0.0 and math.isfinite(zeta) and zeta > 0.0):
+        raise ConfigError(f'expected a finite cutoff > 0 [rad/s] and damping > 0, got '
+                          f'{cutoff!r}, {zeta!r}')
+    b = 4.0 * zeta * zeta - 2.0
+    r = math.sqrt((-b + math.sqrt(b * b + 4.0)) / 2.0)
+    return cutoff / r
 
 
 @lru_cache(maxsize=32)

@@ -65,7 +65,12 @@ import math
 
 import numpy as np
 
-from puma_osc.control.filters import LowPassState, design_lowpass, transition_entries
+from puma_osc.control.filters import (
+    LowPassState,
+    design_lowpass,
+    natural_frequency,
+    transition_entries,
+)
 from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
@@ -425,7 +430,8 @@ def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
     if c is None:
         if len(_CONSTANTS) >= _CONSTANTS_MAX:
             _CONSTANTS.clear()
-        lp = design_lowpass(gains.omega_c, gains.zeta_c, float(dt))
+        lp = design_lowpass(natural_frequency(gains.omega_c, gains.zeta_c), gains.zeta_c,
+                            float(dt))  # omega_c is the -3 dB cutoff (filters.py)
         (a00, a01), (a10, a11) = lp.Ad.tolist()
         c = _CONSTANTS[key] = _StepConstants(
             filter_on=gains.filter_on, boundary_layer=gains.switching == 'boundary_layer',
@@ -644,7 +650,8 @@ def sliding_catch_up(gains: SlidingGains, state: SlidingState, delta: float):
             phi[i] = p_eq + (p - p_eq) * math.exp(-rate * delta)
         state.phi = np.array(phi)
     if gains.filter_on != 'none':
-        a00, a01, a10, a11 = transition_entries(float(gains.omega_c), float(gains.zeta_c), delta)
+        w = natural_frequency(float(gains.omega_c), float(gains.zeta_c))
+        a00, a01, a10, a11 = transition_entries(w, float(gains.zeta_c), delta)
         (y_p, y_o), (yd_p, yd_o) = state.nu_filter.z.tolist()
         u_p, u_o = state.filter_input
         # z <- Ad(delta) z + (I - Ad(delta)) [1, 0]^T u: the equilibrium of input u is (u, 0)
