@@ -35,8 +35,8 @@ servo:
     g_0: 1.0                       # g_0, gain estimate [-]            Table 1: 1.0
     eta_position: 0.1              # eta [m/s^2]                       not in Table 1 (ours)
     eta_orientation: 0.26246719160104987     # [rad/s^2]              (0.1 x 2.625)
-    omega_c: 20.0                  # omega_c [rad/s], nudot filter     Table 1: 20.0 rad/sec
-    zeta_c: 1.0                    # [-] its damping ratio             not given (ours: critical)
+    omega_c: 20.0                  # omega_c [rad/s], -3 dB cutoff     Table 1: 20.0 rad/sec
+    zeta_c: 1.0                    # [-] the filter's damping ratio    not given (ours: critical)
     k_L_position: 7.62             # k_L [m/s^2]                       Table 1: 300.0 in/s^2
     k_L_orientation: 20.0          # [rad/s^2]                         (7.62 x 2.625)
     alpha_L_position: 0.07366      # alpha_L [m/s]                     Table 1: 2.9 in/s

@@ -17,12 +17,12 @@ import numpy as np  # noqa: E402
 
 DPI = 120
 COLORS = {'sliding': '#1f77b4', 'velocity_pd': '#2ca02c', 'pd': '#d62728',
-          'sliding_sgn': '#ff7f0e', 'sliding_table1': '#9467bd'}
+          'sliding_sgn': '#ff7f0e', 'sliding_defaults': '#9467bd'}
 LABELS = {'sliding': 'sliding, gains from the bounds', 'velocity_pd': 'velocity PD (14)',
           'pd': 'PD (13)', 'sliding_sgn': 'sliding with sgn(s) (20)',
-          'sliding_table1': 'sliding, Table 1 gains'}
+          'sliding_defaults': 'sliding, servo defaults'}
 STYLES = {'sliding': '-', 'velocity_pd': '--', 'pd': '-', 'sliding_sgn': '-',
-          'sliding_table1': '-.'}
+          'sliding_defaults': '-.'}
 FLOOR_MM = 1e-3
 """[mm] floor of the logarithmic length axes (a value of 0 is drawn there)."""
 

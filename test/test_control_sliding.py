@@ -387,7 +387,7 @@ def test_step_equals_the_composition_of_the_equation_functions():
 @pytest.mark.parametrize('filter_on', ['sigma', 'nu_dot'])
 @pytest.mark.parametrize('layout', [PLANAR, SPATIAL], ids=['planar', 'spatial'])
 def test_step_filter_equals_lowpass_step_over_a_run(layout, filter_on):
-    """Over 40 ticks the fused nudot filter equals filters.lowpass_step on block_scaling's
+    """Over 40 ticks the fused switch filter equals filters.lowpass_step on block_scaling's
     sigma (or nu^2 sigma), with per-axis lambda: nu_dot, nu_dot_raw and u_hat agree."""
     m, pos, ori = layout
     lam = np.linspace(8.0, 12.0, m)  # per axis: the position block's |lambda x~| mixes them

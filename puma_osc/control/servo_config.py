@@ -76,9 +76,12 @@ SERVO_PARAMETERS = (
           'Table 1)', live=True),
     Param('eta_orientation', G.ETA * _ROT, 'eta of eq. (21) on the orientation axes [rad/s^2] '
           '(the position value / L)', live=True),
-    Param('omega_c', G.TABLE1_OMEGA_C, 'omega_c, cutoff of the nudot filter [rad/s] '
-          '(Table 1: 20)', lo=0.0, live=True),
-    Param('zeta_c', G.ZETA_C, 'damping ratio of the nudot filter [-]', lo=0.0, live=True),
+    Param('omega_c', G.TABLE1_OMEGA_C, 'omega_c, the -3 dB cutoff of the second-order filter '
+          'that smooths the velocity-saturation switch [rad/s] (Table 1: 20; natural frequency '
+          '1.554 omega_c at zeta_c = 1; it acts on sigma = nudot / nu^2, our placement)', lo=0.0,
+          live=True),
+    Param('zeta_c', G.ZETA_C, 'damping ratio of the switch filter [-] (not in the paper; '
+          'ours: critical)', lo=0.0, live=True),
     Param('k_L_position', G.K_L, 'k_L of eq. (34) on the position axes [m/s^2] (Table 1: '
           '300 in/s^2)', live=True),
     Param('k_L_orientation', G.K_L * _ROT, 'k_L of eq. (34) on the orientation axes [rad/s^2] '

@@ -501,7 +501,7 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
 
     Args:
         gains: SlidingGains.
-        state: SlidingState of this motion (phi, the nudot filter); updated in place.
+        state: SlidingState of this motion (phi, the switch filter); updated in place.
         x_tilde: x - x_goal (m,) [m | rad] (angles wrapped).
         xdot: (m,) [m/s | rad/s].
         dt: servo period [s]: the filter and phi are advanced over it, holding this tick's

@@ -53,12 +53,13 @@ Readings and choices (paper-notes.md; the printed eqs. are garbled):
 * G's off-diagonal part (``coupling``): eq. (22) treats each axis as a scalar system with a gain
   in [sigma_min, sigma_max]. It is reported, not bounded away.
 
-Beyond the model: the second-order filter the paper places on nudot (here on sigma, see
-puma_osc.control.sliding) deliberately makes uhat differ from the exact -d/dt(lambda nu x~) at
-the switch lambda |x~| = V_max. That difference enters sdot exactly like an eps, although the
-model is exact. ``filter_allowance`` finds, on the exact unit mass of eq. (9) (G = I, eps = 0,
-the servo's zero-order hold), the smallest addition to alpha_0 that keeps s inside the boundary
-layer through the switch; ``servo_gains`` adds it.
+Beyond the model: the paper's second-order filter that removes the discontinuity of the command
+at the velocity-saturation switch (the paper does not say where it sits; here it acts on sigma
+= nudot / nu^2, see puma_osc.control.sliding) deliberately makes uhat differ from the exact
+-d/dt(lambda nu x~) at the switch lambda |x~| = V_max. That difference enters sdot exactly like
+an eps, although the model is exact. ``filter_allowance`` finds, on the exact unit mass of eq.
+(9) (G = I, eps = 0, the servo's zero-order hold), the smallest addition to alpha_0 that keeps
+s inside the boundary layer through the switch; ``servo_gains`` adds it.
 """
 
 from dataclasses import dataclass, field, replace
@@ -369,7 +370,7 @@ def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float
 
 def filter_allowance(gains: G.SlidingGains, safety: float = 1.2, hi: float = 20.0,
                      tol: float = 1e-3) -> float:
-    """The share of alpha_0 [m/s^2] the nudot filter needs although the model is exact
+    """The share of alpha_0 [m/s^2] the switch filter needs although the model is exact
     (module docstring): ``safety`` times the smallest a >= 0 such that the sliding law with
     alpha_0 + a on the position axes (orientation: + a omega_max / V_max, the conversion of
     puma_osc.control.gains) keeps every |s_i| <= phi_i after the entry on the exact unit mass

@@ -1,7 +1,7 @@
 """``python -m puma_osc.tools.robustness``: the robustness study of issue 6, end to end.
 
     python -m puma_osc.tools.robustness [--out results/robustness] [--scenarios NAME ...]
-        [--controllers C ...] [--domain-id N] [--reuse] [--no-table1] [--safety F]
+        [--controllers C ...] [--domain-id N] [--reuse] [--no-defaults] [--safety F]
 
 For every scenario of config/scenarios (``SCENARIOS``: the exact model, unknown payloads of
 0.5 to 2.5 kg, link masses 20 % low and high, rotor inertia missing, unmodelled friction, the
@@ -14,9 +14,9 @@ dynamics at 10, 25, 50 (= the exact-model run) and 100 Hz, and all errors at onc
 2. runs ``bringup --experiment paper --mode lockstep --controllers sliding velocity_pd pd
    sliding_sgn`` on it (one bringup per scenario, every controller in it), bags in
    OUT/bags/NAME/bags/;
-3. runs sliding once more with the servo's own Table 1 gains (``TABLE1_VARIANT``, label
-   sliding_table1; skipped with --no-table1): the same law inside the bounds where Table 1's
-   values exceed the model error, outside them where they do not;
+3. runs sliding once more with the servo's default gains (``DEFAULTS_VARIANT``, label
+   sliding_defaults: Table 1 with alpha_1 = 0.2 /in; skipped with --no-defaults): the same law
+   inside the bounds where those values exceed the model error, outside them where they do not;
 4. analyses each bag (``puma_osc.core.analysis.run_metrics``) and adds the robustness metrics of
    ``robustness_metrics``.
 
@@ -52,8 +52,9 @@ SCENARIOS = ('nominal', 'payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_
              'mass_low', 'mass_high', 'no_rotor_inertia', 'friction', 'rate_10hz',
              'rate_25hz', 'rate_100hz', 'all_errors')
 CONTROLLERS = ('sliding', 'velocity_pd', 'pd', 'sliding_sgn')
-TABLE1_VARIANT = 'sliding_table1'
-"""The extra run of every scenario: sliding with the servo's Table 1 gains (config/servo.yaml),
+DEFAULTS_VARIANT = 'sliding_defaults'
+"""The extra run of every scenario: sliding with the servo's default gains (config/servo.yaml:
+Table 1 with alpha_1 = 0.2 /in, not Table 1's printed 2.0 /in),
 i.e. without the bounds tool - inside the bounds where they exceed the model error, outside them
 where they do not."""
 EXPERIMENT = 'paper'
@@ -248,13 +249,13 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
                     "with the servo's Table 1 gains\n")
             yaml.safe_dump({k: v for k, v in doc.items() if k != 'servo_by_controller'}, f,
                            sort_keys=False)
-        bag_of[TABLE1_VARIANT] = tdir / 'bags' / 'sliding'
-        labels[TABLE1_VARIANT] = 'sliding'
-        if not (reuse and (bag_of[TABLE1_VARIANT] / 'metadata.yaml').exists()):
+        bag_of[DEFAULTS_VARIANT] = tdir / 'bags' / 'sliding'
+        labels[DEFAULTS_VARIANT] = 'sliding'
+        if not (reuse and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists()):
             say('    sliding with the Table 1 gains:')
             for attempt in ('bringup.log', 'bringup-retry.log'):
                 _, failed = _bringup(t1_file, tdir, ['sliding'], domain_id, tdir / attempt, say)
-                if failed is None and (bag_of[TABLE1_VARIANT] / 'metadata.yaml').exists():
+                if failed is None and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists():
                     break
             ran = True
     timing = sdir / 'timing.json'
@@ -435,7 +436,7 @@ FIGURE_CAPTIONS = {
     'torques_sgn_vs_layer': 'Joint torques of sgn(s) against the boundary layer, exact model '
     '(right: a zoom on the cruise).',
     'sliding_surface_layer': "s_Z and the boundary layer +-phi_Z: the bounds' gains (shaded) and "
-    "Table 1's (dashed). At the nu switch (t ~ 0.8 s) the nudot filter's lag pushes s towards "
+    "Table 1's (dashed). At the nu switch (t ~ 0.8 s) the switch filter's lag pushes s towards "
     "-phi; Table 1's layer is reached there (payload_0.5kg, mass_low, rate_10hz), the bounds' is "
     'not.',
     'path_deviation_overview': 'Path deviation of every law in every scenario.',
@@ -478,7 +479,7 @@ def findings(results) -> list:
                 f'{np.degrees(_get(results, name, c, "start_theta_offset_rad")):.2g} deg while '
                 'the servo held the start pose before the goal')
 
-    t1 = TABLE1_VARIANT
+    t1 = DEFAULTS_VARIANT
     pd_devs = [1e3 * r['runs']['pd']['path_deviation_max_m'] for r in results
                if (r['runs'].get('pd') or {}).get('path_deviation_max_m') is not None]
     pd_lo, pd_hi = (f'{min(pd_devs):.0f}', f'{max(pd_devs):.0f}') if pd_devs else ('?', '?')
@@ -486,7 +487,7 @@ def findings(results) -> list:
     amplify = f'{1 / g0:.0f}' if g0 else '?'
 
     left = [r['name'] for r in results
-            if (r['runs'].get(TABLE1_VARIANT) or {}).get('stays_in_boundary_layer_after_entry')
+            if (r['runs'].get(DEFAULTS_VARIANT) or {}).get('stays_in_boundary_layer_after_entry')
             is False]
     stays = [r['name'] for r in results
              if (r['runs'].get('sliding') or {}).get('stays_in_boundary_layer_after_entry')]
@@ -507,7 +508,7 @@ def findings(results) -> list:
         f'* **Inside its bounds the boundary layer holds.** With the gains of the bounds tool, '
         f's stayed in the layer after entry in {len(stays)} of {len(results)} scenarios and '
         'every final error was within phi/lambda. With Table 1 gains it left the layer in '
-        f'{", ".join(left) or "none"}: at the nu switch the nudot filter deliberately lags the '
+        f'{", ".join(left) or "none"}: at the nu switch the switch filter deliberately lags the '
         'exact uhat (by up to lambda V_max = 13 m/s^2), and that adds to the model error.',
         f'* **What the bounds say.** On the exact model (50 Hz: the estimate is up to 10 ms old) '
         f'the model part of alpha_0 is {b("nominal", "alpha_0_axis", 1)} m/s^2 on Z, but the '
@@ -604,7 +605,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures):
              'V_max = 0.381 m/s, planar, joints 2, 3, 5), lockstep, every scenario of '
              'config/scenarios with every controller; sliding and sliding_sgn with the gains the '
              'bounds tool (`bounds SCENARIO`) derives for the scenario, and sliding once more '
-             'with the Table 1 gains of config/servo.yaml (sliding_table1). Wall time: '
+             'with the Table 1 gains of config/servo.yaml (sliding_defaults). Wall time: '
              f'{runs_wall / 60:.1f} min of lockstep runs (bringup, summed over the scenarios), '
              f'{wall_s / 60:.1f} min for this invocation (with --reuse it only redraws).', '',
              'Columns: path dev. = largest distance of the task point from the straight '
@@ -629,7 +630,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures):
               'm/rad; alpha per axis = max over the grid of |(Lambda^-1 p~)_i| [m/s^2, rad/s^2] '
               'and ||(Lambda^-1 Pi~)_i|| [1/m, rad/m^2]; friction d = worst-case |(Lambda^-1 '
               'J^-T tau_f)_i| at V_max (a disturbance, not part of eps). alpha_0 set = model + '
-              "friction + the nudot filter's share (puma_osc.core.bounds).", ''] \
+              "friction + the switch filter's share (puma_osc.core.bounds).", ''] \
         + bounds_rows(results)
     lines += ['', '## Figures', '']
     for p in figures:
@@ -643,7 +644,7 @@ def draw(out: Path, results, kept) -> list:
     """The figures of the study (module docstring); kept: scenario -> controller -> series."""
     from puma_osc import robustness_plots as P
     figs = []
-    ctrls = [c for c in (*CONTROLLERS, TABLE1_VARIANT) if any(c in r['runs'] for r in results)]
+    ctrls = [c for c in (*CONTROLLERS, DEFAULTS_VARIANT) if any(c in r['runs'] for r in results)]
     by_name = {r['name']: r for r in results}
     payload = [(n, by_name[n]['model_error']['plant_payload_kg']) for n in
                ('nominal', 'payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_2.5kg')
@@ -695,7 +696,7 @@ def draw(out: Path, results, kept) -> list:
     for n in SURFACE_PANELS:
         if n in kept and 'sliding' in kept[n]:
             panels[n] = {}
-            for c in ('sliding', TABLE1_VARIANT):
+            for c in ('sliding', DEFAULTS_VARIANT):
                 if c not in kept[n]:
                     continue
                 s = kept[n][c]
@@ -729,10 +730,10 @@ def main(argv=None) -> int:
     ap.add_argument('--controllers', nargs='+', default=list(CONTROLLERS), metavar='C')
     ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: random in 1..100)')
     ap.add_argument('--reuse', action='store_true', help='reuse existing bags (redraw only)')
-    ap.add_argument('--no-table1', action='store_true',
-                    help='skip the extra sliding run with the Table 1 gains')
+    ap.add_argument('--no-defaults', action='store_true',
+                    help="skip the extra sliding run with the servo's default gains")
     ap.add_argument('--safety', type=float, default=1.2,
-                    help="factor on the nudot filter's share of alpha_0 (bounds --safety)")
+                    help="factor on the switch filter's share of alpha_0 (bounds --safety)")
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -752,7 +753,7 @@ def main(argv=None) -> int:
               flush=True)
         try:
             info, series = run_scenario(name, out, ns.controllers, domain, ns.reuse, ns.safety,
-                                        workspace, table1=not ns.no_table1)
+                                        workspace, table1=not ns.no_defaults)
         except Exception as e:  # noqa: BLE001 - one scenario's failure is reported, not fatal
             print(f'    FAILED: {type(e).__name__}: {e}', flush=True)
             results.append({'name': name, 'error': f'{type(e).__name__}: {e}', 'runs': {},
