@@ -108,6 +108,9 @@ def record_inputs(seconds_per_move: float = 2.0):
         goal_list = [x0 - np.array([0.0, MOVE, 0.0]), x0]
         ticks_per_move = int(seconds_per_move * NS / SERVO_PERIOD_NS)
         inputs, dyn = [], None
+        sent = []
+        publish = servo.torque_pub.publish
+        servo.torque_pub.publish = lambda msg: (sent.append(msg), publish(msg))
         for k in range(ticks_per_move * len(goal_list)):
             s = plant.state()
             js = joint_state_msg(_stamp(k * SERVO_PERIOD_NS), s.q, s.qdot, s.effort)
@@ -120,9 +123,10 @@ def record_inputs(seconds_per_move: float = 2.0):
                 servo._on_goal(goal)
             servo._tick(js, dyn)
             inputs.append((js, dyn, goal))
-            plant.set_command(np.array(servo.last_torque_msg.effort))
+            if sent:
+                plant.set_command(np.array(sent[-1].effort))
             plant.step(10)
-        return inputs, servo.goal_seq
+        return inputs, servo.desk.goal_seq
     finally:
         plant.close()
         servo.destroy_node()
