@@ -22,3 +22,5 @@ sim:
     max_catch_up_s: 0.02          # realtime: later than this, drop the lag (overrun) [s]
     report_period_s: 5.0          # status line (RTF, overruns, counters) every .. wall [s]
     reject_log_period_s: 1.0      # at most one log line per rejection reason per .. [s]
+    start_subscribers: 0          # start gate: first publish once /joint_states has .. matched
+                                  #   subscriptions (bringup: its recorder and nodes) [-]; 0 = off

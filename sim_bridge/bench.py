@@ -16,7 +16,6 @@ import os
 from pathlib import Path
 import random
 import re
-import sys
 import tempfile
 import time
 
@@ -25,6 +24,7 @@ import pinocchio as pin
 
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
+from puma_osc.paths import executable
 from puma_osc.tools.bringup import Process
 from sim_bridge.core.plant import Plant, PlantOptions
 
@@ -92,8 +92,8 @@ class _Graph:
 
 
 def _start_sim(args, env, log_path: Path) -> Process:
-    exe = Path(sys.executable).parent / 'sim'
-    return Process(log_path.stem, [str(exe), '--ros-args'] + args, env, log_path.parent)
+    return Process(log_path.stem, [*executable('sim'), '--ros-args'] + args, env,
+                   log_path.parent)
 
 
 def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):

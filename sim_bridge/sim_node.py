@@ -28,6 +28,14 @@ Clock modes (parameter ``clock_mode``):
   the first answer it waits for ever (the arm is braked), so the stream does not depend on
   how long the controllers take to start.
 
+Start gate: with ``start_subscribers`` N > 0 the node publishes nothing on ``/joint_states``
+and ``/clock`` (and, in realtime, does not start its physics) until ``/joint_states`` has at
+least N matched subscriptions, so that a recorder that is one of them holds the run from its
+first tick. ``bringup`` sets N to its subscribers of ``/joint_states`` (parameter, servo,
+record) plus a probe of its own that it makes only after the recorder said it had matched the
+sim's publishers: the first tick is then sent when the sim and the recorder know each other in
+both directions. N = 0 (the default) publishes at once.
+
 Safety: the brakes hold every joint at start, after ``~/reset`` and when no valid command came
 for ``command_timeout_s`` (wall time in realtime, sim time in lockstep); the next valid command
 releases them. Invalid commands are rejected, counted and logged (throttled per reason).
@@ -100,7 +108,12 @@ PARAMETERS = {
                              'counters) in the log, wall time [s]'),
     'reject_log_period_s': (1.0, 'at most one log line per rejection reason per this many '
                                  'seconds [s]'),
+    'start_subscribers': (0, 'start gate: hold the first /joint_states and /clock publication '
+                             '(and the realtime physics) until /joint_states has at least this '
+                             'many matched subscriptions [-]; 0 = publish at once'),
 }
+
+GATE_CHECK_PERIOD_S = 0.005  # [s] wall, how often a closed start gate looks at the graph
 
 
 @dataclass(frozen=True)
@@ -119,6 +132,7 @@ class SimConfig:
     max_catch_up_s: float
     report_period_s: float
     reject_log_period_s: float
+    start_subscribers: int = 0
 
     @property
     def lockstep(self) -> bool:
@@ -187,6 +201,9 @@ def make_config(p: dict) -> SimConfig:
         held_joints=tuple(j - 1 for j in held), q_initial=tuple(np.radians(pose)),
         brake_time_constant_s=_number('brake_time_constant_s', p['brake_time_constant_s']),
         gui=_flag('gui', p['gui']))
+    gate = p['start_subscribers']
+    if isinstance(gate, bool) or not isinstance(gate, int) or gate < 0:
+        raise ConfigError(f'start_subscribers: expected an integer >= 0, got {gate!r}')
     catch_up = _positive('max_catch_up_s', p['max_catch_up_s'])
     if catch_up < dt:
         raise ConfigError(f'max_catch_up_s: expected at least one physics step ({dt} s)')
@@ -198,7 +215,8 @@ def make_config(p: dict) -> SimConfig:
         command_timeout_s=_positive('command_timeout_s', p['command_timeout_s']),
         max_catch_up_s=catch_up,
         report_period_s=_positive('report_period_s', p['report_period_s']),
-        reject_log_period_s=_positive('reject_log_period_s', p['reject_log_period_s']))
+        reject_log_period_s=_positive('reject_log_period_s', p['reject_log_period_s']),
+        start_subscribers=gate)
 
 
 def _stamp(ns: int) -> Time:
@@ -240,13 +258,20 @@ class SimNode(Node):
 
         self._report_wall = time.perf_counter()
         self._t0_wall = self._report_wall
+        self._gate_opened = self.cfg.start_subscribers == 0
+        if not self._gate_opened:
+            self.get_logger().info(
+                f'start gate: holding the first publication until /joint_states has '
+                f'{self.cfg.start_subscribers} matched subscriptions')
         if self.cfg.lockstep:
             self._tick = 0
             self._started = False  # a controller has answered once
             self._timeouts = 0
             self._republished = 0
             self._report_tick = 0
-            self._publish_tick()
+            self._waiting_since = self._last_publish = time.monotonic()
+            if self._gate_open():
+                self._publish_tick()
             wait = min(self.cfg.lockstep_republish_s, self.cfg.lockstep_timeout_s)
             self.create_timer(min(max(wait / 4.0, 0.002), 0.05), self._on_lockstep_timer)
         else:
@@ -306,6 +331,19 @@ class SimNode(Node):
             'valid command')
 
     # -- common -----------------------------------------------------------------------------
+
+    def _gate_open(self) -> bool:
+        """True once /joint_states has ``start_subscribers`` matched subscriptions (then for
+        ever: the gate only holds the first publication)."""
+        if not self._gate_opened:
+            matched = self._state_pub.get_subscription_count()
+            if matched >= self.cfg.start_subscribers:
+                self._gate_opened = True
+                self._t0_wall = self._report_wall = time.perf_counter()
+                self.get_logger().info(
+                    f'start gate open: /joint_states has {matched} matched subscriptions '
+                    f'(start_subscribers {self.cfg.start_subscribers}); first publication')
+        return self._gate_opened
 
     def _publish_state(self, stamp: Time):
         s = self.plant.state()
@@ -421,6 +459,10 @@ class SimNode(Node):
 
     def _on_lockstep_timer(self):
         try:
+            if not self._gate_opened:
+                if self._gate_open():
+                    self._publish_tick()
+                return
             now = time.monotonic()
             if self._started and now - self._waiting_since >= self.cfg.lockstep_timeout_s:
                 self._timeouts += 1
@@ -443,10 +485,20 @@ class SimNode(Node):
     # -- realtime ---------------------------------------------------------------------------
 
     def start(self):
-        """Start the physics thread (realtime); lockstep needs nothing."""
+        """Start the physics thread (realtime; once the start gate is open); lockstep needs
+        nothing."""
         self._t0_wall = time.perf_counter()
         self._report_wall = self._t0_wall
-        if not self.cfg.lockstep:
+        if self.cfg.lockstep:
+            return
+        if self._gate_open():
+            self._thread.start()
+        else:
+            self._gate_timer = self.create_timer(GATE_CHECK_PERIOD_S, self._on_gate_timer)
+
+    def _on_gate_timer(self):
+        if self._gate_open():
+            self.destroy_timer(self._gate_timer)
             self._thread.start()
 
     on_start = start  # hooks of puma_osc.nodes.common.run

@@ -4,16 +4,24 @@ import os
 from pathlib import Path
 import signal
 import subprocess
-import sys
 import time
+
+from puma_osc import paths
+
+
+def command(name: str) -> list:
+    """The argv that runs an executable of this package (``puma_osc.paths.executable``: the
+    venv's console script after ``make install``, else the checkout's module)."""
+    return paths.executable(name)
 
 
 def executable(name: str) -> str:
-    """Path of an installed console script of this package (in the venv's bin)."""
-    path = Path(sys.executable).parent / name
-    if not path.exists():
-        raise FileNotFoundError(f'{path} not found: install the package (make install)')
-    return str(path)
+    """Path of an installed executable of this package (``command`` when it is one file)."""
+    argv = paths.executable(name)
+    if len(argv) != 1:
+        raise FileNotFoundError(f'{name}: not installed (make install); from the checkout it '
+                                f'runs as {argv[:2]}...: use graph.command')
+    return argv[0]
 
 
 class Proc:
@@ -23,7 +31,7 @@ class Proc:
         self.name = name
         self.log_path = Path(log_dir) / f'{name}.log'
         self._log = open(self.log_path, 'w')
-        self.popen = subprocess.Popen([executable(args[0])] + list(args[1:]), env=env,
+        self.popen = subprocess.Popen(command(args[0]) + list(args[1:]), env=env,
                                       stdout=self._log, stderr=subprocess.STDOUT,
                                       start_new_session=True)
 

@@ -48,6 +48,7 @@ from puma_osc.core import goals, robot
 from puma_osc.core.opspace import velocity_products
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import stamp_fields_to_ns
+from puma_osc.paths import ExecutableNotFound, executable
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_state
@@ -266,11 +267,11 @@ def _replay_records(inputs):
 # -- (b) the realtime graph -------------------------------------------------------------------
 
 
-def _executable(name: str) -> str:
-    path = Path(sys.executable).parent / name
-    if not path.exists():
-        raise SystemExit(f'{path} not found: install the package first')
-    return str(path)
+def _executable(name: str) -> list:
+    try:
+        return executable(name)
+    except ExecutableNotFound as err:
+        raise SystemExit(str(err)) from None
 
 
 def _config_dir() -> Path:
@@ -368,7 +369,7 @@ NODE_CLASSES = {'servo': 'puma_osc.nodes.servo.ServoNode',
 def _node_command(node: str, executor: str) -> list:
     """The installed console script, or the node class run with a chosen executor."""
     if executor == 'installed':
-        return [_executable(node)]
+        return _executable(node)
     (cmod, cname), (emod, ename) = (s.rsplit('.', 1) for s in (NODE_CLASSES[node],
                                                                  EXECUTORS[executor]))
     code = (f'import sys; from {cmod} import {cname}; from {emod} import {ename}; '
@@ -427,7 +428,7 @@ def bench_graph(seconds: float, executor: str = 'installed'):
     config = _config_dir()
     logdir = Path(tempfile.mkdtemp(prefix='bench_graph_'))
     cmds = {
-        'sim': [_executable('sim'), '--ros-args', '-p', 'held_joints:=[1,4,6]'],
+        'sim': [*_executable('sim'), '--ros-args', '-p', 'held_joints:=[1,4,6]'],
         'parameter': _node_command('parameter', executor) + [
             '--ros-args', '--params-file', str(config / 'parameter.yaml')],
         'servo': _node_command('servo', executor) + [

@@ -76,6 +76,26 @@ def published_counts(node) -> dict:
     return {t: p.count for t, p in sorted(node.__dict__.get('_puma_osc_counted', {}).items())}
 
 
+ACK_TIMEOUT_S = 2.0
+"""[s] wall, longest wait at shutdown for the matched subscriptions to acknowledge what a node
+published (a message still in flight when its writer is destroyed is lost to them)."""
+
+
+def wait_for_acks(node, timeout: float = ACK_TIMEOUT_S) -> list:
+    """Wait until every matched subscription acknowledged what the node's counted publishers
+    sent; returns the topics still unacknowledged after ``timeout`` [s] (each waits at most
+    that long)."""
+    from rclpy.duration import Duration
+    late = []
+    for topic, pub in sorted(node.__dict__.get('_puma_osc_counted', {}).items()):
+        try:
+            if not pub.publisher.wait_for_all_acked(Duration(seconds=timeout)):
+                late.append(topic)
+        except Exception:  # noqa: BLE001 - a shutting-down context: nothing left to wait for
+            late.append(topic)
+    return late
+
+
 def published_line(counts: dict) -> str:
     """The shutdown log line with the counts: ``published: {"/topic": n, ...}``."""
     return PUBLISHED_PREFIX + json.dumps(counts, sort_keys=True)
@@ -161,6 +181,10 @@ def run(node_class, args=None, executor_class=None) -> int:
             if shutdown is not None:
                 shutdown()
             if '_puma_osc_counted' in node.__dict__:
+                late = wait_for_acks(node)
+                if late:
+                    node.get_logger().warning(f'not acknowledged by every subscriber within '
+                                              f'{ACK_TIMEOUT_S:g} s: {late}')
                 node.get_logger().info(published_line(published_counts(node)))
             node.destroy_node()
         rclpy.try_shutdown()

@@ -10,14 +10,24 @@ error <= --tolerance), printing progress and the final error.
 
 A sequence file lists waypoints sent one after the other (each waits for arrival):
 
-    tolerance: 0.001        # [m], optional
-    timeout: 10.0           # [s] per waypoint, optional
+    tolerance: 0.001        # [m] for every waypoint, optional (default --tolerance)
+    timeout: 10.0           # [s] per waypoint, optional (default --timeout)
     waypoints:
       - {xyz: [0.671, -0.150, 0.579], pitch: 1.5708}
-      - {xyz: [0.671, -0.150, 0.879]}
+      - {xyz: [0.671, -0.150, 0.879], tolerance: 0.0005, timeout: 5.0}   # its own
 
-Exit codes: 0 arrived (or sent, with --no-wait), 1 timed out, 2 rejected or bad input,
-3 no servo found.
+A tolerance or timeout must be a finite number > 0 (0 is refused, not replaced by a default).
+A waypoint that the servo rejects, or that does not arrive in time, ends the sequence: the
+waypoints after it are not sent, and the arm holds the last goal it accepted.
+
+Delivery: before its first publication the tool waits (up to --match-timeout) until its
+publisher has matched every subscription of /osc/goal that the graph shows (the servo, and a
+recorder such as ``record`` if one runs), and before it exits it waits until they all
+acknowledged its goals, so a recorder that runs holds them.
+
+Exit codes: 0 arrived (or accepted, with --no-wait), 1 timed out, 2 usage error or bad input
+(the command line or the sequence file), 3 no servo found (or no answer from it), 4 rejected by
+the servo (the reason is printed).
 """
 
 import argparse
@@ -43,17 +53,24 @@ from puma_osc.nodes.common import counted_publisher
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
 
-EXIT_ARRIVED, EXIT_TIMEOUT, EXIT_REJECTED, EXIT_NO_SERVO = 0, 1, 2, 3
+EXIT_ARRIVED, EXIT_TIMEOUT, EXIT_BAD_INPUT, EXIT_NO_SERVO, EXIT_REJECTED = 0, 1, 2, 3, 4
 ORIENTATION_TOLERANCE = 0.01  # [rad] for arrival
+DEFAULT_TOLERANCE_M = 1e-3  # [m]
+DEFAULT_TIMEOUT_S = 10.0  # [s]
+MATCH_TIMEOUT_S = 5.0  # [s] longest wait for the graph's /osc/goal subscriptions to match
+ACK_TIMEOUT_S = 5.0  # [s] longest wait at exit for them to acknowledge the goals
 
 
 @dataclass
 class Waypoint:
-    """A goal: position [m], and either a pitch [rad], an rpy triple [rad] or neither."""
+    """A goal: position [m], and either a pitch [rad], an rpy triple [rad] or neither; its own
+    arrival tolerance [m] and timeout [s], or None for the sequence's."""
 
     xyz: tuple
     pitch: object = None
     rpy: object = None
+    tolerance: object = None
+    timeout: object = None
 
 
 def rpy_to_quaternion(r: float, p: float, y: float) -> tuple:
@@ -74,19 +91,39 @@ def _finite(name, values, n):
     return tuple(v)
 
 
+def positive(name: str, value, unit: str):
+    """``value`` as a finite float > 0, or None when it is None; raises InvalidInputError."""
+    if value is None:
+        return None
+    if isinstance(value, bool):
+        raise InvalidInputError(f'{name}: expected a number > 0 [{unit}], got {value!r}')
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{name}: expected a number > 0 [{unit}], got {value!r}') \
+            from None
+    if not (math.isfinite(v) and v > 0):
+        raise InvalidInputError(f'{name}: expected a finite number > 0 [{unit}], got {value!r}')
+    return v
+
+
 def parse_waypoint(entry: dict) -> Waypoint:
-    """A waypoint from a dict with 'xyz' and optionally 'pitch' or 'rpy'."""
+    """A waypoint from a dict with 'xyz', optionally 'pitch' or 'rpy', 'tolerance' [m] and
+    'timeout' [s]."""
     if not isinstance(entry, dict) or 'xyz' not in entry:
         raise InvalidInputError(f'waypoint: expected a mapping with xyz, got {entry!r}')
-    unknown = set(entry) - {'xyz', 'pitch', 'rpy'}
+    unknown = set(entry) - {'xyz', 'pitch', 'rpy', 'tolerance', 'timeout'}
     if unknown:
-        raise InvalidInputError(f'waypoint: unknown keys {sorted(unknown)}')
+        raise InvalidInputError(f'waypoint: unknown keys {sorted(unknown)} (expected xyz, '
+                                'pitch or rpy, tolerance, timeout)')
     if 'pitch' in entry and 'rpy' in entry:
         raise InvalidInputError('waypoint: give pitch or rpy, not both')
     return Waypoint(xyz=_finite('xyz', entry['xyz'], 3),
                     pitch=None if 'pitch' not in entry else _finite('pitch', [entry['pitch']],
                                                                     1)[0],
-                    rpy=None if 'rpy' not in entry else _finite('rpy', entry['rpy'], 3))
+                    rpy=None if 'rpy' not in entry else _finite('rpy', entry['rpy'], 3),
+                    tolerance=positive('waypoint tolerance', entry.get('tolerance'), 'm'),
+                    timeout=positive('waypoint timeout', entry.get('timeout'), 's'))
 
 
 def load_sequence(path: str) -> dict:
@@ -96,8 +133,13 @@ def load_sequence(path: str) -> dict:
     if not isinstance(doc, dict) or not isinstance(doc.get('waypoints'), list) \
             or not doc['waypoints']:
         raise InvalidInputError(f'{path}: expected a mapping with a non-empty list waypoints')
+    unknown = set(doc) - {'waypoints', 'tolerance', 'timeout'}
+    if unknown:
+        raise InvalidInputError(f'{path}: unknown keys {sorted(unknown)} (expected waypoints, '
+                                'tolerance, timeout)')
     return {'waypoints': [parse_waypoint(w) for w in doc['waypoints']],
-            'tolerance': doc.get('tolerance'), 'timeout': doc.get('timeout')}
+            'tolerance': positive(f'{path}: tolerance', doc.get('tolerance'), 'm'),
+            'timeout': positive(f'{path}: timeout', doc.get('timeout'), 's')}
 
 
 class GoalClient(Node):
@@ -125,6 +167,22 @@ class GoalClient(Node):
             self.states_seen += 1
         except InvalidInputError:
             pass
+
+    def goal_subscriptions(self) -> tuple:
+        """(subscriptions of /osc/goal the graph shows, those this publisher matched)."""
+        return (len(self.get_subscriptions_info_by_topic('/osc/goal')),
+                self.pub.get_subscription_count())
+
+    def all_matched(self) -> bool:
+        """The publisher has matched every subscription of /osc/goal the graph shows (and at
+        least one)."""
+        known, matched = self.goal_subscriptions()
+        return matched >= max(known, 1)
+
+    def wait_for_acks(self, timeout: float = ACK_TIMEOUT_S) -> bool:
+        """Wait until every matched subscription acknowledged what was published."""
+        from rclpy.duration import Duration
+        return self.pub.publisher.wait_for_all_acked(Duration(seconds=timeout))
 
     def spin_until(self, executor, predicate, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -220,7 +278,12 @@ def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool, timeou
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog='goal', description=__doc__.split('\n')[0])
+    p = argparse.ArgumentParser(
+        prog='goal', description=__doc__.split('\n')[0],
+        epilog='Exit codes: 0 arrived (or accepted, with --no-wait), 1 timed out, 2 usage error '
+               'or bad input, 3 no servo found, 4 rejected by the servo. A rejected or timed-out '
+               'waypoint ends a --sequence (the rest is not sent; the arm holds the last goal it '
+               'accepted). Sequence files: python -m pydoc puma_osc.nodes.goal')
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument('--xyz', nargs=3, metavar=('X', 'Y', 'Z'), help='position [m] in base_link')
     g.add_argument('--sequence', metavar='FILE.yaml', help='waypoints sent one after the other')
@@ -228,32 +291,37 @@ def _parser():
     o.add_argument('--pitch', metavar='A', help='planar tool angle about base y [rad]')
     o.add_argument('--rpy', nargs=3, metavar=('R', 'P', 'Y'), help='orientation [rad]')
     p.add_argument('--no-wait', action='store_true', help='do not wait for arrival')
-    p.add_argument('--timeout', type=float, default=10.0, help='[s] per goal (default 10)')
-    p.add_argument('--tolerance', type=float, default=1e-3,
-                   help='arrival: position error [m] (default 0.001)')
+    p.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT_S,
+                   help=f'[s] per goal, > 0 (default {DEFAULT_TIMEOUT_S:g})')
+    p.add_argument('--tolerance', type=float, default=DEFAULT_TOLERANCE_M,
+                   help=f'arrival: position error [m], > 0 (default {DEFAULT_TOLERANCE_M:g})')
+    p.add_argument('--match-timeout', type=float, default=MATCH_TIMEOUT_S,
+                   help='[s] longest wait for every subscription of /osc/goal the graph shows '
+                        f'to match before the first goal (default {MATCH_TIMEOUT_S:g})')
     return p
 
 
 def main(args=None) -> int:
     ns = _parser().parse_args(args)
     try:
+        tolerance = positive('--tolerance', ns.tolerance, 'm')
+        timeout = positive('--timeout', ns.timeout, 's')
+        positive('--match-timeout', ns.match_timeout, 's')
         if ns.sequence:
             seq = load_sequence(ns.sequence)
             waypoints = seq['waypoints']
-            tolerance = float(seq['tolerance'] or ns.tolerance)
-            timeout = float(seq['timeout'] or ns.timeout)
+            tolerance = seq['tolerance'] if seq['tolerance'] is not None else tolerance
+            timeout = seq['timeout'] if seq['timeout'] is not None else timeout
         else:
             entry = {'xyz': ns.xyz}
             if ns.pitch is not None:
                 entry['pitch'] = ns.pitch
             if ns.rpy is not None:
                 entry['rpy'] = ns.rpy
-            waypoints, tolerance, timeout = [parse_waypoint(entry)], ns.tolerance, ns.timeout
-        if not (tolerance > 0 and timeout > 0):
-            raise InvalidInputError('--tolerance and --timeout must be > 0')
+            waypoints = [parse_waypoint(entry)]
     except (InvalidInputError, OSError, yaml.YAMLError) as e:
         print(f'goal: error: {e}', file=sys.stderr)
-        return EXIT_REJECTED
+        return EXIT_BAD_INPUT
     rclpy.init()
     client = None
     code = EXIT_NO_SERVO
@@ -266,12 +334,24 @@ def main(args=None) -> int:
             print('goal: no servo found (nobody subscribes /osc/goal or publishes /osc/state)',
                   file=sys.stderr)
             return EXIT_NO_SERVO
+        if not client.spin_until(executor, client.all_matched, ns.match_timeout):
+            known, matched = client.goal_subscriptions()
+            print(f'goal: warning: {known} subscriptions of /osc/goal on the graph, {matched} '
+                  f'matched after {ns.match_timeout:g} s (incompatible QoS?); sending anyway',
+                  file=sys.stderr)
         for i, wp in enumerate(waypoints):
             if len(waypoints) > 1:
                 print(f'waypoint {i + 1}/{len(waypoints)}: xyz = {list(wp.xyz)}')
-            code = send_and_wait(client, executor, wp, not ns.no_wait, timeout, tolerance)
+            code = send_and_wait(client, executor, wp, not ns.no_wait,
+                                 wp.timeout or timeout, wp.tolerance or tolerance)
             if code != EXIT_ARRIVED:
+                if i + 1 < len(waypoints):
+                    print(f'goal: sequence stopped at waypoint {i + 1}: waypoints {i + 2}..'
+                          f'{len(waypoints)} not sent')
                 break
+        if not client.wait_for_acks():
+            print(f'goal: warning: not every subscription of /osc/goal acknowledged the goals '
+                  f'within {ACK_TIMEOUT_S:g} s', file=sys.stderr)
         return code
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_TIMEOUT

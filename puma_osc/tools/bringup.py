@@ -1,24 +1,65 @@
-"""``bringup``: run an experiment end to end (what ``ros2 launch`` would do).
+"""``bringup``: run an experiment end to end (what ``ros2 launch`` would do), and record all of it.
 
     bringup --experiment paper [--mode realtime|lockstep] [--out results/paper]
             [--controllers sliding pd] [--scenario FILE] [--domain-id N] [--open-discovery]
 
-For each controller of the experiment it starts ``sim``, ``parameter``, ``servo`` and ``record``
-as separate processes with the YAMLs of config/ (merged with the experiment's and the scenario's
-overrides, written to OUT/params/), waits for the graph, sends the experiment's goals one after
-the other with a progress bar, keeps recording ``settle_s`` of sim time after arrival, then
-stops every process with SIGINT (the recorder first, so the bag closes with everything) and
-checks that all exit 0. Then it runs the analysis on the bags (metrics.json, CSV, figures).
+For each controller of the experiment it starts ``record``, ``parameter``, ``servo`` and
+``sim`` as separate processes (the executables of this package's layout, ``puma_osc.paths``)
+with the YAMLs of config/ (merged with the experiment's and the scenario's overrides, written
+to OUT/params/), sends the experiment's goals one after the other with a progress bar, keeps
+recording ``settle_s`` of sim time after arrival, stops every process with SIGINT, checks that
+each exited 0 and that the bag holds every message the run published. Then it runs the
+analysis on the bags (metrics.json, CSV, figures).
 
-DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID of its
-own (random in 1..100) unless --domain-id or --open-discovery say otherwise. A node that dies is
-reported with its last log lines and the rest are stopped; the exit code is then non-zero.
+Complete bags. The order is what makes them complete:
+
+1. ``record`` first; then ``parameter`` and ``servo``; bringup waits until the recorder says it
+   matched each of their publishers (``record: matched <topic>, publishers: n``), and its own
+   goal publisher (/osc/goal);
+2. ``sim`` with its start gate closed (``start_subscribers`` = the subscriptions of
+   /joint_states that bringup's graph shows, plus one): it publishes nothing yet. Once the
+   recorder says it matched the sim's publishers, bringup subscribes a probe to /joint_states,
+   the last subscription the gate waits for: the sim's first tick is sent when the sim and the
+   recorder know each other in both directions, so the bag holds it;
+3. the goals, only once the recorder and the servo have matched the goal publisher;
+4. stop: sim, servo, parameter (every publisher of the run), bringup's goal publisher once its
+   goals are acknowledged, and the recorder last, which writes what its readers still hold and
+   closes the bag.
+
+Each node logs at shutdown how many messages it published per topic (``published: {...}``);
+bringup adds its own /osc/goal count, reads the bag's per-topic counts from the bag itself, and
+fails (exit 1, ``status: failed``) when a topic's recorded count differs from its published one.
+
+DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and ROS_DOMAIN_ID from
+--domain-id, else the environment's, else a random one in 1..100 (printed). --open-discovery
+keeps the environment's discovery settings. A node that dies is reported with its last log
+lines and the rest are stopped; the exit code is then non-zero.
 
 Experiment files (config/experiments/NAME.yaml) hold: description, coords, controllers, goals
-(the waypoints of ``goal --sequence``), goal_timeout_s, settle_s, and optional per-node
-parameter overrides under sim, parameter, servo. Scenario files (config/scenarios/NAME.yaml)
-hold per-node overrides (and, optionally, per-controller servo overrides under
-servo_by_controller) that are applied on top.
+(the waypoints of ``goal --sequence``, each with an optional tolerance [m] and timeout [s]),
+tolerance_m, goal_timeout_s, settle_s, analysis_window_s, and optional per-node parameter
+overrides under sim, parameter, servo. Scenario files (config/scenarios/NAME.yaml) hold per-node
+overrides (and, optionally, per-controller servo overrides under servo_by_controller) that are
+applied on top.
+
+Run records (JSON). ``OUT/bags/<controller>.run.json``, one per run (``analyze`` reads it):
+
+    {"controller": "sliding", "mode": "lockstep", "status": "ok" | "failed",
+     "error": null | "what went wrong", "arrived": true, "final_error_m_at_stop": 4e-15,
+     "vmax_mps": 0.381, "bag": "OUT/bags/sliding", "domain_id": 42,
+     "executables": {"sim": [argv...], ...},
+     "messages": {"/joint_states": {"published": 601, "recorded": 601}, ...},
+     "messages_complete": true}
+
+``messages`` has every topic a node or bringup published, with ``recorded`` read from the bag
+(``published`` is null for a topic that only the bag has). ``OUT/runs.json``:
+
+    {"experiment": "paper", "scenario": null, "mode": "lockstep", "status": "ok" | "failed",
+     "error": null | "...", "domain_id": 42, "runs": [<run record>, ...],
+     "analysis_exit_code": 0 | 1 | null}
+
+Exit codes: 0 every run ok and arrived, 1 a run failed (a node died, a goal was rejected or did
+not arrive, the bag misses messages, the analysis failed), 2 bad input (no such experiment).
 """
 
 import argparse
@@ -26,6 +67,7 @@ import json
 import os
 from pathlib import Path
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -33,10 +75,26 @@ import time
 
 import yaml
 
-from puma_osc.paths import config_path
+from puma_osc.nodes.common import parse_published_lines
+from puma_osc.paths import ExecutableNotFound, config_path, executable
 
 NODES = ('sim', 'parameter', 'servo')
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+MATCH_TIMEOUT_S = 60.0  # [s] wall, longest wait for the recorder to match a publisher
+START_TIMEOUT_S = 60.0  # [s] wall, longest wait for the graph to come up
+ACK_TIMEOUT_S = 5.0  # [s] wall, longest wait for the goals to be acknowledged at the stop
+# topic -> who publishes it in a run (the recorder must have matched each before the motion)
+PUBLISHERS = {
+    '/osc/dynamics': 'parameter',
+    '/joint_torques': 'servo',
+    '/osc/state': 'servo',
+    '/osc/goal_status': 'servo',
+    '/osc/goal': 'bringup',
+    '/joint_states': 'sim',
+    '/robot_description': 'sim',
+    '/clock': 'sim',  # lockstep only
+}
+MATCHED_PREFIX = 'record: matched '
 
 
 class BringupError(Exception):
@@ -73,30 +131,27 @@ def node_params(node: str, overrides: list) -> dict:
     return params
 
 
-def exe(name: str) -> str:
-    """A console script of this package: next to the interpreter, else on PATH."""
-    local = Path(sys.executable).parent / name
-    return str(local) if local.exists() else name
-
-
 class Process:
     """One node in its own process, its output in a log file."""
 
     def __init__(self, name: str, argv: list, env: dict, log_dir: Path):
         self.name = name
+        self.argv = list(argv)
         self.log_path = log_dir / f'{name}.log'
         self._log = open(self.log_path, 'w')
-        self.popen = subprocess.Popen(argv, env=env, stdout=self._log, stderr=subprocess.STDOUT,
-                                      start_new_session=True)
+        self.popen = subprocess.Popen(self.argv, env=env, stdout=self._log,
+                                      stderr=subprocess.STDOUT, start_new_session=True)
 
     def alive(self) -> bool:
         return self.popen.poll() is None
 
-    def tail(self, n: int = 15) -> str:
+    def text(self) -> str:
         if not self._log.closed:
             self._log.flush()
-        lines = self.log_path.read_text(errors='replace').splitlines()
-        return '\n'.join(f'    {line}' for line in lines[-n:])
+        return self.log_path.read_text(errors='replace')
+
+    def tail(self, n: int = 15) -> str:
+        return '\n'.join(f'    {line}' for line in self.text().splitlines()[-n:])
 
     def stop(self, timeout: float = 20.0) -> int:
         if self.popen.poll() is None:
@@ -137,25 +192,153 @@ class Progress:
         self.stream.flush()
 
 
-def _ros_env(ns) -> dict:
-    env = dict(os.environ)
+def ros_env(domain_id=None, open_discovery: bool = False, environ=None) -> dict:
+    """The nodes' environment: loopback discovery (unless ``open_discovery``) and a domain id:
+    ``domain_id`` if given, else the environment's ROS_DOMAIN_ID, else a random one in 1..100."""
+    env = dict(os.environ if environ is None else environ)
     env['PYTHONUNBUFFERED'] = '1'
-    if not ns.open_discovery:
+    if not open_discovery:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         env.pop('ROS_STATIC_PEERS', None)
-    if ns.domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(ns.domain_id)
-    elif not ns.open_discovery or 'ROS_DOMAIN_ID' not in env:
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    elif not env.get('ROS_DOMAIN_ID', '').strip():
         env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randrange(1, 101))
     return env
 
 
+def matched_publishers(record_log: str) -> dict:
+    """``{topic: publishers}`` from the recorder's last ``record: matched`` line per topic."""
+    out = {}
+    for line in record_log.splitlines():
+        at = line.find(MATCHED_PREFIX)
+        if at < 0:
+            continue
+        topic, _, rest = line[at + len(MATCHED_PREFIX):].partition(', publishers: ')
+        try:
+            out[topic] = int(rest.split()[0])
+        except (ValueError, IndexError):
+            continue
+    return out
+
+
+def compare_counts(published: dict, recorded: dict) -> tuple:
+    """``({topic: {'published': p, 'recorded': r}}, [shortfall lines])`` over every topic that
+    was published or recorded; a shortfall is a topic whose two counts differ (``published``
+    None: only the bag has the topic, which is not a shortfall)."""
+    table, short = {}, []
+    for topic in sorted(set(published) | set(recorded)):
+        p, r = published.get(topic), int(recorded.get(topic, 0))
+        table[topic] = {'published': p, 'recorded': r}
+        if p is not None and p != r:
+            short.append(f'{topic}: published {p}, recorded {r}')
+    return table, short
+
+
+def _wait(predicate, timeout: float, what: str, procs: dict, spin=None):
+    """Poll ``predicate`` (spinning ``spin`` between polls) until true; raise on time-out or when
+    a process died."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        _check_alive(procs)
+        if time.monotonic() > deadline:
+            raise BringupError(f'{what} within {timeout:g} s')
+        if spin is not None:
+            spin(0.02)
+        else:
+            time.sleep(0.05)
+
+
+def _check_alive(procs: dict):
+    for name, p in procs.items():
+        if not p.alive():
+            raise BringupError(f'{name} died (exit code {p.popen.returncode}); its last '
+                               f'lines:\n{p.tail()}')
+
+
+def _wait_for_line(proc: Process, text: str, timeout: float, others=None):
+    try:
+        _wait(lambda: text in proc.text() or not proc.alive(), timeout,
+              f'{proc.name} did not say {text!r}', others or {})
+    except BringupError as err:
+        raise BringupError(f'{err}; its last lines:\n{proc.tail()}') from None
+    if not proc.alive():
+        raise BringupError(f'{proc.name} died (exit code {proc.popen.returncode}) before '
+                           f'saying {text!r}; its last lines:\n{proc.tail()}')
+
+
+def _wait_recorder_matched(procs: dict, topics, spin=None):
+    def done():
+        have = matched_publishers(procs['record'].text())
+        return all(have.get(t, 0) >= 1 for t in topics)
+    try:
+        _wait(done, MATCH_TIMEOUT_S, f'the recorder did not match the publishers of '
+              f'{list(topics)}', procs, spin)
+    except BringupError as err:
+        raise BringupError(f'{err}; its last lines:\n{procs["record"].tail()}') from None
+
+
+class _Client:
+    """bringup's own node: the goal client, and the probe that opens the sim's start gate."""
+
+    def __init__(self, env: dict):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from puma_osc.nodes.goal import GoalClient
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
+        self.node = GoalClient('bringup', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.probe = None
+        self.probe_messages = 0
+
+    def spin(self, seconds: float):
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def subscriber_nodes(self, topic: str) -> list:
+        """Names of the nodes this process's graph shows subscribing ``topic``."""
+        return sorted(i.node_name for i in self.node.get_subscriptions_info_by_topic(topic))
+
+    def open_probe(self):
+        from sensor_msgs.msg import JointState
+
+        from puma_osc.ros import qos
+
+        def count(_msg):
+            self.probe_messages += 1
+        self.probe = self.node.create_subscription(JointState, '/joint_states', count,
+                                                   qos.JOINT_STATES)
+
+    def close_probe(self):
+        if self.probe is not None:
+            self.node.destroy_subscription(self.probe)
+            self.probe = None
+
+    def goals_matched(self) -> bool:
+        """The goal publisher has matched every subscription of /osc/goal the graph shows."""
+        known = len(self.node.get_subscriptions_info_by_topic('/osc/goal'))
+        return known >= 2 and self.node.pub.get_subscription_count() >= known
+
+    def close(self) -> int:
+        """Wait for the goals to be acknowledged, destroy the node; the /osc/goal count."""
+        from rclpy.duration import Duration
+        self.close_probe()
+        self.node.pub.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        count = self.node.pub.count
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+        return count
+
+
 def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, env: dict,
             say=print) -> dict:
-    """One run of one controller; returns the run description written to run.json."""
+    """One run of one controller; returns its run record (module docstring), also written to
+    OUT/bags/<controller>.run.json. Never raises BringupError: a failure is in the record."""
     run_dir = out / 'bags' / controller
     if run_dir.exists():
-        import shutil
         shutil.rmtree(run_dir)
     params_dir = out / 'params' / controller
     logs = out / 'logs' / controller
@@ -176,153 +359,186 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
     }
     param_rate = node_params('parameter', layers['parameter']).get('rate_hz', 50.0)
     layers['servo'].append({'parameter_rate_hz': float(param_rate)})
-    procs = {}
+    record = {'controller': controller, 'mode': mode, 'status': 'failed', 'error': None,
+              'arrived': False, 'final_error_m_at_stop': None,
+              'vmax_mps': float(node_params('servo', layers['servo']).get('v_max', 0.381)),
+              'bag': str(run_dir), 'domain_id': int(env['ROS_DOMAIN_ID']), 'executables': {},
+              'messages': {}, 'messages_complete': False}
+    procs, errors, client, goal_count = {}, [], None, None
+
+    def start_node(node: str, extra=None):
+        params = node_params(node, layers[node] + [extra or {}])
+        path = params_dir / f'{node}.yaml'
+        with open(path, 'w') as f:
+            yaml.safe_dump({node: {'ros__parameters': params}}, f, sort_keys=False)
+        argv = [*executable(node), '--ros-args', '--params-file', str(path)]
+        record['executables'][node] = argv
+        procs[node] = Process(node, argv, env, logs)
+
     try:
-        argv = {}
-        for node in NODES:
-            params = node_params(node, layers[node])
-            path = params_dir / f'{node}.yaml'
-            with open(path, 'w') as f:
-                yaml.safe_dump({node: {'ros__parameters': params}}, f, sort_keys=False)
-            argv[node] = [exe(node), '--ros-args', '--params-file', str(path)]
-        rec = [exe('record'), '-o', str(run_dir)]
+        rec = [*executable('record'), '-o', str(run_dir)]
         if mode == 'lockstep':
             rec.append('--use-sim-time')
-        # the recorder first, so that it sees the whole run
+        record['executables']['record'] = rec
         procs['record'] = Process('record', rec, env, logs)
         _wait_for_line(procs['record'], 'record: recording', 20.0)
-        for node in ('parameter', 'servo', 'sim'):
-            procs[node] = Process(node, argv[node], env, logs)
+        start_node('parameter')
+        start_node('servo')
+        client = _Client(env)
+        _wait_recorder_matched(procs, [t for t, who in PUBLISHERS.items()
+                                       if who in ('parameter', 'servo', 'bringup')],
+                               client.spin)
+        # the gate waits for every /joint_states subscription of the graph and the probe
+        _wait(lambda: {'parameter', 'servo', 'record'} <= set(
+            client.subscriber_nodes('/joint_states')), START_TIMEOUT_S,
+            "bringup's graph did not show the /joint_states subscriptions of parameter, "
+            'servo and record', procs, client.spin)
+        gate = len(client.subscriber_nodes('/joint_states')) + 1
+        start_node('sim', {'start_subscribers': gate})
+        sim_topics = ['/joint_states', '/robot_description'] + (['/clock'] if mode ==
+                                                                'lockstep' else [])
+        _wait_recorder_matched(procs, sim_topics, client.spin)
+        client.open_probe()
+        _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
+              f"the sim's start gate did not open (start_subscribers {gate})", procs,
+              client.spin)
+        client.close_probe()
         say(f'  {controller}: sim, parameter, servo, record started ({mode})')
-        # the recorder must have matched the publishers before anything moves
-        for topic in ('/joint_states', '/osc/state', '/osc/dynamics', '/joint_torques'):
-            _wait_for_line(procs['record'], f'record: matched {topic}', 60.0, procs)
-        result = _drive(exp, procs, env, controller, say)
-        return {'controller': controller, 'mode': mode, **result,
-                'vmax_mps': float(node_params('servo', layers['servo']).get('v_max', 0.381)),
-                'bag': str(run_dir)}
+        record.update(_drive(exp, procs, client, controller, say))
+    except (BringupError, ExecutableNotFound, OSError) as err:
+        errors.append(str(err))
     finally:
         codes = {}
-        for name in ('record', 'servo', 'parameter', 'sim'):
+        for name in ('sim', 'servo', 'parameter'):  # every publisher of the run first
             if name in procs:
                 codes[name] = procs[name].stop()
-        bad = {n: c for n, c in codes.items() if c != 0}
-        if bad:
-            details = '\n'.join(f'  {n} exited {c}; its last lines:\n{procs[n].tail()}'
-                                for n, c in bad.items())
-            raise BringupError(f'{controller}: not every process exited 0:\n{details}')
+        if client is not None:
+            goal_count = client.close()
+        if 'record' in procs:
+            codes['record'] = procs['record'].stop()
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad:
+        errors.append('not every process exited 0:\n' + '\n'.join(
+            f'  {n} exited {c}; its last lines:\n{procs[n].tail()}' for n, c in bad.items()))
+    if (run_dir / 'metadata.yaml').exists() and not bad and 'sim' in procs:
+        _count_messages(record, procs, goal_count, errors)
+    elif not errors:
+        errors.append(f'no closed bag in {run_dir}')
+    record['status'] = 'failed' if errors else 'ok'
+    record['error'] = '\n'.join(errors) if errors else None
+    with open(run_dir.parent / f'{controller}.run.json', 'w') as f:
+        json.dump(record, f, indent=1)
+    if not errors:
+        counts = ', '.join(f'{t} {c["recorded"]}' for t, c in record['messages'].items())
         say(f'  {controller}: all processes exited 0, bag closed: {run_dir}')
+        say(f'  {controller}: the bag holds every message published: {counts}')
+    return record
 
 
-def _wait_for_line(proc: Process, text: str, timeout: float, others=None):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if text in proc.log_path.read_text(errors='replace'):
-            return
-        if not proc.alive():
-            break
-        if others:
-            _check_alive(others)
-        time.sleep(0.05)
-    raise BringupError(f'{proc.name} did not say {text!r} within {timeout:g} s; its last '
-                       f'lines:\n{proc.tail()}')
-
-
-def _check_alive(procs: dict):
-    for name, p in procs.items():
-        if not p.alive():
-            raise BringupError(f'{name} died (exit code {p.popen.returncode}); its last '
-                               f'lines:\n{p.tail()}')
-
-
-def _drive(exp: dict, procs: dict, env: dict, controller: str, say) -> dict:
-    """Send the goals through an in-process GoalClient; return the outcome."""
-    import numpy as np
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from puma_osc.nodes.goal import GoalClient, parse_waypoint
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
-    client = GoalClient('bringup', context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(client)
+def _count_messages(record: dict, procs: dict, goal_count, errors: list):
+    """Published (the nodes' ``published:`` lines, bringup's goals) against recorded (the bag's
+    index), into ``record``; a difference is an error."""
+    from puma_osc.ros import bag as rbag
+    published = {}
+    for name in NODES:
+        counts = parse_published_lines(procs[name].text())
+        if not counts:
+            errors.append(f"{name}'s log has no 'published:' line: its counts are unknown")
+        published.update(counts)
+    if goal_count is not None:
+        published['/osc/goal'] = goal_count
     try:
-        deadline = time.monotonic() + 60.0
-        servo_log = procs['servo'].log_path
+        recorded = rbag.topic_counts(record['bag'])
+    except rbag.BagError as err:
+        errors.append(str(err))
+        return
+    record['messages'], short = compare_counts(published, recorded)
+    record['messages_complete'] = not short
+    if short:
+        errors.append('the bag does not hold every message published: ' + '; '.join(short))
 
-        def ready():
-            if client.pub.get_subscription_count() == 0:
-                return False
-            if 'lockstep: waiting for the first goal' in servo_log.read_text(errors='replace'):
-                return True
-            return client.state is not None and int(client.state['status'][0]) == 0
 
-        while not ready():
-            _check_alive(procs)
-            if time.monotonic() > deadline:
-                raise BringupError('the servo did not start tracking within 60 s')
-            executor.spin_once(timeout_sec=0.05)
-        say(f'  {controller}: graph ready, servo holding the start pose')
-        timeout = float(exp.get('goal_timeout_s', 10.0))
-        tolerance = float(exp.get('tolerance_m', 1e-3))
-        arrived = []
-        for i, entry in enumerate(exp['goals']):
+def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dict:
+    """Send the goals through bringup's GoalClient; return the outcome."""
+    import numpy as np
+
+    from puma_osc.core.errors import InvalidInputError
+    from puma_osc.nodes.goal import ORIENTATION_TOLERANCE, parse_waypoint
+
+    node, executor = client.node, client.executor
+    servo = procs['servo']
+
+    def ready():
+        if not client.goals_matched():
+            return False
+        if 'lockstep: waiting for the first goal' in servo.text():
+            return True
+        return node.state is not None and int(node.state['status'][0]) == 0
+
+    _wait(ready, START_TIMEOUT_S, 'the servo did not start tracking (or the recorder and the '
+          'servo did not match the goal publisher)', procs, client.spin)
+    say(f'  {controller}: graph ready, servo holding the start pose')
+    timeout = float(exp.get('goal_timeout_s', 10.0))
+    tolerance = float(exp.get('tolerance_m', 1e-3))
+    arrived = []
+    for i, entry in enumerate(exp['goals']):
+        try:
             wp = parse_waypoint(entry)
-            status = client.send(executor, client.make_goal(wp), timeout=15.0)
+        except InvalidInputError as err:
+            raise BringupError(f'goal {i + 1}: {err}') from None
+        status = node.send(executor, node.make_goal(wp), timeout=15.0)
+        _check_alive(procs)
+        if status is None:
+            raise BringupError('no answer from the servo on /osc/goal_status in 15 s')
+        if not status['accepted']:
+            raise BringupError(f'goal {i + 1} rejected: {status["reason"]}')
+        seq = status['goal_seq']
+        bar = Progress(f'{controller} goal {i + 1}/{len(exp["goals"])}')
+        first = None
+        t_end = time.monotonic() + (wp.timeout or timeout)
+        ok = False
+        while time.monotonic() < t_end:
             _check_alive(procs)
-            if status is None:
-                raise BringupError('no answer from the servo on /osc/goal_status in 15 s')
-            if not status['accepted']:
-                raise BringupError(f'goal {i + 1} rejected: {status["reason"]}')
-            seq = status['goal_seq']
-            bar = Progress(f'{controller} goal {i + 1}/{len(exp["goals"])}')
-            start = None
-            t_end = time.monotonic() + timeout
-            ok = False
-            while time.monotonic() < t_end:
-                _check_alive(procs)
-                executor.spin_once(timeout_sec=0.02)
-                s = client.state
-                if s is None or int(s['goal_seq'][0]) != seq:
-                    continue
-                err, _, speed = client.errors()
-                start = err if start is None else start
-                bar.update(1.0 - err / max(start, 1e-9), f'{err * 1e3:8.2f} mm to go, '
-                           f'{speed:.3f} m/s')
-                if err <= tolerance:
-                    ok = True
-                    break
-            err = client.errors()[0] if client.state is not None else float('nan')
-            bar.done(f'{"arrived" if ok else "did NOT arrive"} (position error '
-                     f'{err * 1e3:.3f} mm)')
-            arrived.append(ok)
-        # record the settling: settle_s of sim time (state stamps) after the last goal
-        settle = float(exp.get('settle_s', 1.0))
-        t0 = int(client.state['stamp_ns'])
-        t_end = time.monotonic() + settle * 20 + 10
-        while int(client.state['stamp_ns']) - t0 < settle * 1e9:
-            _check_alive(procs)
-            if time.monotonic() > t_end:
-                break
             executor.spin_once(timeout_sec=0.02)
-        final = float(np.linalg.norm(client.state['x_tilde'][:2 if client.state['x'].size == 3
-                                                              else 3]))
-        return {'arrived': all(arrived), 'final_error_m_at_stop': final}
-    finally:
-        client.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+            s = node.state
+            if s is None or int(s['goal_seq'][0]) != seq:
+                continue
+            err, rot, speed = node.errors()
+            first = err if first is None else first
+            bar.update(1.0 - err / max(first, 1e-9), f'{err * 1e3:8.2f} mm to go, '
+                       f'{speed:.3f} m/s')
+            if err <= (wp.tolerance or tolerance) and rot <= ORIENTATION_TOLERANCE:
+                ok = True
+                break
+        err = node.errors()[0] if node.state is not None else float('nan')
+        bar.done(f'{"arrived" if ok else "did NOT arrive"} (position error '
+                 f'{err * 1e3:.3f} mm)')
+        arrived.append(ok)
+    # record the settling: settle_s of sim time (state stamps) after the last goal
+    settle = float(exp.get('settle_s', 1.0))
+    t0 = int(node.state['stamp_ns'])
+    t_end = time.monotonic() + settle * 20 + 10
+    while int(node.state['stamp_ns']) - t0 < settle * 1e9:
+        _check_alive(procs)
+        if time.monotonic() > t_end:
+            break
+        executor.spin_once(timeout_sec=0.02)
+    m = node.state['x'].size
+    final = float(np.linalg.norm(node.state['x_tilde'][:2 if m == 3 else 3]))
+    return {'arrived': all(arrived), 'final_error_m_at_stop': final}
 
 
 def main(args=None) -> int:
-    ap = argparse.ArgumentParser(prog='bringup', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(
+        prog='bringup', description=__doc__.split('\n')[0],
+        epilog='Run records and exit codes: python -m pydoc puma_osc.tools.bringup')
     ap.add_argument('--experiment', default='paper', help='name in config/experiments or a file')
     ap.add_argument('--scenario', help='name in config/scenarios or a file (optional)')
     ap.add_argument('--mode', choices=('realtime', 'lockstep'), default='realtime')
     ap.add_argument('--controllers', nargs='+', help="override the experiment's controllers")
     ap.add_argument('--out', default='results/paper', help='output directory')
-    ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: random in 1..100)')
+    ap.add_argument('--domain-id', type=int,
+                    help="ROS_DOMAIN_ID (default: the environment's, else random in 1..100)")
     ap.add_argument('--open-discovery', action='store_true',
                     help="keep the environment's discovery settings (for several machines)")
     ap.add_argument('--no-analyze', action='store_true', help='skip the analysis')
@@ -339,33 +555,43 @@ def main(args=None) -> int:
         return EXIT_BAD_INPUT
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    env = _ros_env(ns)
+    env = ros_env(ns.domain_id, ns.open_discovery)
     print(f'bringup: {exp_path.stem}{" / " + ns.scenario if ns.scenario else ""}, {ns.mode}, '
           f'controllers {controllers}, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}'
           f'{"" if ns.open_discovery else ", discovery on localhost"}, output {out}')
-    runs = []
-    try:
-        for controller in controllers:
-            t = time.monotonic()
-            runs.append(run_one(exp, scenario, controller, ns.mode, out, env))
-            with open(Path(runs[-1]['bag']).parent / f'{controller}.run.json', 'w') as f:
-                json.dump(runs[-1], f, indent=1)
-            print(f'  {controller}: done in {time.monotonic() - t:.1f} s')
-    except BringupError as e:
-        print(f'bringup: FAILED: {e}', file=sys.stderr)
-        return EXIT_FAILED
-    with open(out / 'runs.json', 'w') as f:
-        json.dump({'experiment': exp_path.stem, 'scenario': ns.scenario, 'mode': ns.mode,
-                   'runs': runs}, f, indent=1)
+    summary = {'experiment': exp_path.stem, 'scenario': ns.scenario, 'mode': ns.mode,
+               'status': 'ok', 'error': None, 'domain_id': int(env['ROS_DOMAIN_ID']),
+               'runs': [], 'analysis_exit_code': None}
+
+    def write_summary():
+        with open(out / 'runs.json', 'w') as f:
+            json.dump(summary, f, indent=1)
+
+    for controller in controllers:
+        t = time.monotonic()
+        run = run_one(exp, scenario, controller, ns.mode, out, env)
+        summary['runs'].append(run)
+        if run['status'] != 'ok':
+            summary['status'], summary['error'] = 'failed', f'{controller}: {run["error"]}'
+            write_summary()
+            print(f'bringup: FAILED: {controller}: {run["error"]}', file=sys.stderr)
+            return EXIT_FAILED
+        print(f'  {controller}: done in {time.monotonic() - t:.1f} s')
+    write_summary()
+    arrived = all(r['arrived'] for r in summary['runs'])
     if ns.no_analyze:
-        return EXIT_OK if all(r['arrived'] for r in runs) else EXIT_FAILED
+        return EXIT_OK if arrived else EXIT_FAILED
     print('bringup: analysing the bags')
     from puma_osc.tools import analyze
     window = ['--window', str(float(exp['analysis_window_s']))] \
         if exp.get('analysis_window_s') else []
-    code = analyze.main([*(r['bag'] for r in runs), '--out', str(out),
+    code = analyze.main([*(r['bag'] for r in summary['runs']), '--out', str(out),
                          '--csv', str(out / 'signals.csv'), *window])
-    return code if code else (EXIT_OK if all(r['arrived'] for r in runs) else EXIT_FAILED)
+    summary['analysis_exit_code'] = code
+    if code:
+        summary['status'], summary['error'] = 'failed', f'analyze exited {code}'
+    write_summary()
+    return code if code else (EXIT_OK if arrived else EXIT_FAILED)
 
 
 if __name__ == '__main__':

@@ -22,11 +22,19 @@
   (exit 1). One line ``record: recording ...`` says when the subscriptions are up, and
   ``record: matched <topic>, publishers: <n>`` each time a publisher connects or leaves (what
   a publisher sends after that line is recorded).
+* Goals: the recorder keeps the stamps of the goals it recorded on ``/osc/goal`` and of the
+  goals the servo answered on ``/osc/goal_status``. A goal that the servo answered but that is
+  not in the bag (published before the recorder's reader and the goal's publisher had matched
+  each other: a volatile message cannot reach a reader its writer did not know yet) is named in
+  a warning at the stop and in the bag's ``custom_data`` (``goals_not_recorded``, JSON list of
+  stamps [ns]). ``goal`` waits for every subscription it sees, and ``ros2 topic pub --once``
+  needs ``-w 2 --keep-alive 1`` for a recorder to hold its goal (README).
 """
 
 import argparse
 import datetime
 import importlib
+import json
 from pathlib import Path
 import signal
 import sys
@@ -38,6 +46,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosbags.interfaces import (
@@ -71,6 +80,7 @@ SPIN_PERIOD_S = 0.1  # [s] longest wait before a signal is noticed
 DRAIN_TIMEOUT_S = 2.0  # [s] longest time spent writing what the readers hold at shutdown
 DRAIN_IDLE_PASSES = 3  # empty executor passes that mean the readers are drained
 NS_PER_S = 1_000_000_000
+GOAL_TOPICS = ('/osc/goal', '/osc/goal_status')
 
 
 def default_output_dir(now: datetime.datetime | None = None) -> Path:
@@ -140,6 +150,8 @@ class Recorder(Node):
         self._counts = {}
         self._skipped = set()
         self.received = 0  # callbacks run (the drain at shutdown watches it)
+        self.goal_stamps = set()  # [ns] of the goals recorded on /osc/goal
+        self.answered_stamps = set()  # [ns] of the goals the servo answered
         for topic in sorted(self._wanted & SYSTEM_TOPICS.keys()):
             msgtype, offered = SYSTEM_TOPICS[topic]
             self._subscribe(topic, msgtype, reader_qos(offered), offered)
@@ -210,6 +222,26 @@ class Recorder(Node):
             connection = self._connect(topic)
         self._writer.write(connection, log_time_ns, data)
         self._counts[topic] += 1
+        if topic in GOAL_TOPICS:
+            self._note_goal(topic, data)
+
+    def _note_goal(self, topic: str, data: bytes):
+        """Keep the stamp of a recorded goal, or of a goal the servo answered."""
+        try:
+            msg = deserialize_message(data, import_message_type(SYSTEM_TOPICS[topic][0]))
+            if topic == '/osc/goal':
+                self.goal_stamps.add(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
+            else:
+                self.answered_stamps.add(int(json.loads(msg.data)['stamp_ns']))
+        except Exception:  # noqa: BLE001 - not a goal or answer of ours: nothing to check
+            pass
+
+    def goals_not_recorded(self) -> list:
+        """Stamps [ns] of the goals the servo answered that are not in the bag (sorted); empty
+        when /osc/goal is not recorded."""
+        if '/osc/goal' not in self._subs:
+            return []
+        return sorted(self.answered_stamps - self.goal_stamps)
 
     def _connect(self, topic: str):
         """The bag connection of ``topic``, with the QoS its publishers offer right now."""
@@ -299,6 +331,7 @@ def main(args=None):
     node = None
     counts = {}
     queued = 0
+    missing = []
     try:
         writer.open()
         node = Recorder(writer, opts.topics, opts.all, opts.use_sim_time)
@@ -323,6 +356,9 @@ def main(args=None):
     finally:
         if node is not None:
             counts = node.unsubscribe()
+            missing = node.goals_not_recorded()
+            if writer.storage is not None:
+                writer.set_custom_data('goals_not_recorded', json.dumps(missing))
             node.destroy_node()
         if writer.storage is not None:
             writer.close()
@@ -334,6 +370,11 @@ def main(args=None):
           f'{len(counts)} topics to {out}')
     for topic, count in counts.items():
         print(f'{topic}: {count}')
+    if missing:
+        print(f'record: warning: the servo answered {len(missing)} goal(s) that are not in the '
+              f'bag (stamps {missing} ns): they were published before the recorder matched '
+              'their publisher; send goals with `goal`, or `ros2 topic pub --once -w 2 '
+              '--keep-alive 1 /osc/goal ...`', flush=True)
     sys.stdout.flush()
     return 0
 

@@ -46,6 +46,7 @@ import yaml
 from puma_osc.core import analysis
 from puma_osc.core import bounds as B
 from puma_osc.core.status import Status
+from puma_osc.paths import executable
 from puma_osc.tools import bounds as bounds_tool
 
 SCENARIOS = ('nominal', 'payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_2.5kg',
@@ -184,8 +185,7 @@ def _bringup(scenario_file: Path, out: Path, controllers, domain_id: int, log: P
              say=print) -> tuple:
     """Run bringup (a subprocess, its output in ``log``); echo its one-line outcomes.
     Returns (exit code, the controller whose run bringup reported FAILED, or None)."""
-    exe = Path(sys.executable).parent / 'bringup'
-    argv = [str(exe) if exe.exists() else 'bringup', '--experiment', EXPERIMENT,
+    argv = [*executable('bringup'), '--experiment', EXPERIMENT,
             '--scenario', str(scenario_file), '--mode', 'lockstep', '--controllers',
             *controllers, '--out', str(out), '--domain-id', str(domain_id), '--no-analyze']
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
