@@ -141,26 +141,30 @@ def executable(name: str) -> List[str]:
                               environ=os.environ)
 
 
-def share_dir() -> Path:
+def share_dir(module_file: Optional[Path] = None, environ: Optional[Mapping[str, str]] = None,
+              prefix_of_python: Optional[str] = None) -> Path:
     """share/puma_osc of this copy of the package, or its source checkout.
 
     Order: $PUMA_OSC_SHARE; ``<install prefix of the modules>/share/puma_osc``; the source
     checkout this module is in; the ament index (a colcon install on a ROS machine);
-    ``<sys.prefix>/share/puma_osc``.
+    ``<sys.prefix>/share/puma_osc``. (The arguments default to this module, os.environ and
+    sys.prefix; tests give others.)
     """
-    env = os.environ.get('PUMA_OSC_SHARE')
+    module_file = _THIS if module_file is None else Path(module_file)
+    environ = os.environ if environ is None else environ
+    env = environ.get('PUMA_OSC_SHARE')
     if env:
         return Path(env)
-    prefix = install_prefix()
+    prefix = install_prefix(module_file)
     if prefix is not None and (prefix / 'share' / PACKAGE / 'config').is_dir():
         return prefix / 'share' / PACKAGE
-    root = source_root()
+    root = source_root(module_file)
     if root is not None:
         return root
-    for ament in _ament_prefixes(os.environ):
+    for ament in _ament_prefixes(environ):
         if (ament / 'share' / PACKAGE / 'config').is_dir():
             return ament / 'share' / PACKAGE
-    return Path(sys.prefix) / 'share' / PACKAGE
+    return Path(prefix_of_python or sys.prefix) / 'share' / PACKAGE
 
 
 def config_path(*parts: str) -> Path:

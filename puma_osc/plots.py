@@ -126,32 +126,103 @@ def _time_plot(runs, colors, window, path, title, ylabel, value: Callable, *,
 
 # -- the figures ------------------------------------------------------------------------
 
-def trajectory(runs, colors, window, path: Path) -> Path:
-    """Plan view: X horizontal, Z vertical, every run, equal aspect; start, goal, the line."""
-    h, v = analysis.horizontal_axis(runs[0].m), analysis.vertical_axis(runs[0].m)
-    pv = 1 if runs[0].m == 3 else 2  # Z among the position coordinates
-    fig, ax = _new('Plan view of the task-point trajectory', 'horizontal X [m]',
-                   f'vertical {_vertical_name(runs[0].m)} [m]')
+def _plane(ax, runs, colors, window, i: int, j: int, legend: bool = True):
+    """Draw the task-point paths in the plane of position coordinates (i, j) (indices into
+    the position part of x), with the straight start-goal line, start and goal."""
     for r in runs:
         sel = _shown(r, window)
-        ax.plot(r.axis('x', h)[sel], r.axis('x', v)[sel], color=colors[r.label], lw=1.8,
+        ax.plot(r.axis('x', i)[sel], r.axis('x', j)[sel], color=colors[r.label], lw=1.8,
                 label=r.label, zorder=2)
     drawn = set()
     for r in runs:
         key = tuple(np.round(np.concatenate([r.start, r.goal]), 6))
         if key in drawn:
             continue
-        first = not drawn
+        first = not drawn and legend
         drawn.add(key)
-        ax.plot((r.start[0], r.goal[0]), (r.start[pv], r.goal[pv]), color='0.35', ls='--',
+        ax.plot((r.start[i], r.goal[i]), (r.start[j], r.goal[j]), color='0.35', ls='--',
                 lw=1.0, zorder=3, label='straight line' if first else None)
-        ax.plot(r.start[0], r.start[pv], 'o', color='0.2', ms=7, mfc='white', zorder=4,
+        ax.plot(r.start[i], r.start[j], 'o', color='0.2', ms=7, mfc='white', zorder=4,
                 label='start' if first else None)
-        ax.plot(r.goal[0], r.goal[pv], '*', color='0.1', ms=12, zorder=4,
+        ax.plot(r.goal[i], r.goal[j], '*', color='0.1', ms=12, zorder=4,
                 label='goal' if first else None)
     ax.set_aspect('equal', adjustable='datalim')
+
+
+def trajectory(runs, colors, window, path: Path) -> Path:
+    """Side view (the vertical X-Z plane): X horizontal, Z vertical, every run, equal aspect;
+    start, goal, the straight line."""
+    m = runs[0].m
+    fig, ax = _new('Side view (X-Z plane) of the task-point trajectory', 'horizontal X [m]',
+                   f'vertical {_vertical_name(m)} [m]')
+    _plane(ax, runs, colors, window, analysis.horizontal_axis(m), analysis.vertical_axis(m))
     ax.legend(loc='best', fontsize=9)
     return _save(fig, path)
+
+
+PLANES = (('Side view (X-Z)', 0, 2), ('Top view (X-Y)', 0, 1), ('Front view (Y-Z)', 1, 2))
+"""The three views of a spatial path: (title, horizontal index, vertical index) in x."""
+_AXIS_NAMES = ('X', 'Y', 'Z')
+
+
+def trajectory_planes(runs, colors, window, path: Path) -> Path:
+    """A spatial path in three planes (side X-Z, top X-Y, front Y-Z), equal aspect in each,
+    with the straight line, start and goal."""
+    fig, axes = plt.subplots(1, 3, figsize=(12.0, 4.6), dpi=DPI)
+    fig.suptitle('Task-point trajectory in three planes', fontsize=11)
+    for k, (ax, (title, i, j)) in enumerate(zip(axes, PLANES, strict=True)):
+        _plane(ax, runs, colors, window, i, j, legend=k == 0)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel(f'{_AXIS_NAMES[i]} [m]')
+        ax.set_ylabel(f'{_AXIS_NAMES[j]} [m]')
+        ax.grid(True, alpha=0.3)
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+    fig.legend(handles, names, loc='lower center', fontsize=9, ncol=len(names), frameon=False)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+_ORIENTATION_NAMES = {3: (r'$\theta$ (pitch about base y)',),
+                      6: ('a (about base y)', 'b (about x after a)', 'c (about the tool z)')}
+
+
+def orientation_error(runs, colors, window, path: Path) -> Path:
+    """The orientation error x~ of each orientation coordinate [deg] vs time, every run
+    (planar: theta; spatial: a, b, c of R = Ry(a) Rx(b) Rz(c))."""
+    m = runs[0].m
+    rot = analysis.orientation_axes(m)
+    names = _ORIENTATION_NAMES[m]
+    fig, ax = _new('Orientation error of the tool', 'time since the goal t [s]',
+                   r'$\tilde x$ [deg]')
+    styles = ('-', '--', ':')
+    for r in runs:
+        sel = _shown(r, window)
+        for k, i in enumerate(rot):
+            ax.plot(r.t[sel], np.degrees(r.axis('x_tilde', i)[sel]), color=colors[r.label],
+                    lw=1.6, ls=styles[k % len(styles)], label=f'{r.label}: {names[k]}')
+    ax.axvline(0.0, color='0.5', lw=0.8, ls=':')
+    ax.axhline(0.0, color='0.5', lw=0.8)
+    ax.set_xlim(*window)
+    ax.legend(loc='best', fontsize=9)
+    return _save(fig, path)
+
+
+def speed(runs, colors, window, path: Path) -> Path:
+    """The task-point speed |xdot| over the position coordinates vs time, with V_max."""
+    pos = analysis.position_axes(runs[0].m)
+
+    def vmax_lines(ax):
+        for level in sorted({round(float(r.vmax), 9) for r in runs if r.vmax is not None}):
+            ax.axhline(level, color='0.4', ls='--', lw=0.9)
+            ax.annotate(f'V$_{{max}}$ = {level:.3g} m/s', xy=(1.0, level),
+                        xycoords=('axes fraction', 'data'), xytext=(-4, 4),
+                        textcoords='offset points', ha='right', fontsize=9, color='0.3')
+    return _time_plot(runs, colors, window, path, 'Task-point speed along the path',
+                      r'$|\dot x|$ (position) [m/s]',
+                      lambda r: np.linalg.norm(r.fields['xdot'][:, pos], axis=1),
+                      extra=vmax_lines)
 
 
 def path_deviation(runs, colors, window, path: Path) -> Path:
@@ -304,9 +375,10 @@ def torques(runs, colors, window, path: Path, tau_max=None) -> Path:
 
 FIGURES = ('trajectory.png', 'path_deviation.png', 'velocity_horizontal.png',
            'velocity_vertical.png', 'nu.png', 'sliding_surface.png', 'u_hat.png', 'u_r.png',
-           'u_L.png', 'u_total.png', 'x2.png', 'torques.png')
+           'u_L.png', 'u_total.png', 'x2.png', 'torques.png', 'speed.png',
+           'orientation_error.png', 'trajectory_planes.png')
 """Every figure ``draw_figures`` can write (nu needs a run that scales its velocity; the
-sliding-mode figures need a sliding run)."""
+sliding-mode figures need a sliding run; trajectory_planes needs spatial runs)."""
 
 
 def draw_figures(runs: Sequence[RunCurves], out_dir, t_max: Optional[float] = None,
@@ -354,4 +426,8 @@ def draw_figures(runs: Sequence[RunCurves], out_dir, t_max: Optional[float] = No
          r'Total command $u = (\hat u + u_r + u_L)/g_0$ (eq. 35)', r'$u_Z$', why=why)
     call('x2.png', runs, x2)
     call('torques.png', runs, torques, tau_max=tau_max)
+    call('speed.png', runs, speed)
+    call('orientation_error.png', runs, orientation_error)
+    call('trajectory_planes.png', runs if runs[0].m == 6 else [], trajectory_planes,
+         why='planar runs (trajectory.png is their X-Z side view)')
     return written, skipped

@@ -176,7 +176,7 @@ def test_metrics_json_has_the_documented_keys_and_values(sliding_run):
     doc = json.loads((out / 'metrics.json').read_text())
     assert list(doc) == ['runs'] and len(doc['runs']) == 1
     m = doc['runs'][0]
-    assert tuple(m) == analysis.METRIC_KEYS
+    assert tuple(m) == analysis.METRIC_KEYS + ('goals',)
     assert m['controller'] == 'sliding' and m['mode'] == 'realtime'
     assert m['metadata_from'] == {'controller': 'run.json', 'mode': 'run.json',
                                   'vmax_mps': 'run.json'}
@@ -220,11 +220,14 @@ def is_png(path: Path) -> bool:
 
 
 def test_figures_are_written_as_png(sliding_run):
-    """Every figure of plots.FIGURES is a non-empty PNG in --out."""
+    """Every figure of plots.FIGURES but the spatial one is a non-empty PNG in --out."""
     r, out, _ = sliding_run
     assert r.returncode == 0, r.stderr
     from puma_osc.plots import FIGURES
     for name in FIGURES:
+        if name == 'trajectory_planes.png':  # spatial runs only
+            assert not (out / name).exists()
+            continue
         assert is_png(out / name), name
 
 

@@ -1,10 +1,11 @@
 """Metrics of a goal-positioned motion, on arrays (numpy only: no rclpy, no matplotlib).
 
 The servo's /osc/state records of one run, one row per servo tick, are the input
-(``ServoSeries``: field name -> array (N, size), layout in docs/design.md). The metrics are
-computed on the motion after the LAST goal acceptance: the ticks from the first one whose
-``goal_seq`` equals its final value to the end of the bag (``goal_segment``). Times are from
-the message stamps [s], 0 at that first tick ("the goal's first tick").
+(``ServoSeries``: field name -> array (N, size), layout in docs/design.md). The run's metrics
+(``run_metrics``) are computed on the motion after the LAST goal acceptance: the ticks from the
+first one whose ``goal_seq`` equals its final value to the end of the bag (``goal_segment``);
+``goal_metrics`` gives the same motion metrics for every accepted goal on its own segment.
+Times are from the message stamps [s], 0 at that first tick ("the goal's first tick").
 
 Paper symbol -> code name (section 3 of the paper, fields of /osc/state):
     x, xdot             x, xdot      task coordinates and their rates [m | rad], [m/s | rad/s]
@@ -419,18 +420,20 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
                 mode: Optional[str] = None, vmax_mps: Optional[float] = None,
                 dynamics_stamps_ns=(), latencies_ms=(), latency_clock: str = 'unknown',
                 label: str = '', bag: str = '', metadata_from: Optional[dict] = None,
-                settle_tolerance_m: float = SETTLE_TOLERANCE_M) -> Dict[str, object]:
+                settle_tolerance_m: float = SETTLE_TOLERANCE_M,
+                goal_answer_in_bag: bool = False) -> Dict[str, object]:
     """Every metric of one run as a JSON-ready dict (keys ``METRIC_KEYS``; None = null).
 
     Over the goal segment (``goal_segment``; t = 0 at its first tick), with the position axes
     of x (``position_axes``); start = x at the first tick of the segment where x is finite,
     goal = x_goal at its last tick:
 
-    * goal_seq: accepted goals; goal_start_in_bag: the bag holds a tick before the goal (with
-      a smaller goal_seq), so the segment starts where the goal was accepted (False: the
-      recording began during the motion or after it; start, path and times then count from
-      the first recorded tick); ticks: ticks in the segment; hold_ticks: those with
-      status != 0 (the law did not run); duration_s: last minus first stamp.
+    * goal_seq: accepted goals; goal_start_in_bag: the bag holds the goal's acceptance: a tick
+      before the goal (with a smaller goal_seq), or the servo's answer to it
+      (``goal_answer_in_bag``, from /osc/goal_status). False: the recording began during the
+      motion or after it; start, path and times then count from the first recorded tick.
+      ticks: ticks in the segment; hold_ticks: those with status != 0 (the law did not run);
+      duration_s: last minus first stamp.
     * start_m, goal_m: the position coordinates [m]; distance_m = |goal - start|.
     * path_deviation_max_m (``path_deviation_max``), overshoot_m (``overshoot``).
     * cruise_speed_mps (``cruise_speed`` on tracking ticks; None for 'pd'); vmax_mps as given
@@ -449,13 +452,56 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
       /joint_torques latencies, with latency_clock saying which clock the log times are on.
     * max_dynamics_age_s: largest finite dynamics_age over the tracking ticks of the segment.
     """
+    k0 = goal_segment(series.column('goal_seq'))
+    seg = segment_metrics(series, k0, len(series), controller=controller, vmax_mps=vmax_mps,
+                          settle_tolerance_m=settle_tolerance_m)
+    p50, p99 = latency_percentiles(latencies_ms)
+    out = {
+        'label': label,
+        'bag': bag,
+        'controller': controller,
+        'mode': mode,
+        'coords': coords_name(series.m),
+        'metadata_from': dict(metadata_from or {}),
+        'goal_seq': seg['goal_seq'],
+        'goal_start_in_bag': bool(k0 > 0 or goal_answer_in_bag),
+        **{k: seg[k] for k in METRIC_KEYS if k in seg and k != 'goal_seq'},
+        'servo_rate_hz': rate_hz(series.stamp_ns),
+        'parameter_rate_hz': rate_hz(dynamics_stamps_ns),
+        'latency_p50_ms': p50,
+        'latency_p99_ms': p99,
+        'latency_clock': latency_clock,
+    }
+    return json_ready({k: out[k] for k in METRIC_KEYS})
+
+
+GOAL_METRIC_KEYS = (
+    'goal_seq', 't0_s', 'ticks', 'hold_ticks', 'duration_s', 'start_m', 'goal_m', 'distance_m',
+    'path_deviation_max_m', 'overshoot_m', 'cruise_speed_mps', 'vmax_mps', 'cruise_speed_ratio',
+    'peak_speed_mps', 'boundary_layer_entry_s', 'starts_outside_boundary_layer',
+    'stays_in_boundary_layer_after_entry', 'final_error_m', 'final_orientation_error_rad',
+    'settle_time_s', 'peak_torque_nm', 'saturation_fraction',
+)
+"""The keys of one goal's metrics (``goal_metrics``), in this order."""
+
+
+def segment_metrics(series: ServoSeries, k0: int, k1: int, *,
+                    controller: Optional[str] = None, vmax_mps: Optional[float] = None,
+                    settle_tolerance_m: float = SETTLE_TOLERANCE_M) -> Dict[str, object]:
+    """The motion metrics of the ticks k0 .. k1 - 1 (one goal's segment), t = 0 at tick k0.
+
+    Definitions as in ``run_metrics`` (start = first finite x of the segment, goal = x_goal at
+    its last tick), plus t0_s: the segment's first stamp minus the series' first [s]. Not
+    JSON-ready (numpy values); ``goal_metrics`` and ``run_metrics`` make it so.
+    """
     m = series.m
     pos = position_axes(m)
     rot = orientation_axes(m)
-    k0 = goal_segment(series.column('goal_seq'))
-    stamps = series.stamp_ns[k0:]
+    stamps = series.stamp_ns[k0:k1]
+    if stamps.size == 0:
+        raise AnalysisError(f'empty segment of ticks {k0}..{k1}')
     t = relative_time(stamps, stamps[0])
-    f = {name: value[k0:] for name, value in series.fields.items()}
+    f = {name: value[k0:k1] for name, value in series.fields.items()}
     status = f['status'][:, 0]
     tracking = status == Status.TRACKING
 
@@ -485,20 +531,11 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
     final_error = float(err[last[-1]]) if last.size else None
     final_rot = (float(np.max(np.abs(f['x_tilde'][last[-1], rot])))
                  if last.size and rot.size else None)
-
-    p50, p99 = latency_percentiles(latencies_ms)
     ages = f['dynamics_age'][tracking, 0]
     ages = ages[np.isfinite(ages)]
-
-    out = {
-        'label': label,
-        'bag': bag,
-        'controller': controller,
-        'mode': mode,
-        'coords': coords_name(m),
-        'metadata_from': dict(metadata_from or {}),
+    return {
         'goal_seq': int(round(f['goal_seq'][-1, 0])),
-        'goal_start_in_bag': bool(k0 > 0),
+        't0_s': float(relative_time(stamps[:1], series.stamp_ns[0])[0]),
         'ticks': int(len(t)),
         'hold_ticks': int(np.count_nonzero(~tracking)),
         'duration_s': float(t[-1]),
@@ -523,14 +560,33 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
         'peak_torque_nm': peak_torque(f['tau']).tolist(),
         'saturation_fraction': saturation_fraction(f['saturated'][:, 0]),
         'torque_total_variation_nm_per_s': torque_total_variation_rate(t, f['tau']),
-        'servo_rate_hz': rate_hz(series.stamp_ns),
-        'parameter_rate_hz': rate_hz(dynamics_stamps_ns),
-        'latency_p50_ms': p50,
-        'latency_p99_ms': p99,
-        'latency_clock': latency_clock,
         'max_dynamics_age_s': float(ages.max()) if ages.size else None,
     }
-    return json_ready(out)
+
+
+def goal_segments(goal_seq) -> list:
+    """``[(goal_seq, first tick, end tick (exclusive)), ...]`` of every accepted goal that has
+    ticks in the series (goal_seq > 0), in order. goal_seq never decreases, so each goal's
+    ticks are one run."""
+    goal_seq = np.asarray(goal_seq)
+    out = []
+    for value in np.unique(goal_seq[goal_seq > 0]):
+        ticks = np.flatnonzero(goal_seq == value)
+        out.append((int(round(float(value))), int(ticks[0]), int(ticks[-1]) + 1))
+    return out
+
+
+def goal_metrics(series: ServoSeries, *, controller: Optional[str] = None,
+                 vmax_mps: Optional[float] = None,
+                 settle_tolerance_m: float = SETTLE_TOLERANCE_M) -> list:
+    """The metrics (``GOAL_METRIC_KEYS``) of every accepted goal of the series, each on its
+    own segment (``goal_segments``: from its first tick to the tick before the next goal)."""
+    out = []
+    for _, k0, k1 in goal_segments(series.column('goal_seq')):
+        seg = segment_metrics(series, k0, k1, controller=controller, vmax_mps=vmax_mps,
+                              settle_tolerance_m=settle_tolerance_m)
+        out.append(json_ready({k: seg[k] for k in GOAL_METRIC_KEYS}))
+    return out
 
 
 def _max_or_none(values) -> Optional[float]:

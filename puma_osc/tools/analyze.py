@@ -3,16 +3,27 @@
     analyze BAG [BAG ...] [--out DIR] [--csv FILE] [--label NAME ...] [--controller C ...]
             [--mode M ...] [--vmax V ...] [--t-max S] [--no-figures]
 
-BAG is a rosbag2 directory (as ``record`` or ``ros2 bag record`` write it) or a bare .mcap/.db3
-file. Only ``/osc/state`` is required; ``/osc/dynamics`` gives the parameter rate,
-``/joint_torques`` the latency, ``/clock`` says the run was in lockstep. Put the options after
-the bags (or end a list option with ``--``). Exit codes: 0 ok, 1 a bag cannot be analysed,
-2 bad command line.
+BAG is a rosbag2 directory (as ``record`` or ``ros2 bag record`` write it, in either storage:
+MCAP or sqlite3, the default of ``ros2 bag record``) or a bare .mcap/.db3 file. Only
+``/osc/state`` is required; ``/osc/dynamics`` gives the parameter rate, ``/joint_torques`` the
+latency, ``/clock`` says the run was in lockstep, ``/osc/goal`` and ``/osc/goal_status`` the
+goals. Put the options after the bags (or end a list option with ``--``). Exit codes: 0 ok,
+1 a bag cannot be analysed, 2 bad command line.
 
-What is analysed: the motion after the LAST goal the servo accepted, i.e. the ticks from the
-first /osc/state record whose ``goal_seq`` equals its final value to the end of the bag. Time
-t = 0 at that tick ("the goal's first tick"), from the message stamps (the stamp of the joint
-state each tick used). Definitions of every metric: ``puma_osc.core.analysis``.
+What is analysed: the run's metrics are those of the motion after the LAST goal the servo
+accepted, i.e. the ticks from the first /osc/state record whose ``goal_seq`` equals its final
+value to the end of the bag. Time t = 0 at that tick ("the goal's first tick"), from the message
+stamps (the stamp of the joint state each tick used). Definitions of every metric:
+``puma_osc.core.analysis``.
+
+Goals, from the bag: every goal on ``/osc/goal`` (one entry per stamp: a goal re-sent with the
+same stamp counts once) and every answer on ``/osc/goal_status``, matched by stamp. Each run's
+``goals`` in metrics.json lists them in order: ``stamp_ns``, ``recorded`` (the goal message is
+in the bag), ``answered``, ``accepted``, ``reason``, ``position`` / ``orientation`` (as sent,
+xyzw), ``x_goal`` (the servo's), and for an accepted goal its own metrics
+(``analysis.GOAL_METRIC_KEYS``, on its segment: from its first tick to the tick before the next
+goal's). A bag without the goal topics lists the goals its ``goal_seq`` shows, with their
+metrics and ``stamp_ns`` null.
 
 Run metadata (controller, mode, V_max, label), first found wins:
 1. the options ``--label``, ``--controller``, ``--mode``, ``--vmax``: one value per bag, or one
@@ -82,6 +93,8 @@ STATE_TOPIC = '/osc/state'
 DYNAMICS_TOPIC = '/osc/dynamics'
 TORQUE_TOPIC = '/joint_torques'
 CLOCK_TOPIC = '/clock'
+GOAL_TOPIC = '/osc/goal'
+GOAL_STATUS_TOPIC = '/osc/goal_status'
 RUN_FILE = 'run.json'
 CSV_AXIS_FIELDS = tuple(f for f in STATE_AXIS_FIELDS if f != 'x_goal')
 N_JOINTS = 6
@@ -103,7 +116,8 @@ class LoadedBag:
             have = ', '.join(f'{t} ({n})' for t, n in counts.items()) or 'no messages at all'
             raise AnalyzeError(f'{path}: no {STATE_TOPIC} messages to analyse (the bag has '
                                f"{have}); record the servo's {STATE_TOPIC}")
-        wanted = [t for t in (STATE_TOPIC, DYNAMICS_TOPIC, TORQUE_TOPIC) if counts.get(t)]
+        wanted = [t for t in (STATE_TOPIC, DYNAMICS_TOPIC, TORQUE_TOPIC, GOAL_TOPIC,
+                              GOAL_STATUS_TOPIC) if counts.get(t)]
         topics = rbag.read_topics(path, wanted)
         records = []
         for message in topics[STATE_TOPIC]:
@@ -120,9 +134,57 @@ class LoadedBag:
         torques = [m for m in topics.get(TORQUE_TOPIC, []) if m.stamp_ns is not None]
         self.latencies_ms = analysis.latency_ms([m.log_time_ns for m in torques],
                                                 [m.stamp_ns for m in torques])
+        self.has_goal_topic = GOAL_TOPIC in counts
+        self.goals = goals_from_messages(topics.get(GOAL_TOPIC, []),
+                                         topics.get(GOAL_STATUS_TOPIC, []))
         self.has_clock = counts.get(CLOCK_TOPIC, 0) > 0
         self.log_clock = _log_clock(path)
         self.run_file = _read_run_file(path)
+
+
+def goals_from_messages(goal_messages, status_messages) -> List[dict]:
+    """The goals of a bag (module doc), in order of their first appearance, from its /osc/goal
+    BagMessages (PoseStamped) and its /osc/goal_status BagMessages (the servo's JSON answers).
+    """
+    goals = {}
+
+    def entry(stamp_ns):
+        return goals.setdefault(stamp_ns, {
+            'stamp_ns': stamp_ns, 'recorded': False, 'answered': False, 'accepted': None,
+            'reason': None, 'goal_seq': None, 'position': None, 'orientation': None,
+            'x_goal': None})
+
+    for m in goal_messages:
+        g = entry(m.stamp_ns)
+        if not g['recorded']:
+            p, o = m.msg.pose.position, m.msg.pose.orientation
+            g.update(recorded=True, position=[p.x, p.y, p.z], orientation=[o.x, o.y, o.z, o.w])
+    for m in status_messages:
+        try:
+            answer = json.loads(m.msg.data)
+            stamp_ns = int(answer['stamp_ns'])
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue  # not an answer of the servo
+        g = entry(stamp_ns)
+        g.update(answered=True, accepted=bool(answer.get('accepted')),
+                 reason=answer.get('reason') or None, goal_seq=answer.get('goal_seq'),
+                 x_goal=answer.get('goal'))
+    return sorted(goals.values(), key=lambda g: g['stamp_ns'])
+
+
+def goals_with_metrics(goals: List[dict], per_goal: List[dict]) -> List[dict]:
+    """The bag's goals with each accepted goal's metrics (matched by goal_seq); a goal_seq of
+    the records that no recorded answer names is listed with stamp_ns null."""
+    by_seq = {m['goal_seq']: m for m in per_goal}
+    out = []
+    for g in goals:
+        metrics = by_seq.pop(g['goal_seq'], None) if g['accepted'] else None
+        out.append({**g, 'metrics': metrics})
+    for seq, metrics in sorted(by_seq.items()):
+        out.append({'stamp_ns': None, 'recorded': False, 'answered': False, 'accepted': True,
+                    'reason': None, 'goal_seq': seq, 'position': None, 'orientation': None,
+                    'x_goal': metrics['goal_m'], 'metrics': metrics})
+    return out
 
 
 def _log_clock(path: Path) -> str:
@@ -380,11 +442,13 @@ def analyze(opts) -> int:
              zip(loaded, controllers, modes, vmaxes, labels, strict=True)]
     runs = []
     for bag, meta, name in zip(loaded, metas, run_labels(metas, paths), strict=True):
+        final_seq = int(round(float(bag.series.column('goal_seq')[-1])))
+        answered = any(g['accepted'] and g['goal_seq'] == final_seq for g in bag.goals)
         metrics = analysis.run_metrics(
             bag.series, controller=meta.controller, mode=meta.mode, vmax_mps=meta.vmax_mps,
             dynamics_stamps_ns=bag.dynamics_stamps_ns, latencies_ms=bag.latencies_ms,
             latency_clock=bag.log_clock, label=name, bag=str(bag.path),
-            metadata_from=meta.source)
+            metadata_from=meta.source, goal_answer_in_bag=answered)
         if meta.source.get('vmax_mps') is None and metrics['vmax_mps'] is not None:
             metrics['metadata_from']['vmax_mps'] = 'data'
         if bag.latencies_ms.size and metrics['latency_p50_ms'] is None:
@@ -392,15 +456,22 @@ def analyze(opts) -> int:
         if metrics['mode'] == 'lockstep' or metrics['latency_clock'] == 'sim':
             # the sim clock stands still while the graph computes: no latency to measure
             metrics['latency_p50_ms'] = metrics['latency_p99_ms'] = None
+        per_goal = analysis.goal_metrics(bag.series, controller=metrics['controller'],
+                                         vmax_mps=metrics['vmax_mps'])
+        metrics['goals'] = goals_with_metrics(bag.goals, per_goal)
         runs.append(metrics)
         if metrics['goal_seq'] == 0:
             print(f'analyze: {bag.path}: no goal was accepted; the whole bag is analysed as a '
                   'hold', file=sys.stderr)
         elif not metrics['goal_start_in_bag']:
-            print(f'analyze: warning: {bag.path}: the first {STATE_TOPIC} record already has '
-                  f'goal_seq {metrics["goal_seq"]}: the recording began after the goal was '
-                  'accepted, so start, path and times count from the first recorded tick',
-                  file=sys.stderr)
+            print(f'analyze: warning: {bag.path}: neither a tick before goal '
+                  f'{metrics["goal_seq"]} nor its acceptance on {GOAL_STATUS_TOPIC} is in the '
+                  'bag (the recording began after the goal was accepted), so start, path and '
+                  'times count from the first recorded tick', file=sys.stderr)
+        missing = [g['stamp_ns'] for g in bag.goals if g['answered'] and not g['recorded']]
+        if missing and bag.has_goal_topic:
+            print(f'analyze: warning: {bag.path}: the servo answered goals that are not in the '
+                  f'bag on {GOAL_TOPIC} (stamps {missing} ns)', file=sys.stderr)
 
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
