@@ -57,3 +57,32 @@ def test_bad_inputs_get_a_clear_message_and_nonzero_exit():
         r = run(*args)
         assert r.returncode != 0, args
         assert text in r.stderr, (args, r.stderr)
+
+
+def test_errors_are_json_on_stdout_with_json():
+    """--json: a bad input (exit 2) and a singular pose (exit 3) are one JSON object on stdout
+    with the kind, the message and the exit code; nothing else is printed there."""
+    r = run('--q', '0', 'nan', '0', '0', '0', '0', '--json')
+    assert r.returncode == 2
+    err = json.loads(r.stdout)['error']
+    assert err['kind'] == 'bad_input' and err['exit_code'] == 2 and 'finite' in err['message']
+    r = run('--q', '0', '1', '--json')  # argparse accepts it; the count is ours to check
+    assert r.returncode == 2 and json.loads(r.stdout)['error']['kind'] == 'bad_input'
+    r = run('--q', *map(str, robot.QR), '--coords', 'spatial', '--json')
+    assert r.returncode == 3
+    err = json.loads(r.stdout)['error']
+    assert err['kind'] == 'singular' and err['exit_code'] == 3
+    r = run('--json', '--coords', 'nowhere', '--q', '0')
+    assert r.returncode == 2 and 'invalid choice' in json.loads(r.stdout)['error']['message']
+
+
+def test_singular_message_says_it_once_and_help_lists_the_exit_codes():
+    """The singular error is not prefixed twice; --help names every exit code."""
+    r = run('--q', *map(str, robot.QR), '--coords', 'spatial')
+    assert r.returncode == 3
+    assert r.stderr.count('singular configuration') <= 1, r.stderr
+    assert r.stderr.startswith('model: error: '), r.stderr
+    h = run('--help')
+    assert h.returncode == 0
+    for text in ('Exit codes', '0 ok', '2 bad input', '3 singular'):
+        assert text in h.stdout, text

@@ -2,11 +2,17 @@
 
     model --q Q1 .. Q6 [--qdot QD1 .. QD6] [--coords planar|spatial] [--json]
 
-Angles in rad, rates in rad/s. Exit codes: 0 ok, 2 bad input, 3 singular configuration.
+Angles in rad, rates in rad/s. Exit codes: 0 ok, 2 bad input (usage, counts, non-finite
+numbers, joint limits), 3 singular configuration (the model is not defined there).
+
+Errors go to stderr as ``model: error: ...``; with --json they are one JSON object on stdout
+instead: ``{"error": {"kind": "bad_input" | "singular", "message": "...", "exit_code": 2 | 3,
+"condition_number": <cond(J)> (singular only; null when infinite)}}``.
 """
 
 import argparse
 import json
+import math
 import sys
 
 import numpy as np
@@ -20,8 +26,32 @@ EXIT_BAD_INPUT = 2
 EXIT_SINGULAR = 3
 
 
+EPILOG = ('Exit codes: 0 ok, 2 bad input (usage, counts, non-finite numbers, joint limits), '
+          '3 singular configuration. With --json an error is a JSON object on stdout: '
+          '{"error": {"kind", "message", "exit_code", "condition_number"}}.')
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are JSON on stdout when --json is on the command line."""
+
+    json_errors = False
+
+    def error(self, message):
+        if self.json_errors:
+            _print_error('bad_input', f'{self.prog}: {message}', EXIT_BAD_INPUT)
+            raise SystemExit(EXIT_BAD_INPUT)
+        super().error(message)
+
+
+def _print_error(kind: str, message: str, code: int, cond=None):
+    error = {'kind': kind, 'message': message, 'exit_code': code}
+    if kind == 'singular':
+        error['condition_number'] = cond if cond is not None and math.isfinite(cond) else None
+    print(json.dumps({'error': error}))
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='model', description=__doc__.split('\n')[0])
+    p = _Parser(prog='model', description=__doc__.split('\n')[0], epilog=EPILOG)
     p.add_argument('--q', nargs='+', required=True, metavar='Q',
                    help='the 6 joint angles [rad]')
     p.add_argument('--qdot', nargs='+', metavar='QD', help='the 6 joint rates [rad/s]')
@@ -76,17 +106,27 @@ def _print_text(out: dict):
 
 
 def main(args=None) -> int:
-    ns = _parser().parse_args(args)
+    parser = _parser()
+    parser.json_errors = '--json' in (sys.argv[1:] if args is None else args)
+    ns = parser.parse_args(args)
     try:
         q = _vector('q', ns.q, 'rad')
         _check_limits(q)
         qdot = None if ns.qdot is None else _vector('qdot', ns.qdot, 'rad/s')
         out = evaluate(q, qdot, ns.coords)
     except InvalidInputError as e:
-        print(f'model: error: {e}', file=sys.stderr)
+        if ns.json:
+            _print_error('bad_input', str(e), EXIT_BAD_INPUT)
+        else:
+            print(f'model: error: {e}', file=sys.stderr)
         return EXIT_BAD_INPUT
     except SingularConfigurationError as e:
-        print(f'model: singular configuration: {e}', file=sys.stderr)
+        # the message says what is singular (it starts with 'singular configuration' itself
+        # for cond(J), with 'spatial coordinates' for the Euler representation)
+        if ns.json:
+            _print_error('singular', str(e), EXIT_SINGULAR, e.condition_number)
+        else:
+            print(f'model: error: {e}', file=sys.stderr)
         return EXIT_SINGULAR
     if ns.json:
         print(json.dumps(out))
