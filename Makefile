@@ -9,7 +9,7 @@ DEPS := $(VENV)/.deps-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
-.PHONY: all install test demo demo-lockstep robustness bench lint clean
+.PHONY: all install test demo demo-lockstep demo-spatial robustness bench lint clean
 
 all: test
 
@@ -21,6 +21,7 @@ $(DEPS): requirements.in requirements.lock
 install: $(DEPS)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall .
 
+# every tier, the colcon install space included (test/test_install_space.py)
 test: install
 	$(PY) -m pytest -q test
 
@@ -29,6 +30,10 @@ demo: install
 
 demo-lockstep: install
 	$(VENV)/bin/bringup --experiment paper --mode lockstep --out results/paper-lockstep
+
+# the 6-DOF experiment (config/experiments/spatial.yaml), sliding and velocity PD, lockstep
+demo-spatial: install
+	$(VENV)/bin/bringup --experiment spatial --mode lockstep --out results/spatial
 
 robustness: install
 	$(PY) -m puma_osc.tools.robustness --out results/robustness
@@ -43,4 +48,4 @@ lint: $(DEPS)
 	$(VENV)/bin/ruff check puma_osc sim_bridge test
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build install log *.egg-info

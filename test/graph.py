@@ -1,12 +1,16 @@
 """Helpers for tests that run the package's executables in their own processes over DDS."""
 
+import json
 import os
 from pathlib import Path
 import signal
 import subprocess
 import time
 
+import numpy as np
+
 from puma_osc import paths
+from puma_osc.ros import bag
 
 
 def command(name: str) -> list:
@@ -64,3 +68,32 @@ def wait_for(predicate, timeout: float, period: float = 0.05) -> bool:
             return True
         time.sleep(period)
     return bool(predicate())
+
+
+def check_complete_bag(run: dict, lockstep: bool) -> dict:
+    """Assert that a bringup run's bag holds the whole run: every topic's recorded count equals
+    its published count (run.json), the goal(s) sent are in it, every answered goal too, and
+    the servo's first tick used a joint state of the bag; in lockstep the /joint_states stamps
+    are 0, 10 ms, 20 ms, ... with none missing. Returns the bag's messages by topic."""
+    assert run['status'] == 'ok' and run['messages_complete'], run
+    counts = bag.topic_counts(run['bag'])
+    for topic, c in run['messages'].items():
+        assert c['published'] == c['recorded'] == counts.get(topic, 0), (topic, c)
+    for topic in ('/joint_states', '/joint_torques', '/osc/dynamics', '/osc/state',
+                  '/osc/goal', '/osc/goal_status'):
+        assert run['messages'][topic]['recorded'] > 0, topic
+    msgs = bag.read_topics(run['bag'], ['/joint_states', '/osc/state', '/osc/goal',
+                                        '/osc/goal_status', '/joint_torques'])
+    states = np.array([m.stamp_ns for m in msgs['/joint_states']], dtype=np.int64)
+    goals = {m.stamp_ns for m in msgs['/osc/goal']}
+    answered = {int(json.loads(m.msg.data)['stamp_ns']) for m in msgs['/osc/goal_status']}
+    assert answered and answered <= goals, (answered, goals)
+    servo = np.array([m.stamp_ns for m in msgs['/osc/state']], dtype=np.int64)
+    assert servo.min() in set(states.tolist()), 'the first servo tick used a state not in the bag'
+    if lockstep:
+        unique = np.unique(states)
+        assert unique[0] == 0, 'the first tick (t = 0) is not in the bag'
+        np.testing.assert_array_equal(unique, np.arange(unique.size) * 10_000_000)
+        torques = {m.stamp_ns for m in msgs['/joint_torques']}
+        assert torques <= set(unique.tolist())
+    return msgs

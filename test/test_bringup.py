@@ -2,10 +2,22 @@
 
 import csv
 import json
+from pathlib import Path
 import subprocess
 
-from graph import executable
+from graph import check_complete_bag, executable
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / 'results' / 'paper-lockstep' / 'metrics.json'
+REL_TOL = 1e-6
+"""Relative tolerance of a fresh lockstep run against the committed metrics: lockstep is
+bit-identical run to run on one machine; another machine (CPU, libm, BLAS) changes the last
+digits of the floats, far below this."""
+ABS_TOL = 1e-9
+"""[m, s, ...] absolute floor, for values that are zero up to rounding (final errors ~1e-15)."""
+NOT_COMPARED = {'bag', 'label', 'metadata_from', 'stamp_ns'}
+"""Keys that name the run's files or carry wall-clock stamps, not results."""
 
 PNG = b'\x89PNG\r\n\x1a\n'
 
@@ -101,7 +113,53 @@ def test_lockstep_bringup_gives_the_same_csv_and_metrics_every_time(paper_lockst
     assert (tmp_path / 'signals.csv').read_bytes() == \
         (first / 'signals-sliding.csv').read_bytes()
     again = json.loads((tmp_path / 'metrics.json').read_text())['runs'][0]
-    before = metrics(first)['sliding']
-    for key, value in again.items():
-        if key not in ('bag', 'label'):
-            assert value == before[key], key
+    _compare(again, metrics(first)['sliding'], 'sliding', rel=0.0, abs_=0.0)
+
+
+def test_every_bag_holds_the_whole_run(paper_lockstep):
+    """Each bag holds every message published (counts in runs.json), the goal, and every tick
+    from t = 0 with none missing."""
+    _, out = paper_lockstep
+    runs = json.loads((out / 'runs.json').read_text())
+    assert runs['status'] == 'ok' and runs['error'] is None
+    for run in runs['runs']:
+        check_complete_bag(run, lockstep=True)
+
+
+def test_run_records_say_ok_and_name_the_executables(paper_lockstep):
+    """run.json of each run: status ok, no error, the processes it started, the domain id."""
+    _, out = paper_lockstep
+    for controller in ('sliding', 'pd'):
+        run = json.loads((out / 'bags' / f'{controller}.run.json').read_text())
+        assert run['status'] == 'ok' and run['error'] is None and run['arrived'] is True
+        assert set(run['executables']) == {'record', 'sim', 'parameter', 'servo'}
+        assert isinstance(run['domain_id'], int)
+
+
+def _compare(fresh, committed, where='', rel=REL_TOL, abs_=ABS_TOL):
+    """Every value of ``committed`` (but NOT_COMPARED keys) is in ``fresh``: floats within
+    rel / abs_, everything else equal."""
+    if isinstance(committed, dict):
+        for key, value in committed.items():
+            if key not in NOT_COMPARED:
+                assert key in fresh, f'{where}.{key} missing'
+                _compare(fresh[key], value, f'{where}.{key}', rel, abs_)
+    elif isinstance(committed, list):
+        assert isinstance(fresh, list) and len(fresh) == len(committed), where
+        for i, (a, b) in enumerate(zip(fresh, committed, strict=True)):
+            _compare(a, b, f'{where}[{i}]', rel, abs_)
+    elif isinstance(committed, float):
+        assert fresh == pytest.approx(committed, rel=rel, abs=abs_), where
+    else:
+        assert fresh == committed, where
+
+
+def test_a_fresh_lockstep_run_gives_the_committed_numbers(paper_lockstep):
+    """Every value of results/paper-lockstep/metrics.json (as committed) is what a fresh
+    lockstep run gives, floats within REL_TOL (ABS_TOL near zero)."""
+    _, out = paper_lockstep
+    committed = {m['controller']: m for m in json.loads(COMMITTED.read_text())['runs']}
+    fresh = metrics(out)
+    assert set(fresh) == set(committed)
+    for controller, values in committed.items():
+        _compare(fresh[controller], values, controller)
