@@ -22,8 +22,12 @@ waypoints after it are not sent, and the arm holds the last goal it accepted.
 
 Delivery: before its first publication the tool waits (up to --match-timeout) until its
 publisher has matched every subscription of /osc/goal that the graph shows (the servo, and a
-recorder such as ``record`` if one runs), and before it exits it waits until they all
-acknowledged its goals, so a recorder that runs holds them.
+recorder such as ``record`` if one runs) and the graph has shown no new one for
+GRAPH_SETTLE_S (discovery of the other processes' endpoints comes in over a few
+milliseconds), and before it exits it waits until they all acknowledged its goals, so a
+recorder that runs holds them. A subscription that matches only after a goal was sent (a
+recorder whose endpoints the graph showed late) gets the last goal again, with the same stamp:
+the servo answers a stamp it has seen once more and does not apply it twice.
 
 Exit codes: 0 arrived (or accepted, with --no-wait), 1 timed out, 2 usage error or bad input
 (the command line or the sequence file), 3 no servo found (or no answer from it), 4 rejected by
@@ -58,6 +62,8 @@ ORIENTATION_TOLERANCE = 0.01  # [rad] for arrival
 DEFAULT_TOLERANCE_M = 1e-3  # [m]
 DEFAULT_TIMEOUT_S = 10.0  # [s]
 MATCH_TIMEOUT_S = 5.0  # [s] longest wait for the graph's /osc/goal subscriptions to match
+GRAPH_SETTLE_S = 0.5  # [s] the graph must show no new /osc/goal subscription for this long
+LATE_SUBSCRIBER_PERIOD_S = 0.05  # [s] how often a goal client looks for late subscriptions
 ACK_TIMEOUT_S = 5.0  # [s] longest wait at exit for them to acknowledge the goals
 
 
@@ -153,6 +159,27 @@ class GoalClient(Node):
         self.states_seen = 0
         self.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
         self.create_subscription(Float64MultiArray, '/osc/state', self._on_state, qos.STATE)
+        self.last_goal = None  # the last goal published, and the matched count then
+        self._matched_at_send = 0
+        self.resent_to_late_subscribers = 0
+        self.create_timer(LATE_SUBSCRIBER_PERIOD_S, self._resend_to_late_subscribers)
+
+    def publish_goal(self, msg: PoseStamped):
+        """Publish a goal and remember it for subscriptions that match later."""
+        self.pub.publish(msg)
+        self.last_goal = msg
+        self._matched_at_send = self.pub.get_subscription_count()
+
+    def _resend_to_late_subscribers(self):
+        """A subscription matched after the last goal was sent: send that goal again (same
+        stamp: the servo does not apply it twice), so that a late recorder holds it."""
+        if self.last_goal is None:
+            return
+        matched = self.pub.get_subscription_count()
+        if matched > self._matched_at_send:
+            self.pub.publish(self.last_goal)
+            self.resent_to_late_subscribers += 1
+        self._matched_at_send = matched
 
     def _on_status(self, msg: String):
         try:
@@ -179,6 +206,20 @@ class GoalClient(Node):
         known, matched = self.goal_subscriptions()
         return matched >= max(known, 1)
 
+    def wait_all_matched(self, executor, timeout: float, settle: float = GRAPH_SETTLE_S) -> bool:
+        """Spin until ``all_matched`` holds and the graph has shown no new /osc/goal
+        subscription for ``settle`` [s]; False after ``timeout`` [s]."""
+        deadline = time.monotonic() + timeout
+        last_known, since = None, time.monotonic()
+        while time.monotonic() < deadline:
+            known, _ = self.goal_subscriptions()
+            if known != last_known:
+                last_known, since = known, time.monotonic()
+            if self.all_matched() and time.monotonic() - since >= settle:
+                return True
+            executor.spin_once(timeout_sec=0.02)
+        return False
+
     def wait_for_acks(self, timeout: float = ACK_TIMEOUT_S) -> bool:
         """Wait until every matched subscription acknowledged what was published."""
         from rclpy.duration import Duration
@@ -201,7 +242,7 @@ class GoalClient(Node):
         stamp_ns = stamp_to_ns(msg.header.stamp)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            self.pub.publish(msg)
+            self.publish_goal(msg)
             if self.spin_until(executor, lambda: stamp_ns in self.statuses,
                                min(resend_period, max(0.0, deadline - time.monotonic()))):
                 return self.statuses[stamp_ns]
@@ -334,7 +375,7 @@ def main(args=None) -> int:
             print('goal: no servo found (nobody subscribes /osc/goal or publishes /osc/state)',
                   file=sys.stderr)
             return EXIT_NO_SERVO
-        if not client.spin_until(executor, client.all_matched, ns.match_timeout):
+        if not client.wait_all_matched(executor, ns.match_timeout):
             known, matched = client.goal_subscriptions()
             print(f'goal: warning: {known} subscriptions of /osc/goal on the graph, {matched} '
                   f'matched after {ns.match_timeout:g} s (incompatible QoS?); sending anyway',
@@ -349,6 +390,7 @@ def main(args=None) -> int:
                     print(f'goal: sequence stopped at waypoint {i + 1}: waypoints {i + 2}..'
                           f'{len(waypoints)} not sent')
                 break
+        client.spin_until(executor, lambda: False, GRAPH_SETTLE_S)  # late subscriptions
         if not client.wait_for_acks():
             print(f'goal: warning: not every subscription of /osc/goal acknowledged the goals '
                   f'within {ACK_TIMEOUT_S:g} s', file=sys.stderr)
