@@ -1,6 +1,6 @@
 # The paper's experiment (section 4): planar motion of joints 2, 3 and 5 (1, 4, 6 held), a
 # straight line along the vertical axis x2 at V_max = 15 in/s, sliding control against PD
-# (eq. 13). Start pose from paper-notes.md: q = [0, 60, -170, 0, 20, 0] deg, tool horizontal,
+# (eq. 13). Start pose (docs/paper-notes.md): q = [0, 60, -170, 0, 20, 0] deg, tool horizontal,
 # task point at (0.671, 0.879) m; the move goes 0.30 m straight down (s_2 > 0 at the start, as
 # in the paper).
 description: Straight vertical move of 0.30 m at V_max, planar (joints 2, 3, 5)
