@@ -6,8 +6,8 @@ servo:
     clock_mode: lockstep
     realtime_trigger: joint_state
     parameter_rate_hz: 50.0
-    dynamics_timeout: 0.06
-    state_timeout: 0.05
+    dynamics_timeout_s: 0.06
+    state_timeout_s: 0.05
     lockstep_dynamics_wait_s: 0.5
     cond_slow: 60.0
     cond_hold: 150.0
