@@ -25,7 +25,7 @@ servo:
     omega_max: 1.0                 # [rad/s] orientation speed limit   (not in the paper)
     alpha_0_position: 2.54         # alpha_0 [m/s^2]                   Table 1: 100.0 in/s^2
     alpha_0_orientation: 6.666666666666667   # [rad/s^2]              (2.54 x 2.625)
-    # alpha_1: Table 1 prints 2.0 /in (78.74 /m). Read as in paper-notes.md (eq. 23 with the
+    # alpha_1: Table 1 prints 2.0 /in (78.74 /m). Read as in docs/paper-notes.md (eq. 23 with the
     # norm of v(xdot)) that makes the boundary layer at cruise wider than V_max, so the arm
     # would start inside it, against the paper's own report. We use ten times less,
     # 0.2 /in = 7.874 /m; `bounds` derives the value the theory asks for from the model error.

@@ -542,11 +542,12 @@ def test_goal_tool_arrives_with_exit_0_and_prints_the_final_error(realtime_graph
     assert np.linalg.norm(tilde[:2]) < 1e-3
 
 
-def test_goal_tool_rejected_goal_exits_2_with_the_reason(realtime_graph):
-    """A goal 2 m away: exit 2, the servo's reason printed, the arm keeps its goal."""
+def test_goal_tool_rejected_goal_exits_4_with_the_reason(realtime_graph):
+    """A goal 2 m away: exit 4 (rejected by the servo), the servo's reason printed, the arm
+    keeps its goal."""
     before = realtime_graph.peer.last['x_goal'].copy()
     done = run_goal(realtime_graph, '--xyz', '2.67', str(PLANE_Y), '0.6', '--pitch', '1.5708')
-    assert done.returncode == 2, done.stdout
+    assert done.returncode == 4, done.stdout
     assert 'goal rejected:' in done.stdout and 'reachable workspace' in done.stdout, done.stdout
     realtime_graph.peer.spin_for(0.2)
     np.testing.assert_array_equal(realtime_graph.peer.last['x_goal'], before)

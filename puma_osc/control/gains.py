@@ -18,7 +18,7 @@ Paper symbol -> field (Table 1 value, its SI conversion; 1 in = 0.0254 m):
 Units per axis: position axes in [m], [m/s], [m/s^2]; orientation axes in [rad], [rad/s],
 [rad/s^2]. Per-axis fields take a scalar (the same value on every axis) or one value per axis.
 
-alpha_1: under the reading of eq. (23) in paper-notes.md (|v(xdot)| = norm of the velocity
+alpha_1: under the reading of eq. (23) in docs/paper-notes.md (|v(xdot)| = norm of the velocity
 products of eq. 6), Table 1's 2.0 /in makes the boundary layer at cruise (phi ~ 0.58 m/s) wider
 than V_max, so the arm would start inside it, against the paper's report. ``from_table1`` takes
 a value ten times smaller, 0.2 /in = 7.874 /m (phi at cruise ~ 0.15 m/s), which reproduces the

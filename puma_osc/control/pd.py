@@ -8,7 +8,7 @@ Paper symbol -> code name:
     u                   u            command of the unit mass [m/s^2 | rad/s^2]     (13), (14)
 
 Both return the u of the decoupled unit mass, to be used in F = Lambda u + Pi v(xdot) + p (8).
-eq. (14)-(15) as read in paper-notes.md: u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~,
+eq. (14)-(15) as read in docs/paper-notes.md: u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~,
 nu = min(1, V_max / |lambda x~|), with nu shared by the position block (and a separate one with
 omega_max for the orientation block), exactly as in the sliding law, without any filter.
 """

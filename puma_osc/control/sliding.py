@@ -20,7 +20,7 @@ Paper symbol -> code name (per axis i unless said otherwise):
     u                   u            command of the unit mass [m/s^2]                (35)
 (orientation axes: rad in place of m.)
 
-Readings of the garbled transcription follow shared/reference/paper-notes.md:
+Readings of the garbled transcription (docs/paper-notes.md):
 
 * nu (15): one scalar for ALL position axes, nu_p = min(1, V_max / |lambda x~_p|) with |.| the
   Euclidean norm of the block (= lambda |x~_p| when lambda is the same on every axis), so the

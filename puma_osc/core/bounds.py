@@ -18,7 +18,7 @@ Paper symbol -> code name:
     alpha_0, alpha_1     alpha_0, alpha_1    bounds of eps = alpha_0 + alpha_1 |v|      (23)-(24)
     d(t)                 friction            disturbance outside eq. (9)'s eps          (9)
 
-Readings and choices (paper-notes.md; the printed eqs. are garbled):
+Readings and choices (docs/paper-notes.md; the printed eqs. are garbled):
 
 * Eq. (25) is Slotine's: beta_0 = sqrt(sigma_max / sigma_min) >= 1, g_0 = sqrt(sigma_min
   sigma_max), so that G / g_0 lies in [1 / beta_0, beta_0].

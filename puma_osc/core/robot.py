@@ -1,8 +1,9 @@
 """Published PUMA 560 parameters and the URDF built from them.
 
 Source: [C94] P. Corke, B. Armstrong-Helouvry, "A search for consensus among model parameters
-reported for the PUMA 560 robot", ICRA 1994 (standard DH), as collected in
-``shared/reference/puma560.md``. Peak torques from [AKB86], speed limits derived by Corke.
+reported for the PUMA 560 robot", ICRA 1994 (standard DH); peak torques from [AKB86] (B.
+Armstrong, O. Khatib, J. Burdick, ICRA 1986), speed limits derived by Corke. docs/puma560.md
+says what is taken from where and which two published values are changed.
 
 Frame recipe (reproduces the DH model exactly, ``q_URDF = q_DH``):
   * URDF ``link_i`` frame = DH frame i-1 rotated by q_i.
@@ -83,7 +84,8 @@ QZ = np.zeros(6)
 QR = np.radians([0.0, 90.0, -90.0, 0.0, 0.0, 0.0])
 QS = np.radians([0.0, 0.0, -90.0, 0.0, 0.0, 0.0])
 QN = np.radians([0.0, 45.0, -180.0, 0.0, 45.0, 0.0])
-# Start pose of the paper experiment (paper-notes.md): tool horizontal, far from singularities.
+# Start pose of the paper experiment (docs/paper-notes.md): tool horizontal, far from
+# singularities.
 Q_PAPER_START = np.radians([0.0, 60.0, -170.0, 0.0, 20.0, 0.0])
 
 # The planar experiment moves joints 2, 3 and 5 (indices 1, 2, 4) and holds 1, 4 and 6.

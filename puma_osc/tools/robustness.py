@@ -25,10 +25,11 @@ scenario and controller, and the issue's targets checked one by one), OUT/robust
 (every metric, the bounds and gains of each scenario) and the figures
 (``puma_osc.robustness_plots``). ``--reuse`` skips the runs whose bags exist already (to
 redraw). DDS stays on loopback; --domain-id (default: random in 1..100) is passed to every
-bringup. Lockstep: each run is a deterministic function of the tick at which the goal arrives
-(which the wall clock decides: its phase against the parameter period can change PD's numbers
-by a few %); the wall time is not deterministic. A controller whose bringup run FAILED (a node
-that did not come up, a lost message) or left no bag is run once more.
+bringup. Lockstep: each run starts at t = 0 on its goal, so its numbers are a deterministic
+function of the inputs (per machine); the wall time is not deterministic. bringup reports each
+run's outcome in its run records (OUT/bags/NAME/runs.json: ``status`` ok or failed, with the
+error and the message counts); a controller whose run is not ok (a node that did not come up, a
+bag that misses messages) or left no bag is run once more.
 """
 
 import argparse
@@ -52,7 +53,7 @@ from puma_osc.core.robustness import (
     nominal_start,
     robustness_metrics,
 )
-from puma_osc.paths import config_path
+from puma_osc.paths import config_path, executable
 from puma_osc.tools import bounds as bounds_tool
 from puma_osc.tools import robustness_report as report
 
@@ -86,32 +87,36 @@ def scenario_document(name: str, gains: dict) -> dict:
 
 def _bringup(scenario_file: Path, out: Path, controllers, domain_id: int, log: Path,
              say=print) -> tuple:
-    """Run bringup (a subprocess, its output in ``log``); echo its one-line outcomes.
-    Returns (exit code, the controller whose run bringup reported FAILED, or None)."""
-    exe = Path(sys.executable).parent / 'bringup'
-    argv = [str(exe) if exe.exists() else 'bringup', '--experiment', EXPERIMENT,
+    """Run bringup (a subprocess, its output in ``log``) and read what it reports in its run
+    records (OUT/runs.json, schema in puma_osc.tools.bringup).
+
+    Returns (exit code, the controllers whose run is not ``status: ok`` or has no record)."""
+    argv = [*executable('bringup'), '--experiment', EXPERIMENT,
             '--scenario', str(scenario_file), '--mode', 'lockstep', '--controllers',
             *controllers, '--out', str(out), '--domain-id', str(domain_id), '--no-analyze']
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)
-    current, failed = None, None
+    summary = out / 'runs.json'
+    summary.unlink(missing_ok=True)
     with open(log, 'w') as f:
-        proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
-        for line in proc.stdout:
-            f.write(line)
-            s = line.strip()
-            if s.endswith('record started (lockstep)'):
-                current = s.split(':', 1)[0]
-            if 'bringup: FAILED' in s:
-                failed = current
-            if ('goal 1/1:' in s and 'arrive' in s) or 'FAILED' in s or 'error:' in s:
-                say(f'      {s}')
-        return proc.wait(), failed
+        code = subprocess.run(argv, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
+    records = {}
+    if summary.exists():
+        records = {r['controller']: r for r in json.loads(summary.read_text()).get('runs', [])}
+    failed = [c for c in controllers if (records.get(c) or {}).get('status') != 'ok']
+    for c in controllers:
+        r = records.get(c)
+        if r is None:
+            say(f'      {c}: no run record (bringup exit code {code}; see {log})')
+        else:
+            say(f'      {c}: {r["status"]}, arrived {r.get("arrived")}, messages complete '
+                f'{r.get("messages_complete")}' + (f', {r["error"]}' if r.get('error') else ''))
+    return code, failed
 
 
 def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
-                 safety: float, workspace: B.Workspace, table1: bool = True, say=print) -> tuple:
+                 safety: float, workspace: B.Workspace, defaults: bool = True,
+                 say=print) -> tuple:
     """Bounds, gains, bringup and metrics of one scenario (module docstring)."""
     info = bounds_tool.evaluate(name, workspace, safety)
     _, doc = bounds_tool.load_scenario(name)
@@ -135,30 +140,31 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
     code = None
     if todo:
         code, failed = _bringup(scen_file, sdir, todo, domain_id, sdir / 'bringup.log', say)
-        again = [c for c in todo if c == failed or not (bag_of[c] / 'metadata.yaml').exists()]
+        again = [c for c in todo if c in failed or not (bag_of[c] / 'metadata.yaml').exists()]
         if again:
             say(f'    bringup failed for {again} (exit code {code}): retrying once')
             code, _ = _bringup(scen_file, sdir, again, domain_id, sdir / 'bringup-retry.log',
                                say)
     ran = bool(todo)
     labels = {c: c for c in controllers}
-    if table1:
-        # sliding once more, with the servo's own (Table 1) gains: no servo_by_controller
-        tdir = sdir / 'table1'
+    if defaults:
+        # sliding once more, with the servo's default gains: no servo_by_controller
+        tdir = sdir / 'defaults'
         tdir.mkdir(parents=True, exist_ok=True)
-        t1_file = tdir / 'scenario.yaml'
-        with open(t1_file, 'w') as f:
+        defaults_file = tdir / 'scenario.yaml'
+        with open(defaults_file, 'w') as f:
             f.write(f'# written by puma_osc.tools.robustness for scenario {name}: the scenario '
-                    "with the servo's Table 1 gains\n")
+                    "with the servo's default gains\n")
             yaml.safe_dump({k: v for k, v in doc.items() if k != 'servo_by_controller'}, f,
                            sort_keys=False)
         bag_of[DEFAULTS_VARIANT] = tdir / 'bags' / 'sliding'
         labels[DEFAULTS_VARIANT] = 'sliding'
         if not (reuse and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists()):
-            say('    sliding with the Table 1 gains:')
+            say("    sliding with the servo's default gains:")
             for attempt in ('bringup.log', 'bringup-retry.log'):
-                _, failed = _bringup(t1_file, tdir, ['sliding'], domain_id, tdir / attempt, say)
-                if failed is None and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists():
+                _, failed = _bringup(defaults_file, tdir, ['sliding'], domain_id, tdir / attempt,
+                                     say)
+                if not failed and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists():
                     break
             ran = True
     timing = sdir / 'timing.json'
@@ -218,7 +224,7 @@ def main(argv=None) -> int:
               flush=True)
         try:
             info, series = run_scenario(name, out, ns.controllers, domain, ns.reuse, ns.safety,
-                                        workspace, table1=not ns.no_defaults)
+                                        workspace, defaults=not ns.no_defaults)
         except Exception as e:  # noqa: BLE001 - one scenario's failure is reported, not fatal
             print(f'    FAILED: {type(e).__name__}: {e}', flush=True)
             results.append({'name': name, 'error': f'{type(e).__name__}: {e}', 'runs': {},
