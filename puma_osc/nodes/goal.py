@@ -27,7 +27,10 @@ GRAPH_SETTLE_S (discovery of the other processes' endpoints comes in over a few
 milliseconds), and before it exits it waits until they all acknowledged its goals, so a
 recorder that runs holds them. A subscription that matches only after a goal was sent (a
 recorder whose endpoints the graph showed late) gets the last goal again, with the same stamp:
-the servo answers a stamp it has seen once more and does not apply it twice.
+the servo answers a stamp it has seen once more and does not apply it twice. For the same
+reason the last goal is repeated REPEATS times, REPEAT_PERIOD_S apart: the writer's side of a
+match can complete before the reader's, and a volatile reader drops what came before it knew
+the writer (seen here about once in four runs on a loaded machine).
 
 Exit codes: 0 arrived (or accepted, with --no-wait), 1 timed out, 2 usage error or bad input
 (the command line or the sequence file), 3 no servo found (or no answer from it), 4 rejected by
@@ -64,6 +67,8 @@ DEFAULT_TIMEOUT_S = 10.0  # [s]
 MATCH_TIMEOUT_S = 5.0  # [s] longest wait for the graph's /osc/goal subscriptions to match
 GRAPH_SETTLE_S = 0.5  # [s] the graph must show no new /osc/goal subscription for this long
 LATE_SUBSCRIBER_PERIOD_S = 0.05  # [s] how often a goal client looks for late subscriptions
+REPEATS = 3  # the last goal is published this many more times after it was first sent
+REPEAT_PERIOD_S = 0.3  # [s] between those repetitions
 ACK_TIMEOUT_S = 5.0  # [s] longest wait at exit for them to acknowledge the goals
 
 
@@ -153,7 +158,7 @@ class GoalClient(Node):
 
     def __init__(self, name: str = 'goal', **kwargs):
         super().__init__(name, **kwargs)
-        self.pub = counted_publisher(self, PoseStamped, '/osc/goal', qos.GOAL)
+        self.pub = counted_publisher(self, PoseStamped, '/osc/goal', qos.GOAL_WRITER)
         self.statuses = {}
         self.state = None
         self.states_seen = 0
@@ -161,13 +166,18 @@ class GoalClient(Node):
         self.create_subscription(Float64MultiArray, '/osc/state', self._on_state, qos.STATE)
         self.last_goal = None  # the last goal published, and the matched count then
         self._matched_at_send = 0
+        self._repeats_left = 0
+        self._next_repeat = 0.0
         self.resent_to_late_subscribers = 0
         self.create_timer(LATE_SUBSCRIBER_PERIOD_S, self._resend_to_late_subscribers)
 
     def publish_goal(self, msg: PoseStamped):
         """Publish a goal and remember it for subscriptions that match later."""
         self.pub.publish(msg)
+        if self.last_goal is not msg:
+            self._repeats_left = REPEATS
         self.last_goal = msg
+        self._next_repeat = time.monotonic() + REPEAT_PERIOD_S
         self._matched_at_send = self.pub.get_subscription_count()
 
     def _resend_to_late_subscribers(self):
@@ -179,6 +189,14 @@ class GoalClient(Node):
         if matched > self._matched_at_send:
             self.pub.publish(self.last_goal)
             self.resent_to_late_subscribers += 1
+        elif self._repeats_left > 0 and time.monotonic() >= self._next_repeat:
+            # A subscription the writer has matched may not have matched the writer yet (the
+            # two sides of DDS discovery complete separately): a volatile reader then takes the
+            # first sample for history and drops it. A few repetitions of the same stamp (the
+            # servo applies a stamp once) reach it once both sides know each other.
+            self.pub.publish(self.last_goal)
+            self._repeats_left -= 1
+            self._next_repeat = time.monotonic() + REPEAT_PERIOD_S
         self._matched_at_send = matched
 
     def _on_status(self, msg: String):

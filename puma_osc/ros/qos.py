@@ -6,8 +6,13 @@
   one they got.
 * ``/osc/dynamics``: RELIABLE, KEEP_LAST 10: the servo needs every evaluation in lockstep.
 * ``/osc/state``: RELIABLE, KEEP_LAST 100: every tick is wanted by the recorder and analysis.
-* ``/osc/goal``, ``/osc/goal_status``: RELIABLE, KEEP_LAST 10, VOLATILE: matches
-  ``ros2 topic pub --once`` (reliable, volatile) and never drops a goal.
+* ``/osc/goal``, ``/osc/goal_status``: RELIABLE, KEEP_LAST 10, VOLATILE readers: they take
+  ``ros2 topic pub --once`` (reliable, volatile) and a servo started later gets no old goal.
+  Our goal tools write TRANSIENT_LOCAL (``GOAL_WRITER``, last 10): the two sides of DDS
+  discovery complete separately, and a volatile reader whose side completes after a sample
+  was sent drops it (seen here: a recorder matched a goal tool's writer 1.5 s after the writer
+  had matched it). A transient-local reader gets the writer's history when it matches:
+  ``record`` reads /osc/goal with one reader of each durability.
 * ``/robot_description``: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: late joiners (RViz,
   robot_state_publisher) get the URDF.
 * ``/clock``: RELIABLE, KEEP_LAST 10 (compatible with the best-effort clock subscription of
@@ -27,6 +32,7 @@ JOINT_TORQUES = _reliable(10)
 DYNAMICS = _reliable(10)
 STATE = _reliable(100)
 GOAL = _reliable(10)
+GOAL_WRITER = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
 GOAL_STATUS = _reliable(10)
 ROBOT_DESCRIPTION = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK = _reliable(10)

@@ -32,6 +32,7 @@
 """
 
 import argparse
+import collections
 import datetime
 import importlib
 import json
@@ -81,6 +82,13 @@ DRAIN_TIMEOUT_S = 2.0  # [s] longest time spent writing what the readers hold at
 DRAIN_IDLE_PASSES = 3  # empty executor passes that mean the readers are drained
 NS_PER_S = 1_000_000_000
 GOAL_TOPICS = ('/osc/goal', '/osc/goal_status')
+LATCHED_TOO = ('/osc/goal',)
+"""Topics read by a second, TRANSIENT_LOCAL reader besides the volatile one: a goal tool writes
+transient local (qos.GOAL_WRITER), so its goals reach the bag even when the recorder's side of
+discovery completes after they were sent; a volatile writer (``ros2 topic pub``) matches only
+the volatile reader. A sample both readers get (same source time stamp and sequence number) is
+written once."""
+SEEN_KEPT = 4096  # (source time stamp, sequence number) pairs remembered per topic
 
 
 def default_output_dir(now: datetime.datetime | None = None) -> Path:
@@ -146,6 +154,8 @@ class Recorder(Node):
         self._discover_all = discover_all
         self._wanted = set(topics)  # outside the system: subscribed once seen on the graph
         self._subs = {}  # topic -> (subscription, type name, offered QoS if none is reported)
+        self._extra = {}  # topic -> the further subscriptions of a LATCHED_TOO topic
+        self._seen = {}  # topic -> the (source stamp, sequence) pairs written (LATCHED_TOO)
         self._connections = {}
         self._counts = {}
         self._skipped = set()
@@ -176,10 +186,26 @@ class Recorder(Node):
         except (ImportError, AttributeError, ValueError) as err:
             self._skip(topic, f'type {msgtype} cannot be imported ({err})')
             return False
-        sub = self.create_subscription(
-            msg_class, topic, lambda data, topic=topic: self._on_message(topic, data),
-            profile, raw=True, event_callbacks=SubscriptionEventCallbacks(
-                matched=lambda info, topic=topic: self._on_matched(topic, info)))
+        if topic in LATCHED_TOO:
+            subs = []
+            self._seen[topic] = collections.OrderedDict()
+            for durability, tag in ((profile.durability, ''),
+                                    (DurabilityPolicy.TRANSIENT_LOCAL, ' (transient local)')):
+                p = QoSProfile(history=profile.history, depth=profile.depth,
+                               reliability=profile.reliability, durability=durability)
+                subs.append(self.create_subscription(
+                    msg_class, topic,
+                    lambda data, info, topic=topic: self._on_message_once(topic, data, info),
+                    p, raw=True, event_callbacks=SubscriptionEventCallbacks(
+                        matched=lambda i, topic=topic, tag=tag: self._on_matched(topic, i, tag),
+                        incompatible_qos=lambda _: None)))  # a volatile writer: expected
+            sub = subs[0]
+            self._extra[topic] = subs[1:]
+        else:
+            sub = self.create_subscription(
+                msg_class, topic, lambda data, topic=topic: self._on_message(topic, data),
+                profile, raw=True, event_callbacks=SubscriptionEventCallbacks(
+                    matched=lambda info, topic=topic: self._on_matched(topic, info)))
         self._subs[topic] = (sub, msgtype, offered)
         self._counts[topic] = 0
         return True
@@ -210,9 +236,21 @@ class Recorder(Node):
             if self._subscribe(topic, msgtype, profile, offered):
                 print(f'record: added {topic} [{msgtype}]', flush=True)
 
-    def _on_matched(self, topic: str, info):
+    def _on_matched(self, topic: str, info, tag: str = ''):
         """Say when a publisher connects or leaves: from then on its messages are received."""
-        print(f'record: matched {topic}, publishers: {info.current_count}', flush=True)
+        print(f'record: matched {topic}{tag}, publishers: {info.current_count}', flush=True)
+
+    def _on_message_once(self, topic: str, data: bytes, info: dict):
+        """A message of a LATCHED_TOO topic: written unless the other reader had it."""
+        key = (info.get('source_timestamp'), info.get('publication_sequence_number'))
+        seen = self._seen[topic]
+        if key in seen:
+            self.received += 1
+            return
+        seen[key] = None
+        if len(seen) > SEEN_KEPT:
+            seen.popitem(last=False)
+        self._on_message(topic, data)
 
     def _on_message(self, topic: str, data: bytes):
         log_time_ns = self.get_clock().now().nanoseconds
@@ -261,6 +299,9 @@ class Recorder(Node):
         """Destroy the subscriptions; return ``{topic: messages written}``."""
         for sub, _, _ in self._subs.values():
             self.destroy_subscription(sub)
+        for extra in self._extra.values():
+            for sub in extra:
+                self.destroy_subscription(sub)
         return dict(sorted(self._counts.items()))
 
 
