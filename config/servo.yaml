@@ -37,6 +37,10 @@ servo:
     eta_orientation: 0.26246719160104987     # [rad/s^2]              (0.1 x 2.625)
     omega_c: 20.0                  # omega_c [rad/s], -3 dB cutoff     Table 1: 20.0 rad/sec
     zeta_c: 1.0                    # [-] the filter's damping ratio    not given (ours: critical)
+    filter_on: none                # none | sigma | nu_dot: what the switch filter smooths (ours:
+                                   #   none, the C^1 profile below removes the step at its source)
+    switch_band: 0.5               # [-] C^1 blend of the speed profile around lambda|x~| = V_max
+                                   #   (0: the paper's nu = min(1, V_max / (lambda |x~|)))
     k_L_position: 7.62             # k_L [m/s^2]                       Table 1: 300.0 in/s^2
     k_L_orientation: 20.0          # [rad/s^2]                         (7.62 x 2.625)
     alpha_L_position: 0.07366      # alpha_L [m/s]                     Table 1: 2.9 in/s

@@ -214,3 +214,16 @@ def test_analysis_imports_neither_ros_nor_matplotlib():
             'print(bad); sys.exit(1 if bad else 0)\n')
     r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_layer_ratio_after_reaching_skips_the_entry_transient():
+    """r = |s| / phi: 2.4 (outside), 0.92 (the entry tick), falling to 0.01, then a bump to
+    0.3 at a switch: the margin is 0.3, not the 0.92 of the entry; never inside gives None."""
+    phi = np.full((8, 1), 0.2)
+    r = np.array([2.4, 0.92, 0.7, 0.3, 0.01, 0.1, 0.3, 0.05])
+    assert A.layer_ratio_after_reaching(r[:, None] * phi, phi) == pytest.approx(0.3)
+    assert A.layer_ratio_after_reaching(np.full((3, 1), 0.5), np.full((3, 1), 0.2)) is None
+    # a steady offset after the transient counts; an axis without a layer (phi = 0) does not
+    s = np.array([[0.5, 1.0], [0.2, 1.0], [0.19, 1.0], [0.19, 1.0]])
+    phi2 = np.array([[0.2, 0.0]] * 4)
+    assert A.layer_ratio_after_reaching(s, phi2) == pytest.approx(0.95)

@@ -85,7 +85,7 @@ def test_figures_and_csv_are_written(paper_lockstep):
     with open(out / 'signals-sliding.csv') as f:
         header = next(csv.reader(f))
     assert header[:3] == ['t', 'x_0', 'xdot_0'] and header[-1] == 'dynamics_age'
-    assert len(header) == 1 + 3 * 14 + 6 + 1
+    assert len(header) == 1 + 3 * 15 + 6 + 1
 
 
 def test_a_node_that_dies_is_reported_and_the_rest_stopped(tmp_path, ros_env):

@@ -162,3 +162,56 @@ def test_filtering_nu_dot_itself_slows_the_cruise():
     (the filter lags the 1 / |x~|^2 growth of nudot; with sigma it cruises at V_max)."""
     run = simulate('sliding', SlidingGains.from_table1(3, [0, 1], [2], filter_on='nu_dot'))
     assert _cruise_speed(run) < 0.98 * 0.381
+
+
+# -- the velocity-saturation switch (issue 13) ---------------------------------------------------
+
+def _switch_figures(run: Run) -> dict:
+    from puma_osc.core.analysis import layer_ratio_after_reaching
+    s = np.array([o.s for o in run.outputs])
+    phi = np.array([o.phi for o in run.outputs])
+    u_hat = np.array([o.u_hat for o in run.outputs])
+    u = np.array([o.u for o in run.outputs])
+    return dict(margin=layer_ratio_after_reaching(s, phi), cruise=_cruise_speed(run) / 0.381,
+                overshoot=float((run.x[:, 1] - run.x_goal[1]).max()),
+                peak_u_hat=float(np.abs(u_hat[:, 1]).max()),
+                max_step_u=float(np.abs(np.diff(u[:, 1])).max()))
+
+
+@pytest.fixture(scope='module')
+def paper_switch_run():
+    """The paper's saturation nu = min(1, V / (lambda |x~|)) with the switch filter on sigma."""
+    return simulate('sliding', SlidingGains.from_table1(3, [0, 1], [2], switch_band=0.0,
+                                                        filter_on='sigma'))
+
+
+def test_the_c1_profile_keeps_s_inside_the_layer_through_the_switch(sliding_run,
+                                                                    paper_switch_run):
+    """With the default C^1 speed profile (no filter) max |s|/phi after the reaching transient
+    stays <= 0.8 (the paper's filtered switch: > 0.9), the cruise is within 1 % of V_max, the
+    overshoot below 1 mm, and no step of u is larger than the paper's filtered u_hat peak."""
+    new, old = _switch_figures(sliding_run), _switch_figures(paper_switch_run)
+    assert old['margin'] > 0.9
+    assert new['margin'] <= 0.8
+    assert abs(new['cruise'] - 1.0) <= 0.01
+    assert new['overshoot'] <= 1e-3
+    assert new['max_step_u'] <= old['peak_u_hat']
+
+
+def test_the_reported_nu_dot_is_the_derivative_of_nu(sliding_run, paper_switch_run):
+    """With the C^1 profile the nu_dot the law reports (and uhat uses) integrates to the change
+    of nu over the move within 1 %. With the paper's filtered switch the nudot uhat used
+    (nu_dot_used) integrates to more than twice that change: the filter keeps feeding it after
+    the switch, where nu no longer changes (the reported nu_dot stays the derivative: within
+    10 %, the sampled kink of min(1, .) costing the rest)."""
+    def integrals(run):
+        nu = np.array([o.nu[1] for o in run.outputs])
+        raw = np.trapezoid([o.nu_dot[1] for o in run.outputs], run.t)
+        used = np.trapezoid([o.nu_dot_used[1] for o in run.outputs], run.t)
+        return nu[-1] - nu[0], raw, used
+
+    change, raw, used = integrals(sliding_run)
+    assert raw == pytest.approx(change, rel=0.01) and used == pytest.approx(change, rel=0.01)
+    change, raw, used = integrals(paper_switch_run)
+    assert raw == pytest.approx(change, rel=0.1)
+    assert used > 2.0 * change

@@ -156,7 +156,7 @@ def test_a_late_tick_integrates_the_time_that_passed():
     rule.update(Q0, np.zeros(6), 0, dynamics_at(Q0, 0), GOAL)
     rule.update(Q0, qdot, 10 * MS, dynamics_at(Q0, 0), GOAL)
     phi, phi_eq = rule.state.copy().phi, np.array(rule.state.phi_eq)  # phi advanced by 10 ms
-    assert np.all(phi != phi_eq)
+    assert np.any(phi != phi_eq)
     late = rule.update(Q0, qdot, 50 * MS, dynamics_at(Q0, 40 * MS), GOAL)
     gains = rule.config.gains
     # phi was phi_10 = eq + (phi_at_tick - eq) r(10 ms); at 50 ms it is eq + (phi_at_tick - eq)
@@ -169,7 +169,8 @@ def test_a_late_tick_integrates_the_time_that_passed():
     on_time.update(Q0, qdot, 10 * MS, dynamics_at(Q0, 0), GOAL)
     next_tick = on_time.update(Q0, qdot, 20 * MS, dynamics_at(Q0, 20 * MS), GOAL)
     np.testing.assert_array_equal(next_tick.signals.phi, phi)  # one period: no catch-up
-    assert np.all(np.abs(late.signals.phi - phi) > 1e-6)
+    moved = phi != phi_eq
+    assert np.all(np.abs(late.signals.phi - phi)[moved] > 1e-6)
 
 
 def test_a_gap_longer_than_the_bound_integrates_only_the_bound():
@@ -184,4 +185,4 @@ def test_a_gap_longer_than_the_bound_integrates_only_the_bound():
         t = 10 * MS + gap
         outs.append(rule.update(Q0, qdot, t, dynamics_at(Q0, t - 10 * MS), GOAL).signals.phi)
     np.testing.assert_array_equal(outs[0], outs[1])
-    assert np.all(outs[0] != outs[2])
+    assert np.any(outs[0] != outs[2])

@@ -29,9 +29,15 @@ PLANAR = (3, np.array([0, 1]), np.array([2]))
 SPATIAL = (6, np.array([0, 1, 2]), np.array([3, 4, 5]))
 
 
+PAPER_SWITCH = dict(switch_band=0.0, filter_on='sigma')
+"""The paper's saturation nu = min(1, V_max / (lambda |x~|)) with the switch filter on sigma
+(the law before the C^1 profile): the tests of the saturation, the filter and the blocks use it
+unless they say otherwise."""
+
+
 def _gains(layout=PLANAR, **kw):
     m, pos, ori = layout
-    return SlidingGains.from_table1(m, pos, ori, **kw)
+    return SlidingGains.from_table1(m, pos, ori, **{**PAPER_SWITCH, **kw})
 
 
 def _step(gains, state, x_tilde, xdot, layout=PLANAR, dt=DT):
@@ -602,3 +608,58 @@ def test_the_paper_move_with_a_pitch_change_still_starts_outside_the_layer():
     pure = sliding_step(g, SlidingState.create(3), [0.0, 0.30, 0.0], np.zeros(3), DT, [0, 1],
                         [2])
     assert out.phi[1] < 1.3 * pure.phi[1]  # the turn widens the layer by less than a third
+
+
+# -- the C^1 speed profile at the switch ---------------------------------------------------------
+
+@pytest.mark.parametrize('band', (0.2, 0.5, 0.9))
+def test_the_speed_profile_is_c1_and_never_above_the_paper_saturation(band):
+    """g(r) is min(r, 1) outside [1 - band, 1 + band], meets it there with the same value and
+    slope, never exceeds min(r, 1) and rises monotonically (so nu = g / r <= 1)."""
+    r = np.linspace(0.0, 3.0, 3001)
+    g, gp = np.array([sl.smooth_saturation(x, band) for x in r]).T
+    assert np.all(g <= np.minimum(r, 1.0) + 1e-15) and np.all(np.diff(g) >= -1e-15)
+    for edge in (1.0 - band, 1.0 + band):
+        for side in (-1e-9, 1e-9):
+            a, b = sl.smooth_saturation(edge + side, band), sl.smooth_saturation(edge, band)
+            assert a[0] == pytest.approx(b[0], abs=1e-8) and a[1] == pytest.approx(b[1],
+                                                                                 abs=1e-8)
+    np.testing.assert_allclose(g[r <= 1 - band], r[r <= 1 - band])
+    np.testing.assert_allclose(g[r >= 1 + band], 1.0)
+    # the slope is the derivative of the value
+    np.testing.assert_allclose(gp[1:-1], (g[2:] - g[:-2]) / (r[2] - r[0]), atol=2e-3)
+
+
+def test_nu_dot_is_the_derivative_of_nu_in_the_blend():
+    """With switch_band > 0, nudot (analytic) is the derivative of nu everywhere, the blend
+    included: central differences along x~(t) = x~0 + xdot t, points around the switch."""
+    m, pos, ori = SPATIAL
+    g = SlidingGains.from_table1(m, pos, ori, switch_band=0.5, filter_on='none')
+    layout = axis_layout(m, pos, ori)
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        x0 = rng.normal(size=m)
+        x0[pos] *= rng.uniform(0.4, 1.6) * g.v_max / 35.0 / np.linalg.norm(x0[pos])
+        x0[ori] *= rng.uniform(0.4, 1.6) * g.omega_max / 35.0 / np.linalg.norm(x0[ori])
+        xdot = rng.normal(size=m) * 0.1
+        nu, nu_dot = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0, xdot, 0.5)
+        h = 1e-7
+        nu_p, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 + h * xdot,
+                                      xdot, 0.5)
+        nu_m, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 - h * xdot,
+                                      xdot, 0.5)
+        np.testing.assert_allclose(nu_dot, (nu_p - nu_m) / (2 * h), rtol=1e-5, atol=1e-8)
+
+
+def test_the_fused_step_uses_the_profile_of_its_gains():
+    """sliding_step's nu and nudot equal velocity_scaling's with the gains' switch_band."""
+    m, pos, ori = PLANAR
+    g = SlidingGains.from_table1(m, pos, ori, switch_band=0.5, filter_on='none')
+    layout = axis_layout(m, pos, ori)
+    for scale in (0.004, 0.011, 0.016, 0.3):  # linear, blend, blend, saturated on Z
+        x_tilde, xdot = np.array([0.0, scale, 0.0]), np.array([0.0, -0.3, 0.0])
+        out = _step(g, SlidingState.create(m), x_tilde, xdot)
+        nu, nu_dot = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x_tilde, xdot,
+                                         0.5)
+        np.testing.assert_allclose(out.nu, nu, rtol=1e-14)
+        np.testing.assert_allclose(out.nu_dot, nu_dot, rtol=1e-12, atol=1e-15)

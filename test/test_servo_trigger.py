@@ -9,6 +9,7 @@ from builtin_interfaces.msg import Time
 import numpy as np
 import pytest
 import rclpy
+from rclpy.serialization import serialize_message
 
 from puma_osc.core import robot
 from puma_osc.nodes.servo import ServoNode
@@ -23,8 +24,7 @@ def make_servo(env: dict, *params: str) -> ServoNode:
     rclpy.init(args=args, domain_id=int(env['ROS_DOMAIN_ID']))
     node = ServoNode()
     ticks = []
-    node._tick = lambda msg, dyn: ticks.append(msg.header.stamp.sec * 10**9
-                                               + msg.header.stamp.nanosec)
+    node._tick = lambda sample, dyn: ticks.append(sample[0])
     node.ticks_seen = ticks
     return node
 
@@ -44,7 +44,7 @@ def feed(node, stamps_ns):
         sec, nsec = divmod(int(stamp), 10**9)
         msg = joint_state_msg(Time(sec=sec, nanosec=nsec), position=robot.Q_PAPER_START,
                               velocity=np.zeros(6))
-        node._on_joint_state(msg)
+        node._on_joint_state(serialize_message(msg))  # the subscription is raw
 
 
 def test_default_trigger_is_the_joint_state(servo):

@@ -18,15 +18,15 @@ servo:
 # beta_0 = 13.17, g_0 = 0.02811; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 8.69407
-    alpha_0_orientation: 24.6073
+    alpha_0_position: 16.2182
+    alpha_0_orientation: 44.3557
     alpha_1_position: 2.72937
     alpha_1_orientation: 5.66499
     beta_0: 13.1682
     g_0: 0.0281134
   sliding_sgn:
-    alpha_0_position: 8.69407
-    alpha_0_orientation: 24.6073
+    alpha_0_position: 16.2182
+    alpha_0_orientation: 44.3557
     alpha_1_position: 2.72937
     alpha_1_orientation: 5.66499
     beta_0: 13.1682

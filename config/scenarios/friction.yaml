@@ -9,15 +9,15 @@ sim:
 # beta_0 = 1.041, g_0 = 1.003; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 11.3925
-    alpha_0_orientation: 33.142
+    alpha_0_position: 7.10853
+    alpha_0_orientation: 21.898
     alpha_1_position: 0.247886
     alpha_1_orientation: 0.419486
     beta_0: 1.04111
     g_0: 1.00272
   sliding_sgn:
-    alpha_0_position: 11.3925
-    alpha_0_orientation: 33.142
+    alpha_0_position: 7.10853
+    alpha_0_orientation: 21.898
     alpha_1_position: 0.247886
     alpha_1_orientation: 0.419486
     beta_0: 1.04111

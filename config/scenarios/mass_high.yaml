@@ -9,15 +9,15 @@ parameter:
 # beta_0 = 1.072, g_0 = 1.052; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 6.10748
-    alpha_0_orientation: 14.6867
+    alpha_0_position: 2.01397
+    alpha_0_orientation: 3.94255
     alpha_1_position: 0.242046
     alpha_1_orientation: 0.151418
     beta_0: 1.0721
     g_0: 1.05158
   sliding_sgn:
-    alpha_0_position: 6.10748
-    alpha_0_orientation: 14.6867
+    alpha_0_position: 2.01397
+    alpha_0_orientation: 3.94255
     alpha_1_position: 0.242046
     alpha_1_orientation: 0.151418
     beta_0: 1.0721

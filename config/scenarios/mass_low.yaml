@@ -9,15 +9,15 @@ parameter:
 # beta_0 = 1.114, g_0 = 0.9242; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 5.91293
-    alpha_0_orientation: 14.0292
+    alpha_0_position: 2.2911
+    alpha_0_orientation: 4.52312
     alpha_1_position: 0.539814
     alpha_1_orientation: 0.690082
     beta_0: 1.11383
     g_0: 0.924155
   sliding_sgn:
-    alpha_0_position: 5.91293
-    alpha_0_orientation: 14.0292
+    alpha_0_position: 2.2911
+    alpha_0_orientation: 4.52312
     alpha_1_position: 0.539814
     alpha_1_orientation: 0.690082
     beta_0: 1.11383

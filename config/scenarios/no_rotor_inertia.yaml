@@ -9,15 +9,15 @@ parameter:
 # beta_0 = 18.03, g_0 = 0.04464; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 0.0882982
-    alpha_0_orientation: 0.167725
+    alpha_0_position: 6.18278
+    alpha_0_orientation: 16.1637
     alpha_1_position: 2.78569
     alpha_1_orientation: 4.19484
     beta_0: 18.0345
     g_0: 0.0446362
   sliding_sgn:
-    alpha_0_position: 0.0882982
-    alpha_0_orientation: 0.167725
+    alpha_0_position: 6.18278
+    alpha_0_orientation: 16.1637
     alpha_1_position: 2.78569
     alpha_1_orientation: 4.19484
     beta_0: 18.0345

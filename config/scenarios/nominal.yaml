@@ -9,15 +9,15 @@ description: exact model, dynamics at 50 Hz
 # beta_0 = 1.041, g_0 = 1.003; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 5.18888
-    alpha_0_orientation: 13.5551
+    alpha_0_position: 0.904949
+    alpha_0_orientation: 2.31116
     alpha_1_position: 0.247886
     alpha_1_orientation: 0.419486
     beta_0: 1.04111
     g_0: 1.00272
   sliding_sgn:
-    alpha_0_position: 5.18888
-    alpha_0_orientation: 13.5551
+    alpha_0_position: 0.904949
+    alpha_0_orientation: 2.31116
     alpha_1_position: 0.247886
     alpha_1_orientation: 0.419486
     beta_0: 1.04111

@@ -10,15 +10,15 @@ sim:
 # beta_0 = 1.121, g_0 = 0.9307; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 5.7852
-    alpha_0_orientation: 15.3712
+    alpha_0_position: 2.23735
+    alpha_0_orientation: 6.05922
     alpha_1_position: 0.21392
     alpha_1_orientation: 0.323936
     beta_0: 1.1213
     g_0: 0.930664
   sliding_sgn:
-    alpha_0_position: 5.7852
-    alpha_0_orientation: 15.3712
+    alpha_0_position: 2.23735
+    alpha_0_orientation: 6.05922
     alpha_1_position: 0.21392
     alpha_1_orientation: 0.323936
     beta_0: 1.1213

@@ -10,15 +10,15 @@ sim:
 # beta_0 = 1.229, g_0 = 0.8764; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 6.43285
-    alpha_0_orientation: 17.2924
+    alpha_0_position: 3.72582
+    alpha_0_orientation: 10.1874
     alpha_1_position: 0.188041
     alpha_1_orientation: 0.251501
     beta_0: 1.22883
     g_0: 0.876419
   sliding_sgn:
-    alpha_0_position: 6.43285
-    alpha_0_orientation: 17.2924
+    alpha_0_position: 3.72582
+    alpha_0_orientation: 10.1874
     alpha_1_position: 0.188041
     alpha_1_orientation: 0.251501
     beta_0: 1.22883

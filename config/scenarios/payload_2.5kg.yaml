@@ -10,15 +10,15 @@ sim:
 # beta_0 = 1.536, g_0 = 0.7581; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 6.47815
-    alpha_0_orientation: 18.0867
+    alpha_0_position: 6.03138
+    alpha_0_orientation: 16.914
     alpha_1_position: 0.137666
     alpha_1_orientation: 0.138907
     beta_0: 1.53592
     g_0: 0.758091
   sliding_sgn:
-    alpha_0_position: 6.47815
-    alpha_0_orientation: 18.0867
+    alpha_0_position: 6.03138
+    alpha_0_orientation: 16.914
     alpha_1_position: 0.137666
     alpha_1_orientation: 0.138907
     beta_0: 1.53592

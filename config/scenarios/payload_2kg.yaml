@@ -10,15 +10,15 @@ sim:
 # beta_0 = 1.437, g_0 = 0.7917; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 6.39338
-    alpha_0_orientation: 17.6595
+    alpha_0_position: 5.47052
+    alpha_0_orientation: 15.2373
     alpha_1_position: 0.151224
     alpha_1_orientation: 0.150403
     beta_0: 1.43659
     g_0: 0.791692
   sliding_sgn:
-    alpha_0_position: 6.39338
-    alpha_0_orientation: 17.6595
+    alpha_0_position: 5.47052
+    alpha_0_orientation: 15.2373
     alpha_1_position: 0.151224
     alpha_1_orientation: 0.150403
     beta_0: 1.43659

@@ -12,15 +12,15 @@ servo:
 # beta_0 = 1, g_0 = 1; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 5.69897
-    alpha_0_orientation: 14.9579
+    alpha_0_position: 0.977783
+    alpha_0_orientation: 2.56636
     alpha_1_position: 0.0
     alpha_1_orientation: 0.0
     beta_0: 1.0
     g_0: 1.0
   sliding_sgn:
-    alpha_0_position: 5.69897
-    alpha_0_orientation: 14.9579
+    alpha_0_position: 0.977783
+    alpha_0_orientation: 2.56636
     alpha_1_position: 0.0
     alpha_1_orientation: 0.0
     beta_0: 1.0

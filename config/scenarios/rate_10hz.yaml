@@ -12,15 +12,15 @@ servo:
 # beta_0 = 1.448, g_0 = 1.028; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 2.86129
-    alpha_0_orientation: 6.92411
+    alpha_0_position: 0.80245
+    alpha_0_orientation: 1.52034
     alpha_1_position: 2.58782
     alpha_1_orientation: 4.40542
     beta_0: 1.44814
     g_0: 1.02826
   sliding_sgn:
-    alpha_0_position: 2.86129
-    alpha_0_orientation: 6.92411
+    alpha_0_position: 0.80245
+    alpha_0_orientation: 1.52034
     alpha_1_position: 2.58782
     alpha_1_orientation: 4.40542
     beta_0: 1.44814

@@ -12,15 +12,15 @@ servo:
 # beta_0 = 1.13, g_0 = 1.008; alpha_0 = model + friction + filter share
 servo_by_controller:
   sliding:
-    alpha_0_position: 4.5207
-    alpha_0_orientation: 11.6698
+    alpha_0_position: 0.784612
+    alpha_0_orientation: 1.8638
     alpha_1_position: 0.769621
     alpha_1_orientation: 1.30402
     beta_0: 1.12958
     g_0: 1.00845
   sliding_sgn:
-    alpha_0_position: 4.5207
-    alpha_0_orientation: 11.6698
+    alpha_0_position: 0.784612
+    alpha_0_orientation: 1.8638
     alpha_1_position: 0.769621
     alpha_1_orientation: 1.30402
     beta_0: 1.12958

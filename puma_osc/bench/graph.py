@@ -41,6 +41,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
@@ -50,14 +51,14 @@ from puma_osc.core.stamps import stamp_fields_to_ns, stamp_to_ns
 from puma_osc.paths import ExecutableNotFound, executable
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
-from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_state
+from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_output
 from puma_osc.tools.bringup import Process
 
 SERVO_PERIOD_NS = 10_000_000
 PARAMETER_PERIOD_NS = 20_000_000
 PLANE_Y = -0.15005
 MOVE = 0.30  # [m]
-TARGETS = {'compute_p99_us': 100.0, 'rate_fraction': 0.995, 'jitter_p99_ms': 1.0,
+TARGETS = {'tick_p99_us': 150.0, 'law_p99_us': 100.0, 'rate_fraction': 0.995, 'jitter_p99_ms': 1.0,
            'latency_p50_ms': 1.0, 'latency_p99_ms': 2.0}
 
 
@@ -122,10 +123,10 @@ def record_inputs(seconds_per_move: float = 2.0):
             if k % ticks_per_move == 0 and k > 0 or k == 1:
                 goal = _goal_msg(goal_list[(k // ticks_per_move)])
                 servo._on_goal(goal)
-            servo._tick(js, dyn)
+            servo._tick((k * SERVO_PERIOD_NS, s.q.copy(), s.qdot.copy()), dyn)
             inputs.append((js, dyn, goal))
             if sent:
-                plant.set_command(np.array(sent[-1].effort))
+                plant.set_command(np.array(deserialize_message(sent[-1], JointState).effort))
             plant.step(10)
         return inputs, servo.desk.goal_seq
     finally:
@@ -168,14 +169,17 @@ def bench_in_process(repeat: int = 5):
             publish(msg)
 
         servo.torque_pub.publish = timed_publish
+        raws = [serialize_message(js) for js, _, _ in inputs]
         for r in range(repeat):
             servo.rule.reset()
-            for js, dyn, goal in inputs:
+            servo.grid.next_tick_ns = None
+            for raw, (_, dyn, goal) in zip(raws, inputs, strict=True):
                 if goal is not None:
                     servo._on_goal(goal)
+                servo.dynamics.add(dyn)
                 published_at.clear()
                 t0 = clock()
-                servo._tick(js, dyn)
+                servo._on_joint_state(raw)  # what a joint state costs the servo, all of it
                 times.append(clock() - t0)
                 if published_at:
                     to_torque.append(published_at[0] - t0)
@@ -183,17 +187,20 @@ def bench_in_process(repeat: int = 5):
                 ticks_ok = servo.ticks
         servo.torque_pub.publish = publish
         skip = len(inputs)  # the first pass warms up
-        _row('servo ServoNode._tick (whole)', np.array(times[skip:] or times) * 1e6,
-             TARGETS['compute_p99_us'])
-        _row('  _tick up to the /joint_torques publish',
+        _row('servo tick whole (serialized joint state in -> torque and /osc/state out)',
+             np.array(times[skip:] or times) * 1e6, TARGETS['tick_p99_us'])
+        _row('  up to the /joint_torques publish',
              np.array(to_torque[skip:] or to_torque) * 1e6)
         print(f'    ({ticks_ok} of {len(inputs)} ticks of the first pass published torques)')
 
         # Its parts, on the same inputs.
         osm = servo.osm
         states = [read_joint_state(js) for js, _, _ in inputs]
-        _row('  read_joint_state', _timed(read_joint_state, [(js,) for js, _, _ in inputs],
-                                          repeat))
+        _row("  JointStateCodec.parse (the sim's layout)",
+             _timed(servo.codec.parse, [(raw,) for raw in raws], repeat))
+        _row('  (rclpy deserialize + read_joint_state, the other layouts)',
+             _timed(lambda raw: read_joint_state(deserialize_message(raw, JointState)),
+                    [(raw,) for raw in raws], repeat))
         _row('  osm.kinematics (x, xdot, J, cond)', _timed(osm.kinematics, states, repeat))
         kins = [osm.kinematics(q, qdot) for q, qdot in states]
         goal_x = [r['x_goal'] for r in _replay_records(inputs)]
@@ -203,24 +210,29 @@ def bench_in_process(repeat: int = 5):
         rule = ServoRule(osm, rule_config(servo.cfg))
         law_args = [(xt, k.xdot, 1.0) for xt, k in zip(x_tildes, kins, strict=True)]
         _row('  ServoRule.law (the law alone)', _timed(rule.law, law_args, repeat),
-             TARGETS['compute_p99_us'])
+             TARGETS['law_p99_us'])
         rule_args = [(q, qdot, stamp_to_ns(js.header.stamp), dyn, g)
                      for (q, qdot), (js, dyn, _), g in zip(states, inputs, goal_x, strict=True)]
         rule.reset()
         _row('  ServoRule.update (kinematics, law, F (8), J^T F (7), clip)',
              _timed(rule.update, rule_args, repeat))
-        fields = _replay_records(inputs)
-        _row('  encode_state (/osc/state record)',
-             _timed(lambda f: encode_state(f), [(f,) for f in fields], repeat))
-        torque = joint_state_msg(_stamp(0), effort=np.zeros(6))
-        _row('  joint_state_msg (torque message)',
-             _timed(lambda: joint_state_msg(_stamp(0), effort=np.zeros(6)), [()] * len(fields),
+        rule.reset()
+        outs = [rule.update(*a) for a in rule_args]
+        _row('  StateWriter.serialize (/osc/state record, CDR)',
+             _timed(servo.state_writer.serialize, [(o, 1) for o in outs], repeat))
+        _row('  (encode_output: the record as a message, for rclpy to serialize)',
+             _timed(encode_output, [(o, 1) for o in outs], repeat))
+        _row('  JointStateCodec.effort_message (torque command, CDR)',
+             _timed(servo.codec.effort_message, [(0, np.zeros(6))] * len(outs), repeat))
+        _row('  (joint_state_msg: the command as a message)',
+             _timed(lambda: joint_state_msg(_stamp(0), effort=np.zeros(6)), [()] * len(outs),
                     repeat))
-        _row('  publish /joint_torques', _timed(servo.torque_pub.publish,
-                                                [(torque,)] * len(fields), repeat))
-        state_msg = encode_state(fields[len(fields) // 4])
-        _row('  publish /osc/state', _timed(servo.state_pub.publish,
-                                            [(state_msg,)] * len(fields), repeat))
+        torque = servo.codec.effort_message(0, np.zeros(6))
+        _row('  publish /joint_torques (serialized)', _timed(servo.torque_pub.publish,
+                                                             [(torque,)] * len(outs), repeat))
+        state = servo.state_writer.serialize(outs[len(outs) // 4], 1)
+        _row('  publish /osc/state (serialized)', _timed(servo.state_pub.publish,
+                                                         [(state,)] * len(outs), repeat))
     finally:
         servo.destroy_node()
 
@@ -251,9 +263,9 @@ def _replay_records(inputs):
             if goal is not None:
                 servo._on_goal(goal)
             n = len(published)
-            servo._tick(js, dyn)
+            servo._tick((stamp_to_ns(js.header.stamp), *read_joint_state(js)), dyn)
             if len(published) > n:
-                r = decode_state(published[-1])
+                r = decode_state(deserialize_message(published[-1], Float64MultiArray))
                 r['stamp'] = r.pop('stamp_ns')
                 out.append(r)
     finally:

@@ -70,6 +70,8 @@ ALPHA_L = TABLE1_ALPHA_L_IN * INCH  # 0.07366 [m/s]
 ETA = 0.1  # [m/s^2], our choice: 4 % of alpha_0, so the layer width is set by the error bound
 OMEGA_MAX = 1.0  # [rad/s], our choice
 ZETA_C = 1.0  # [-], our choice: critically damped
+SWITCH_BAND = 0.5  # [-], our choice: the C^1 speed profile's blend, lambda |x~| / V in [0.5, 1.5]
+FILTER_ON_DEFAULT = 'none'  # the C^1 profile needs no filter (puma_osc.control.sliding)
 
 SWITCHING = ('boundary_layer', 'sgn')
 # What the second-order filter acts on: sigma = nudot / nu^2 (default), nudot, or nothing.
@@ -259,7 +261,8 @@ class SlidingGains:
     k_L: object
     alpha_L: object
     switching: str = 'boundary_layer'
-    filter_on: str = 'sigma'
+    filter_on: str = FILTER_ON_DEFAULT
+    switch_band: float = SWITCH_BAND
     m: 'int | None' = field(init=False, default=None)
 
     _PER_AXIS = (
@@ -282,6 +285,10 @@ class SlidingGains:
             raise ConfigError(f'switching: expected one of {SWITCHING}, got {self.switching!r}')
         if self.filter_on not in FILTER_ON:
             raise ConfigError(f'filter_on: expected one of {FILTER_ON}, got {self.filter_on!r}')
+        band = _scalar('switch_band', self.switch_band, '-', 0.0, True)
+        if band >= 1.0:
+            raise ConfigError(f'switch_band: expected a number in [0, 1), got {band!r}')
+        object.__setattr__(self, 'switch_band', band)
         object.__setattr__(self, 'm', _broadcast_fields(self, self._PER_AXIS))
 
     @classmethod
@@ -318,7 +325,8 @@ class SlidingGains:
             k_L=per_axis(K_L),
             alpha_L=per_axis(ALPHA_L),
             switching='boundary_layer',
-            filter_on='sigma',
+            filter_on=FILTER_ON_DEFAULT,
+            switch_band=SWITCH_BAND,
         )
         values.update(overrides)
         return cls(**values)

@@ -40,7 +40,7 @@ from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
 from puma_osc.core.status import Status
 
-SIGNAL_NAMES = ('nu', 'nu_dot', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u')
+SIGNAL_NAMES = ('nu', 'nu_dot', 'nu_dot_used', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u')
 
 MAX_GAP_PERIODS = 5
 """The longest interval between two tracking ticks that the law integrates, in periods (50 ms at
@@ -66,10 +66,16 @@ class Dynamics:
 @dataclass(frozen=True, slots=True)
 class LawSignals:
     """The law's signals of one tick, (m,) each (units: puma_osc.control.sliding). PD laws
-    report nu (1 for eq. 13), s (velocity PD) and u; their other signals are 0."""
+    report nu (1 for eq. 13), s (velocity PD) and u; their other signals are 0.
+
+    nu_dot is the derivative of the nu that s uses (analytic, from x~ and xdot: its integral
+    over time is the change of nu); nu_dot_used is the nudot that uhat (19) used: the same with
+    ``filter_on: none``, the filtered value with the other placements.
+    """
 
     nu: np.ndarray
     nu_dot: np.ndarray
+    nu_dot_used: np.ndarray
     s: np.ndarray
     phi: np.ndarray
     k: np.ndarray
@@ -82,7 +88,7 @@ class LawSignals:
     @classmethod
     def zeros(cls, m: int) -> 'LawSignals':
         z = np.zeros(m)
-        return cls(z, z, z, z, z, z, z, z, z, z)
+        return cls(z, z, z, z, z, z, z, z, z, z, z)
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,15 +181,15 @@ class ServoRule:
         if self.sliding:
             o = sliding.sliding_step(c.gains, self.state, x_tilde, xdot, self.dt, self.layout,
                                      speed_scale=speed_scale)
-            return LawSignals(o.nu, o.nu_dot, o.s, o.phi, o.k, o.k_d, o.u_hat, o.u_r, o.u_L,
-                              o.u)
+            return LawSignals(o.nu, o.nu_dot_raw, o.nu_dot, o.s, o.phi, o.k, o.k_d, o.u_hat,
+                              o.u_r, o.u_L, o.u)
         z = self._zeros.u
         if c.controller == 'pd':
             o = pd_laws.pd_law(c.gains, x_tilde, xdot, speed_scale=speed_scale)
-            return LawSignals(np.ones_like(x_tilde), z, z, z, z, z, z, z, z, o.u)
+            return LawSignals(np.ones_like(x_tilde), z, z, z, z, z, z, z, z, z, o.u)
         o = pd_laws.velocity_pd_law(c.gains, x_tilde, xdot, self.layout,
                                     speed_scale=speed_scale)
-        return LawSignals(o.nu, z, o.s, z, z, z, z, z, z, o.u)
+        return LawSignals(o.nu, z, z, o.s, z, z, z, z, z, z, o.u)
 
     # -- one tick -----------------------------------------------------------------------
 

@@ -82,6 +82,12 @@ SERVO_PARAMETERS = (
           live=True),
     Param('zeta_c', G.ZETA_C, 'damping ratio of the switch filter [-] (not in the paper; '
           'ours: critical)', lo=0.0, live=True),
+    Param('filter_on', G.FILTER_ON_DEFAULT, "what the switch filter smooths: 'none' (the "
+          "default: the C^1 speed profile needs no filter), 'sigma' (sigma = nudot / nu^2), "
+          "'nu_dot' (nudot itself) [-]", kind='str', choices=G.FILTER_ON, live=True),
+    Param('switch_band', G.SWITCH_BAND, 'half-width of the C^1 blend of the speed profile '
+          "around the switch, in units of lambda |x~| / V_max [-] (0: the paper's "
+          'nu = min(1, V_max / (lambda |x~|)))', lo=0.0, hi=0.95, live=True),
     Param('k_L_position', G.K_L, 'k_L of eq. (34) on the position axes [m/s^2] (Table 1: '
           '300 in/s^2)', live=True),
     Param('k_L_orientation', G.K_L * _ROT, 'k_L of eq. (34) on the orientation axes [rad/s^2] '
@@ -159,7 +165,8 @@ def make_gains(v: dict, layout: G.AxisLayout):
             alpha_0=pair('alpha_0'), alpha_1=pair('alpha_1'), beta_0=v['beta_0'],
             g_0=v['g_0'], eta=pair('eta'), omega_c=v['omega_c'], zeta_c=v['zeta_c'],
             k_L=pair('k_L'), alpha_L=pair('alpha_L'),
-            switching='sgn' if controller == 'sliding_sgn' else 'boundary_layer')
+            switching='sgn' if controller == 'sliding_sgn' else 'boundary_layer',
+            filter_on=v['filter_on'], switch_band=v['switch_band'])
     if controller == 'pd':
         return G.PDGains(kp=np.full(m, v['kp']), kv=np.full(m, v['kv']))
     return G.VelocityPDGains(kv=np.full(m, v['kv']), lam=np.full(m, v['lam']),

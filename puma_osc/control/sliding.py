@@ -148,20 +148,50 @@ class SlidingOutput:
 # -- one function per equation block (no checks: sliding_step validates) ---------------------
 
 
-def _block_scaling(w: np.ndarray, w_dot: np.ndarray, axes: np.ndarray, v_limit: float):
-    """(nu, sigma) of one block (15): w = lambda x~ over the block, v_limit its speed limit."""
+def smooth_saturation(r: float, band: float) -> tuple:
+    """(g, g') of the C^1 speed profile: the desired speed in units of the limit, g(r), for
+    r = lambda |x~| / V [-]. g(r) = r up to 1 - band, 1 from 1 + band on, and in between the
+    parabola r - (r - 1 + band)^2 / (4 band), whose value and slope meet both ends (band = 0:
+    min(r, 1), the paper's saturation)."""
+    if r <= 1.0 - band:
+        return r, 1.0
+    if r >= 1.0 + band:
+        return 1.0, 0.0
+    a = r - (1.0 - band)
+    return r - a * a / (4.0 * band), 1.0 - a / (2.0 * band)
+
+
+def _profile(n2: float, wdw: float, v_limit: float, band: float) -> tuple:
+    """(nu, sigma) of a block from |w|^2 = n2, w . wdot = wdw, the limit V and the band."""
+    if band == 0.0:  # the paper's nu = min(1, V / |w|)
+        if n2 <= v_limit * v_limit:  # unsaturated, including |x~| = 0
+            return 1.0, 0.0
+        norm = math.sqrt(n2)
+        return v_limit / norm, -wdw / (v_limit * norm)
+    norm = math.sqrt(n2)
+    r = norm / v_limit
+    if r <= 1.0 - band:  # linear, including |x~| = 0
+        return 1.0, 0.0
+    rdot = wdw / (norm * v_limit)  # d/dt of lambda |x~| / V
+    if r >= 1.0 + band:
+        return 1.0 / r, -rdot  # nu = 1 / r: nudot = -rdot / r^2 = nu^2 (-rdot)
+    g, gp = smooth_saturation(r, band)
+    nu = g / r
+    return nu, (gp * r - g) / (r * r) * rdot / (nu * nu)  # sigma = nudot / nu^2
+
+
+def _block_scaling(w: np.ndarray, w_dot: np.ndarray, axes: np.ndarray, v_limit: float,
+                   band: float = 0.0):
+    """(nu, sigma) of one block (15): w = lambda x~ over the block, v_limit its speed limit,
+    band the width of the C^1 blend (0: the paper's min)."""
     if axes.shape[0] == 0:
         return 1.0, 0.0
     wb = w[axes]
-    n2 = float(wb.dot(wb))
-    if n2 <= v_limit * v_limit:  # unsaturated, including |x~| = 0
-        return 1.0, 0.0
-    norm = math.sqrt(n2)
-    return v_limit / norm, -float(wb.dot(w_dot[axes])) / (v_limit * norm)
+    return _profile(float(wb.dot(wb)), float(wb.dot(w_dot[axes])), v_limit, band)
 
 
 def block_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
-                  x_tilde: np.ndarray, xdot: np.ndarray):
+                  x_tilde: np.ndarray, xdot: np.ndarray, band: float = 0.0):
     """nu (15) and sigma = nudot / nu^2 [1/s] (unfiltered), one value per block.
 
     With w = lambda x~ over the block and V = v_max (position block) or omega_max (orientation
@@ -170,6 +200,9 @@ def block_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
     sigma = 0 otherwise. On a straight approach sigma = lambda (approach speed) / V: it is
     constant (lambda) during the cruise at V and steps to 0 at the switch lambda |x~| = V.
     An empty block has nu = 1, sigma = 0.
+
+    With ``band`` > 0 the desired speed is the C^1 profile ``smooth_saturation``: nu =
+    g(r) / r with r = |w| / V, and nudot = nu'(r) rdot is continuous; sigma = nudot / nu^2.
 
     Args:
         lam: lambda [1/s], scalar or (m,).
@@ -182,16 +215,16 @@ def block_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
     """
     w = lam * x_tilde
     w_dot = lam * xdot
-    nu_p, sigma_p = _block_scaling(w, w_dot, layout.position_axes, v_max)
-    nu_o, sigma_o = _block_scaling(w, w_dot, layout.orientation_axes, omega_max)
+    nu_p, sigma_p = _block_scaling(w, w_dot, layout.position_axes, v_max, band)
+    nu_o, sigma_o = _block_scaling(w, w_dot, layout.orientation_axes, omega_max, band)
     return np.array((nu_p, nu_o)), np.array((sigma_p, sigma_o))
 
 
 def velocity_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
-                     x_tilde: np.ndarray, xdot: np.ndarray):
+                     x_tilde: np.ndarray, xdot: np.ndarray, band: float = 0.0):
     """nu (15) and its analytic derivative nudot = nu^2 sigma [1/s] (unfiltered) per axis:
     ``block_scaling`` spread over the axes of each block. Returns (nu, nu_dot), (m,) each."""
-    nu, sigma = block_scaling(lam, v_max, omega_max, layout, x_tilde, xdot)
+    nu, sigma = block_scaling(lam, v_max, omega_max, layout, x_tilde, xdot, band)
     index = layout.block_index
     return nu[index], (nu * nu * sigma)[index]
 
@@ -377,7 +410,8 @@ def desired_velocity(gains, x_tilde, position_axes, orientation_axes=None) -> np
     """
     x_tilde, xdot, layout = check_inputs(gains, x_tilde, np.zeros(np.shape(x_tilde)), 1.0,
                                          position_axes, orientation_axes)
-    nu, _ = velocity_scaling(gains.lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot)
+    nu, _ = velocity_scaling(gains.lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot,
+                             getattr(gains, 'switch_band', 0.0))
     return desired_velocity_of(gains.lam, nu, x_tilde)
 
 
@@ -398,6 +432,7 @@ class _StepConstants:
     v_max: float
     omega_max: float
     length_scale: float  # L = V_max / omega_max [m/rad]                (23) reading
+    switch_band: float  # width of the C^1 speed profile around the switch (15)
     margin: float  # beta_0 - 1                                          (22)
     inv_g0: float  # 1 / g_0                                             (35)
     per_m: dict  # m -> per-axis float lists (``_axis_constants``)
@@ -437,7 +472,8 @@ def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
             filter_on=gains.filter_on, boundary_layer=gains.switching == 'boundary_layer',
             a00=a00, a01=a01, a10=a10, a11=a11, b0=float(lp.bd[0, 0]), b1=float(lp.bd[1, 0]),
             v_max=float(gains.v_max), omega_max=float(gains.omega_max),
-            length_scale=length_scale(gains), margin=float(gains.beta_0) - 1.0,
+            length_scale=length_scale(gains), switch_band=float(gains.switch_band),
+            margin=float(gains.beta_0) - 1.0,
             inv_g0=1.0 / float(gains.g_0), per_m={})
     return c
 
@@ -463,7 +499,8 @@ def _axis_constants(c: _StepConstants, gains: SlidingGains, dt: float,
     return a
 
 
-def _block_scaling_floats(lam: list, xt: list, xd: list, axes: tuple, v_limit: float):
+def _block_scaling_floats(lam: list, xt: list, xd: list, axes: tuple, v_limit: float,
+                          band: float):
     """``_block_scaling`` in floats: (nu, sigma) of one block (15)."""
     if not axes:
         return 1.0, 0.0
@@ -473,10 +510,7 @@ def _block_scaling_floats(lam: list, xt: list, xd: list, axes: tuple, v_limit: f
         w = lam[i] * xt[i]
         n2 += w * w
         wdw += w * (lam[i] * xd[i])
-    if n2 <= v_limit * v_limit:  # unsaturated, including |x~| = 0
-        return 1.0, 0.0
-    norm = math.sqrt(n2)
-    return v_limit / norm, -wdw / (v_limit * norm)
+    return _profile(n2, wdw, v_limit, band)
 
 
 def _products_norm_floats(v: list) -> float:
@@ -541,8 +575,9 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     v_max, omega_max = c.v_max, c.omega_max
     if speed_scale != 1.0:
         v_max, omega_max = v_max * speed_scale, omega_max * speed_scale
-    nu_p, sig_p = _block_scaling_floats(lam, xt, xd, layout.position_tuple, v_max)
-    nu_o, sig_o = _block_scaling_floats(lam, xt, xd, layout.orientation_tuple, omega_max)
+    band = c.switch_band
+    nu_p, sig_p = _block_scaling_floats(lam, xt, xd, layout.position_tuple, v_max, band)
+    nu_o, sig_o = _block_scaling_floats(lam, xt, xd, layout.orientation_tuple, omega_max, band)
     nu2_p, nu2_o = nu_p * nu_p, nu_o * nu_o
     raw_p, raw_o = nu2_p * sig_p, nu2_o * sig_o
     filter_on = c.filter_on

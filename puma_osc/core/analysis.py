@@ -260,6 +260,11 @@ class BoundaryLayerReport:
     excursion_max: per axis, max over the ticks from the entry on of |s_i| - phi_i
         [m/s | rad/s]; <= 0 means the axis stayed inside (None if no entry).
     max_abs_s_after_entry: per axis, max |s_i| from the entry on (None if no entry).
+    s_over_phi_after_reaching: the largest max_i |s_i| / phi_i once the reaching transient is
+        over, i.e. from the first tick after the entry at which max_i |s_i| / phi_i stops
+        falling (``layer_ratio_after_reaching``); the margin the layer keeps (1: at its edge;
+        None if no entry). The entry tick itself is just inside by construction, and is not
+        a margin.
     """
 
     entry_s: Optional[float]
@@ -267,6 +272,7 @@ class BoundaryLayerReport:
     stays_after_entry: Optional[bool]
     excursion_max: Optional[np.ndarray]
     max_abs_s_after_entry: Optional[np.ndarray]
+    s_over_phi_after_reaching: Optional[float] = None
 
 
 def boundary_layer_report(t, s, phi) -> Optional[BoundaryLayerReport]:
@@ -290,7 +296,27 @@ def boundary_layer_report(t, s, phi) -> Optional[BoundaryLayerReport]:
     after = outside[k:]
     excursion = after.max(axis=0)
     return BoundaryLayerReport(float(t[k] - t[0]), starts_outside, bool(np.all(after <= 0.0)),
-                               excursion, np.abs(s[k:]).max(axis=0))
+                               excursion, np.abs(s[k:]).max(axis=0),
+                               layer_ratio_after_reaching(s, phi))
+
+
+def layer_ratio_after_reaching(s, phi) -> Optional[float]:
+    """max_k r_k over the ticks from the end of the reaching transient, r_k = max_i |s_i| /
+    phi_i (axes with phi_i = 0 left out): from the first tick inside the layer (r <= 1), the
+    ratio falls while the reaching transient decays; its first tick with r_{k+1} >= r_k ends it.
+    What comes after (a switch, a disturbance, a steady offset) is the layer's margin: <= 1
+    inside, 1 at the edge. None when the ticks never get inside."""
+    s = np.atleast_2d(np.asarray(s, dtype=float))
+    phi = np.atleast_2d(np.asarray(phi, dtype=float))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        r = np.where(phi > 0.0, np.abs(s) / phi, 0.0).max(axis=1)
+    inside = np.flatnonzero(r <= 1.0)
+    if inside.size == 0:
+        return None
+    k = int(inside[0])
+    while k + 1 < len(r) and r[k + 1] < r[k]:
+        k += 1
+    return float(r[k:].max())
 
 
 # -- error ------------------------------------------------------------------------------
@@ -407,7 +433,7 @@ METRIC_KEYS = (
     'cruise_speed_ratio', 'peak_speed_mps',
     'boundary_layer_entry_s', 'starts_outside_boundary_layer',
     'stays_in_boundary_layer_after_entry', 'boundary_layer_excursion_max',
-    'max_abs_s_after_entry',
+    'max_abs_s_after_entry', 's_over_phi_after_reaching',
     'final_error_m', 'final_orientation_error_rad', 'settle_time_s', 'settle_tolerance_m',
     'peak_torque_nm', 'saturation_fraction', 'torque_total_variation_nm_per_s',
     'servo_rate_hz', 'parameter_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_clock',
@@ -553,6 +579,7 @@ def segment_metrics(series: ServoSeries, k0: int, k1: int, *,
         'stays_in_boundary_layer_after_entry': report.stays_after_entry if report else None,
         'boundary_layer_excursion_max': _list_or_none(report.excursion_max if report else None),
         'max_abs_s_after_entry': _list_or_none(report.max_abs_s_after_entry if report else None),
+        's_over_phi_after_reaching': report.s_over_phi_after_reaching if report else None,
         'final_error_m': final_error,
         'final_orientation_error_rad': final_rot,
         'settle_time_s': settle_time(t, err, settle_tolerance_m),

@@ -53,13 +53,16 @@ Readings and choices (docs/paper-notes.md; the printed eqs. are garbled):
 * G's off-diagonal part (``coupling``): eq. (22) treats each axis as a scalar system with a gain
   in [sigma_min, sigma_max]. It is reported, not bounded away.
 
-Beyond the model: the paper's second-order filter that removes the discontinuity of the command
-at the velocity-saturation switch (the paper does not say where it sits; here it acts on sigma
-= nudot / nu^2, see puma_osc.control.sliding) deliberately makes uhat differ from the exact
--d/dt(lambda nu x~) at the switch lambda |x~| = V_max. That difference enters sdot exactly like
-an eps, although the model is exact. ``filter_allowance`` finds, on the exact unit mass of eq.
-(9) (G = I, eps = 0, the servo's zero-order hold), the smallest addition to alpha_0 that keeps
-s inside the boundary layer through the switch; ``servo_gains`` adds it.
+Beyond the model: the switch lambda |x~| = V_max. With the paper's nu = min(1, .) its second-
+order filter (the paper does not say where it sits; ours acts on sigma = nudot / nu^2, see
+puma_osc.control.sliding) deliberately makes uhat differ from the exact -d/dt(lambda nu x~),
+and that difference enters sdot exactly like an eps although the model is exact; with our
+default C^1 speed profile uhat is exact, but the servo's zero-order hold still lags a braking
+that starts within a few ticks, and a model error's G couples one axis's braking into the
+others (its off-diagonal terms, which eq. 22's per-axis gains do not see). ``filter_allowance``
+finds, on the unit mass of eq. (9) (eps = 0, the servo's zero-order hold) with G = I and with
+the model error's worst G matrices (``Bounds.G_cases``), the smallest addition to alpha_0 that
+keeps s inside the boundary layer through the switch; ``servo_gains`` adds it.
 """
 
 from dataclasses import dataclass, field, replace
@@ -278,6 +281,7 @@ class Bounds:
     diag_max: float
     worst: dict
     n_points: int
+    G_cases: tuple = ()
 
     def as_dict(self) -> dict:
         """JSON-ready (lists for arrays)."""
@@ -315,6 +319,8 @@ def bounds_from_points(points: Sequence[PointErrors]) -> Bounds:
         alpha_0_axis=eps0.max(axis=0), alpha_1_axis=eps1.max(axis=0),
         friction_axis=fric.max(axis=0), coupling=float(max(off)),
         diag_min=float(diag.min()), diag_max=float(diag.max()),
+        G_cases=tuple(points[i].G.tolist() for i in sorted({
+            int(np.argmin(sv[:, -1])), int(np.argmax(sv[:, 0])), int(np.argmax(off))})),
         worst={'sigma_min_at': where(int(np.argmin(sv[:, -1]))),
                'sigma_max_at': where(int(np.argmax(sv[:, 0]))),
                'alpha_0_z_at': where(int(np.argmax(eps0[:, 1])))},
@@ -342,11 +348,14 @@ class UnitMassRun:
 
 
 def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float = 0.01,
-                  duration_s: float = 2.0) -> UnitMassRun:
+                  duration_s: float = 2.0, plant_gain=None) -> UnitMassRun:
     """The sliding law (puma_osc.control.sliding) on the plant its gains are designed for,
-    xddot = g_0 u (G = g_0 I, eps = d = 0), with the servo's zero-order hold over dt (the
-    double integrator integrated exactly over each hold), from rest at x~ = start_error
-    (default: the paper's 0.30 m straight down). A run that diverges has excursion inf."""
+    xddot = g_0 u (G = g_0 I, eps = d = 0), or xddot = plant_gain u for a 3x3 ``plant_gain``
+    (a G = Lambda^-1 Lambda-hat of the model error, off-diagonal coupling included), with the
+    servo's zero-order hold over dt (the double integrator integrated exactly over each hold),
+    from rest at x~ = start_error (default: the paper's 0.30 m straight down). A run that
+    diverges has excursion inf."""
+    Gm = None if plant_gain is None else np.asarray(plant_gain, dtype=float)
     layout = G.axis_layout(3, (0, 1), (2,))
     state = sliding.SlidingState()
     x_t = np.array(start_error, dtype=float)
@@ -361,7 +370,7 @@ def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float
             entered, t_entry = True, k * dt
         if entered:
             worst = max(worst, float(rel))
-        acc = gains.g_0 * out.u
+        acc = gains.g_0 * out.u if Gm is None else Gm @ out.u
         x_t = x_t + v * dt + 0.5 * acc * dt * dt
         v = v + acc * dt
     return UnitMassRun(worst if entered else math.inf, t_entry,
@@ -369,20 +378,25 @@ def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float
 
 
 def filter_allowance(gains: G.SlidingGains, safety: float = 1.2, hi: float = 20.0,
-                     tol: float = 1e-3) -> float:
-    """The share of alpha_0 [m/s^2] the switch filter needs although the model is exact
+                     tol: float = 1e-3, plant_gains=()) -> float:
+    """The share of alpha_0 [m/s^2] the discrete-time switch needs beyond the model's eps
     (module docstring): ``safety`` times the smallest a >= 0 such that the sliding law with
     alpha_0 + a on the position axes (orientation: + a omega_max / V_max, the conversion of
-    puma_osc.control.gains) keeps every |s_i| <= phi_i after the entry on the exact unit mass
-    (``unit_mass_run``, G = g_0 I). Bisection on [0, hi]; 0 when alpha_0 alone does it."""
+    puma_osc.control.gains) keeps every |s_i| <= phi_i after the entry on the unit mass
+    (``unit_mass_run``) with G = g_0 I and with each G of ``plant_gains`` (the model error's
+    worst G matrices: their off-diagonal terms couple the braking of one axis into the others,
+    which eq. 22's per-axis gains do not see). Bisection on [0, hi]; 0 when alpha_0 alone does
+    it."""
     if not safety >= 1.0:
         raise InvalidInputError(f'safety: expected a factor >= 1, got {safety}')
     rot = gains.omega_max / gains.v_max
     pos = np.array([1.0, 1.0, rot])
 
+    plants = [None, *plant_gains]
+
     def ok(a):
         g = replace(gains, alpha_0=np.asarray(gains.alpha_0) + a * pos)
-        return unit_mass_run(g).excursion <= 0.0
+        return all(unit_mass_run(g, plant_gain=p).excursion <= 0.0 for p in plants)
 
     if ok(0.0):
         return 0.0
@@ -426,7 +440,7 @@ def servo_gains(bounds: Bounds, v_max: float = G.V_MAX, omega_max: float = G.OME
         alpha_1=np.array([a1[0]] * 2 + [a1[1]]),
         eta=np.array([eta_position] * 2 + [eta_position * rot]), omega_max=omega_max,
         v_max=v_max)
-    a_f = filter_allowance(base, safety=safety)
+    a_f = filter_allowance(base, safety=safety, plant_gains=bounds.G_cases)
     params = {
         'alpha_0_position': a0_model[0] + a0_fric[0] + a_f,
         'alpha_0_orientation': a0_model[1] + a0_fric[1] + a_f * rot,

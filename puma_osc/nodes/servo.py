@@ -24,6 +24,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
@@ -32,6 +33,7 @@ from puma_osc.control.rule import ServoRule
 from puma_osc.control.schedule import DynamicsBuffer, LockstepSchedule, RealtimeGrid
 from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
 from puma_osc.core import model as pm
+from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.stamps import stamp_to_ns
@@ -44,8 +46,9 @@ from puma_osc.nodes.common import (
     run,
 )
 from puma_osc.ros import qos
-from puma_osc.ros.joints import joint_state_msg, read_joint_state
-from puma_osc.ros.osc_msgs import decode_dynamics, encode_output
+from puma_osc.ros.cdr import JointStateCodec
+from puma_osc.ros.joints import read_joint_state
+from puma_osc.ros.osc_msgs import StateWriter, decode_dynamics
 
 
 class ServoNode(Node):
@@ -77,8 +80,10 @@ class ServoNode(Node):
                                             qos.JOINT_TORQUES)
         self.state_pub = counted_publisher(self, Float64MultiArray, '/osc/state', qos.STATE)
         self.status_pub = counted_publisher(self, String, '/osc/goal_status', qos.GOAL_STATUS)
+        self.codec = JointStateCodec(robot.JOINT_NAMES)
+        self.state_writer = StateWriter()
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
-                                 qos.JOINT_STATES)
+                                 qos.JOINT_STATES, raw=True)
         self.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
                                  qos.DYNAMICS)
         self.create_subscription(PoseStamped, '/osc/goal', self._on_goal, qos.GOAL)
@@ -121,14 +126,31 @@ class ServoNode(Node):
         else:
             self._do(self.lockstep.on_dynamics(dyn))
 
+    def _read_state(self, raw: bytes):
+        """(stamp_ns, q, qdot) of a serialized JointState: the sim's layout parsed directly,
+        any other one deserialized and checked by ``read_joint_state``; None if invalid."""
+        sample = self.codec.parse(raw)
+        if sample is not None:
+            return sample
+        try:
+            msg = deserialize_message(raw, JointState)
+            q, qdot = read_joint_state(msg)
+        except InvalidInputError as e:
+            if self.throttle('bad_state'):
+                self.get_logger().warning(f'ignored /joint_states: {e}')
+            return None
+        return stamp_to_ns(msg.header.stamp), q, qdot
+
     @guarded
-    def _on_joint_state(self, msg: JointState):
-        self.latest_state = (msg, time.monotonic())
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_joint_state(self, raw: bytes):
+        sample = self._read_state(raw)
+        if sample is None:
+            return
+        self.latest_state = (sample, time.monotonic())
         if self.lockstep is not None:
-            self._do(self.lockstep.on_state(stamp, msg))
-        elif self.grid is not None and self.grid.offer(stamp):
-            self._tick(msg, self.dynamics.latest)
+            self._do(self.lockstep.on_state(sample[0], sample))
+        elif self.grid is not None and self.grid.offer(sample[0]):
+            self._tick(sample, self.dynamics.latest)
 
     def _do(self, d):
         """Carry out a decision of the lockstep schedule."""
@@ -150,11 +172,8 @@ class ServoNode(Node):
         elif d.kind == 'before_goal':
             if d.first:
                 self.get_logger().info('lockstep: waiting for the first goal before tick '
-                                       f'{stamp_to_ns(d.state.header.stamp) * 1e-9:.3f} s')
-            try:
-                self._remember(read_joint_state(d.state)[0])
-            except InvalidInputError:
-                pass
+                                       f'{d.state[0] * 1e-9:.3f} s')
+            self._remember(d.state[1])
 
     @guarded
     def _on_wait_timeout(self):
@@ -177,24 +196,22 @@ class ServoNode(Node):
     def _on_timer(self):
         if self.latest_state is None:
             return
-        msg, received = self.latest_state
+        sample, received = self.latest_state
         if time.monotonic() - received > self.cfg.state_timeout_s:
             out = self.rule.hold_without_state(
                 Status.HOLD_NO_DATA, f'no joint state for more than '
-                f'{self.cfg.state_timeout_s * 1e3:g} ms', stamp_to_ns(msg.header.stamp),
-                self.desk.x_goal)
+                f'{self.cfg.state_timeout_s * 1e3:g} ms', sample[0], self.desk.x_goal)
             self.last_stamp = out.stamp_ns
             self._publish(out)
             return
         if self.grid is not None:
             return  # the joint states trigger the ticks; this timer watches for silence
-        if stamp_to_ns(msg.header.stamp) == self.last_stamp and \
-                self.rule.status == Status.TRACKING:
+        if sample[0] == self.last_stamp and self.rule.status == Status.TRACKING:
             # No new sample since the last tick (the sim lags): the sim holds the last command;
             # stepping the law again on the same sample would integrate time that did not pass.
             self.skipped_ticks += 1
             return
-        self._tick(msg, self.dynamics.latest)
+        self._tick(sample, self.dynamics.latest)
 
     @guarded
     def _on_goal(self, msg: PoseStamped):
@@ -221,11 +238,11 @@ class ServoNode(Node):
 
     # -- the tick -------------------------------------------------------------------------
 
-    def _tick(self, msg: JointState, dyn):
+    def _tick(self, sample, dyn):
+        """One tick on a joint-state sample (stamp_ns, q [rad], qdot [rad/s])."""
         t0 = time.perf_counter()
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp, q, qdot = sample
         try:
-            q, qdot = read_joint_state(msg)
             out = self.rule.update(q, qdot, stamp, dyn, self.desk.x_goal)
         except InvalidInputError as e:
             if self.throttle('bad_state'):
@@ -235,7 +252,7 @@ class ServoNode(Node):
             self._remember(q)
         torque = None
         if out.tau is not None:
-            torque = joint_state_msg(msg.header.stamp, effort=out.tau)
+            torque = self.codec.effort_message(stamp, out.tau)  # JointState, serialized
             self.torque_pub.publish(torque)
             self.ticks += 1
         self.last_stamp = stamp
@@ -258,7 +275,7 @@ class ServoNode(Node):
 
     def _publish(self, out):
         self._log(out)
-        self.state_pub.publish(encode_output(out, self.desk.goal_seq))
+        self.state_pub.publish(self.state_writer.serialize(out, self.desk.goal_seq))
 
     def on_shutdown(self):
         if self.compute_us:

@@ -5,11 +5,12 @@ import numpy as np
 from puma_osc.control.rule import Dynamics
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.stamps import stamp_fields_to_ns
+from puma_osc.ros.cdr import RecordWriter
 from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields
 
 DYNAMICS_FIELDS = ('stamp', 'q', 'x', 'Lambda', 'Pi', 'p', 'cond')
-STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 's', 'phi', 'k', 'k_d',
-                     'u_hat', 'u_r', 'u_L', 'u', 'F')
+STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 'nu_dot_used', 's', 'phi',
+                     'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u', 'F')
 STATE_FIELDS = ('stamp',) + STATE_AXIS_FIELDS + (
     'tau', 'dynamics_age', 'status', 'goal_seq', 'cond', 'saturated')
 
@@ -43,17 +44,40 @@ def encode_state(fields: dict):
     return encode_record(out)
 
 
-def encode_output(out, goal_seq: int):
-    """The /osc/state record of one servo tick (a ``puma_osc.control.rule.ServoOutput``) and
-    the number of goals accepted so far."""
+def state_fields(out, goal_seq: int) -> dict:
+    """The /osc/state fields of one servo tick (a ``puma_osc.control.rule.ServoOutput``) and
+    the number of goals accepted so far, in STATE_FIELDS order ('stamp' as ns)."""
     s = out.signals
-    return encode_state({
+    return {
         'stamp': out.stamp_ns, 'x': out.x, 'xdot': out.xdot, 'x_goal': out.x_goal,
-        'x_tilde': out.x_tilde, 'nu': s.nu, 'nu_dot': s.nu_dot, 's': s.s, 'phi': s.phi,
-        'k': s.k, 'k_d': s.k_d, 'u_hat': s.u_hat, 'u_r': s.u_r, 'u_L': s.u_L, 'u': s.u,
-        'F': out.F, 'tau': out.tau_record, 'dynamics_age': out.dynamics_age_s,
-        'status': float(out.status), 'goal_seq': float(goal_seq), 'cond': out.cond,
-        'saturated': float(out.saturated)})
+        'x_tilde': out.x_tilde, 'nu': s.nu, 'nu_dot': s.nu_dot, 'nu_dot_used': s.nu_dot_used,
+        's': s.s, 'phi': s.phi, 'k': s.k, 'k_d': s.k_d, 'u_hat': s.u_hat, 'u_r': s.u_r,
+        'u_L': s.u_L, 'u': s.u, 'F': out.F, 'tau': out.tau_record,
+        'dynamics_age': out.dynamics_age_s, 'status': float(out.status),
+        'goal_seq': float(goal_seq), 'cond': out.cond, 'saturated': float(out.saturated)}
+
+
+def encode_output(out, goal_seq: int):
+    """The /osc/state message of one servo tick (``state_fields``)."""
+    return encode_state(state_fields(out, goal_seq))
+
+
+class StateWriter:
+    """The /osc/state record of a ServoOutput, serialized directly (``puma_osc.ros.cdr``): the
+    message ``encode_output`` builds, without building it (test_cdr.py compares them)."""
+
+    def __init__(self):
+        self._writers = {}  # field sizes -> RecordWriter
+
+    def serialize(self, out, goal_seq: int) -> bytes:
+        fields = state_fields(out, goal_seq)
+        fields['stamp'] = ns_to_stamp_fields(fields['stamp'])
+        parts = [np.atleast_1d(fields[name]) for name in STATE_FIELDS]
+        key = tuple(p.size for p in parts)
+        writer = self._writers.get(key)
+        if writer is None:
+            writer = self._writers[key] = RecordWriter(zip(STATE_FIELDS, key, strict=True))
+        return writer.serialize(np.concatenate(parts))
 
 
 def decode_state(msg) -> dict:

@@ -53,8 +53,9 @@ Outputs, into ``--out DIR`` (default: the current directory; created if missing)
 also before the goal and holds), comma separated, one header line. Columns: ``t`` [s] (the
 stamp minus the stamp of the goal's first tick: negative before the goal), then for each
 operational axis i = 0..m-1 (m = 3 planar X, Z, theta; 6 spatial X, Y, Z, a, b, c):
-``x_i, xdot_i, x_tilde_i, nu_i, nu_dot_i, s_i, phi_i, k_i, k_d_i, u_hat_i, u_r_i, u_L_i, u_i,
-F_i`` (axis by axis: x_0, xdot_0, ..., F_0, x_1, ...), then ``tau_0`` .. ``tau_5``
+``x_i, xdot_i, x_tilde_i, nu_i, nu_dot_i, nu_dot_used_i, s_i, phi_i, k_i, k_d_i, u_hat_i, u_r_i,
+u_L_i, u_i, F_i`` (axis by axis: x_0, xdot_0, ..., F_0, x_1, ...; nu_dot is the derivative of nu,
+nu_dot_used the nudot uhat used, filtered unless filter_on is none), then ``tau_0`` .. ``tau_5``
 [N m] and ``dynamics_age`` [s]. Values are written exactly (shortest round-trip decimal),
 NaN as ``nan``. With several bags, one file per bag: ``FILE`` with ``-<label>`` before its
 suffix (``servo.csv`` -> ``servo-sliding.csv``, ``servo-pd.csv``).

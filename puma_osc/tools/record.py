@@ -75,7 +75,10 @@ SYSTEM_TOPICS = {
     '/osc/goal_status': ('std_msgs/msg/String', qos.GOAL_STATUS),
 }
 
-READER_DEPTH = 1000  # samples each reader keeps while the executor is busy (1 s at 1 kHz)
+READER_DEPTH = 20000
+"""Samples each reader keeps while the executor is busy: 20 s at 1 kHz. The DDS threads go on
+receiving while the Python executor stalls; a depth of 1000 lost 44 consecutive lockstep ticks
+(3.5 s at ~300 ticks/s) when the recorder was starved on a loaded machine."""
 DISCOVERY_PERIOD_S = 0.5  # [s] wall, graph look-up for --all and for topics not yet seen
 SPIN_PERIOD_S = 0.1  # [s] longest wait before a signal is noticed
 DRAIN_TIMEOUT_S = 2.0  # [s] longest time spent writing what the readers hold at shutdown

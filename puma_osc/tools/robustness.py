@@ -64,12 +64,12 @@ EXPERIMENT = 'paper'
 LAMBDA = 35.0  # [1/s] the servo's lambda (config/servo.yaml); read from the params when there
 
 
-def analyse_bag(bag: Path, controller: str, vmax: float):
+def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep'):
     """(metrics, series) of one bag: ``analysis.run_metrics`` as ``analyze`` computes it."""
     from puma_osc.tools.analyze import LoadedBag
     loaded = LoadedBag(bag)
     metrics = analysis.run_metrics(
-        loaded.series, controller=controller, mode='lockstep', vmax_mps=vmax,
+        loaded.series, controller=controller, mode=mode, vmax_mps=vmax,
         dynamics_stamps_ns=loaded.dynamics_stamps_ns, latencies_ms=loaded.latencies_ms,
         latency_clock=loaded.log_clock, label=controller, bag=str(bag))
     return metrics, loaded.series
@@ -85,14 +85,14 @@ def scenario_document(name: str, gains: dict) -> dict:
     return doc
 
 
-def _bringup(scenario_file: Path, out: Path, controllers, domain_id: int, log: Path,
-             say=print) -> tuple:
+def run_bringup(scenario_file: Path, out: Path, controllers, domain_id: int, log: Path,
+                say=print, mode: str = 'lockstep', experiment: str = EXPERIMENT) -> tuple:
     """Run bringup (a subprocess, its output in ``log``) and read what it reports in its run
     records (OUT/runs.json, schema in puma_osc.tools.bringup).
 
     Returns (exit code, the controllers whose run is not ``status: ok`` or has no record)."""
-    argv = [*executable('bringup'), '--experiment', EXPERIMENT,
-            '--scenario', str(scenario_file), '--mode', 'lockstep', '--controllers',
+    argv = [*executable('bringup'), '--experiment', experiment,
+            '--scenario', str(scenario_file), '--mode', mode, '--controllers',
             *controllers, '--out', str(out), '--domain-id', str(domain_id), '--no-analyze']
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)
@@ -139,11 +139,11 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
     t0 = time.monotonic()
     code = None
     if todo:
-        code, failed = _bringup(scen_file, sdir, todo, domain_id, sdir / 'bringup.log', say)
+        code, failed = run_bringup(scen_file, sdir, todo, domain_id, sdir / 'bringup.log', say)
         again = [c for c in todo if c in failed or not (bag_of[c] / 'metadata.yaml').exists()]
         if again:
             say(f'    bringup failed for {again} (exit code {code}): retrying once')
-            code, _ = _bringup(scen_file, sdir, again, domain_id, sdir / 'bringup-retry.log',
+            code, _ = run_bringup(scen_file, sdir, again, domain_id, sdir / 'bringup-retry.log',
                                say)
     ran = bool(todo)
     labels = {c: c for c in controllers}
@@ -162,8 +162,8 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
         if not (reuse and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists()):
             say("    sliding with the servo's default gains:")
             for attempt in ('bringup.log', 'bringup-retry.log'):
-                _, failed = _bringup(defaults_file, tdir, ['sliding'], domain_id, tdir / attempt,
-                                     say)
+                _, failed = run_bringup(defaults_file, tdir, ['sliding'], domain_id,
+                                        tdir / attempt, say)
                 if not failed and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists():
                     break
             ran = True

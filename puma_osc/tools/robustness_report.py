@@ -363,7 +363,8 @@ def findings(results) -> list:
     limit = float(robot.TAU_MAX[PEAK_JOINT])
     at_limit = [n for n in runs if m(n, 'sliding', 'peak_torque_nm') is not None
                 and m(n, 'sliding', 'peak_torque_nm')[PEAK_JOINT] >= limit * (1 - 1e-9)]
-    sgn_sat = sorted((m(n, 'sliding_sgn', 'saturation_fraction') or 0.0, n) for n in runs)
+    sgn_sat = sorted((m(n, 'sliding_sgn', 'saturation_fraction'), n) for n in runs
+                     if m(n, 'sliding_sgn', 'saturation_fraction') is not None)
     out.append(
         f"* **Torque limits.** Sliding reaches joint {PEAK_JOINT + 1}'s peak torque "
         f'({limit:g} N m) in '

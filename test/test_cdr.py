@@ -1,0 +1,115 @@
+"""The servo's hand-made CDR (puma_osc.ros.cdr) against rclpy's own serializer.
+
+rclpy (Fast CDR) leaves the alignment padding uninitialised and may append a few bytes, so the
+bytes are compared where they carry data: every byte outside the padding, and the message that
+deserialize_message reads back.
+"""
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from puma_osc.core import robot
+from puma_osc.ros.cdr import JointStateCodec, RecordWriter
+from puma_osc.ros.joints import joint_state_msg
+from puma_osc.ros.records import encode_record
+
+CODEC = JointStateCodec(robot.JOINT_NAMES)
+
+
+def _same_but_padding(mine: bytes, ref: bytes, padding):
+    """Equal bytes at every offset of ``mine`` that is not alignment padding (``padding``:
+    offsets in the message, header included); rclpy may add bytes at the end."""
+    assert len(ref) >= len(mine)
+    skip = set(padding)
+    diff = [i for i in range(len(mine)) if i not in skip and mine[i] != ref[i]]
+    assert not diff, f'bytes differ at {diff[:10]}'
+
+
+def _stamp(ns):
+    from builtin_interfaces.msg import Time
+    return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+@pytest.mark.parametrize('fields', [
+    {'stamp': [1.0, 2.0], 'x': np.arange(3.0), 'tau': np.linspace(-1, 1, 6)},
+    {'a': [5.0]},
+    {'stamp': [0.0, 1e8], 'long_name_of_a_field': np.ones(7), 'b': np.zeros(1)},
+])
+def test_a_record_is_the_bytes_rclpy_writes(fields):
+    """RecordWriter's bytes read back as encode_record's message (labels, sizes, strides,
+    values) and equal rclpy's bytes wherever those are not padding."""
+    msg = encode_record(fields)
+    writer = RecordWriter([(d.label, d.size) for d in msg.layout.dim])
+    data = np.concatenate([np.asarray(v, float).ravel() for v in fields.values()])
+    mine, ref = writer.serialize(data), serialize_message(msg)
+    back = deserialize_message(mine, Float64MultiArray)
+    assert [(d.label, d.size, d.stride) for d in back.layout.dim] == \
+        [(d.label, d.size, d.stride) for d in msg.layout.dim]
+    np.testing.assert_array_equal(np.array(back.data), data)
+    _same_but_padding(mine, ref, writer.padding)
+
+
+@pytest.mark.parametrize('stamp_ns', [0, 1_234_567_890_123, 10**9 - 1])
+def test_a_torque_command_is_the_bytes_rclpy_writes(stamp_ns):
+    """effort_message reads back as the JointState the servo used to build (stamp, names,
+    empty position and velocity, the efforts) and equals rclpy's bytes but for padding."""
+    effort = np.array([0.0, -12.5, 3.25, 1e-300, -0.0, 186.4])
+    msg = joint_state_msg(_stamp(stamp_ns), effort=effort)
+    mine = CODEC.effort_message(stamp_ns, effort)
+    back = deserialize_message(mine, JointState)
+    assert (back.header.stamp.sec, back.header.stamp.nanosec) == divmod(stamp_ns, 10**9)
+    assert back.header.frame_id == '' and list(back.name) == list(robot.JOINT_NAMES)
+    assert list(back.position) == [] and list(back.velocity) == []
+    np.testing.assert_array_equal(np.array(back.effort), effort)
+    _same_but_padding(mine, serialize_message(msg), CODEC.command_padding)
+
+
+def test_a_joint_state_parses_to_its_values_and_other_layouts_are_left_to_rclpy():
+    """parse() of the sim's layout gives the stamp, positions and velocities exactly; names in
+    another order, a frame_id, or a missing velocity give None (the slow, checked path)."""
+    rng = np.random.default_rng(1)
+    q, qd, e = rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)
+    raw = serialize_message(joint_state_msg(_stamp(5_000_000_123), q, qd, e))
+    stamp, q2, qd2 = CODEC.parse(raw)
+    assert stamp == 5_000_000_123
+    np.testing.assert_array_equal(q2, q)
+    np.testing.assert_array_equal(qd2, qd)
+    other = joint_state_msg(_stamp(1), q, qd, e, names=list(reversed(robot.JOINT_NAMES)))
+    framed = joint_state_msg(_stamp(1), q, qd, e)
+    framed.header.frame_id = 'base_link'
+    no_velocity = joint_state_msg(_stamp(1), q, None, e)
+    for msg in (other, framed, no_velocity, JointState()):
+        assert CODEC.parse(serialize_message(msg)) is None
+    assert CODEC.parse(b'') is None and CODEC.parse(raw[:40]) is None
+
+
+def test_the_servo_state_record_is_the_message_encode_output_builds():
+    """StateWriter's bytes read back (decode_state) as encode_output's message, field by field,
+    for a tracking tick and a hold with NaNs."""
+    from rclpy.serialization import deserialize_message as load
+
+    from puma_osc.control.rule import Dynamics, RuleConfig, ServoRule
+    from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
+    from puma_osc.core.model import build_model
+    from puma_osc.core.opspace import OperationalSpaceModel
+    from puma_osc.core.status import Status
+    from puma_osc.ros.osc_msgs import StateWriter, decode_state, encode_output
+    osm = OperationalSpaceModel(build_model(), 'planar')
+    rule = ServoRule(osm, rule_config(make_servo_config({p.name: p.default
+                                                         for p in SERVO_PARAMETERS})))
+    assert isinstance(rule.config, RuleConfig)
+    q = robot.Q_PAPER_START
+    d = osm.evaluate(q)
+    dyn = Dynamics(0, q, d.x, d.Lambda, d.Pi, d.p, d.condition_number)
+    outs = [rule.update(q, np.zeros(6), 10_000_000, dyn, d.x - [0, 0.3, 0]),
+            rule.hold_without_state(Status.HOLD_NO_DATA, 'silence', 20_000_000)]
+    writer = StateWriter()
+    for out in outs:
+        ref = decode_state(encode_output(out, 3))
+        mine = decode_state(load(writer.serialize(out, 3), Float64MultiArray))
+        assert list(mine) == list(ref)
+        for name in ref:
+            np.testing.assert_array_equal(np.asarray(mine[name]), np.asarray(ref[name]))
