@@ -9,7 +9,7 @@ DEPS := $(VENV)/.deps-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
-.PHONY: all install test demo demo-lockstep demo-spatial demo-switch robustness bench lint clean
+.PHONY: all install test demo demo-lockstep demo-spatial demo-switch demo-rates robustness bench lint clean
 
 all: test
 
@@ -34,6 +34,9 @@ demo-lockstep: install
 # the 6-DOF experiment (config/experiments/spatial.yaml), sliding and velocity PD, lockstep
 demo-spatial: install
 	$(VENV)/bin/bringup --experiment spatial --mode lockstep --out results/spatial
+
+demo-rates: install
+	$(PY) -m puma_osc.tools.rate_study --out results/rates
 
 demo-switch: install
 	$(PY) -m puma_osc.tools.switch_study --realtime --out results/switch

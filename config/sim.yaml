@@ -20,6 +20,7 @@ sim:
     initial_pose_deg: [0.0, 60.0, -170.0, 0.0, 20.0, 0.0]  # q_0 = Q_PAPER_START, DEGREES [deg]
     brake_time_constant_s: 0.02     # T_b: decay time of a braked joint's position drift [s]
     max_catch_up_s: 0.02          # realtime: later than this, drop the lag (overrun) [s]
+    stats_rate_hz: 10.0           # /sim/stats: overruns, lag, watchdog trips (wall) [Hz]
     report_period_s: 5.0          # status line (RTF, overruns, counters) every .. wall [s]
     reject_log_period_s: 1.0      # at most one log line per rejection reason per .. [s]
     start_subscribers: 0          # start gate: first publish once /joint_states has .. matched

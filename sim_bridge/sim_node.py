@@ -54,7 +54,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from puma_osc.core import robot
@@ -64,6 +64,7 @@ from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
 from puma_osc.nodes.common import counted_publisher, run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
+from puma_osc.ros.records import encode_record, ns_to_stamp_fields
 from sim_bridge.core.commands import (
     CommandRejected,
     RejectLog,
@@ -104,6 +105,9 @@ PARAMETERS = {
                                   '(its velocity is zeroed every step) [s]'),
     'max_catch_up_s': (0.02, 'realtime: when the loop is later than this, it drops the lag '
                              '(an overrun) instead of catching up [s]'),
+    'stats_rate_hz': (10.0, 'rate of /sim/stats (overruns, dropped time, largest lag, late '
+                            'steps and watchdog trips, so a bag says when a stall hit the '
+                            'run) [Hz], wall clock'),
     'report_period_s': (5.0, 'period of the status line (real-time factor, overruns, '
                              'counters) in the log, wall time [s]'),
     'reject_log_period_s': (1.0, 'at most one log line per rejection reason per this many '
@@ -131,6 +135,7 @@ class SimConfig:
     command_timeout_s: float
     max_catch_up_s: float
     report_period_s: float
+    stats_rate_hz: float
     reject_log_period_s: float
     start_subscribers: int = 0
 
@@ -215,6 +220,7 @@ def make_config(p: dict) -> SimConfig:
         command_timeout_s=_positive('command_timeout_s', p['command_timeout_s']),
         max_catch_up_s=catch_up,
         report_period_s=_positive('report_period_s', p['report_period_s']),
+        stats_rate_hz=_positive('stats_rate_hz', p['stats_rate_hz']),
         reject_log_period_s=_positive('reject_log_period_s', p['reject_log_period_s']),
         start_subscribers=gate)
 
@@ -285,10 +291,13 @@ class SimNode(Node):
             self._overruns = 0
             self._dropped = 0.0
             self._max_lag = 0.0
+            self._window_lag = 0.0  # the largest lag since the last /sim/stats [s]
             self._report_steps = 0
             self._thread = threading.Thread(target=self._run_realtime, name='sim_physics',
                                             daemon=True)
         self.create_timer(self.cfg.report_period_s, self._report)
+        self._stats_pub = counted_publisher(self, Float64MultiArray, '/sim/stats', qos.SIM_STATS)
+        self.create_timer(1.0 / self.cfg.stats_rate_hz, self._publish_stats)
 
     # -- parameters -------------------------------------------------------------------------
 
@@ -553,6 +562,7 @@ class SimNode(Node):
             elif lag > dt:
                 self._late += 1
             self._max_lag = max(self._max_lag, lag)
+            self._window_lag = max(self._window_lag, lag)
             try:
                 self._realtime_step(now)
             except Exception as err:  # noqa: B902 - the loop must survive, say why
@@ -585,6 +595,28 @@ class SimNode(Node):
             self._publish_state(self.get_clock().now().to_msg())
 
     # -- report -----------------------------------------------------------------------------
+
+    def _publish_stats(self):
+        """/sim/stats: cumulative counters since the start and the largest lag of the physics
+        loop since the last record (real time; 0 in lockstep), stamped with the sim's time;
+        from the first joint state on (behind the start gate, like everything the sim sends)."""
+        if self._published == 0:
+            return
+        try:
+            if self.cfg.lockstep:
+                stamp, overruns, dropped, late, lag = self._tick_ns(), 0, 0.0, 0, 0.0
+            else:
+                stamp = self.get_clock().now().nanoseconds
+                overruns, dropped, late = self._overruns, self._dropped, self._late
+                lag, self._window_lag = self._window_lag, 0.0
+            self._stats_pub.publish(encode_record({
+                'stamp': ns_to_stamp_fields(stamp), 'overruns': [float(overruns)],
+                'dropped_s': [dropped], 'late_steps': [float(late)], 'max_lag_s': [lag],
+                'watchdog_trips': [float(self._watchdog_trips)],
+                'brakes_on': [float(self._brakes_on)]}))
+        except Exception as err:  # noqa: B902 - a statistics record must not stop the sim
+            self.get_logger().error(f'/sim/stats: {type(err).__name__}: {err}',
+                                    throttle_duration_sec=5.0)
 
     def _report(self):
         now = time.perf_counter()

@@ -227,3 +227,21 @@ def test_layer_ratio_after_reaching_skips_the_entry_transient():
     s = np.array([[0.5, 1.0], [0.2, 1.0], [0.19, 1.0], [0.19, 1.0]])
     phi2 = np.array([[0.2, 0.0]] * 4)
     assert A.layer_ratio_after_reaching(s, phi2) == pytest.approx(0.95)
+
+
+def test_stall_metrics_count_what_the_sim_reported_inside_the_window():
+    """/sim/stats every 100 ms with cumulative counters: the window [0.25 s, 0.55 s] counts the
+    overrun reported at 0.4 s and the trip at 0.5 s, not the earlier ones, and its largest lag
+    is the 120 ms of the record at 0.4 s; no records: every key None."""
+    ms = 1_000_000
+    stats = {'stamp_ns': np.arange(0, 8) * 100 * ms,
+             'overruns': np.array([0, 1, 1, 1, 2, 2, 2, 2.0]),
+             'dropped_s': np.array([0, 0.05, 0.05, 0.05, 0.17, 0.17, 0.17, 0.17]),
+             'late_steps': np.array([0, 3, 3, 3, 9, 9, 9, 9.0]),
+             'max_lag_s': np.array([0, 0.05, 0.001, 0.001, 0.12, 0.002, 0.001, 0.3]),
+             'watchdog_trips': np.array([1, 1, 1, 1, 1, 2, 2, 2.0])}
+    m = A.stall_metrics(stats, 250 * ms, 550 * ms)
+    assert m == {'sim_overruns': 1, 'sim_dropped_s': pytest.approx(0.12),
+                 'sim_max_lag_ms': pytest.approx(120.0), 'sim_late_steps': 6,
+                 'watchdog_trips': 1}
+    assert A.stall_metrics(None, 0, 1) == dict.fromkeys(A.STALL_KEYS)

@@ -155,43 +155,41 @@ def bench_in_process(repeat: int = 5):
     inputs, n_goals = record_inputs()
     print(f'(a) in-process, {len(inputs)} recorded servo ticks (paper move down and up, '
           f'{n_goals} goals accepted), replayed {repeat} times')
-    servo = ServoNode()
-    try:
-        # _tick whole: a fresh node, the goals at the same ticks as recorded; and the part up
-        # to the /joint_torques publish (what the joint state -> torque latency sees).
-        times, to_torque = [], []
-        clock = time.perf_counter
+    raws = [serialize_message(js) for js, _, _ in inputs]
+    clock = time.perf_counter
+    times, to_torque, ticks_ok = [], [], []
+    for r in range(repeat + 1):  # pass 0 warms up
+        # a fresh node per pass, so that every goal is new to it; the whole tick from the
+        # serialized joint state to both publishes, and the part up to the /joint_torques
+        # publish (what the joint state -> torque latency sees), of the ticks that command
+        servo = ServoNode()
         publish = servo.torque_pub.publish
         published_at = []
 
-        def timed_publish(msg):
+        def timed_publish(msg, publish=publish, published_at=published_at):
             published_at.append(clock())
             publish(msg)
 
         servo.torque_pub.publish = timed_publish
-        raws = [serialize_message(js) for js, _, _ in inputs]
-        for r in range(repeat):
-            servo.rule.reset()
-            servo.grid.next_tick_ns = None
-            for raw, (_, dyn, goal) in zip(raws, inputs, strict=True):
-                if goal is not None:
-                    servo._on_goal(goal)
-                servo.dynamics.add(dyn)
-                published_at.clear()
-                t0 = clock()
-                servo._on_joint_state(raw)  # what a joint state costs the servo, all of it
-                times.append(clock() - t0)
-                if published_at:
-                    to_torque.append(published_at[0] - t0)
-            if r == 0:
-                ticks_ok = servo.ticks
-        servo.torque_pub.publish = publish
-        skip = len(inputs)  # the first pass warms up
+        for raw, (_, dyn, goal) in zip(raws, inputs, strict=True):
+            if goal is not None:
+                servo._on_goal(goal)
+            servo.dynamics.add(dyn)
+            published_at.clear()
+            t0 = clock()
+            servo._on_joint_state(raw)  # what a joint state costs the servo, all of it
+            t1 = clock()
+            if published_at and r > 0:
+                times.append(t1 - t0)
+                to_torque.append(published_at[0] - t0)
+        ticks_ok.append(servo.ticks)
+        if r < repeat:
+            servo.destroy_node()
+    try:
         _row('servo tick whole (serialized joint state in -> torque and /osc/state out)',
-             np.array(times[skip:] or times) * 1e6, TARGETS['tick_p99_us'])
-        _row('  up to the /joint_torques publish',
-             np.array(to_torque[skip:] or to_torque) * 1e6)
-        print(f'    ({ticks_ok} of {len(inputs)} ticks of the first pass published torques)')
+             np.array(times) * 1e6, TARGETS['tick_p99_us'])
+        _row('  up to the /joint_torques publish', np.array(to_torque) * 1e6)
+        print(f'    (ticks that published torques, per pass: {ticks_ok[1:]} of {len(inputs)})')
 
         # Its parts, on the same inputs.
         osm = servo.osm

@@ -29,6 +29,7 @@ stamp of the last tracking tick.
 
 from dataclasses import dataclass, field
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -63,8 +64,7 @@ class Dynamics:
     cond: float
 
 
-@dataclass(frozen=True, slots=True)
-class LawSignals:
+class LawSignals(NamedTuple):
     """The law's signals of one tick, (m,) each (units: puma_osc.control.sliding). PD laws
     report nu (1 for eq. 13), s (velocity PD) and u; their other signals are 0.
 
@@ -88,11 +88,10 @@ class LawSignals:
     @classmethod
     def zeros(cls, m: int) -> 'LawSignals':
         z = np.zeros(m)
-        return cls(z, z, z, z, z, z, z, z, z, z, z)
+        return cls(*([z] * len(cls._fields)))
 
 
-@dataclass(frozen=True, slots=True)
-class ServoOutput:
+class ServoOutput(NamedTuple):
     """What one tick decided.
 
     tau: the torques to publish (6,) [N m], clipped; None when holding (publish none).
@@ -103,6 +102,7 @@ class ServoOutput:
     dynamics_age_s: stamp of the joint state minus that of the dynamics used [s] (NaN: none).
     cond: cond(J) [-] (NaN: unknown); saturated: number of clipped joints [-].
     event: (level, text) to log once when the status changed, else None.
+    (Immutable records, NamedTuples: a frozen dataclass costs ~1 us per field to build.)
     """
 
     stamp_ns: int

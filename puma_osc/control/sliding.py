@@ -62,6 +62,7 @@ Readings of the garbled transcription (docs/paper-notes.md):
 
 from dataclasses import dataclass, field
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -122,12 +123,12 @@ class SlidingState:
                             list(self.phi_eq), self.filter_input)
 
 
-@dataclass(frozen=True, slots=True)
-class SlidingOutput:
+class SlidingOutput(NamedTuple):
     """Every signal of one tick of the sliding law, (m,) each (units: see the module docstring).
 
     phi is the width used at this tick (0 in 'sgn' mode); nu_dot is the filtered derivative
-    that uhat uses, nu_dot_raw the analytic one.
+    that uhat uses, nu_dot_raw the analytic one. (An immutable record; a NamedTuple because a
+    frozen dataclass of 13 fields costs ~10 us to build, a noticeable part of a servo tick.)
     """
 
     nu: np.ndarray

@@ -437,6 +437,7 @@ METRIC_KEYS = (
     'final_error_m', 'final_orientation_error_rad', 'settle_time_s', 'settle_tolerance_m',
     'peak_torque_nm', 'saturation_fraction', 'torque_total_variation_nm_per_s',
     'servo_rate_hz', 'parameter_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_clock',
+    'sim_overruns', 'sim_dropped_s', 'sim_max_lag_ms', 'sim_late_steps', 'watchdog_trips',
     'max_dynamics_age_s',
 )
 """The keys of one run's record in metrics.json, in this order (``run_metrics``)."""
@@ -447,7 +448,7 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
                 dynamics_stamps_ns=(), latencies_ms=(), latency_clock: str = 'unknown',
                 label: str = '', bag: str = '', metadata_from: Optional[dict] = None,
                 settle_tolerance_m: float = SETTLE_TOLERANCE_M,
-                goal_answer_in_bag: bool = False) -> Dict[str, object]:
+                goal_answer_in_bag: bool = False, sim_stats=None) -> Dict[str, object]:
     """Every metric of one run as a JSON-ready dict (keys ``METRIC_KEYS``; None = null).
 
     Over the goal segment (``goal_segment``; t = 0 at its first tick), with the position axes
@@ -477,6 +478,10 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
       the /osc/dynamics stamps; latency_p50_ms / p99 (``latency_percentiles``) of the given
       /joint_torques latencies, with latency_clock saying which clock the log times are on.
     * max_dynamics_age_s: largest finite dynamics_age over the tracking ticks of the segment.
+    * sim_overruns, sim_dropped_s, sim_max_lag_ms, sim_late_steps, watchdog_trips: what the sim
+      reported on /sim/stats during the segment (``stall_metrics``; ``sim_stats`` = its records
+      as ``{name: array}`` with 'stamp_ns'): a reader sees when a stall of the machine hit the
+      run. None without /sim/stats.
     """
     k0 = goal_segment(series.column('goal_seq'))
     seg = segment_metrics(series, k0, len(series), controller=controller, vmax_mps=vmax_mps,
@@ -497,8 +502,43 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
         'latency_p50_ms': p50,
         'latency_p99_ms': p99,
         'latency_clock': latency_clock,
+        **stall_metrics(sim_stats, int(series.stamp_ns[k0]), int(series.stamp_ns[-1])),
     }
     return json_ready({k: out[k] for k in METRIC_KEYS})
+
+
+STALL_KEYS = ('sim_overruns', 'sim_dropped_s', 'sim_max_lag_ms', 'sim_late_steps',
+              'watchdog_trips')
+
+
+def stall_metrics(stats, t0_ns: int, t1_ns: int) -> dict:
+    """What the sim's /sim/stats records say of the time from t0 to t1 [ns]: the overruns
+    (physics steps it fell more than max_catch_up_s behind and dropped the lag), the time it
+    dropped [s], its largest lag [ms], its late steps and the watchdog's trips.
+
+    ``stats``: {'stamp_ns': (N,), 'overruns', 'dropped_s', 'late_steps', 'max_lag_s',
+    'watchdog_trips': (N,)}, the counters cumulative and max_lag_s the largest lag since the
+    previous record. The counts are the last record at or after t1 (else the last one) minus
+    the last record before t0 (else 0); the largest lag is over the records from the first one
+    after t0 to that last one. None for every key when there are no records."""
+    if stats is None or len(stats.get('stamp_ns', ())) == 0:
+        return dict.fromkeys(STALL_KEYS)
+    stamps = np.asarray(stats['stamp_ns'], dtype=np.int64)
+    after = np.flatnonzero(stamps >= t1_ns)
+    last = int(after[0]) if after.size else len(stamps) - 1
+    before = np.flatnonzero(stamps < t0_ns)
+    first = int(before[-1]) if before.size else None
+
+    def grew(name):
+        v = np.asarray(stats[name], dtype=float)
+        return float(v[last] - (v[first] if first is not None else 0.0))
+
+    lags = np.asarray(stats['max_lag_s'], dtype=float)[(first + 1 if first is not None else 0):
+                                                         last + 1]
+    return {'sim_overruns': int(round(grew('overruns'))), 'sim_dropped_s': grew('dropped_s'),
+            'sim_max_lag_ms': float(lags.max() * 1e3) if lags.size else 0.0,
+            'sim_late_steps': int(round(grew('late_steps'))),
+            'watchdog_trips': int(round(grew('watchdog_trips')))}
 
 
 GOAL_METRIC_KEYS = (

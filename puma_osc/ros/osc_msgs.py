@@ -64,20 +64,27 @@ def encode_output(out, goal_seq: int):
 
 class StateWriter:
     """The /osc/state record of a ServoOutput, serialized directly (``puma_osc.ros.cdr``): the
-    message ``encode_output`` builds, without building it (test_cdr.py compares them)."""
+    message ``encode_output`` builds, without building it (test_cdr.py compares them). The
+    values are written into one preallocated buffer, field by field in STATE_FIELDS order."""
 
     def __init__(self):
-        self._writers = {}  # field sizes -> RecordWriter
+        self._writers = {}  # m -> (RecordWriter, buffer, slices)
 
     def serialize(self, out, goal_seq: int) -> bytes:
         fields = state_fields(out, goal_seq)
         fields['stamp'] = ns_to_stamp_fields(fields['stamp'])
-        parts = [np.atleast_1d(fields[name]) for name in STATE_FIELDS]
-        key = tuple(p.size for p in parts)
-        writer = self._writers.get(key)
-        if writer is None:
-            writer = self._writers[key] = RecordWriter(zip(STATE_FIELDS, key, strict=True))
-        return writer.serialize(np.concatenate(parts))
+        m = out.x.size  # every size follows from m: the axis fields m, tau 6, the rest 1 or 2
+        entry = self._writers.get(m)
+        if entry is None:
+            key = tuple(np.size(fields[name]) for name in STATE_FIELDS)
+            writer = RecordWriter(zip(STATE_FIELDS, key, strict=True))
+            ends = np.cumsum(key)
+            slices = [slice(int(e - k), int(e)) for e, k in zip(ends, key, strict=True)]
+            entry = self._writers[m] = (writer, np.empty(writer.size), slices)
+        writer, buf, slices = entry
+        for name, sl in zip(STATE_FIELDS, slices, strict=True):
+            buf[sl] = fields[name]
+        return writer.serialize(buf)
 
 
 def decode_state(msg) -> dict:

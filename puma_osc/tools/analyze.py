@@ -86,13 +86,16 @@ import yaml
 
 from puma_osc.core import analysis
 from puma_osc.core.errors import PumaOscError
+from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros import bag as rbag
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, decode_state
+from puma_osc.ros.records import decode_record
 
 EXIT_ERROR = 1
 STATE_TOPIC = '/osc/state'
 DYNAMICS_TOPIC = '/osc/dynamics'
 TORQUE_TOPIC = '/joint_torques'
+SIM_STATS_TOPIC = '/sim/stats'
 CLOCK_TOPIC = '/clock'
 GOAL_TOPIC = '/osc/goal'
 GOAL_STATUS_TOPIC = '/osc/goal_status'
@@ -107,6 +110,17 @@ class AnalyzeError(PumaOscError):
 
 # -- reading a bag ----------------------------------------------------------------------
 
+def sim_stats_from_messages(messages):
+    """/sim/stats records as {field: array} with 'stamp_ns', or None when there are none."""
+    if not messages:
+        return None
+    rows = [decode_record(m.msg) for m in messages]
+    out = {name: np.array([float(r[name][0]) for r in rows]) for name in rows[0] if
+           name != 'stamp'}
+    out['stamp_ns'] = np.array([stamp_fields_to_ns(r['stamp']) for r in rows], dtype=np.int64)
+    return out
+
+
 class LoadedBag:
     """What analyze reads from one bag: the servo series and the timing data."""
 
@@ -118,7 +132,7 @@ class LoadedBag:
             raise AnalyzeError(f'{path}: no {STATE_TOPIC} messages to analyse (the bag has '
                                f"{have}); record the servo's {STATE_TOPIC}")
         wanted = [t for t in (STATE_TOPIC, DYNAMICS_TOPIC, TORQUE_TOPIC, GOAL_TOPIC,
-                              GOAL_STATUS_TOPIC) if counts.get(t)]
+                              GOAL_STATUS_TOPIC, SIM_STATS_TOPIC) if counts.get(t)]
         topics = rbag.read_topics(path, wanted)
         records = []
         for message in topics[STATE_TOPIC]:
@@ -138,6 +152,7 @@ class LoadedBag:
         self.has_goal_topic = GOAL_TOPIC in counts
         self.goals = goals_from_messages(topics.get(GOAL_TOPIC, []),
                                          topics.get(GOAL_STATUS_TOPIC, []))
+        self.sim_stats = sim_stats_from_messages(topics.get(SIM_STATS_TOPIC, []))
         self.has_clock = counts.get(CLOCK_TOPIC, 0) > 0
         self.log_clock = _log_clock(path)
         self.run_file = _read_run_file(path)
@@ -449,7 +464,7 @@ def analyze(opts) -> int:
             bag.series, controller=meta.controller, mode=meta.mode, vmax_mps=meta.vmax_mps,
             dynamics_stamps_ns=bag.dynamics_stamps_ns, latencies_ms=bag.latencies_ms,
             latency_clock=bag.log_clock, label=name, bag=str(bag.path),
-            metadata_from=meta.source, goal_answer_in_bag=answered)
+            metadata_from=meta.source, goal_answer_in_bag=answered, sim_stats=bag.sim_stats)
         if meta.source.get('vmax_mps') is None and metrics['vmax_mps'] is not None:
             metrics['metadata_from']['vmax_mps'] = 'data'
         if bag.latencies_ms.size and metrics['latency_p50_ms'] is None:

@@ -93,6 +93,7 @@ PUBLISHERS = {
     '/joint_states': 'sim',
     '/robot_description': 'sim',
     '/clock': 'sim',  # lockstep only
+    '/sim/stats': 'sim',
 }
 MATCHED_PREFIX = 'record: matched '
 
@@ -359,6 +360,11 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
     }
     param_rate = node_params('parameter', layers['parameter']).get('rate_hz', 50.0)
     layers['servo'].append({'parameter_rate_hz': float(param_rate)})
+    if mode == 'lockstep':
+        # the lockstep control period follows the servo's rate (one tick per servo period);
+        # the parameter level keeps its own
+        servo_rate = float(node_params('servo', layers['servo']).get('rate_hz', 100.0))
+        layers['sim'].append({'control_period_s': 1.0 / servo_rate})
     record = {'controller': controller, 'mode': mode, 'status': 'failed', 'error': None,
               'arrived': False, 'final_error_m_at_stop': None,
               'vmax_mps': float(node_params('servo', layers['servo']).get('v_max', 0.381)),

@@ -73,6 +73,7 @@ SYSTEM_TOPICS = {
     '/osc/state': ('std_msgs/msg/Float64MultiArray', qos.STATE),
     '/osc/goal': ('geometry_msgs/msg/PoseStamped', qos.GOAL),
     '/osc/goal_status': ('std_msgs/msg/String', qos.GOAL_STATUS),
+    '/sim/stats': ('std_msgs/msg/Float64MultiArray', qos.SIM_STATS),
 }
 
 READER_DEPTH = 20000

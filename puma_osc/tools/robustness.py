@@ -71,7 +71,8 @@ def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep')
     metrics = analysis.run_metrics(
         loaded.series, controller=controller, mode=mode, vmax_mps=vmax,
         dynamics_stamps_ns=loaded.dynamics_stamps_ns, latencies_ms=loaded.latencies_ms,
-        latency_clock=loaded.log_clock, label=controller, bag=str(bag))
+        latency_clock=loaded.log_clock, label=controller, bag=str(bag),
+        sim_stats=loaded.sim_stats)
     return metrics, loaded.series
 
 
