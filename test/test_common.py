@@ -24,3 +24,16 @@ def test_run_freezes_before_it_spins():
     source = inspect.getsource(common.run)
     assert source.index('freeze_garbage_collector()') < source.index('spin_once')
     assert source.index('start()') < source.index('freeze_garbage_collector()')
+
+
+def test_stall_windows_cover_torque_gaps_and_sim_lags():
+    """A 40 ms torque gap and a sim lag of 30 ms make two windows, widened by the margins;
+    regular 10 ms ticks and a 15 ms lag make none."""
+    from puma_osc.bench.graph import STALL_MARGIN_NS, stall_windows
+    ms = 1_000_000
+    recv = [k * 10 * ms for k in range(50)] + [530 * ms + k * 10 * ms for k in range(50)]
+    torques = [(0, r) for r in recv]
+    windows = stall_windows(torques, [(900 * ms, 0.03), (300 * ms, 0.015)], 10 * ms)
+    assert windows == [(490 * ms - STALL_MARGIN_NS[0], 530 * ms + STALL_MARGIN_NS[1]),
+                       (800 * ms - STALL_MARGIN_NS[0], 900 * ms + STALL_MARGIN_NS[1])]
+    assert stall_windows([(0, k * 10 * ms) for k in range(100)], [(5, 0.001)], 10 * ms) == []

@@ -52,6 +52,7 @@ from puma_osc.paths import ExecutableNotFound, executable
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_output
+from puma_osc.ros.records import decode_record
 from puma_osc.tools.bringup import Process
 
 SERVO_PERIOD_NS = 10_000_000
@@ -304,6 +305,7 @@ class Recorder:
         self.state, self.dynamics, self.torques = [], [], []  # (stamp_ns, received_ns)
         self.goals_sent = []  # system time [ns]
         self.goal_answers = {}  # goal stamp [ns] -> receive time of its /osc/goal_status
+        self.sim_lags = []  # (receive time [ns], largest physics lag since the last [s])
         self.last_state = None
         self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
         self.node.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
@@ -314,6 +316,8 @@ class Recorder:
                                       qos.JOINT_TORQUES)
         self.node.create_subscription(String, '/osc/goal_status', self._on_status,
                                       qos.GOAL_STATUS)
+        self.node.create_subscription(Float64MultiArray, '/sim/stats', self._on_sim_stats,
+                                      qos.SIM_STATS)
 
     @staticmethod
     def _received(info) -> int:
@@ -330,6 +334,11 @@ class Recorder:
         if self.recording:
             s = msg.layout.dim[0].stride
             self.dynamics.append((stamp_fields_to_ns(msg.data[s:s + 2]), self._received(info)))
+
+    def _on_sim_stats(self, msg, info):
+        if self.recording:
+            r = decode_record(msg)
+            self.sim_lags.append((self._received(info), float(r['max_lag_s'][0])))
 
     def _on_status(self, msg, info):
         self.goal_answers[int(json.loads(msg.data)['stamp_ns'])] = self._received(info)
@@ -387,25 +396,53 @@ def _node_command(node: str, executor: str) -> list:
 
 
 GOAL_SHADOW_NS = 100_000_000  # [ns] after a goal, left out of the second set of figures
+STALL_GAP_PERIODS = 3  # a receive interval this many periods long or more marks a stall
+STALL_LAG_S = 0.02  # [s] a /sim/stats record with a larger physics lag marks a stall
+STALL_MARGIN_NS = (50_000_000, 100_000_000)  # [ns] before and after a stall, left out with it
 
 
-def _timing(torques, label: str, shadow=None):
+def stall_windows(torques, sim_lags, period_ns: int) -> list:
+    """[(start, end)] receive-time windows [ns] around the stalls of a run: a /joint_torques
+    receive interval of STALL_GAP_PERIODS periods or more, or a /sim/stats record whose largest
+    physics lag exceeds STALL_LAG_S (``sim_lags``: (receive time [ns], lag [s]) pairs, the lag
+    of the 100 ms before), each widened by STALL_MARGIN_NS and merged when they overlap."""
+    recv = np.array([r for _, r in torques], dtype=np.int64)
+    spans = [(int(recv[i]), int(recv[i + 1])) for i in
+             np.flatnonzero(np.diff(recv) >= STALL_GAP_PERIODS * period_ns)]
+    spans += [(int(t - 100_000_000), int(t)) for t, lag in sim_lags if lag > STALL_LAG_S]
+    out = []
+    for a, b in sorted(spans):
+        a, b = a - STALL_MARGIN_NS[0], b + STALL_MARGIN_NS[1]
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def _timing(torques, label: str, period_ns: int, shadow=None, windows=()):
     """Tick jitter and latency of /joint_torques (stamp, receive time) pairs; ``shadow``:
-    goal times [ns] whose next GOAL_SHADOW_NS are left out (intervals ending there too)."""
+    goal times [ns] whose next GOAL_SHADOW_NS are left out, ``windows``: receive-time windows
+    left out (intervals ending there too)."""
     stamps = np.array([s for s, _ in torques], dtype=np.int64)
     recv = np.array([r for _, r in torques], dtype=np.int64)
     keep = np.ones(recv.size, bool)
     for g in shadow or ():
         keep &= ~((recv >= g) & (recv < g + GOAL_SHADOW_NS))
+    for a, b in windows:
+        keep &= ~((recv >= a) & (recv <= b))
     interval_keep = keep[1:] & keep[:-1]
-    jitter_ms = (np.abs(np.diff(recv) - SERVO_PERIOD_NS) / 1e6)[interval_keep]
-    stamp_jitter_ms = (np.abs(np.diff(stamps) - SERVO_PERIOD_NS) / 1e6)[interval_keep]
+    jitter_ms = (np.abs(np.diff(recv) - period_ns) / 1e6)[interval_keep]
+    stamp_jitter_ms = (np.abs(np.diff(stamps) - period_ns) / 1e6)[interval_keep]
     latency_ms = ((recv - stamps) / 1e6)[keep]
     print(f'  {label} ({int(keep.sum())} torques):')
+    if jitter_ms.size == 0:
+        print('    (no intervals left)')
+        return
     p99j = np.percentile(jitter_ms, 99)
-    print(f'    tick jitter |interval - 10 ms|, receive times: median {np.median(jitter_ms):.3f} '
-          f'ms, p99 {p99j:.3f} ms, max {jitter_ms.max():.3f} ms (target p99 <= 1 ms: '
-          f'{"met" if p99j <= 1.0 else "MISSED"})')
+    print(f'    tick jitter |interval - {period_ns / 1e6:g} ms|, receive times: median '
+          f'{np.median(jitter_ms):.3f} ms, p99 {p99j:.3f} ms, max {jitter_ms.max():.3f} ms '
+          f'(target p99 <= 1 ms: {"met" if p99j <= 1.0 else "MISSED"})')
     print(f'    the same on the stamps (1 ms joint-state samples): median '
           f'{np.median(stamp_jitter_ms):.3f} ms, p99 {np.percentile(stamp_jitter_ms, 99):.3f} ms')
     p50, p99 = np.percentile(latency_ms, [50, 99])
@@ -428,7 +465,7 @@ def _free_domain(tries: int = 10):
     raise SystemExit('no free ROS domain id in 150-200')
 
 
-def bench_graph(seconds: float, executor: str = 'installed'):
+def bench_graph(seconds: float, executor: str = 'installed', rate_hz: float = 100.0):
     rec, domain = _free_domain()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
@@ -440,8 +477,10 @@ def bench_graph(seconds: float, executor: str = 'installed'):
         'parameter': _node_command('parameter', executor) + [
             '--ros-args', '--params-file', str(config / 'parameter.yaml')],
         'servo': _node_command('servo', executor) + [
-            '--ros-args', '--params-file', str(config / 'servo.yaml')],
+            '--ros-args', '--params-file', str(config / 'servo.yaml'), '-p',
+            f'rate_hz:={rate_hz:g}'],
     }
+    period_ns = int(round(1e9 / rate_hz))
     how = 'as installed' if executor == 'installed' else f'with the {executor} executor'
     print(f'\n(b) REALTIME graph: sim, parameter, servo ({how}) in their own processes, domain '
           f'{domain}, logs in {logdir}')
@@ -473,17 +512,27 @@ def bench_graph(seconds: float, executor: str = 'installed'):
             proc.stop(15.0)
     logs = {name: (logdir / f'{name}.log').read_text() for name in procs}
     print(f'  {k} goals sent during {seconds:g} s (the paper move down, then up, ...)')
-    print(f'  servo rate:      {_rate(rec.state, 100.0, seconds)}')
+    print(f'  servo rate:      {_rate(rec.state, rate_hz, seconds)}')
     print(f'  parameter rate:  {_rate(rec.dynamics, 50.0, seconds)}')
-    print(f'  torque rate:     {_rate(rec.torques, 100.0, seconds)}')
+    print(f'  torque rate:     {_rate(rec.torques, rate_hz, seconds)}')
     answers = [(rec.goal_answers[g] - g) / 1e6 for g in rec.goals_sent if g in rec.goal_answers]
     if answers:
         print(f'  goal -> /osc/goal_status round trip (the servo checks the straight path in '
               f'its executor): {", ".join(f"{a:.1f}" for a in answers)} ms')
     if len(rec.torques) > 2:
-        _timing(rec.torques, 'all ticks')
-        _timing(rec.torques, f'ticks more than {GOAL_SHADOW_NS / 1e6:g} ms after a goal',
-                rec.goals_sent)
+        windows = stall_windows(rec.torques, rec.sim_lags, period_ns)
+        start = rec.torques[0][1]
+        _timing(rec.torques, 'all ticks, stalls counted', period_ns)
+        if windows:
+            listed = ', '.join(f'{(a - start) / 1e9:.2f}-{(b - start) / 1e9:.2f} s'
+                               for a, b in windows)
+            _timing(rec.torques, f'without the stall windows ({listed} after the first '
+                    'torque: a torque gap of 3 periods or a sim lag > 20 ms, widened by '
+                    '50 ms before and 100 ms after)', period_ns, windows=windows)
+        else:
+            print('  no stall window found (no torque gap of 3 periods, no sim lag > 20 ms)')
+        _timing(rec.torques, f'ticks more than {GOAL_SHADOW_NS / 1e6:g} ms after a goal, '
+                'stall windows left out', period_ns, rec.goals_sent, windows)
     m = re.search(r'(\d+) ticks; compute per tick median (\d+) us, p99 (\d+) us', logs['servo'])
     if m:
         print(f'  as the servo logs it at exit (whole run): {m.group(1)} ticks, '
@@ -501,6 +550,7 @@ def main(args=None):
     ap.add_argument('--seconds', type=float, default=10.0, help='realtime recording [s]')
     ap.add_argument('--repeat', type=int, default=5, help='in-process replays of the inputs')
     ap.add_argument('--skip-graph', action='store_true', help='only the in-process part')
+    ap.add_argument('--rate-hz', type=float, default=100.0, help='servo rate of the graph [Hz]')
     ap.add_argument('--skip-in-process', action='store_true', help='only the graph part')
     ap.add_argument('--executor', choices=['installed', *EXECUTORS], default='installed',
                     help='executor of the parameter and servo processes: as their console '
@@ -516,7 +566,7 @@ def main(args=None):
         finally:
             rclpy.try_shutdown()
     if not ns.skip_graph:
-        bench_graph(ns.seconds, ns.executor)
+        bench_graph(ns.seconds, ns.executor, ns.rate_hz)
 
 
 if __name__ == '__main__':
