@@ -49,6 +49,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, String
 import yaml
 
@@ -160,10 +161,12 @@ class GoalClient(Node):
         super().__init__(name, **kwargs)
         self.pub = counted_publisher(self, PoseStamped, '/osc/goal', qos.GOAL_WRITER)
         self.statuses = {}
-        self.state = None
+        self._state_raw = None  # the newest /osc/state, serialized: decoded when read
+        self._state = None
         self.states_seen = 0
         self.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
-        self.create_subscription(Float64MultiArray, '/osc/state', self._on_state, qos.STATE)
+        self.create_subscription(Float64MultiArray, '/osc/state', self._on_state, qos.STATE,
+                                 raw=True)
         self.last_goal = None  # the last goal published, and the matched count then
         self._matched_at_send = 0
         self._repeats_left = 0
@@ -206,12 +209,22 @@ class GoalClient(Node):
         except (ValueError, KeyError, TypeError):
             pass
 
-    def _on_state(self, msg: Float64MultiArray):
-        try:
-            self.state = decode_state(msg)
-            self.states_seen += 1
-        except InvalidInputError:
-            pass
+    def _on_state(self, raw: bytes):
+        # the servo ticks at up to 1 kHz and lockstep runs faster than real time: keep the
+        # bytes, decode only the record that is read (``state``)
+        self._state_raw = raw
+        self.states_seen += 1
+
+    @property
+    def state(self):
+        """The newest /osc/state record ({name: array}, 'stamp_ns'), or None."""
+        raw, self._state_raw = self._state_raw, None
+        if raw is not None:
+            try:
+                self._state = decode_state(deserialize_message(raw, Float64MultiArray))
+            except (InvalidInputError, ValueError, TypeError):
+                pass
+        return self._state
 
     def goal_subscriptions(self) -> tuple:
         """(subscriptions of /osc/goal the graph shows, those this publisher matched)."""
