@@ -13,18 +13,19 @@ analysis on the bags (metrics.json, CSV, figures).
 
 Complete bags. The order is what makes them complete:
 
-1. ``record`` first; then ``parameter`` and ``servo``; bringup waits until the recorder says it
-   matched each of their publishers (``record: matched <topic>, publishers: n``), and its own
-   goal publisher (/osc/goal);
-2. ``sim`` with its start gate closed (``start_subscribers`` = the subscriptions of
-   /joint_states that bringup's graph shows, plus one): it publishes nothing yet. Once the
-   recorder says it matched the sim's publishers, bringup subscribes a probe to /joint_states,
-   the last subscription the gate waits for: the sim's first tick is sent when the sim and the
-   recorder know each other in both directions, so the bag holds it;
+1. ``record``, ``parameter``, ``servo`` and ``sim`` start at once (their imports take seconds
+   each); nothing is published yet: the parameter level and the servo answer joint states
+   only, and the sim's start gate (``start_subscribers`` = GATE_SUBSCRIBERS: the recorder,
+   parameter, servo and bringup's probe) holds its first joint state (and /sim/stats);
+2. bringup waits until the recorder says it matched every publisher of the run (``record:
+   matched <topic>, publishers: n``: parameter, servo, the sim, and its own goal publisher),
+   then subscribes a probe to /joint_states, the last subscription the gate waits for: the
+   sim's first tick is sent when the sim and the recorder know each other in both
+   directions, so the bag holds it;
 3. the goals, only once the recorder and the servo have matched the goal publisher;
-4. stop: sim, servo, parameter (every publisher of the run), bringup's goal publisher once its
-   goals are acknowledged, and the recorder last, which writes what its readers still hold and
-   closes the bag.
+4. stop: sim, then servo and parameter together (every publisher of the run), bringup's goal
+   publisher once its goals are acknowledged, and the recorder last, which writes what its
+   readers still hold and closes the bag.
 
 Each node logs at shutdown how many messages it published per topic (``published: {...}``);
 bringup adds its own /osc/goal count, reads the bag's per-topic counts from the bag itself, and
@@ -96,6 +97,9 @@ PUBLISHERS = {
     '/sim/stats': 'sim',
 }
 MATCHED_PREFIX = 'record: matched '
+GATE_SUBSCRIBERS = 4
+"""/joint_states subscriptions the sim's start gate waits for: the recorder, the parameter
+level, the servo and bringup's probe (bringup runs in a domain of its own)."""
 
 
 class BringupError(Exception):
@@ -142,6 +146,7 @@ class Process:
         self._log = open(self.log_path, 'w')
         self.popen = subprocess.Popen(self.argv, env=env, stdout=self._log,
                                       stderr=subprocess.STDOUT, start_new_session=True)
+        self._interrupted = False
 
     def alive(self) -> bool:
         return self.popen.poll() is None
@@ -154,9 +159,16 @@ class Process:
     def tail(self, n: int = 15) -> str:
         return '\n'.join(f'    {line}' for line in self.text().splitlines()[-n:])
 
+    def interrupt(self):
+        """Send SIGINT (the node's clean shutdown) once, without waiting: a second one would
+        interrupt the shutdown itself."""
+        if self.popen.poll() is None and not self._interrupted:
+            self.popen.send_signal(signal.SIGINT)
+            self._interrupted = True
+
     def stop(self, timeout: float = 20.0) -> int:
         if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGINT)
+            self.interrupt()
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
@@ -386,27 +398,29 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         if mode == 'lockstep':
             rec.append('--use-sim-time')
         record['executables']['record'] = rec
+        # All four start at once (their imports take seconds; in parallel they cost the
+        # slowest one's): nothing is published before the sim's first joint state, and the
+        # sim's start gate holds that until the recorder, parameter, servo and bringup's
+        # probe (GATE_SUBSCRIBERS) subscribe /joint_states; the probe comes last, once the
+        # recorder has matched every publisher of the run.
         procs['record'] = Process('record', rec, env, logs)
-        _wait_for_line(procs['record'], 'record: recording', 20.0)
         start_node('parameter')
         start_node('servo')
+        start_node('sim', {'start_subscribers': GATE_SUBSCRIBERS})
         client = _Client(env)
+        _wait_for_line(procs['record'], 'record: recording', START_TIMEOUT_S)
+        sim_topics = ['/joint_states', '/robot_description', '/sim/stats'] + (
+            ['/clock'] if mode == 'lockstep' else [])
         _wait_recorder_matched(procs, [t for t, who in PUBLISHERS.items()
-                                       if who in ('parameter', 'servo', 'bringup')],
-                               client.spin)
-        # the gate waits for every /joint_states subscription of the graph and the probe
+                                       if who in ('parameter', 'servo', 'bringup')]
+                               + sim_topics, client.spin)
         _wait(lambda: {'parameter', 'servo', 'record'} <= set(
             client.subscriber_nodes('/joint_states')), START_TIMEOUT_S,
             "bringup's graph did not show the /joint_states subscriptions of parameter, "
             'servo and record', procs, client.spin)
-        gate = len(client.subscriber_nodes('/joint_states')) + 1
-        start_node('sim', {'start_subscribers': gate})
-        sim_topics = ['/joint_states', '/robot_description'] + (['/clock'] if mode ==
-                                                                'lockstep' else [])
-        _wait_recorder_matched(procs, sim_topics, client.spin)
         client.open_probe()
         _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
-              f"the sim's start gate did not open (start_subscribers {gate})", procs,
+              f"the sim's start gate did not open (start_subscribers {GATE_SUBSCRIBERS})", procs,
               client.spin)
         client.close_probe()
         say(f'  {controller}: sim, parameter, servo, record started ({mode})')
@@ -415,7 +429,14 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         errors.append(str(err))
     finally:
         codes = {}
-        for name in ('sim', 'servo', 'parameter'):  # every publisher of the run first
+        # every publisher of the run first: the sim (the loop stops), then the servo and the
+        # parameter level together; the recorder last
+        if 'sim' in procs:
+            codes['sim'] = procs['sim'].stop()
+        for name in ('servo', 'parameter'):
+            if name in procs:
+                procs[name].interrupt()
+        for name in ('servo', 'parameter'):
             if name in procs:
                 codes[name] = procs[name].stop()
         if client is not None:
