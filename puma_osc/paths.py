@@ -170,3 +170,15 @@ def share_dir(module_file: Optional[Path] = None, environ: Optional[Mapping[str,
 def config_path(*parts: str) -> Path:
     """A file under share/puma_osc/config."""
     return share_dir().joinpath('config', *parts)
+
+
+DDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+"""The environment variables Fast DDS reads its XML profiles from (2.14 reads the first)."""
+
+
+def with_dds_profile(env: dict) -> dict:
+    """``env`` with FASTRTPS_DEFAULT_PROFILES_FILE = config/fastdds.xml (the 50 ms heartbeat),
+    unless the environment names a Fast DDS profile of its own, which is kept."""
+    if not any(env.get(v, '').strip() for v in DDS_PROFILE_VARIABLES):
+        env[DDS_PROFILE_VARIABLES[0]] = str(config_path('fastdds.xml'))
+    return env

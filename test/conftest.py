@@ -5,6 +5,8 @@ import random
 
 import pytest
 
+from puma_osc.paths import with_dds_profile
+
 # In-process rclpy (tests that create nodes themselves) uses this session's domain.
 _BASE = random.SystemRandom().randrange(0, 100)
 _COUNTER = [0]
@@ -19,6 +21,7 @@ def next_domain_id() -> int:
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(next_domain_id()))
 os.environ.pop('ROS_STATIC_PEERS', None)
+with_dds_profile(os.environ)  # the 50 ms heartbeat of config/fastdds.xml, as bringup's
 
 
 @pytest.fixture

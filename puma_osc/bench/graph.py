@@ -48,7 +48,7 @@ from std_msgs.msg import Float64MultiArray, String
 from puma_osc.core import goals, robot
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import stamp_fields_to_ns, stamp_to_ns
-from puma_osc.paths import ExecutableNotFound, executable
+from puma_osc.paths import ExecutableNotFound, executable, with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_output
@@ -467,8 +467,8 @@ def _free_domain(tries: int = 10):
 
 def bench_graph(seconds: float, executor: str = 'installed', rate_hz: float = 100.0):
     rec, domain = _free_domain()
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
+    env = with_dds_profile(dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                                ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1'))
     env.pop('ROS_STATIC_PEERS', None)
     config = _config_dir()
     logdir = Path(tempfile.mkdtemp(prefix='bench_graph_'))

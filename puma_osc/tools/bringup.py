@@ -77,7 +77,7 @@ import time
 import yaml
 
 from puma_osc.nodes.common import parse_published_lines
-from puma_osc.paths import ExecutableNotFound, config_path, executable
+from puma_osc.paths import ExecutableNotFound, config_path, executable, with_dds_profile
 
 NODES = ('sim', 'parameter', 'servo')
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -206,9 +206,10 @@ class Progress:
 
 
 def ros_env(domain_id=None, open_discovery: bool = False, environ=None) -> dict:
-    """The nodes' environment: loopback discovery (unless ``open_discovery``) and a domain id:
-    ``domain_id`` if given, else the environment's ROS_DOMAIN_ID, else a random one in 1..100."""
-    env = dict(os.environ if environ is None else environ)
+    """The nodes' environment: loopback discovery (unless ``open_discovery``), a domain id:
+    ``domain_id`` if given, else the environment's ROS_DOMAIN_ID, else a random one in 1..100,
+    and config/fastdds.xml's writer heartbeat (unless a Fast DDS profile is named already)."""
+    env = with_dds_profile(dict(os.environ if environ is None else environ))
     env['PYTHONUNBUFFERED'] = '1'
     if not open_discovery:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
