@@ -1,10 +1,14 @@
 """QoS profiles, chosen per topic on purpose (see the README's interface table).
 
-* ``/joint_states``, ``/joint_torques``: RELIABLE, KEEP_LAST 10, VOLATILE. Lockstep must not
-  lose a sample or a command (a lost one would stall the loop), and in real time a depth of 10
-  at 1 kHz is 10 ms of slack. Subscribers that only want the newest sample simply keep the last
-  one they got.
-* ``/osc/dynamics``: RELIABLE, KEEP_LAST 10: the servo needs every evaluation in lockstep.
+* ``/joint_states``, ``/joint_torques``: RELIABLE, KEEP_LAST 100, VOLATILE. Lockstep must not
+  lose a sample or a command (a lost one would stall the loop), and the recorder must get
+  every one. A reliable writer repairs a lost sample only while it still holds it: with 10, a
+  recorder starved for more than 10 samples (18 ms of a 540 ticks/s lockstep loop, 10 ms at
+  1 kHz) lost them for good; seen here on one loaded host (19 of 340 joint states) and across
+  a link. 100 is 0.1 s at 1 kHz. Subscribers that only want the newest sample simply keep
+  the last one they got.
+* ``/osc/dynamics``, ``/clock``: RELIABLE, KEEP_LAST 100 likewise: the servo needs every
+  evaluation in lockstep, the recorder every one of both.
 * ``/osc/state``: RELIABLE, KEEP_LAST 100: every tick is wanted by the recorder and analysis.
 * ``/osc/goal``, ``/osc/goal_status``: RELIABLE, KEEP_LAST 10, VOLATILE readers: they take
   ``ros2 topic pub --once`` (reliable, volatile) and a servo started later gets no old goal.
@@ -15,8 +19,8 @@
   ``record`` reads /osc/goal with one reader of each durability.
 * ``/robot_description``: RELIABLE, KEEP_LAST 1, TRANSIENT_LOCAL: late joiners (RViz,
   robot_state_publisher) get the URDF.
-* ``/clock``: RELIABLE, KEEP_LAST 10 (compatible with the best-effort clock subscription of
-  ROS time sources).
+* ``/clock``: RELIABLE (compatible with the best-effort clock subscription of ROS time
+  sources).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -27,13 +31,14 @@ def _reliable(depth: int, durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
-JOINT_STATES = _reliable(10)
-JOINT_TORQUES = _reliable(10)
-DYNAMICS = _reliable(10)
+STREAM_DEPTH = 100
+JOINT_STATES = _reliable(STREAM_DEPTH)
+JOINT_TORQUES = _reliable(STREAM_DEPTH)
+DYNAMICS = _reliable(STREAM_DEPTH)
 STATE = _reliable(100)
 GOAL = _reliable(10)
 GOAL_WRITER = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
 GOAL_STATUS = _reliable(10)
 ROBOT_DESCRIPTION = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK = _reliable(10)
+CLOCK = _reliable(STREAM_DEPTH)
 SIM_STATS = _reliable(10)
