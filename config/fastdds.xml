@@ -1,19 +1,46 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  puma_osc's Fast DDS profile: the default writer's heartbeat every 50 ms instead of Fast DDS's
-  3 s. A reliable reader acknowledges on a heartbeat, so with 3 s a node that waits at its
-  shutdown for every subscription to acknowledge what it published (nodes/common.wait_for_acks)
-  often waited its whole 2 s: the sim's last /clock samples were not acknowledged until the
-  next periodic heartbeat. With 50 ms it waits some tens of milliseconds, and a sample lost
-  on the wire is repaired within 50 ms. Nothing else of the ROS QoS changes: rmw_fastrtps still
-  sets reliability, durability, history and depth from each publisher's QoS.
+  puma_osc's Fast DDS profile: faster discovery and acknowledgements on a small graph. Nothing of
+  the ROS QoS changes: rmw_fastrtps still sets reliability, durability, history and depth from
+  each publisher's and subscription's QoS, and ROS_AUTOMATIC_DISCOVERY_RANGE still decides
+  where discovery goes.
 
-  bringup and the tests set FASTRTPS_DEFAULT_PROFILES_FILE to this file unless it (or
-  FASTDDS_DEFAULT_PROFILES_FILE) is set already; for nodes started by hand:
-    export FASTRTPS_DEFAULT_PROFILES_FILE=<share>/puma_osc/config/fastdds.xml
+  * Participant announcements: 20 at 100 ms after a participant starts (Fast DDS: 5), then every
+    0.5 s (Fast DDS: 3 s). Nodes started together come up over a second or two (their imports);
+    one created after another's five initial announcements found it only at the next periodic
+    one, so bringup's start gate opened 2.5-3 s after the last node was up in most runs here,
+    and in 0.03-0.13 s with this profile.
+  * The default writer's heartbeat every 50 ms (Fast DDS: 3 s). A reliable reader acknowledges
+    on a heartbeat, so a node that waits at its shutdown until every subscription acknowledged
+    what it published (nodes/common.wait_for_acks, at most 2 s) often waited the whole 2 s for
+    the sim's last /clock samples; now tens of milliseconds. A sample lost on the way is
+    repaired within 50 ms.
+
+  bringup, the benchmarks and the tests set FASTRTPS_DEFAULT_PROFILES_FILE to this file unless
+  it (or FASTDDS_DEFAULT_PROFILES_FILE) is set already. For nodes started by hand:
+    export FASTRTPS_DEFAULT_PROFILES_FILE=<prefix>/share/puma_osc/config/fastdds.xml
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
+    <participant profile_name="puma_osc_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>20</count>
+              <period>
+                <sec>0</sec>
+                <nanosec>100000000</nanosec>
+              </period>
+            </initialAnnouncements>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>500000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
     <data_writer profile_name="puma_osc_writer" is_default_profile="true">
       <times>
         <heartbeatPeriod>

@@ -1,4 +1,5 @@
-"""config/fastdds.xml: the writers' 50 ms heartbeat, and who sets it.
+"""config/fastdds.xml: the participants' announcements, the writers' 50 ms heartbeat, and who
+sets it.
 
 With Fast DDS's default heartbeat (3 s) a reliable reader acknowledges the last samples only at
 the next periodic heartbeat, so the nodes' wait at shutdown for their subscribers'
@@ -15,13 +16,31 @@ from puma_osc.tools.bringup import ros_env
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
 
+def _seconds(element) -> float:
+    return int(element.find(f'{NS}sec').text) + int(element.find(f'{NS}nanosec').text) * 1e-9
+
+
+def test_the_profile_sets_the_participants_announcements_only():
+    root = ET.parse(config_path('fastdds.xml')).getroot()
+    parts = root.findall(f'{NS}profiles/{NS}participant')
+    assert len(parts) == 1 and parts[0].get('is_default_profile') == 'true'
+    disc = parts[0].find(f'{NS}rtps/{NS}builtin/{NS}discovery_config')
+    initial = disc.find(f'{NS}initialAnnouncements')
+    assert int(initial.find(f'{NS}count').text) == 20
+    assert _seconds(initial.find(f'{NS}period')) == 0.1
+    assert _seconds(disc.find(f'{NS}leaseAnnouncement')) == 0.5
+    assert [e.tag[len(NS):] for e in disc] == ['initialAnnouncements', 'leaseAnnouncement']
+    assert [e.tag[len(NS):] for e in parts[0].iter()
+            if e.tag[len(NS):] not in ('sec', 'nanosec', 'count', 'period')] == [
+        'participant', 'rtps', 'builtin', 'discovery_config', 'initialAnnouncements',
+        'leaseAnnouncement']
+
+
 def test_the_profile_sets_the_default_writers_heartbeat_only():
     root = ET.parse(config_path('fastdds.xml')).getroot()
     writers = root.findall(f'{NS}profiles/{NS}data_writer')
     assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
-    period = writers[0].find(f'{NS}times/{NS}heartbeatPeriod')
-    seconds = int(period.find(f'{NS}sec').text) + int(period.find(f'{NS}nanosec').text) * 1e-9
-    assert seconds == 0.05
+    assert _seconds(writers[0].find(f'{NS}times/{NS}heartbeatPeriod')) == 0.05
     # nothing but the heartbeat: every other QoS is the publishers' own
     assert [e.tag for e in writers[0].iter()] == [
         f'{NS}data_writer', f'{NS}times', f'{NS}heartbeatPeriod', f'{NS}sec', f'{NS}nanosec']
