@@ -560,6 +560,7 @@ def main(args=None):
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randrange(150, 201)))
     if not ns.skip_in_process:
+        with_dds_profile(os.environ)
         rclpy.init(args=[])
         try:
             bench_in_process(ns.repeat)

@@ -4,6 +4,7 @@ main() pattern."""
 import functools
 import gc
 import json
+import os
 import signal
 import sys
 import threading
@@ -21,6 +22,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from puma_osc.core.errors import ConfigError, PumaOscError
 from puma_osc.core.params import Param, closest_name, table_names
+from puma_osc.paths import with_dds_profile
 
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 """Parameters every rclpy node declares itself (also qos_overrides.*)."""
@@ -242,6 +244,7 @@ def run(node_class, args=None, executor_class=None) -> int:
     says its summary while the context is still valid (rclpy's default handler would
     invalidate the context under a running callback). Bad parameters exit 2 with a message.
     """
+    with_dds_profile(os.environ)  # config/fastdds.xml unless a Fast DDS profile is named
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):

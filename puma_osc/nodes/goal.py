@@ -41,6 +41,7 @@ import argparse
 from dataclasses import dataclass
 import json
 import math
+import os
 import sys
 import time
 
@@ -58,6 +59,7 @@ from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
 from puma_osc.nodes.common import counted_publisher
+from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
 
@@ -394,6 +396,7 @@ def main(args=None) -> int:
     except (InvalidInputError, OSError, yaml.YAMLError) as e:
         print(f'goal: error: {e}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    with_dds_profile(os.environ)  # config/fastdds.xml unless a Fast DDS profile is named
     rclpy.init()
     client = None
     code = EXIT_NO_SERVO

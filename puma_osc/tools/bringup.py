@@ -77,7 +77,13 @@ import time
 import yaml
 
 from puma_osc.nodes.common import parse_published_lines
-from puma_osc.paths import ExecutableNotFound, config_path, executable, with_dds_profile
+from puma_osc.paths import (
+    DDS_PROFILE_VARIABLES,
+    ExecutableNotFound,
+    config_path,
+    executable,
+    with_dds_profile,
+)
 
 NODES = ('sim', 'parameter', 'servo')
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -301,6 +307,9 @@ class _Client:
 
         from puma_osc.nodes.goal import GoalClient
         self.rclpy = rclpy
+        for var in DDS_PROFILE_VARIABLES:  # this process's participant: the nodes' profile
+            if env.get(var):
+                os.environ.setdefault(var, env[var])
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
         self.node = GoalClient('bringup', context=self.context)

@@ -36,6 +36,7 @@ import collections
 import datetime
 import importlib
 import json
+import os
 from pathlib import Path
 import signal
 import sys
@@ -60,6 +61,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.bag import jazzy_typestore, register_from_share
 
@@ -369,6 +371,7 @@ def main(args=None):
         return 1
 
     stop = _Stop()
+    with_dds_profile(os.environ)  # config/fastdds.xml unless a Fast DDS profile is named
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
