@@ -27,6 +27,8 @@ servo:
     eta_orientation: 0.26246719160104987
     omega_c: 20.0
     zeta_c: 1.0
+    filter_on: none
+    switch_band: 0.5
     k_L_position: 7.62
     k_L_orientation: 20.0
     alpha_L_position: 0.07366
