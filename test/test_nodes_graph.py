@@ -555,6 +555,32 @@ def test_goal_tool_rejected_goal_exits_4_with_the_reason(realtime_graph):
     assert bad.returncode == 2 and 'finite' in bad.stdout, bad.stdout
 
 
+def test_goal_tool_starts_a_lockstep_loop_and_arrives(tmp_path):
+    """Lockstep with lockstep_start_on_goal (as bringup runs it): the servo answers no tick
+    before the first goal, so it publishes no /osc/state yet; `goal` with an orientation sends
+    the goal anyway (it needs the state only to keep the current orientation), the loop starts
+    and the tool sees the arrival; without an orientation it says to give one (exit 2)."""
+    g = Graph('lockstep_goal', tmp_path, 'lockstep', joint_states=False,
+              servo={'lockstep_start_on_goal': 'true'})
+    try:
+        for node in ('sim', 'parameter', 'servo'):
+            g.start(node)
+        assert g.peer.spin_until(lambda: g.peer.goal_pub.get_subscription_count() > 0, 60.0), \
+            g.logs()
+        xyz = [str(v) for v in GOAL_DOWN['xyz']]
+        keep = run_goal(g, '--xyz', *xyz, '--timeout', '5')
+        assert keep.returncode == 2, keep.stdout + g.logs()
+        assert 'give --pitch or --rpy' in keep.stdout, keep.stdout
+        assert not g.peer.records  # nothing moved
+        done = run_goal(g, '--xyz', *xyz, '--pitch', str(GOAL_DOWN['pitch']))
+        assert done.returncode == 0, done.stdout + g.logs()
+        assert 'accepted' in done.stdout and 'arrived: position error' in done.stdout, done.stdout
+        assert np.linalg.norm(g.peer.last['x_tilde'][:2]) < 1e-3
+    finally:
+        codes = g.stop()
+    assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
+
+
 def test_goal_tool_without_a_servo_exits_3(goal_without_servo):
     """No servo in the domain: `goal` says so and exits 3."""
     popen, log = goal_without_servo

@@ -404,8 +404,16 @@ def main(args=None) -> int:
         client = GoalClient()
         executor = SingleThreadedExecutor()
         executor.add_node(client)
+        # The servo's /osc/state is needed first only to keep the current orientation: a
+        # lockstep servo publishes nothing until a goal has started its loop.
+        needs_state = waypoints[0].pitch is None and waypoints[0].rpy is None
         if not client.spin_until(executor, lambda: client.pub.get_subscription_count() > 0
-                                 and client.state is not None, 10.0):
+                                 and (client.state is not None or not needs_state), 10.0):
+            if client.pub.get_subscription_count() > 0:
+                print('goal: no /osc/state from the servo to keep the current orientation: '
+                      'give --pitch or --rpy (a lockstep servo publishes its state only once '
+                      'a goal has started the loop)', file=sys.stderr)
+                return EXIT_BAD_INPUT
             print('goal: no servo found (nobody subscribes /osc/goal or publishes /osc/state)',
                   file=sys.stderr)
             return EXIT_NO_SERVO
