@@ -80,7 +80,8 @@ class Sampler(threading.Thread):
     def run(self):
         pids = {}
         while not self.stop.is_set():
-            pids.update(_children())
+            if len(pids) < len(NODES):  # scanning /proc costs more than reading four files
+                pids.update(_children())
             row = {name: _cpu_seconds(pid) for pid, name in pids.items()}
             row = {k: v for k, v in row.items() if v == v}
             t = os.times()
