@@ -46,12 +46,12 @@ import math
 import threading
 import time
 
-from builtin_interfaces.msg import Time
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -60,10 +60,10 @@ from std_srvs.srv import Trigger
 from puma_osc.core import robot
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.stamps import NS_PER_S as NS
-from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
+from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.nodes.common import counted_publisher, run
 from puma_osc.ros import qos
-from puma_osc.ros.joints import joint_state_msg
+from puma_osc.ros.cdr import JointStateCodec, clock_message
 from puma_osc.ros.records import encode_record, ns_to_stamp_fields
 from sim_bridge.core.commands import (
     CommandRejected,
@@ -225,11 +225,6 @@ def make_config(p: dict) -> SimConfig:
         start_subscribers=gate)
 
 
-def _stamp(ns: int) -> Time:
-    sec, nanosec = ns_to_sec_nanosec(ns)
-    return Time(sec=sec, nanosec=nanosec)
-
-
 def _fmt(v, digits=3) -> str:
     return '[' + ', '.join(f'{x:.{digits}f}' for x in v) + ']'
 
@@ -257,8 +252,9 @@ class SimNode(Node):
             self._description_pub.publish(String(data=f.read()))
         self._clock_pub = (counted_publisher(self, Clock, '/clock', qos.CLOCK)
                            if self.cfg.lockstep else None)
+        self._codec = JointStateCodec(robot.JOINT_NAMES)
         self.create_subscription(JointState, '/joint_torques', self._on_command,
-                                 qos.JOINT_TORQUES)
+                                 qos.JOINT_TORQUES, raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_startup()
 
@@ -354,9 +350,10 @@ class SimNode(Node):
                     f'(start_subscribers {self.cfg.start_subscribers}); first publication')
         return self._gate_opened
 
-    def _publish_state(self, stamp: Time):
+    def _publish_state(self, stamp_ns: int):
         s = self.plant.state()
-        self._state_pub.publish(joint_state_msg(stamp, s.q, s.qdot, s.effort))
+        # serialized by hand (ros/cdr: the bytes rclpy would write, padding aside)
+        self._state_pub.publish(self._codec.state_message(stamp_ns, s.q, s.qdot, s.effort))
         self._published += 1
 
     def _reject(self, reason: str, message: str):
@@ -364,11 +361,24 @@ class SimNode(Node):
         if line:
             self.get_logger().warning(line)
 
-    def _on_command(self, msg: JointState):
+    def _read_command(self, raw: bytes):
+        """(tau [N m] in joint order, stamp_ns) of a serialized command: the servo's layout
+        parsed directly (ros/cdr), any other through rclpy; every check either way."""
+        fast = self._codec.parse_command(raw)
+        if fast is not None:
+            stamp_ns, effort = fast
+            return torques_from_command(self._codec.names, effort), stamp_ns
+        try:
+            msg = deserialize_message(raw, JointState)
+        except Exception as err:  # noqa: BLE001 - bytes that are no JointState
+            raise CommandRejected('malformed', f'expected a sensor_msgs/JointState, got bytes '
+                                               f'that do not deserialize ({err})') from None
+        return torques_from_command(msg.name, msg.effort), stamp_to_ns(msg.header.stamp)
+
+    def _on_command(self, raw: bytes):
         # No message may kill the node: everything that goes wrong is a rejection.
         try:
-            tau = torques_from_command(msg.name, msg.effort)
-            stamp_ns = stamp_to_ns(msg.header.stamp)
+            tau, stamp_ns = self._read_command(raw)
             if self.cfg.lockstep:
                 self._lockstep_command(tau, stamp_ns)
             else:
@@ -434,9 +444,9 @@ class SimNode(Node):
         return self._tick * self.cfg.period_ns
 
     def _publish_tick(self):
-        stamp = _stamp(self._tick_ns())
-        self._clock_pub.publish(Clock(clock=stamp))
-        self._publish_state(stamp)
+        stamp_ns = self._tick_ns()
+        self._clock_pub.publish(clock_message(stamp_ns))
+        self._publish_state(stamp_ns)
         now = time.monotonic()
         self._waiting_since = now
         self._last_publish = now
@@ -482,9 +492,9 @@ class SimNode(Node):
                         f'command ({self._timeouts} such advances so far)')
                 self._advance()
             elif now - self._last_publish >= self.cfg.lockstep_republish_s:
-                stamp = _stamp(self._tick_ns())
-                self._clock_pub.publish(Clock(clock=stamp))
-                self._publish_state(stamp)
+                stamp_ns = self._tick_ns()
+                self._clock_pub.publish(clock_message(stamp_ns))
+                self._publish_state(stamp_ns)
                 self._republished += 1
                 self._last_publish = now
         except Exception as err:  # noqa: B902 - keep the loop alive, say why
@@ -592,7 +602,7 @@ class SimNode(Node):
         self.plant.step()
         self._steps += 1
         if self._steps % self.cfg.publish_every == 0:
-            self._publish_state(self.get_clock().now().to_msg())
+            self._publish_state(self.get_clock().now().nanoseconds)
 
     # -- report -----------------------------------------------------------------------------
 

@@ -12,7 +12,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from puma_osc.core import robot
-from puma_osc.ros.cdr import JointStateCodec, RecordWriter
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.ros.cdr import JointStateCodec, RecordReader, RecordWriter, clock_message
 from puma_osc.ros.joints import joint_state_msg
 from puma_osc.ros.records import encode_record
 
@@ -113,3 +114,119 @@ def test_the_servo_state_record_is_the_message_encode_output_builds():
         assert list(mine) == list(ref)
         for name in ref:
             np.testing.assert_array_equal(np.asarray(mine[name]), np.asarray(ref[name]))
+
+
+@pytest.mark.parametrize('stamp_ns', [0, 3_390_000_000, 1_797_316_232_192_704_869])
+def test_the_sims_joint_state_is_the_bytes_rclpy_writes(stamp_ns):
+    """state_message reads back as the JointState the sim used to build (stamp, names,
+    position, velocity, effort), equals rclpy's bytes but for padding, and parse() reads it."""
+    rng = np.random.default_rng(stamp_ns % 1000)
+    q, qd, e = rng.normal(size=6), rng.normal(size=6), rng.normal(size=6) * 100
+    mine = CODEC.state_message(stamp_ns, q, qd, e)
+    ref = serialize_message(joint_state_msg(_stamp(stamp_ns), q, qd, e))
+    back = deserialize_message(mine, JointState)
+    assert (back.header.stamp.sec, back.header.stamp.nanosec) == divmod(stamp_ns, 10**9)
+    assert back.header.frame_id == '' and list(back.name) == list(robot.JOINT_NAMES)
+    for got, want in zip((back.position, back.velocity, back.effort), (q, qd, e), strict=True):
+        np.testing.assert_array_equal(np.array(got), want)
+    _same_but_padding(mine, ref, CODEC.state_padding)
+    stamp, q2, qd2 = CODEC.parse(mine)
+    assert stamp == stamp_ns
+    np.testing.assert_array_equal(q2, q)
+    np.testing.assert_array_equal(qd2, qd)
+    with pytest.raises(InvalidInputError, match='expected 6 values'):
+        CODEC.state_message(0, q[:5], qd, e)
+
+
+def test_a_command_parses_to_its_efforts_and_other_layouts_are_left_to_rclpy():
+    """parse_command() of the servo's layout (ours or rclpy's bytes) gives the stamp and the
+    efforts exactly, non-finite ones included (the caller checks them); names in another order
+    or fewer, a position, a frame_id or a state give None."""
+    effort = np.array([0.0, -12.5, 3.25, np.nan, -0.0, np.inf])
+    for raw in (CODEC.effort_message(7_000_000_011, effort),
+                serialize_message(joint_state_msg(_stamp(7_000_000_011), effort=effort))):
+        stamp, got = CODEC.parse_command(raw)
+        assert stamp == 7_000_000_011
+        np.testing.assert_array_equal(got, effort)
+    names = list(robot.JOINT_NAMES)
+    other = joint_state_msg(_stamp(1), effort=effort, names=list(reversed(names)))
+    fewer = JointState(name=names[:5], effort=list(effort[:5]))
+    with_position = joint_state_msg(_stamp(1), np.zeros(6), None, effort)
+    framed = joint_state_msg(_stamp(1), effort=effort)
+    framed.header.frame_id = 'base_link'
+    state = joint_state_msg(_stamp(1), np.zeros(6), np.zeros(6), effort)
+    for msg in (other, fewer, with_position, framed, state, JointState()):
+        assert CODEC.parse_command(serialize_message(msg)) is None
+    raw = CODEC.effort_message(1, effort)
+    assert CODEC.parse_command(raw[:-8]) is None
+    assert CODEC.parse_command(b'') is None
+
+
+@pytest.mark.parametrize('stamp_ns', [0, 10**9 - 1, 1_797_316_232_192_704_869])
+def test_a_clock_message_is_the_bytes_rclpy_writes(stamp_ns):
+    from rosgraph_msgs.msg import Clock
+    ref = serialize_message(Clock(clock=_stamp(stamp_ns)))
+    assert clock_message(stamp_ns) == ref[:len(clock_message(stamp_ns))]
+    back = deserialize_message(clock_message(stamp_ns), Clock)
+    assert (back.clock.sec, back.clock.nanosec) == divmod(stamp_ns, 10**9)
+
+
+def test_a_record_reader_reads_its_layout_only():
+    """RecordReader reads RecordWriter's and rclpy's bytes of its table of contents exactly;
+    another label, size, order or data offset gives None (the slow, checked path)."""
+    fields = {'stamp': [1.0, 2.0], 'x': np.arange(3.0), 'Lambda': np.linspace(-1, 1, 9)}
+    msg = encode_record(fields)
+    layout = [(d.label, d.size) for d in msg.layout.dim]
+    reader = RecordReader(layout)
+    data = np.concatenate([np.ravel(v) for v in fields.values()])
+    for raw in (RecordWriter(layout).serialize(data), serialize_message(msg)):
+        np.testing.assert_array_equal(reader.read(raw), data)
+    renamed = encode_record({'stamp': [1.0, 2.0], 'y': np.arange(3.0),
+                             'Lambda': np.linspace(-1, 1, 9)})
+    resized = encode_record({'stamp': [1.0, 2.0], 'x': np.arange(4.0),
+                             'Lambda': np.linspace(-1, 1, 8)})
+    reordered = encode_record({'x': np.arange(3.0), 'stamp': [1.0, 2.0],
+                               'Lambda': np.linspace(-1, 1, 9)})
+    offset = encode_record(fields)
+    offset.layout.data_offset = 1
+    for other in (renamed, resized, reordered, offset, Float64MultiArray()):
+        assert reader.read(serialize_message(other)) is None
+    assert reader.read(serialize_message(msg)[:-8]) is None
+
+
+def test_the_servos_dynamics_reader_reads_what_decode_dynamics_reads():
+    """DynamicsReader on the parameter level's layout (ours or rclpy's bytes) gives the
+    Dynamics decode_dynamics gives; a record of other m takes the slow path (the servo then
+    refuses its m); non-finite values and bytes that are no Float64MultiArray are refused."""
+    from puma_osc.core.model import build_model
+    from puma_osc.core.opspace import OperationalSpaceModel
+    from puma_osc.ros.osc_msgs import (
+        DynamicsReader,
+        decode_dynamics,
+        dynamics_fields,
+        encode_dynamics,
+    )
+    for coords, m in (('planar', 3), ('spatial', 6)):
+        osm = OperationalSpaceModel(build_model(), coords)
+        d = osm.evaluate(robot.Q_PAPER_START)
+        msg = encode_dynamics(1_234_567_890_123, robot.Q_PAPER_START, d.x, d.Lambda, d.Pi, d.p,
+                              d.condition_number)
+        assert [(x.label, x.size) for x in msg.layout.dim] == list(dynamics_fields(m))
+        ref = decode_dynamics(msg)
+        reader = DynamicsReader(m)
+        values = np.concatenate([np.ravel(np.asarray(v, float)) for v in (
+            [ref.stamp_ns // 10**9, ref.stamp_ns % 10**9], ref.q, ref.x, ref.Lambda, ref.Pi,
+            ref.p, [ref.cond])])
+        for raw in (serialize_message(msg), RecordWriter(dynamics_fields(m)).serialize(values)):
+            got = reader.read(raw)
+            assert got.stamp_ns == ref.stamp_ns and got.cond == ref.cond
+            for name in ('q', 'x', 'Lambda', 'Pi', 'p'):
+                np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+        other = DynamicsReader(3 if m == 6 else 6).read(serialize_message(msg))
+        assert other.p.size == m  # the slow path: the servo refuses it by its m
+        bad = values.copy()
+        bad[9] = np.nan
+        with pytest.raises(InvalidInputError, match='non-finite'):
+            reader.read(RecordWriter(dynamics_fields(m)).serialize(bad))
+    with pytest.raises(InvalidInputError, match='not a Float64MultiArray'):
+        DynamicsReader(3).read(b'\x00\x01\x00\x00\xff\xff\xff\xff')

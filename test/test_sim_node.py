@@ -23,6 +23,7 @@ from puma_osc.core import robot
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.model import build_model
 from puma_osc.ros import qos
+from puma_osc.ros.cdr import JointStateCodec
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from sim_bridge.sim_node import PARAMETERS, make_config
 
@@ -294,7 +295,9 @@ def test_watchdog_engages_within_one_period_and_releases_cleanly(start_sim, peer
 
 
 def test_malformed_and_non_finite_commands_are_rejected_with_the_node_alive(start_sim, peer):
-    """Lockstep: malformed, non-finite and future-stamped commands are rejected and counted."""
+    """Lockstep: malformed, non-finite and future-stamped commands are rejected and counted;
+    bytes that are no JointState too, and the fast path of the servo's own layout (ros/cdr)
+    checks its efforts as the slow one does."""
     sim = start_sim(clock_mode='lockstep', lockstep_timeout_s=60.0, reject_log_period_s=60.0)
     stream = Stream(peer)
     assert peer.spin_until(lambda: stream.samples, 30.0), sim.log()
@@ -310,6 +313,8 @@ def test_malformed_and_non_finite_commands_are_rejected_with_the_node_alive(star
         command(t0, [nan, 0, 0, 0, 0, 0]),  # nonfinite
         command(t0, [0, 0, 0, 0, 0, -inf]),  # nonfinite
         command(Time(sec=0, nanosec=PERIOD_NS // 2), g),  # stamp_future
+        b'\x00\x01\x00\x00\xff\xff\xff\xff',  # malformed: no JointState
+        JointStateCodec(robot.JOINT_NAMES).effort_message(0, [0, nan, 0, 0, 0, 0]),  # nonfinite
     ]
     for msg in bad:
         stream.pub.publish(msg)
@@ -326,7 +331,8 @@ def test_malformed_and_non_finite_commands_are_rejected_with_the_node_alive(star
     assert sim.alive()
     assert sim.stop(signal.SIGTERM) == 0
     log = sim.log()
-    for reason in ('names', 'length', 'nonfinite', 'stamp_future'):
+    for reason in ('names', 'length', 'nonfinite', 'stamp_future', 'malformed'):
         assert f'rejected command ({reason})' in log
-    assert 'stale 1, rejected 8 (length=2, names=3, nonfinite=2, stamp_future=1)' in log
+    assert ('stale 1, rejected 10 (malformed=1, length=2, names=3, nonfinite=3, '
+            'stamp_future=1)') in log
     assert 'Traceback' not in log

@@ -48,7 +48,7 @@ from puma_osc.nodes.common import (
 from puma_osc.ros import qos
 from puma_osc.ros.cdr import JointStateCodec
 from puma_osc.ros.joints import read_joint_state
-from puma_osc.ros.osc_msgs import StateWriter, decode_dynamics
+from puma_osc.ros.osc_msgs import DynamicsReader, StateWriter
 
 
 class ServoNode(Node):
@@ -84,8 +84,9 @@ class ServoNode(Node):
         self.state_writer = StateWriter()
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
                                  qos.JOINT_STATES, raw=True)
+        self.dynamics_reader = DynamicsReader(self.osm.m)
         self.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
-                                 qos.DYNAMICS)
+                                 qos.DYNAMICS, raw=True)
         self.create_subscription(PoseStamped, '/osc/goal', self._on_goal, qos.GOAL)
         if cfg.lockstep:
             self.create_timer(min(1.0, cfg.lockstep_state_timeout_s / 2), self._on_lockstep_watch)
@@ -111,9 +112,9 @@ class ServoNode(Node):
     # -- inputs ---------------------------------------------------------------------------
 
     @guarded
-    def _on_dynamics(self, msg: Float64MultiArray):
+    def _on_dynamics(self, raw: bytes):
         try:
-            dyn = decode_dynamics(msg)
+            dyn = self.dynamics_reader.read(raw)
             if dyn.p.size != self.osm.m:
                 raise InvalidInputError(f'/osc/dynamics has m = {dyn.p.size}, the servo '
                                         f'needs {self.osm.m} ({self.osm.coords})')

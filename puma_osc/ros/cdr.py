@@ -90,6 +90,56 @@ class RecordWriter:
         return self._prefix + (data.tobytes() if _LITTLE else data.astype('<f8').tobytes())
 
 
+def _data_segments(body: bytes, padding, start: int = 0):
+    """(start, end, bytes) of the runs of ``body`` from ``start`` on that are not padding: the
+    bytes another writer must have written the same (it leaves its padding as it likes)."""
+    pad = set(padding)
+    segments, first = [], None
+    for i in range(start, len(body) + 1):
+        data = i < len(body) and i not in pad
+        if data and first is None:
+            first = i
+        elif not data and first is not None:
+            segments.append((first, i, body[first:i]))
+            first = None
+    return tuple(segments)
+
+
+class RecordReader:
+    """``std_msgs/Float64MultiArray`` records of one table of contents, read from CDR.
+
+    ``read(raw)``: the values (float64, the sum of the sizes) of a message whose table of
+    contents is exactly ``fields`` (labels, sizes, strides as RecordWriter writes them, data
+    offset 0, padding aside); None for anything else, which the caller reads the slow way
+    (deserialize_message and decode_record, with every check).
+    """
+
+    def __init__(self, fields):
+        w = RecordWriter(fields)
+        self.fields, self.size = w.fields, w.size
+        self._segments = _data_segments(w._prefix, w.padding)
+        self._data_at = len(w._prefix)
+        self._length = self._data_at + 8 * self.size
+
+    def read(self, raw: bytes):
+        if len(raw) < self._length:
+            return None
+        view = memoryview(raw)
+        for start, end, expected in self._segments:
+            if view[start:end] != expected:
+                return None
+        return np.frombuffer(view, dtype='<f8', count=self.size, offset=self._data_at).copy()
+
+
+_CLOCK = struct.Struct('<iI')
+
+
+def clock_message(stamp_ns: int) -> bytes:
+    """``rosgraph_msgs/Clock`` of ``stamp_ns`` [ns]."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return HEADER + _CLOCK.pack(sec, nanosec)
+
+
 class JointStateCodec:
     """``sensor_msgs/JointState`` with a fixed list of names, in CDR.
 
@@ -115,16 +165,7 @@ class JointStateCodec:
         self._names_block = body[8:]  # frame_id and names, after the stamp
         self._names_end = len(body)
         # the data bytes of that block (a writer leaves its padding as it likes)
-        pad = set(b.padding)
-        self._names_segments = []
-        start = None
-        for i in range(8, len(body) + 1):
-            data = i < len(body) and i not in pad
-            if data and start is None:
-                start = i
-            elif not data and start is not None:
-                self._names_segments.append((start, i, body[start:i]))
-                start = None
+        self._names_segments = _data_segments(body, b.padding, 8)
         # a command: position and velocity empty, effort n values
         c = _Buffer()
         c.parts += body
@@ -153,6 +194,24 @@ class JointStateCodec:
         self._min_len = len(s.parts)
         self._count = struct.Struct('<I')
         self._stamp = struct.Struct('<iI')
+        # a state as the sim writes it: position, velocity and effort, n values each (the
+        # three sequences start 8-aligned, so their heads are constant)
+        full = _Buffer()
+        full.parts += body
+        full.padding = list(b.padding)
+        heads = []
+        for _ in range(3):
+            mark = len(full.parts)
+            full.u32(n)
+            full.align(8)
+            heads.append(bytes(full.parts[mark:]))
+            full.parts += b'\x00' * (8 * n)
+        self._state_heads = tuple(heads)
+        self.state_padding = tuple(len(HEADER) + i for i in full.padding)
+        # a command as the servo writes it: position and velocity empty, effort n values
+        self._effort_count_at = len(body) + (-len(body)) % 4 + 8  # after the two empty ones
+        self._effort_at = len(body) + len(self._command_tail)
+        self._command_len = self._effort_at + 8 * n
 
     def effort_message(self, stamp_ns: int, effort: np.ndarray) -> bytes:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
@@ -161,6 +220,36 @@ class JointStateCodec:
             raise InvalidInputError(f'effort: expected {self._n} values, got {e.shape}')
         return (HEADER + self._stamp.pack(sec, nanosec) + self._names_block
                 + self._command_tail + e.tobytes())
+
+    def state_message(self, stamp_ns: int, position, velocity, effort) -> bytes:
+        """A joint state (names, then position, velocity and effort of n values each), as
+        the sim publishes it."""
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        parts = [HEADER, self._stamp.pack(sec, nanosec), self._names_block]
+        for head, values in zip(self._state_heads, (position, velocity, effort), strict=True):
+            v = np.asarray(values, dtype='<f8')
+            if v.shape != (self._n,):
+                raise InvalidInputError(f'joint state: expected {self._n} values, got {v.shape}')
+            parts += (head, v.tobytes())
+        return b''.join(parts)
+
+    def parse_command(self, raw: bytes):
+        """(stamp_ns, effort (n,)) of a command laid out as ``effort_message`` writes it (the
+        names in this order, position and velocity empty, n efforts); None for any other
+        layout, which the caller reads the slow way. The values are not checked here."""
+        if len(raw) < 4 + self._command_len or raw[:4] != HEADER:  # rclpy may append bytes
+            return None
+        body = memoryview(raw)[4:]
+        for start, end, expected in self._names_segments:
+            if body[start:end] != expected:
+                return None
+        count = self._count.unpack_from
+        at = self._effort_count_at
+        if count(body, at - 8)[0] or count(body, at - 4)[0] or count(body, at)[0] != self._n:
+            return None
+        sec, nanosec = self._stamp.unpack_from(body, 0)
+        effort = np.frombuffer(body, dtype='<f8', count=self._n, offset=self._effort_at).copy()
+        return sec * 1_000_000_000 + nanosec, effort
 
     def parse(self, raw: bytes):
         """(stamp_ns, position (n,), velocity (n,)) or None (another layout)."""

@@ -5,7 +5,7 @@ import numpy as np
 from puma_osc.control.rule import Dynamics
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.stamps import stamp_fields_to_ns
-from puma_osc.ros.cdr import RecordWriter
+from puma_osc.ros.cdr import RecordReader, RecordWriter
 from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields
 
 DYNAMICS_FIELDS = ('stamp', 'q', 'x', 'Lambda', 'Pi', 'p', 'cond')
@@ -22,7 +22,42 @@ def encode_dynamics(stamp_ns: int, q, x, Lambda, Pi, p, cond: float):
 
 def decode_dynamics(msg) -> Dynamics:
     """Decode and check the sizes (m from p; Lambda m*m; Pi m*m(m+1)/2)."""
-    r = decode_record(msg, DYNAMICS_FIELDS)
+    return _checked_dynamics(decode_record(msg, DYNAMICS_FIELDS))
+
+
+def dynamics_fields(m: int) -> tuple:
+    """(name, size) of the /osc/dynamics record for m task coordinates, in order."""
+    return (('stamp', 2), ('q', 6), ('x', m), ('Lambda', m * m), ('Pi', m * m * (m + 1) // 2),
+            ('p', m), ('cond', 1))
+
+
+class DynamicsReader:
+    """/osc/dynamics records of m task coordinates read from their CDR bytes (the servo's
+    subscription is raw): the layout the parameter level writes is read directly
+    (cdr.RecordReader), any other goes through rclpy and decode_dynamics; the same checks."""
+
+    def __init__(self, m: int):
+        self.m = m
+        self._reader = RecordReader(dynamics_fields(m))
+        ends = np.cumsum([s for _, s in self._reader.fields])
+        self._slices = tuple((name, slice(int(e) - s, int(e)))
+                             for (name, s), e in zip(self._reader.fields, ends, strict=True))
+
+    def read(self, raw: bytes) -> Dynamics:
+        values = self._reader.read(raw)
+        if values is None:
+            from rclpy.serialization import deserialize_message
+            from std_msgs.msg import Float64MultiArray
+            try:
+                msg = deserialize_message(raw, Float64MultiArray)
+            except Exception as err:  # noqa: BLE001 - the bytes are not a Float64MultiArray
+                raise InvalidInputError(f'/osc/dynamics: not a Float64MultiArray ({err})') \
+                    from None
+            return decode_dynamics(msg)
+        return _checked_dynamics({name: values[sl] for name, sl in self._slices})
+
+
+def _checked_dynamics(r: dict) -> Dynamics:
     m = r['p'].size
     if r['Lambda'].size != m * m or r['Pi'].size != m * m * (m + 1) // 2 or r['x'].size != m \
             or r['q'].size != 6 or r['stamp'].size != 2:

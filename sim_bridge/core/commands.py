@@ -14,7 +14,8 @@ from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.robot import JOINT_NAMES
 
 # Why a command was rejected (the keys of the counters and of the throttled log).
-REASONS = ('length', 'names', 'nonfinite', 'stamp_backwards', 'stamp_future', 'error')
+REASONS = ('malformed', 'length', 'names', 'nonfinite', 'stamp_backwards', 'stamp_future',
+           'error')
 
 
 class CommandRejected(InvalidInputError):
