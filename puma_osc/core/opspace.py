@@ -39,6 +39,7 @@ number; nothing returns inf or NaN. The nodes use lower thresholds to slow down 
 
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import eigenpy
 import numpy as np
@@ -52,6 +53,8 @@ DEFAULT_COND_MAX = 1.0e4
 # Planar coordinates need the held joints 1 and 4 at zero (the plane of motion is then x-z).
 PLANAR_HELD_TOLERANCE = 1e-6  # [rad]
 _SPATIAL_EULER_EPS = 1e-9
+_F64 = np.dtype(np.float64)
+_LWA = pin.LOCAL_WORLD_ALIGNED
 
 
 _TRIU = {m: np.triu_indices(m) for m in range(1, 7)}
@@ -86,12 +89,12 @@ class Kinematics:
     condition_number: float
 
 
-@dataclass(frozen=True)
-class OpSpaceDynamics:
+class OpSpaceDynamics(NamedTuple):
     """The operational-space model at one configuration.
 
     Units: x [m, m, rad] (planar) or [m, m, m, rad, rad, rad] (spatial); Lambda [kg] / [kg m] /
-    [kg m^2] by block; p [N] or [N m]; Pi such that Pi v(xdot) is a force like p.
+    [kg m^2] by block; p [N] or [N m]; Pi such that Pi v(xdot) is a force like p. (An immutable
+    record; a NamedTuple because a frozen dataclass costs ~0.15 us per field to build.)
     """
 
     coords: str
@@ -200,8 +203,10 @@ class OperationalSpaceModel:
         if not (cond_max > 1.0):
             raise InvalidInputError(f'cond_max: expected a number > 1, got {cond_max}')
         self.coords = coords
+        self._planar = coords == 'planar'
         self.model = model
         self.data = model.createData()
+        self._oMf = self.data.oMf  # the placements' vector (a live view; one lookup saved)
         self.model_no_gravity = model.copy()
         self.model_no_gravity.gravity.setZero()
         self.data_no_gravity = self.model_no_gravity.createData()
@@ -245,10 +250,22 @@ class OperationalSpaceModel:
         self._idx_B = (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n)
         rows = np.array(self._task_rows)
         self._idx_D = (n * 36 + k * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)
+        # per moving joint k: (e_k, the buffer's C(q, e_k), the buffer's dJ(q, e_k))
+        self._quadratic_slots = [(e_k, self._raw[0, k], self._raw[1, k])
+                                 for k, e_k in enumerate(self._units)]
 
     # -- coordinates --------------------------------------------------------------------
 
     def _check_q(self, q) -> np.ndarray:
+        # The common case in Python floats: a float64 6-vector whose sum is finite has finite
+        # entries only (NaN and inf propagate). Anything else takes the checked path below,
+        # which says what is wrong (a finite sum that overflows lands there too).
+        if type(q) is np.ndarray and q.dtype == _F64 and q.shape == (6,):
+            v = q.tolist()
+            if math.isfinite(v[0] + v[1] + v[2] + v[3] + v[4] + v[5]) and (
+                    not self._planar or (abs(v[0]) <= PLANAR_HELD_TOLERANCE
+                                         and abs(v[3]) <= PLANAR_HELD_TOLERANCE)):
+                return q
         q = check_vector('q', q, 6, 'rad')
         if self.coords == 'planar' and (abs(q[0]) > PLANAR_HELD_TOLERANCE
                                         or abs(q[3]) > PLANAR_HELD_TOLERANCE):
@@ -258,21 +275,24 @@ class OperationalSpaceModel:
         return q
 
     def _x_from_placement(self, oMf: pin.SE3) -> np.ndarray:
-        if self.coords == 'planar':
-            h = oMf.homogeneous.ravel().tolist()  # row-major 4x4: R[0, 2] = h[2], R[2, 2] = h[10]
+        h = oMf.homogeneous.ravel().tolist()  # row-major 4x4: R[i, j] = h[4 i + j], t = h[3::4]
+        if self._planar:
             return np.array([h[3], h[11], math.atan2(h[2], h[10])])
-        return np.concatenate([oMf.translation, euler_yxz(oMf.rotation)])
+        # euler_yxz of R, in floats
+        return np.array([h[3], h[7], h[11], math.atan2(h[2], h[10]),
+                         math.atan2(-h[6], math.hypot(h[2], h[10])), math.atan2(h[4], h[5])])
 
-    def _select(self, J6: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns."""
-        if self.coords == 'planar':
+    def _select(self, J6: np.ndarray, x: np.ndarray, Einv=None) -> np.ndarray:
+        """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns
+        (spatial: ``Einv`` = E^-1(x) if the caller has it)."""
+        if self._planar:
             return J6.take(self._idx_J)
         Jx = J6.copy()
-        Jx[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ J6[3:]
+        Jx[3:] = (_euler_rate_matrix_inv(x[3], x[4]) if Einv is None else Einv) @ J6[3:]
         return Jx
 
     def _check_spatial_representation(self, x: np.ndarray):
-        if self.coords == 'spatial' and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
+        if not self._planar and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
             raise SingularConfigurationError(
                 'spatial coordinates: the Euler angle b is at +-90 deg (tool z axis along the '
                 'base y axis), where the y-x-z Euler representation is singular', math.inf)
@@ -325,13 +345,13 @@ class OperationalSpaceModel:
         """x(q) (no Jacobian, no singularity check)."""
         q = self._check_q(q)
         pin.framesForwardKinematics(self.model, self.data, q)
-        return self._x_from_placement(self.data.oMf[self.frame_id])
+        return self._x_from_placement(self._oMf[self.frame_id])
 
     def tool_position(self, q) -> np.ndarray:
         """Position of the task point in base_link (3,) [m] (no singularity check)."""
         q = self._check_q(q)
         pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.frame_id].translation.copy()
+        return self._oMf[self.frame_id].translation.copy()
 
     def kinematics(self, q, qdot) -> Kinematics:
         """x, xdot = J qdot and J at a joint state (held joints' rates are ignored)."""
@@ -339,7 +359,7 @@ class OperationalSpaceModel:
         qdot = check_vector('qdot', qdot, 6, 'rad/s')
         J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
                                       pin.LOCAL_WORLD_ALIGNED)
-        x = self._x_from_placement(self.data.oMf[self.frame_id])
+        x = self._x_from_placement(self._oMf[self.frame_id])
         self._check_spatial_representation(x)
         J = self._select(J6, x)
         cond = self._condition(J)
@@ -379,41 +399,45 @@ class OperationalSpaceModel:
         if qdot is not None:
             qdot = check_vector('qdot', qdot, 6, 'rad/s')
         model, data, fid = self.model, self.data, self.frame_id
-        J6 = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-        x = self._x_from_placement(data.oMf[fid])
-        self._check_spatial_representation(x)
-        J = self._select(J6, x)
+        J6 = pin.computeFrameJacobian(model, data, q, fid, _LWA)
+        x = self._x_from_placement(self._oMf[fid])
+        if self._planar:
+            Einv = None
+            J = J6.take(self._idx_J)
+        else:
+            self._check_spatial_representation(x)
+            Einv = _euler_rate_matrix_inv(x[3], x[4])
+            J = self._select(J6, x, Einv)
         Jinv, cond = self._inverse_and_condition(J)
         JinvT = Jinv.T
         M = pin.crba(model, data, q).take(self._idx_M)  # the moving block, symmetric
         g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
         # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
         Lambda = JinvT @ M @ Jinv
-        Lambda += Lambda.T
+        Lambda = Lambda + Lambda.T  # symmetric to the last bit (not in place: no overlap copy)
         Lambda *= 0.5
         p = JinvT @ g
-        # Quadratic terms (eqs. 2-5): one Coriolis matrix and one Jacobian derivative per
-        # moving joint k, into the buffer that B and D are taken from.
+        # Quadratic terms (eqs. 2-5): one Coriolis matrix per moving joint k, into the buffer
+        # that B and D are taken from. computeCoriolisMatrix's forward pass also leaves the
+        # joint Jacobians' time variation at qdot = e_k in data (the very expressions of
+        # computeJointJacobiansTimeVariation), which the frame's dJ is read from.
         n = self.m
-        lwa = pin.LOCAL_WORLD_ALIGNED
         raw = self._raw
-        for k, e_k in enumerate(self._units):
-            raw[0, k] = pin.computeCoriolisMatrix(model, data, q, e_k)
-            pin.computeJointJacobiansTimeVariation(model, data, q, e_k)
-            raw[1, k] = pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
+        for e_k, C_k, dJ_k in self._quadratic_slots:
+            C_k[...] = pin.computeCoriolisMatrix(model, data, q, e_k)
+            dJ_k[...] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)
         B = raw.take(self._idx_B)  # B[i, j * n + k] = C(q, e_k)[i, j]
         D = raw.take(self._idx_D)  # D[l, j * n + k] = dJ(q, e_k)[l, j]
-        if self.coords == 'spatial':
-            D[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ D[3:]  # rates of the Euler angles
+        if Einv is not None:
+            D[3:] = Einv @ D[3:]  # rates of the Euler angles
         # mu_i = qdot^T T_i qdot with T = J^-T B - Lambda D, and qdot = J^-1 xdot, so
         # mu_i = xdot^T S_i xdot with S_i = J^-T T_i J^-1 (one batched product over i), and
         # Pi's column (a, b) is S_i,aa for a = b and S_i,ab + S_i,ba for a < b (eq. 5).
         T = (JinvT @ B - Lambda @ D).reshape(n, n, n)
         Pi = (JinvT @ T @ Jinv).reshape(n, n * n) @ self._pair_map
-        if self.coords == 'spatial':
+        if Einv is not None:
             # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
             # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
-            Einv = _euler_rate_matrix_inv(x[3], x[4])
             Q = _euler_rate_matrix_partials(x[3], x[4])  # Q[l, a, b] = dE/dr_a [l, b]
             Pi += (Lambda[:, 3:] @ Einv) @ (Q.reshape(3, 9) @ self._rot_pairs)
         mu = None
@@ -421,14 +445,11 @@ class OperationalSpaceModel:
         if qdot is not None:
             qa = qdot.take(self.active)
             Jdot_qdot = D @ np.outer(qa, qa).ravel()
-            Einv = None
             xdot = J @ qa
-            if self.coords == 'spatial':
-                Einv = _euler_rate_matrix_inv(x[3], x[4])
+            if Einv is not None:
                 Jdot_qdot[3:] -= Einv @ _euler_rate_matrix_dot_times(x[3], x[4], xdot[3:])
             mu = Pi @ velocity_products(xdot)
-        return OpSpaceDynamics(coords=self.coords, q=q, x=x, J=J, Jdot_qdot=Jdot_qdot,
-                               Lambda=Lambda, Pi=Pi, p=p, mu=mu, condition_number=cond)
+        return OpSpaceDynamics(self.coords, q, x, J, Jdot_qdot, Lambda, Pi, p, mu, cond)
 
     def mu_direct(self, q, qdot) -> np.ndarray:
         """mu from the joint-space dynamics, J^-T b - Lambda Jdot qdot (independent of Pi)."""
