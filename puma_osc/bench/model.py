@@ -1,11 +1,21 @@
 """Benchmark of the parameter level: one full evaluation of x, J, Lambda, Pi, p.
 
-    python -m puma_osc.bench.model [--n 3000]
+    python -m puma_osc.bench.model [--n 5000]
 
-Prints, for planar and spatial coordinates, the median and p99 time per evaluation beside the
-"Pinocchio floor": the bare Pinocchio calls that the evaluation needs (frame Jacobian, CRBA,
-gravity, and per moving joint one Coriolis matrix and one Jacobian time variation), and their
-ratio. Targets (issue 2): planar median <= 60 us, spatial median <= 150 us, both <= 3x floor.
+For planar and spatial coordinates it times ``OperationalSpaceModel.evaluate`` beside two
+"Pinocchio floors", the bare Pinocchio calls from Python and nothing else:
+
+  * floor (the evaluation's): the calls the evaluation makes: the frame Jacobian, CRBA,
+    gravity, and per moving joint one Coriolis matrix and one frame Jacobian time variation
+    read from it (computeCoriolisMatrix leaves the joint Jacobians' time variation in data);
+  * old floor (issue 13's): the same with computeJointJacobiansTimeVariation before each
+    frame Jacobian time variation, as the evaluation did before.
+
+The ratio target (issue 13: <= 3) is judged on the evaluation's floor, from interleaved
+measurements: each pass times one evaluation, then one floor, then one old floor, so that a
+load on the machine weighs on all three alike; the ratio is that of the medians. The separate
+timings (each function run alone, back to back) are printed too, with their p99. The absolute
+targets are issue 2's: planar median <= 60 us, spatial median <= 150 us.
 """
 
 import argparse
@@ -18,8 +28,12 @@ from puma_osc.core import model as pm
 from puma_osc.core import robot
 from puma_osc.core.opspace import OperationalSpaceModel
 
+MEDIAN_TARGET_US = {'planar': 60.0, 'spatial': 150.0}  # issue 2
+RATIO_TARGET = 3.0  # issue 13: evaluation <= 3x its Pinocchio floor
+
 
 def _times(fn, n: int) -> np.ndarray:
+    """n timings of fn() [us], after a warm-up."""
     for _ in range(min(200, n)):
         fn()
     out = np.empty(n)
@@ -31,7 +45,25 @@ def _times(fn, n: int) -> np.ndarray:
     return out * 1e6
 
 
-def _floor_fn(osm: OperationalSpaceModel, q: np.ndarray):
+def _interleaved(fns, n: int) -> np.ndarray:
+    """(n, len(fns)) timings [us]: each pass runs every function once, in order."""
+    for _ in range(min(200, n)):
+        for fn in fns:
+            fn()
+    out = np.empty((n, len(fns)))
+    clock = time.perf_counter
+    for i in range(n):
+        row = out[i]
+        for j, fn in enumerate(fns):
+            t0 = clock()
+            fn()
+            row[j] = clock() - t0
+    return out * 1e6
+
+
+def floor_calls(osm: OperationalSpaceModel, q: np.ndarray, old: bool = False):
+    """The bare Pinocchio calls of one evaluation at q (``old``: with the Jacobian time
+    variation recomputed per moving joint, as before)."""
     model, data, fid = osm.model, osm.data, osm.frame_id
     units = [np.eye(6)[k] for k in osm.active]
     lwa = pin.LOCAL_WORLD_ALIGNED
@@ -42,29 +74,61 @@ def _floor_fn(osm: OperationalSpaceModel, q: np.ndarray):
         pin.computeGeneralizedGravity(model, data, q)
         for e in units:
             pin.computeCoriolisMatrix(model, data, q, e)
+            pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
+
+    def old_floor():
+        pin.computeFrameJacobian(model, data, q, fid, lwa)
+        pin.crba(model, data, q)
+        pin.computeGeneralizedGravity(model, data, q)
+        for e in units:
+            pin.computeCoriolisMatrix(model, data, q, e)
             pin.computeJointJacobiansTimeVariation(model, data, q, e)
             pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
-    return floor
+    return old_floor if old else floor
+
+
+def bench_configuration(coords: str) -> np.ndarray:
+    """The configuration timed: the paper's start pose (spatial: wrist joints 4, 6 turned)."""
+    q = robot.Q_PAPER_START.copy()
+    if coords == 'spatial':
+        q[3], q[5] = 0.3, 0.2
+    return q
+
+
+def _verdict(ok: bool) -> str:
+    return 'met' if ok else 'MISSED'
 
 
 def main(args=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--n', type=int, default=3000, help='evaluations per measurement')
+    ap.add_argument('--n', type=int, default=5000, help='timings per measurement')
     ns = ap.parse_args(args)
     model = pm.build_model()
-    targets = {'planar': 60.0, 'spatial': 150.0}
-    print(f'{"coords":8} {"eval med":>9} {"eval p99":>9} {"floor med":>10} {"ratio":>6}  target')
+    print(f'{ns.n} timings each [us]; "together": interleaved passes (evaluation, floor, '
+          'old floor); "alone": each run back to back')
+    print(f'{"coords":8} {"":9} {"eval":>7} {"floor":>7} {"old floor":>9}   '
+          f'{"eval/floor":>10} {"eval/old":>8}')
     for coords in ('planar', 'spatial'):
         osm = OperationalSpaceModel(model, coords)
-        q = robot.Q_PAPER_START.copy()
-        if coords == 'spatial':
-            q[3], q[5] = 0.3, 0.2
-        ev = _times(lambda osm=osm, q=q: osm.evaluate(q), ns.n)
-        fl = _times(_floor_fn(osm, q), ns.n)
-        med, p99, fmed = np.median(ev), np.percentile(ev, 99), np.median(fl)
-        print(f'{coords:8} {med:8.1f}us {p99:8.1f}us {fmed:9.1f}us {med / fmed:6.2f}  '
-              f'median <= {targets[coords]:.0f} us and ratio <= 3: '
-              f'{"met" if med <= targets[coords] and med / fmed <= 3 else "MISSED"}')
+        q = bench_configuration(coords)
+        fns = (lambda osm=osm, q=q: osm.evaluate(q), floor_calls(osm, q),
+               floor_calls(osm, q, old=True))
+        together = _interleaved(fns, ns.n)
+        alone = np.column_stack([_times(fn, ns.n) for fn in fns])
+        rows = (('together', 'median', np.median(together, axis=0)),
+                ('', 'p99', np.percentile(together, 99, axis=0)),
+                ('alone', 'median', np.median(alone, axis=0)),
+                ('', 'p99', np.percentile(alone, 99, axis=0)))
+        for i, (kind, stat, (ev, fl, old)) in enumerate(rows):
+            ratios = (f'{ev / fl:10.2f} {ev / old:8.2f}' if stat == 'median' else '')
+            print(f'{coords if i == 0 else "":8} {kind:>8} {stat:6} {ev:7.1f} {fl:7.1f} '
+                  f'{old:9.1f}   {ratios}'.rstrip())
+        ev_med, fl_med = np.median(together[:, 0]), np.median(together[:, 1])
+        ratio = ev_med / fl_med
+        target = MEDIAN_TARGET_US[coords]
+        print(f'{"":8} targets: median {ev_med:.1f} us <= {target:.0f} us: '
+              f'{_verdict(ev_med <= target)}; eval/floor {ratio:.2f} <= {RATIO_TARGET:g} '
+              f'(interleaved medians): {_verdict(ratio <= RATIO_TARGET)}')
     kin = OperationalSpaceModel(model, 'planar')
     q, qd = robot.Q_PAPER_START, np.zeros(6)
     kt = _times(lambda: kin.kinematics(q, qd), ns.n)
