@@ -244,3 +244,48 @@ def test_rotor_inertia_enters_lambda():
     without = OperationalSpaceModel(pm.build_model(pm.ModelOptions(rotor_inertia=False)),
                                     'planar').evaluate(q).Lambda
     assert np.linalg.norm(with_rotor - without) > 0.3 * np.linalg.norm(without)
+
+
+def test_results_do_not_share_the_evaluation_buffers(osm):
+    """A second evaluation leaves the arrays of the first untouched (the buffers are reused,
+    the results are not)."""
+    q1, q2 = regular_q(osm.coords, 2)
+    first = osm.evaluate(q1, np.full(6, 0.3))
+    kept = {name: np.array(getattr(first, name)) for name in
+            ('x', 'J', 'Jdot_qdot', 'Lambda', 'Pi', 'p', 'mu')}
+    osm.evaluate(q2, np.full(6, -0.2))
+    for name, value in kept.items():
+        np.testing.assert_array_equal(getattr(first, name), value, err_msg=name)
+
+
+def test_the_coriolis_pass_leaves_the_jacobian_time_variation():
+    """The frame's dJ read after computeCoriolisMatrix equals, bit for bit, the one after
+    computeJointJacobiansTimeVariation (which evaluate therefore does not call)."""
+    model = pm.build_model()
+    d_coriolis, d_jacobian = model.createData(), model.createData()
+    fid = model.getFrameId(robot.TOOL_FRAME)
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        v = rng.standard_normal(6)
+        pin.computeCoriolisMatrix(model, d_coriolis, q, v)
+        pin.computeJointJacobiansTimeVariation(model, d_jacobian, q, v)
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        assert (pin.getFrameJacobianTimeVariation(model, d_coriolis, fid, lwa).tobytes()
+                == pin.getFrameJacobianTimeVariation(model, d_jacobian, fid, lwa).tobytes())
+
+
+def test_joint_check_fast_path_agrees_with_the_checked_path(osm):
+    """q as a list, as ints, or of finite values whose sum overflows is accepted like a plain
+    float vector; NaN anywhere is refused."""
+    q = robot.Q_PAPER_START
+    expected = osm.evaluate(q).Lambda
+    np.testing.assert_array_equal(osm.evaluate(list(q)).Lambda, expected)
+    np.testing.assert_array_equal(osm._check_q(np.array([0, 1, 2, 0, 1, 2])), [0, 1, 2, 0, 1, 2])
+    huge = np.array([0.0, 1e308, 1e308, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(osm._check_q(huge), huge)
+    for k in range(6):
+        bad = q.copy()
+        bad[k] = np.nan
+        with pytest.raises(InvalidInputError):
+            osm._check_q(bad)

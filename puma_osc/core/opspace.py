@@ -27,10 +27,12 @@ Coordinates (``coords``):
 
 mu and Pi come from the joint-space dynamics, exactly: with qdot = J^-1 xdot,
     mu(xdot) = J^-T b(q, qdot) - Lambda (Jdot qdot)(xdot),   b = C(q, qdot) qdot,
-a quadratic form in xdot, whose coefficients (the columns of Pi in the order of eq. 5) are
-recovered by polarisation: pi_i,jj = mu_i(e_j) and 2 pi_i,jk = mu_i(e_j + e_k) - mu_i(e_j) -
-mu_i(e_k). test/test_opspace.py checks them against the Christoffel symbols of eq. (3) taken by
-finite differences of Lambda along x.
+a quadratic form in xdot, whose coefficients are the columns of Pi in the order of eq. 5.
+``evaluate`` builds it from quadratic forms in qdot (M for Lambda, one Coriolis matrix and one
+Jacobian time variation per moving joint for b and Jdot qdot), all pulled back to xdot by the
+same congruence X -> J^-T X J^-1. test/test_opspace.py checks Pi against the Christoffel
+symbols of eq. (3) taken by finite differences of Lambda along x, and mu against an independent
+route (RNEA and the frame's classical acceleration, ``mu_direct``).
 
 Singular configurations: ``evaluate`` and ``kinematics`` compute cond(J) (2-norm). When J is not
 finite or cond(J) > ``cond_max`` they raise ``SingularConfigurationError`` carrying the condition
@@ -126,11 +128,9 @@ def _euler_rate_matrix(a: float, b: float) -> np.ndarray:
 def _euler_rate_matrix_inv(a: float, b: float) -> np.ndarray:
     """E^-1(a, b) in closed form (det E = -cos b)."""
     ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    return np.array([
-        [sa * sb / cb, 1.0, ca * sb / cb],
-        [ca, 0.0, -sa],
-        [sa / cb, 0.0, ca / cb],
-    ])
+    return np.array((sa * sb / cb, 1.0, ca * sb / cb,
+                     ca, 0.0, -sa,
+                     sa / cb, 0.0, ca / cb)).reshape(3, 3)
 
 
 def _euler_rate_matrix_dot_times(a: float, b: float, rdot: np.ndarray) -> np.ndarray:
@@ -142,13 +142,18 @@ def _euler_rate_matrix_dot_times(a: float, b: float, rdot: np.ndarray) -> np.nda
     return (ad * dE_da + bd * dE_db) @ rdot
 
 
-def _euler_rate_matrix_partials(a: float, b: float) -> np.ndarray:
-    """Q[l, i, j] = d E[l, j] / d r_i for r = (a, b, c) (E does not depend on c)."""
+def _euler_rate_pair_sums(a: float, b: float) -> list:
+    """Edot rdot as a quadratic form in rdot, by pairs: with Q[l, i, j] = d E[l, j] / d r_i
+    (r = (a, b, c); E does not depend on c), the coefficients Q[l, i, j] + Q[l, j, i] of
+    rdot_i rdot_j for the pairs (i, j) = (a, b), (a, c), (b, c), row l by row l (the
+    diagonal ones, Q[l, i, i], are zero):
+        dE/da = [[0, -sa, ca cb], [0, 0, 0], [0, -ca, -sa cb]],
+        dE/db = [[0, 0, -sa sb], [0, 0, -cb], [0, 0, -ca sb]].
+    """
     ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    Q = np.zeros((3, 3, 3))
-    Q[:, 0, :] = [[0.0, -sa, ca * cb], [0.0, 0.0, 0.0], [0.0, -ca, -sa * cb]]
-    Q[:, 1, :] = [[0.0, 0.0, -sa * sb], [0.0, 0.0, -cb], [0.0, 0.0, -ca * sb]]
-    return Q
+    return [-sa, ca * cb, -sa * sb,
+            0.0, 0.0, -cb,
+            -ca, -sa * cb, -ca * sb]
 
 
 def euler_yxz_to_matrix(r) -> np.ndarray:
@@ -225,13 +230,6 @@ class OperationalSpaceModel:
         for col, (j, k) in enumerate(self._pairs):
             self._pair_map[j * self.m + k, col] = 1.0
             self._pair_map[k * self.m + j, col] = 1.0
-        if coords == 'spatial':
-            # the rotational block's pairs: Pi columns of (3 + a, 3 + b)
-            self._rot_pairs = np.zeros((9, npairs))
-            for col, (j, k) in enumerate(self._pairs):
-                if j >= 3 and k >= 3:
-                    self._rot_pairs[(j - 3) * 3 + (k - 3), col] = 1.0
-                    self._rot_pairs[(k - 3) * 3 + (j - 3), col] = 1.0
         self._zero6 = np.zeros(6)
         # Flat indices for ndarray.take (one call each, no fancy-index temporaries):
         # the task rows and moving columns of the 6x6 frame Jacobian,
@@ -241,18 +239,32 @@ class OperationalSpaceModel:
         lo, hi = np.minimum.outer(self.active, self.active), np.maximum.outer(self.active,
                                                                                self.active)
         self._idx_M = lo * 6 + hi
-        # and, in a buffer raw[0, k] = C(q, e_k), raw[1, k] = dJ(q, e_k) (6x6 each), the
-        # tensors B[i, j * n + k] = C(q, e_k)[a_i, a_j] and D[l, j * n + k] = dJ(q, e_k)[r_l, a_j]
-        # (a: moving joints, r: task rows).
+        # A buffer of 6x6 blocks, raw[0] = M (upper triangle), raw[1 + k] = C(q, e_k) and
+        # raw[1 + n + k] = dJ(q, e_k), and the stack of the n x n quadratic forms in the moving
+        # joints' rates that evaluate() takes from it (a: moving joints, r: task rows):
+        #   G[0] = M[a, a]                                 (kinetic energy, 1/2 qdot^T M qdot)
+        #   G[1 + i][j, k] = C(q, e_k)[a_i, a_j] = B_i     (b_i = qdot^T B_i qdot)
+        #   G[1 + n + l][j, k] = dJ(q, e_k)[r_l, a_j] = D_l ((Jdot qdot)_l = qdot^T D_l qdot)
         n = self.m
-        self._raw = np.zeros((2, n, 6, 6))
-        i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
-        self._idx_B = (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n)
+        self._raw = np.zeros((1 + 2 * n, 6, 6))
         rows = np.array(self._task_rows)
-        self._idx_D = (n * 36 + k * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)
+        i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
+        self._idx_G = np.concatenate([
+            self._idx_M[None],
+            (1 + k) * 36 + self.active[i] * 6 + self.active[j],
+            (1 + n + k) * 36 + rows[i] * 6 + self.active[j]])
+        self._idx_D = self._idx_G[1 + n:].reshape(n, n * n)  # D[l, j * n + k]
+        self._M_slot = self._raw[0]
         # per moving joint k: (e_k, the buffer's C(q, e_k), the buffer's dJ(q, e_k))
-        self._quadratic_slots = [(e_k, self._raw[0, k], self._raw[1, k])
+        self._quadratic_slots = [(e_k, self._raw[1 + k], self._raw[1 + n + k])
                                  for k, e_k in enumerate(self._units)]
+        if coords == 'spatial':
+            # Edot rdot as quadratic forms in xdot, one row of 6 x 6 per component l: the pair
+            # sums of _euler_rate_pair_sums at (3 + a, 3 + b), a < b
+            self._euler_forms = np.zeros((3, 36))
+            self._euler_put = np.array([l * 36 + (3 + a) * 6 + 3 + b for l in range(3)
+                                        for a, b in ((0, 1), (0, 2), (1, 2))])
+        self._ones = np.ones(self.m * self.m)
 
     # -- coordinates --------------------------------------------------------------------
 
@@ -334,8 +346,9 @@ class OperationalSpaceModel:
                    (c2 * r, (b * g - a * h) * r, (a * e - b * d) * r))
             cond = self._check_condition(
                 math.sqrt(_largest_eigenvalue_gram3(rows) * _largest_eigenvalue_gram3(inv)))
-            return (np.array(inv) if inverse else None), cond
-        if not math.isfinite(J.sum()):  # an SVD of a non-finite matrix returns garbage
+            return (np.array(inv[0] + inv[1] + inv[2]).reshape(3, 3) if inverse else None), cond
+        # an SVD of a non-finite matrix returns garbage (NaN and inf propagate into the sum)
+        if not math.isfinite(J.ravel().dot(self._ones)) and not np.isfinite(J).all():
             raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
         sv = eigenpy.NoPrecondJacobiSVD(J).singularValues().tolist()  # descending
         cond = self._check_condition(math.inf if sv[-1] <= 0.0 else sv[0] / sv[-1])
@@ -389,11 +402,15 @@ class OperationalSpaceModel:
     def evaluate(self, q, qdot=None) -> OpSpaceDynamics:
         """The full operational-space model at q; Jdot qdot and mu too when qdot is given.
 
-        Quadratic terms as tensors over the n moving joints: B[i, j, k] = C(q, e_k)[i, j] (so
-        b = C(q, qdot) qdot = B qdot qdot) and D[l, j, k] = dJ(q, e_k)[l, j] (so Jdot qdot =
-        D qdot qdot); with qdot = J^-1 xdot, mu = S xdot xdot, S_i = J^-T (J^-T B - Lambda D)_i
-        J^-1, plus the Euler-rate term of the spatial coordinates. Pi's column (j, k) is
-        S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
+        Every term is a quadratic form in the moving joints' rates, pulled back to the task
+        rates by qdot = J^-1 xdot: X -> X' = J^-T X J^-1, in one batched product. The kinetic
+        energy's M gives Lambda (eq. 1). b = C(q, qdot) qdot has the forms B_i[j, k] =
+        C(q, e_k)[i, j] and the drift Jdot qdot the forms D_l[j, k] = dJ(q, e_k)[l, j], so that
+        mu = J^-T b - Lambda xddot_drift = xdot^T S_i xdot (eqs. 2-4) with
+            S_i = sum_a J^-T[i, a] B'_a - sum_l Lambda[i, l] X_l,
+        X_l = D'_l for the position rows (and all rows in planar coordinates), and for the
+        Euler angles' rows X_rot = E^-1 (D'_rot - R), R = Edot rdot as forms in xdot. Pi's
+        column (j, k) is S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
         """
         q = self._check_q(q)
         if qdot is not None:
@@ -410,42 +427,46 @@ class OperationalSpaceModel:
             J = self._select(J6, x, Einv)
         Jinv, cond = self._inverse_and_condition(J)
         JinvT = Jinv.T
-        M = pin.crba(model, data, q).take(self._idx_M)  # the moving block, symmetric
-        g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
-        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
-        Lambda = JinvT @ M @ Jinv
-        Lambda = Lambda + Lambda.T  # symmetric to the last bit (not in place: no overlap copy)
-        Lambda *= 0.5
-        p = JinvT @ g
-        # Quadratic terms (eqs. 2-5): one Coriolis matrix per moving joint k, into the buffer
-        # that B and D are taken from. computeCoriolisMatrix's forward pass also leaves the
+        # The joint-space terms: g, and into the buffer the forms are taken from, M / 2 (the
+        # kinetic energy's form; halving is exact) and per moving joint k one Coriolis matrix
+        # C(q, e_k) and the frame's dJ(q, e_k). computeCoriolisMatrix's forward pass leaves the
         # joint Jacobians' time variation at qdot = e_k in data (the very expressions of
         # computeJointJacobiansTimeVariation), which the frame's dJ is read from.
-        n = self.m
-        raw = self._raw
+        np.multiply(pin.crba(model, data, q), 0.5, out=self._M_slot)
+        g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
+        coriolis, jacobian_dot = pin.computeCoriolisMatrix, pin.getFrameJacobianTimeVariation
         for e_k, C_k, dJ_k in self._quadratic_slots:
-            C_k[...] = pin.computeCoriolisMatrix(model, data, q, e_k)
-            dJ_k[...] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)
-        B = raw.take(self._idx_B)  # B[i, j * n + k] = C(q, e_k)[i, j]
-        D = raw.take(self._idx_D)  # D[l, j * n + k] = dJ(q, e_k)[l, j]
+            C_k[...] = coriolis(model, data, q, e_k)
+            dJ_k[...] = jacobian_dot(model, data, fid, _LWA)
+        # P = J^-T G J^-1, slice by slice: [M / 2, B_0 .. B_n-1, D_0 .. D_n-1]' (the right
+        # factor as one product of the stacked rows).
+        n = self.m
+        P = ((JinvT @ self._raw.take(self._idx_G)).reshape((1 + 2 * n) * n, n) @ Jinv).reshape(
+            1 + 2 * n, n, n)
+        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
+        half_Lambda = P[0]
+        Lambda = half_Lambda + half_Lambda.T  # symmetric to the last bit
+        p = JinvT @ g
+        forms = P.reshape(1 + 2 * n, n * n)  # a view: row s is the form P[s], flattened
         if Einv is not None:
-            D[3:] = Einv @ D[3:]  # rates of the Euler angles
-        # mu_i = qdot^T T_i qdot with T = J^-T B - Lambda D, and qdot = J^-1 xdot, so
-        # mu_i = xdot^T S_i xdot with S_i = J^-T T_i J^-1 (one batched product over i), and
-        # Pi's column (a, b) is S_i,aa for a = b and S_i,ab + S_i,ba for a < b (eq. 5).
-        T = (JinvT @ B - Lambda @ D).reshape(n, n, n)
-        Pi = (JinvT @ T @ Jinv).reshape(n, n * n) @ self._pair_map
-        if Einv is not None:
-            # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
-            # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
-            Q = _euler_rate_matrix_partials(x[3], x[4])  # Q[l, a, b] = dE/dr_a [l, b]
-            Pi += (Lambda[:, 3:] @ Einv) @ (Q.reshape(3, 9) @ self._rot_pairs)
+            # The Euler angles' rows: xddot_rot = E^-1 (omegadot - Edot rdot), whose drift has
+            # the forms E^-1 (D'_rot - R) with R = Edot rdot as forms in xdot.
+            R = self._euler_forms
+            R.put(self._euler_put, _euler_rate_pair_sums(x[3], x[4]))
+            rot = forms[-3:]
+            np.matmul(Einv, rot - R, out=rot)
+        # S (eqs. 2-4) and Pi's columns from it by eq. 5's pairs.
+        S = JinvT @ forms[1:1 + n] - Lambda @ forms[1 + n:]
+        Pi = S @ self._pair_map
         mu = None
         Jdot_qdot = np.zeros(n)
         if qdot is not None:
             qa = qdot.take(self.active)
-            Jdot_qdot = D @ np.outer(qa, qa).ravel()
+            D = self._raw.take(self._idx_D)  # D[l, j * n + k] = dJ(q, e_k)[r_l, a_j]
             xdot = J @ qa
+            if Einv is not None:
+                D[3:] = Einv @ D[3:]  # rates of the Euler angles
+            Jdot_qdot = D @ np.outer(qa, qa).ravel()
             if Einv is not None:
                 Jdot_qdot[3:] -= Einv @ _euler_rate_matrix_dot_times(x[3], x[4], xdot[3:])
             mu = Pi @ velocity_products(xdot)
