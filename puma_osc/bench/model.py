@@ -11,11 +11,13 @@ For planar and spatial coordinates it times ``OperationalSpaceModel.evaluate`` b
   * old floor (issue 13's): the same with computeJointJacobiansTimeVariation before each
     frame Jacobian time variation, as the evaluation did before.
 
-The ratio target (issue 13: <= 3) is judged on the evaluation's floor, from interleaved
+The ratio target (issue 13: <= 3) is judged against the evaluation's floor, from interleaved
 measurements: each pass times one evaluation, then one floor, then one old floor, so that a
-load on the machine weighs on all three alike; the ratio is that of the medians. The separate
-timings (each function run alone, back to back) are printed too, with their p99. The absolute
-targets are issue 2's: planar median <= 60 us, spatial median <= 150 us.
+load on the machine weighs on all three alike, and the judged ratio is the median of the
+passes' ratios (eval / floor of the same pass). The ratio of the interleaved medians and of
+the medians of each function run alone (back to back, caches warm for it) are printed too,
+with every median and p99. The absolute targets are issue 2's: planar median <= 60 us, spatial
+median <= 150 us.
 """
 
 import argparse
@@ -101,13 +103,12 @@ def _verdict(ok: bool) -> str:
 
 def main(args=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--n', type=int, default=5000, help='timings per measurement')
+    ap.add_argument('--n', type=int, default=5000, help='passes per measurement')
     ns = ap.parse_args(args)
     model = pm.build_model()
-    print(f'{ns.n} timings each [us]; "together": interleaved passes (evaluation, floor, '
-          'old floor); "alone": each run back to back')
-    print(f'{"coords":8} {"":9} {"eval":>7} {"floor":>7} {"old floor":>9}   '
-          f'{"eval/floor":>10} {"eval/old":>8}')
+    print(f'parameter evaluation [us], {ns.n} passes; floor: the Pinocchio calls the evaluation '
+          'makes; old floor: with computeJointJacobiansTimeVariation per moving joint (issue 13)')
+    print(f'{"coords":8} {"timing":12} {"":6} {"eval":>7} {"floor":>7} {"old floor":>9}')
     for coords in ('planar', 'spatial'):
         osm = OperationalSpaceModel(model, coords)
         q = bench_configuration(coords)
@@ -115,20 +116,23 @@ def main(args=None):
                floor_calls(osm, q, old=True))
         together = _interleaved(fns, ns.n)
         alone = np.column_stack([_times(fn, ns.n) for fn in fns])
-        rows = (('together', 'median', np.median(together, axis=0)),
-                ('', 'p99', np.percentile(together, 99, axis=0)),
-                ('alone', 'median', np.median(alone, axis=0)),
-                ('', 'p99', np.percentile(alone, 99, axis=0)))
-        for i, (kind, stat, (ev, fl, old)) in enumerate(rows):
-            ratios = (f'{ev / fl:10.2f} {ev / old:8.2f}' if stat == 'median' else '')
-            print(f'{coords if i == 0 else "":8} {kind:>8} {stat:6} {ev:7.1f} {fl:7.1f} '
-                  f'{old:9.1f}   {ratios}'.rstrip())
-        ev_med, fl_med = np.median(together[:, 0]), np.median(together[:, 1])
-        ratio = ev_med / fl_med
+        for i, (kind, t) in enumerate((('interleaved', together), ('alone', alone))):
+            for stat, v in (('median', np.median(t, axis=0)),
+                            ('p99', np.percentile(t, 99, axis=0))):
+                label = kind if stat == 'median' else ''
+                print(f'{coords if i == 0 and stat == "median" else "":8} {label:12} {stat:6} '
+                      f'{v[0]:7.1f} {v[1]:7.1f} {v[2]:9.1f}')
+        per_pass = np.median(together[:, 0] / together[:, 1])
+        med = np.median(together, axis=0)
+        alone_med = np.median(alone, axis=0)
         target = MEDIAN_TARGET_US[coords]
-        print(f'{"":8} targets: median {ev_med:.1f} us <= {target:.0f} us: '
-              f'{_verdict(ev_med <= target)}; eval/floor {ratio:.2f} <= {RATIO_TARGET:g} '
-              f'(interleaved medians): {_verdict(ratio <= RATIO_TARGET)}')
+        print(f'{"":8} eval/floor {per_pass:.2f} (median of the interleaved passes\' ratios) '
+              f'<= {RATIO_TARGET:g}: {_verdict(per_pass <= RATIO_TARGET)}; '
+              f'{med[0] / med[1]:.2f} of the interleaved medians, '
+              f'{alone_med[0] / alone_med[1]:.2f} alone; eval/old floor '
+              f'{np.median(together[:, 0] / together[:, 2]):.2f}')
+        print(f'{"":8} eval median {med[0]:.1f} us <= {target:.0f} us: '
+              f'{_verdict(med[0] <= target)}')
     kin = OperationalSpaceModel(model, 'planar')
     q, qd = robot.Q_PAPER_START, np.zeros(6)
     kt = _times(lambda: kin.kinematics(q, qd), ns.n)
