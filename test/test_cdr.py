@@ -113,3 +113,46 @@ def test_the_servo_state_record_is_the_message_encode_output_builds():
         assert list(mine) == list(ref)
         for name in ref:
             np.testing.assert_array_equal(np.asarray(mine[name]), np.asarray(ref[name]))
+
+
+@pytest.mark.parametrize('coords', ['planar', 'spatial'])
+def test_the_dynamics_record_is_the_message_encode_dynamics_builds(coords):
+    """The parameter node's /osc/dynamics bytes read back as encode_dynamics's message (labels,
+    sizes, strides, every value; decode_dynamics alike) and equal rclpy's bytes but for
+    padding."""
+    from puma_osc.core.model import build_model
+    from puma_osc.core.opspace import OperationalSpaceModel
+    from puma_osc.core.stamps import ns_to_stamp_fields
+    from puma_osc.nodes.parameter import dynamics_writer
+    from puma_osc.ros.osc_msgs import decode_dynamics, encode_dynamics
+    osm = OperationalSpaceModel(build_model(), coords)
+    q = robot.Q_PAPER_START.copy()
+    if coords == 'spatial':
+        q[3], q[5] = 0.3, 0.2
+    d = osm.evaluate(q)
+    stamp_ns = 3_020_000_000
+    msg = encode_dynamics(stamp_ns, q, d.x, d.Lambda, d.Pi, d.p, d.condition_number)
+    writer = dynamics_writer(osm.m)
+    mine = writer.serialize_fields((ns_to_stamp_fields(stamp_ns), q, d.x, d.Lambda, d.Pi, d.p,
+                                    d.condition_number))
+    back = deserialize_message(mine, Float64MultiArray)
+    assert [(b.label, b.size, b.stride) for b in back.layout.dim] == \
+        [(m.label, m.size, m.stride) for m in msg.layout.dim]
+    assert back.layout.data_offset == 0
+    np.testing.assert_array_equal(np.array(back.data), np.array(msg.data))
+    ours, ref = decode_dynamics(back), decode_dynamics(msg)
+    assert ours.stamp_ns == ref.stamp_ns == stamp_ns and ours.cond == ref.cond
+    for name in ('q', 'x', 'Lambda', 'Pi', 'p'):
+        np.testing.assert_array_equal(getattr(ours, name), getattr(ref, name))
+    _same_but_padding(mine, serialize_message(msg), writer.padding)
+
+
+def test_serialize_fields_checks_each_size():
+    """A field given the wrong number of values is refused, naming the field."""
+    from puma_osc.core.errors import InvalidInputError
+    writer = RecordWriter([('a', 2), ('M', 4)])
+    back = deserialize_message(writer.serialize_fields(([1.0, 2.0], np.eye(2))),
+                               Float64MultiArray)
+    np.testing.assert_array_equal(np.array(back.data), [1, 2, 1, 0, 0, 1])
+    with pytest.raises(InvalidInputError, match="'M'"):
+        writer.serialize_fields(([1.0, 2.0], np.eye(3)))

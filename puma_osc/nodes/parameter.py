@@ -10,16 +10,25 @@ all read-only (the model is built at start). Schedule: ``EvaluationSchedule`` of
 (realtime: the newest joint state on a wall timer at ``rate_hz``; lockstep: every stamp that is a
 multiple of the period, once). A configuration where the model is singular or not defined is not
 published (the servo then holds when its dynamics grow old) and is logged.
+
+On the wire (every joint state arrives, 1 kHz in real time): the joint states are read raw, the
+sim's layout parsed directly (``puma_osc.ros.cdr.JointStateCodec``; any other layout goes
+through rclpy and ``read_joint_state``), and /osc/dynamics is published serialized
+(``RecordWriter``, laid out as ``encode_dynamics`` lays it out); a lockstep re-send publishes
+the same bytes again.
 """
 
 import sys
 
+import numpy as np
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from puma_osc.core import model as pm
+from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.parameter_level import (
@@ -27,11 +36,20 @@ from puma_osc.core.parameter_level import (
     EvaluationSchedule,
     make_parameter_config,
 )
-from puma_osc.core.stamps import stamp_to_ns
-from puma_osc.nodes.common import Throttle, counted_publisher, declare_table, run
+from puma_osc.core.stamps import ns_to_stamp_fields, stamp_to_ns
+from puma_osc.nodes.common import Throttle, counted_publisher, declare_table, guarded, run
 from puma_osc.ros import qos
+from puma_osc.ros.cdr import JointStateCodec, RecordWriter
 from puma_osc.ros.joints import read_joint_state
 from puma_osc.ros.osc_msgs import encode_dynamics
+
+
+def dynamics_writer(m: int) -> RecordWriter:
+    """The serializer of /osc/dynamics records for m operational coordinates: the layout of
+    ``encode_dynamics`` (stamp, q, x, Lambda, Pi, p, cond)."""
+    template = encode_dynamics(0, np.zeros(6), np.zeros(m), np.zeros((m, m)),
+                               np.zeros((m, m * (m + 1) // 2)), np.zeros(m), 0.0)
+    return RecordWriter.like(template)
 
 
 class ParameterNode(Node):
@@ -43,13 +61,15 @@ class ParameterNode(Node):
         self.osm = OperationalSpaceModel(pm.build_model(cfg.estimate), cfg.coords,
                                          cond_max=cfg.cond_max)
         self.schedule = EvaluationSchedule(cfg.period_ns, cfg.clock_mode == 'lockstep')
-        self.latest = None
-        self.last_msg = None
+        self.codec = JointStateCodec(robot.JOINT_NAMES)
+        self.writer = dynamics_writer(self.osm.m)
+        self.latest = None  # the newest joint-state sample (stamp_ns, q, qdot)
+        self.last_msg = None  # the last evaluation's /osc/dynamics, serialized
         self.evaluations = 0
         self.throttle = Throttle()
         self.pub = counted_publisher(self, Float64MultiArray, '/osc/dynamics', qos.DYNAMICS)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
-                                 qos.JOINT_STATES)
+                                 qos.JOINT_STATES, raw=True)
         if cfg.clock_mode == 'realtime':
             self.create_timer(1.0 / cfg.rate_hz, self._on_timer)
         e = cfg.estimate
@@ -58,26 +78,45 @@ class ParameterNode(Node):
             f'estimate: mass scale {e.mass_scale:g}, payload {e.payload_mass:g} kg, '
             f'rotor inertia {"on" if e.rotor_inertia else "off"}')
 
-    def _on_joint_state(self, msg: JointState):
-        self.latest = msg
-        self._act(self.schedule.on_state(stamp_to_ns(msg.header.stamp)), msg)
+    def _read_state(self, raw: bytes):
+        """(stamp_ns, q, qdot) of a serialized JointState: the sim's layout parsed directly,
+        any other one deserialized and checked by ``read_joint_state``; None if invalid."""
+        sample = self.codec.parse(raw)
+        if sample is not None:
+            return sample
+        try:
+            msg = deserialize_message(raw, JointState)
+            q, qdot = read_joint_state(msg)
+        except InvalidInputError as e:
+            if self.throttle('bad_state'):
+                self.get_logger().warning(f'ignored /joint_states: {e}')
+            return None
+        return stamp_to_ns(msg.header.stamp), q, qdot
 
+    @guarded
+    def _on_joint_state(self, raw: bytes):
+        sample = self._read_state(raw)
+        if sample is None:
+            return
+        self.latest = sample
+        self._act(self.schedule.on_state(sample[0]), sample)
+
+    @guarded
     def _on_timer(self):
         if self.latest is not None:
-            msg = self.latest
-            self._act(self.schedule.on_evaluation_due(stamp_to_ns(msg.header.stamp)), msg)
+            self._act(self.schedule.on_evaluation_due(self.latest[0]), self.latest)
 
-    def _act(self, what: str, msg: JointState):
+    def _act(self, what: str, sample):
         if what == 'resend':
             if self.last_msg is not None:
                 self.pub.publish(self.last_msg)  # the sim re-published a state it waits on
         elif what == 'evaluate':
-            self._evaluate(msg)
+            self._evaluate(sample)
 
-    def _evaluate(self, msg: JointState):
+    def _evaluate(self, sample):
+        stamp, q, _ = sample
         self.last_msg = None
         try:
-            q, _ = read_joint_state(msg)
             dyn = self.osm.evaluate(q)
         except (InvalidInputError, SingularConfigurationError) as e:
             if self.throttle(type(e).__name__):
@@ -85,8 +124,9 @@ class ParameterNode(Node):
                     f'not publishing dynamics: {e} '
                     f'({self.throttle.counts[type(e).__name__]} so far)')
             return
-        self.last_msg = encode_dynamics(stamp_to_ns(msg.header.stamp), q, dyn.x, dyn.Lambda,
-                                        dyn.Pi, dyn.p, dyn.condition_number)
+        self.last_msg = self.writer.serialize_fields(
+            (ns_to_stamp_fields(stamp), q, dyn.x, dyn.Lambda, dyn.Pi, dyn.p,
+             dyn.condition_number))
         self.pub.publish(self.last_msg)
         self.evaluations += 1
 

@@ -81,6 +81,16 @@ class RecordWriter:
             b.align(8)
         self._prefix = HEADER + bytes(b.parts)
         self.padding = tuple(len(HEADER) + i for i in b.padding)  # offsets in the message
+        self._buffer = np.empty(self.size)  # serialize_fields' values, field after field
+        ends = np.cumsum([s for _, s in self.fields], dtype=int)
+        self._slices = tuple(slice(int(e) - s, int(e)) for (_, s), e in zip(self.fields, ends,
+                                                                              strict=True))
+
+    @classmethod
+    def like(cls, message) -> 'RecordWriter':
+        """The writer of the records laid out as ``message``, a Float64MultiArray that
+        ``puma_osc.ros.records.encode_record`` wrote: its labels and sizes, in order."""
+        return cls((d.label, d.size) for d in message.layout.dim)
 
     def serialize(self, data: np.ndarray) -> bytes:
         if data.shape != (self.size,):
@@ -88,6 +98,18 @@ class RecordWriter:
         if data.dtype != np.float64:
             data = data.astype(np.float64)
         return self._prefix + (data.tobytes() if _LITTLE else data.astype('<f8').tobytes())
+
+    def serialize_fields(self, values) -> bytes:
+        """``serialize`` of the values given field by field, in the fields' order: one
+        array-like (matrices row-major, a scalar for a field of size 1) per field."""
+        buf = self._buffer
+        for (name, size), sl, value in zip(self.fields, self._slices, values, strict=True):
+            flat = np.ravel(value)
+            if flat.shape != (size,):
+                raise InvalidInputError(f'record field {name!r}: expected {size} values, '
+                                        f'got {flat.size}')
+            buf[sl] = flat
+        return self.serialize(buf)
 
 
 class JointStateCodec:
