@@ -28,11 +28,11 @@ Coordinates (``coords``):
 mu and Pi come from the joint-space dynamics, exactly: with qdot = J^-1 xdot,
     mu(xdot) = J^-T b(q, qdot) - Lambda (Jdot qdot)(xdot),   b = C(q, qdot) qdot,
 a quadratic form in xdot, whose coefficients are the columns of Pi in the order of eq. 5.
-``evaluate`` builds it from quadratic forms in qdot (M for Lambda, one Coriolis matrix and one
-Jacobian time variation per moving joint for b and Jdot qdot), all pulled back to xdot by the
-same congruence X -> J^-T X J^-1. test/test_opspace.py checks Pi against the Christoffel
-symbols of eq. (3) taken by finite differences of Lambda along x, and mu against an independent
-route (RNEA and the frame's classical acceleration, ``mu_direct``).
+``evaluate`` builds it from quadratic forms in qdot (one Coriolis matrix and one Jacobian time
+variation per moving joint give b and Jdot qdot), pulled back to xdot by qdot = J^-1 xdot.
+test/test_opspace.py checks Pi against the Christoffel symbols of eq. (3) taken by finite
+differences of Lambda along x, and mu against an independent route (RNEA and the frame's
+classical acceleration, ``mu_direct``).
 
 Singular configurations: ``evaluate`` and ``kinematics`` compute cond(J) (2-norm). When J is not
 finite or cond(J) > ``cond_max`` they raise ``SingularConfigurationError`` carrying the condition
@@ -103,7 +103,7 @@ class OpSpaceDynamics(NamedTuple):
     q: np.ndarray
     x: np.ndarray
     J: np.ndarray
-    Jdot_qdot: np.ndarray
+    Jdot_qdot: np.ndarray  # zeros, read-only, when no qdot was given
     Lambda: np.ndarray
     Pi: np.ndarray
     p: np.ndarray
@@ -127,7 +127,11 @@ def _euler_rate_matrix(a: float, b: float) -> np.ndarray:
 
 def _euler_rate_matrix_inv(a: float, b: float) -> np.ndarray:
     """E^-1(a, b) in closed form (det E = -cos b)."""
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    return _euler_rate_matrix_inv_cs(math.cos(a), math.sin(a), math.cos(b), math.sin(b))
+
+
+def _euler_rate_matrix_inv_cs(ca: float, sa: float, cb: float, sb: float) -> np.ndarray:
+    """E^-1 from the cosines and sines of a and b."""
     return np.array((sa * sb / cb, 1.0, ca * sb / cb,
                      ca, 0.0, -sa,
                      sa / cb, 0.0, ca / cb)).reshape(3, 3)
@@ -142,15 +146,15 @@ def _euler_rate_matrix_dot_times(a: float, b: float, rdot: np.ndarray) -> np.nda
     return (ad * dE_da + bd * dE_db) @ rdot
 
 
-def _euler_rate_pair_sums(a: float, b: float) -> list:
+def _euler_rate_pair_sums(ca: float, sa: float, cb: float, sb: float) -> list:
     """Edot rdot as a quadratic form in rdot, by pairs: with Q[l, i, j] = d E[l, j] / d r_i
     (r = (a, b, c); E does not depend on c), the coefficients Q[l, i, j] + Q[l, j, i] of
     rdot_i rdot_j for the pairs (i, j) = (a, b), (a, c), (b, c), row l by row l (the
     diagonal ones, Q[l, i, i], are zero):
         dE/da = [[0, -sa, ca cb], [0, 0, 0], [0, -ca, -sa cb]],
-        dE/db = [[0, 0, -sa sb], [0, 0, -cb], [0, 0, -ca sb]].
+        dE/db = [[0, 0, -sa sb], [0, 0, -cb], [0, 0, -ca sb]]
+    (from the cosines and sines of a and b).
     """
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
     return [-sa, ca * cb, -sa * sb,
             0.0, 0.0, -cb,
             -ca, -sa * cb, -ca * sb]
@@ -167,14 +171,14 @@ def euler_yxz_to_matrix(r) -> np.ndarray:
     return Ry @ Rx @ Rz
 
 
-def _largest_eigenvalue_gram3(A) -> float:
-    """Largest eigenvalue of A^T A for a 3x3 A given as rows (= |A|_2^2), in closed form.
+def _largest_eigenvalue_gram3(a, b, c, d, e, f, g, h, i) -> float:
+    """Largest eigenvalue of A^T A for the 3x3 A = [[a, b, c], [d, e, f], [g, h, i]]
+    (= |A|_2^2), in closed form.
 
     Symmetric S = A^T A: lambda_max = q + 2 p cos(phi) with q = tr(S) / 3,
     p^2 = (|S - q I|_F^2) / 6, phi = acos(det((S - q I) / p) / 2) / 3 (the trigonometric
     solution of the characteristic cubic).
     """
-    (a, b, c), (d, e, f), (g, h, i) = A
     s00, s11, s22 = a * a + d * d + g * g, b * b + e * e + h * h, c * c + f * f + i * i
     s01, s02, s12 = a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i
     q = (s00 + s11 + s22) / 3.0
@@ -239,32 +243,33 @@ class OperationalSpaceModel:
         lo, hi = np.minimum.outer(self.active, self.active), np.maximum.outer(self.active,
                                                                                self.active)
         self._idx_M = lo * 6 + hi
-        # A buffer of 6x6 blocks, raw[0] = M (upper triangle), raw[1 + k] = C(q, e_k) and
-        # raw[1 + n + k] = dJ(q, e_k), and the stack of the n x n quadratic forms in the moving
-        # joints' rates that evaluate() takes from it (a: moving joints, r: task rows):
-        #   G[0] = M[a, a]                                 (kinetic energy, 1/2 qdot^T M qdot)
-        #   G[1 + i][j, k] = C(q, e_k)[a_i, a_j] = B_i     (b_i = qdot^T B_i qdot)
-        #   G[1 + n + l][j, k] = dJ(q, e_k)[r_l, a_j] = D_l ((Jdot qdot)_l = qdot^T D_l qdot)
+        # A buffer of 6x6 blocks, raw[k] = C(q, e_k) and raw[n + k] = dJ(q, e_k), and the
+        # quadratic forms in the moving joints' rates that evaluate() takes from it in one
+        # piece, one form per row (a: moving joints, r: task rows):
+        #   BD[i, j * n + k] = C(q, e_k)[a_i, a_j]        (b_i = qdot^T B_i qdot)
+        #   BD[n + l, j * n + k] = dJ(q, e_k)[r_l, a_j]   ((Jdot qdot)_l = qdot^T D_l qdot)
         n = self.m
-        self._raw = np.zeros((1 + 2 * n, 6, 6))
+        self._raw = np.zeros((2 * n, 6, 6))
         rows = np.array(self._task_rows)
         i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
-        self._idx_G = np.concatenate([
-            self._idx_M[None],
-            (1 + k) * 36 + self.active[i] * 6 + self.active[j],
-            (1 + n + k) * 36 + rows[i] * 6 + self.active[j]])
-        self._idx_D = self._idx_G[1 + n:].reshape(n, n * n)  # D[l, j * n + k]
-        self._M_slot = self._raw[0]
+        self._idx_BD = np.concatenate([
+            (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n),
+            ((n + k) * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)])
         # per moving joint k: (e_k, the buffer's C(q, e_k), the buffer's dJ(q, e_k))
-        self._quadratic_slots = [(e_k, self._raw[1 + k], self._raw[1 + n + k])
+        self._quadratic_slots = [(e_k, self._raw[k], self._raw[n + k])
                                  for k, e_k in enumerate(self._units)]
         if coords == 'spatial':
-            # Edot rdot as quadratic forms in xdot, one row of 6 x 6 per component l: the pair
-            # sums of _euler_rate_pair_sums at (3 + a, 3 + b), a < b
-            self._euler_forms = np.zeros((3, 36))
-            self._euler_put = np.array([l * 36 + (3 + a) * 6 + 3 + b for l in range(3)
-                                        for a, b in ((0, 1), (0, 2), (1, 2))])
+            # the Euler-rate term's pairs, Pi columns of (3 + a, 3 + b), a < b: where the pair
+            # sums of _euler_rate_pair_sums go in a 3 x (number of pairs) matrix
+            cols = [self._pairs.index((3 + a, 3 + b)) for a, b in ((0, 1), (0, 2), (1, 2))]
+            self._euler_pairs = np.zeros((3, npairs))
+            self._euler_put = np.array([l * npairs + c for l in range(3) for c in cols])
         self._ones = np.ones(self.m * self.m)
+        self._no_drift = np.zeros(self.m)  # Jdot qdot without qdot (shared, read-only)
+        self._no_drift.flags.writeable = False
+        # Eigen's decompositions of an m x m matrix, allocated once (m > 3)
+        self._svd = eigenpy.NoPrecondJacobiSVD(self.m, self.m)
+        self._lu = eigenpy.PartialPivLU(self.m)
 
     # -- coordinates --------------------------------------------------------------------
 
@@ -272,7 +277,7 @@ class OperationalSpaceModel:
         # The common case in Python floats: a float64 6-vector whose sum is finite has finite
         # entries only (NaN and inf propagate). Anything else takes the checked path below,
         # which says what is wrong (a finite sum that overflows lands there too).
-        if type(q) is np.ndarray and q.dtype == _F64 and q.shape == (6,):
+        if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (6,):
             v = q.tolist()
             if math.isfinite(v[0] + v[1] + v[2] + v[3] + v[4] + v[5]) and (
                     not self._planar or (abs(v[0]) <= PLANAR_HELD_TOLERANCE
@@ -296,12 +301,12 @@ class OperationalSpaceModel:
 
     def _select(self, J6: np.ndarray, x: np.ndarray, Einv=None) -> np.ndarray:
         """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns
-        (spatial: ``Einv`` = E^-1(x) if the caller has it)."""
+        (spatial: ``Einv`` = E^-1(x) if the caller has it). ``J6`` is Pinocchio's fresh copy,
+        used up: spatial coordinates turn its angular rows into Euler-angle rates in place."""
         if self._planar:
             return J6.take(self._idx_J)
-        Jx = J6.copy()
-        Jx[3:] = (_euler_rate_matrix_inv(x[3], x[4]) if Einv is None else Einv) @ J6[3:]
-        return Jx
+        J6[3:] = (_euler_rate_matrix_inv(x[3], x[4]) if Einv is None else Einv) @ J6[3:]
+        return J6
 
     def _check_spatial_representation(self, x: np.ndarray):
         if not self._planar and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
@@ -332,8 +337,7 @@ class OperationalSpaceModel:
         Otherwise an Eigen SVD and LU (eigenpy).
         """
         if self.m == 3:
-            rows = J.tolist()
-            (a, b, c), (d, e, f), (g, h, i) = rows
+            a, b, c, d, e, f, g, h, i = J.ravel().tolist()
             if not math.isfinite(a + b + c + d + e + f + g + h + i):
                 raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
             c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g  # cofactors of row 0
@@ -341,18 +345,25 @@ class OperationalSpaceModel:
             if det == 0.0:
                 self._check_condition(math.inf)  # raises: exactly singular
             r = 1.0 / det
-            inv = ((c0 * r, (c * h - b * i) * r, (b * f - c * e) * r),
-                   (c1 * r, (a * i - c * g) * r, (c * d - a * f) * r),
-                   (c2 * r, (b * g - a * h) * r, (a * e - b * d) * r))
-            cond = self._check_condition(
-                math.sqrt(_largest_eigenvalue_gram3(rows) * _largest_eigenvalue_gram3(inv)))
-            return (np.array(inv[0] + inv[1] + inv[2]).reshape(3, 3) if inverse else None), cond
+            inv = (c0 * r, (c * h - b * i) * r, (b * f - c * e) * r,
+                   c1 * r, (a * i - c * g) * r, (c * d - a * f) * r,
+                   c2 * r, (b * g - a * h) * r, (a * e - b * d) * r)
+            cond = self._check_condition(math.sqrt(
+                _largest_eigenvalue_gram3(a, b, c, d, e, f, g, h, i)
+                * _largest_eigenvalue_gram3(*inv)))
+            return (np.array(inv).reshape(3, 3) if inverse else None), cond
         # an SVD of a non-finite matrix returns garbage (NaN and inf propagate into the sum)
         if not math.isfinite(J.ravel().dot(self._ones)) and not np.isfinite(J).all():
             raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
-        sv = eigenpy.NoPrecondJacobiSVD(J).singularValues().tolist()  # descending
+        svd = self._svd
+        svd.compute(J)  # singular values only, descending
+        sv = svd.singularValues().tolist()
         cond = self._check_condition(math.inf if sv[-1] <= 0.0 else sv[0] / sv[-1])
-        return (eigenpy.PartialPivLU(J).inverse() if inverse else None), cond
+        if not inverse:
+            return None, cond
+        lu = self._lu
+        lu.compute(J)
+        return lu.inverse(), cond
 
     def forward(self, q) -> np.ndarray:
         """x(q) (no Jacobian, no singularity check)."""
@@ -402,15 +413,13 @@ class OperationalSpaceModel:
     def evaluate(self, q, qdot=None) -> OpSpaceDynamics:
         """The full operational-space model at q; Jdot qdot and mu too when qdot is given.
 
-        Every term is a quadratic form in the moving joints' rates, pulled back to the task
-        rates by qdot = J^-1 xdot: X -> X' = J^-T X J^-1, in one batched product. The kinetic
-        energy's M gives Lambda (eq. 1). b = C(q, qdot) qdot has the forms B_i[j, k] =
-        C(q, e_k)[i, j] and the drift Jdot qdot the forms D_l[j, k] = dJ(q, e_k)[l, j], so that
-        mu = J^-T b - Lambda xddot_drift = xdot^T S_i xdot (eqs. 2-4) with
-            S_i = sum_a J^-T[i, a] B'_a - sum_l Lambda[i, l] X_l,
-        X_l = D'_l for the position rows (and all rows in planar coordinates), and for the
-        Euler angles' rows X_rot = E^-1 (D'_rot - R), R = Edot rdot as forms in xdot. Pi's
-        column (j, k) is S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
+        The quadratic terms as forms in the moving joints' rates: b = C(q, qdot) qdot has
+        b_i = qdot^T B_i qdot with B_i[j, k] = C(q, e_k)[i, j], and the drift Jdot qdot has
+        (Jdot qdot)_l = qdot^T D_l qdot with D_l[j, k] = dJ(q, e_k)[l, j] (the Euler angles'
+        rows mapped by E^-1). Then mu = J^-T b - Lambda Jdot qdot = qdot^T T_i qdot with
+        T = J^-T B - Lambda D, and with qdot = J^-1 xdot, mu_i = xdot^T S_i xdot with
+        S_i = J^-T T_i J^-1, plus the Euler-rate term of the spatial coordinates. Pi's column
+        (j, k) is S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
         """
         q = self._check_q(q)
         if qdot is not None:
@@ -422,51 +431,51 @@ class OperationalSpaceModel:
             Einv = None
             J = J6.take(self._idx_J)
         else:
-            self._check_spatial_representation(x)
-            Einv = _euler_rate_matrix_inv(x[3], x[4])
+            a, b = x[3], x[4]
+            trig = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+            if abs(trig[2]) < _SPATIAL_EULER_EPS:
+                self._check_spatial_representation(x)  # raises
+            Einv = _euler_rate_matrix_inv_cs(*trig)
             J = self._select(J6, x, Einv)
         Jinv, cond = self._inverse_and_condition(J)
         JinvT = Jinv.T
-        # The joint-space terms: g, and into the buffer the forms are taken from, M / 2 (the
-        # kinetic energy's form; halving is exact) and per moving joint k one Coriolis matrix
-        # C(q, e_k) and the frame's dJ(q, e_k). computeCoriolisMatrix's forward pass leaves the
-        # joint Jacobians' time variation at qdot = e_k in data (the very expressions of
-        # computeJointJacobiansTimeVariation), which the frame's dJ is read from.
-        np.multiply(pin.crba(model, data, q), 0.5, out=self._M_slot)
+        M = pin.crba(model, data, q).take(self._idx_M)  # the moving block, symmetric
         g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
+        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
+        Lambda = JinvT @ M @ Jinv
+        Lambda = Lambda + Lambda.T.copy()  # symmetric to the last bit (a contiguous operand)
+        Lambda *= 0.5
+        p = JinvT @ g
+        # Quadratic terms (eqs. 2-5): per moving joint k one Coriolis matrix C(q, e_k) and the
+        # frame's dJ(q, e_k), into the buffer the forms are taken from. computeCoriolisMatrix's
+        # forward pass leaves the joint Jacobians' time variation at qdot = e_k in data (the
+        # very expressions of computeJointJacobiansTimeVariation), which dJ is read from.
         coriolis, jacobian_dot = pin.computeCoriolisMatrix, pin.getFrameJacobianTimeVariation
         for e_k, C_k, dJ_k in self._quadratic_slots:
             C_k[...] = coriolis(model, data, q, e_k)
             dJ_k[...] = jacobian_dot(model, data, fid, _LWA)
-        # P = J^-T G J^-1, slice by slice: [M / 2, B_0 .. B_n-1, D_0 .. D_n-1]' (the right
-        # factor as one product of the stacked rows).
         n = self.m
-        P = ((JinvT @ self._raw.take(self._idx_G)).reshape((1 + 2 * n) * n, n) @ Jinv).reshape(
-            1 + 2 * n, n, n)
-        # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
-        half_Lambda = P[0]
-        Lambda = half_Lambda + half_Lambda.T  # symmetric to the last bit
-        p = JinvT @ g
-        forms = P.reshape(1 + 2 * n, n * n)  # a view: row s is the form P[s], flattened
+        BD = self._raw.take(self._idx_BD)  # rows: the forms B_0 .. B_n-1, D_0 .. D_n-1
+        B, D = BD[:n], BD[n:]
         if Einv is not None:
-            # The Euler angles' rows: xddot_rot = E^-1 (omegadot - Edot rdot), whose drift has
-            # the forms E^-1 (D'_rot - R) with R = Edot rdot as forms in xdot.
-            R = self._euler_forms
-            R.put(self._euler_put, _euler_rate_pair_sums(x[3], x[4]))
-            rot = forms[-3:]
-            np.matmul(Einv, rot - R, out=rot)
-        # S (eqs. 2-4) and Pi's columns from it by eq. 5's pairs.
-        S = JinvT @ forms[1:1 + n] - Lambda @ forms[1 + n:]
+            D[3:] = Einv @ D[3:]  # rates of the Euler angles
+        # T = J^-T B - Lambda D, S_i = J^-T T_i J^-1 (the right factor as one product of the
+        # stacked rows), and Pi's columns from S by eq. 5's pairs.
+        T = (JinvT @ B - Lambda @ D).reshape(n, n, n)
+        S = ((JinvT @ T).reshape(n * n, n) @ Jinv).reshape(n, n * n)
         Pi = S @ self._pair_map
+        if Einv is not None:
+            # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
+            # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
+            R = self._euler_pairs
+            R.put(self._euler_put, _euler_rate_pair_sums(*trig))
+            Pi += (Lambda[:, 3:] @ Einv) @ R
         mu = None
-        Jdot_qdot = np.zeros(n)
+        Jdot_qdot = self._no_drift
         if qdot is not None:
             qa = qdot.take(self.active)
-            D = self._raw.take(self._idx_D)  # D[l, j * n + k] = dJ(q, e_k)[r_l, a_j]
-            xdot = J @ qa
-            if Einv is not None:
-                D[3:] = Einv @ D[3:]  # rates of the Euler angles
             Jdot_qdot = D @ np.outer(qa, qa).ravel()
+            xdot = J @ qa
             if Einv is not None:
                 Jdot_qdot[3:] -= Einv @ _euler_rate_matrix_dot_times(x[3], x[4], xdot[3:])
             mu = Pi @ velocity_products(xdot)
