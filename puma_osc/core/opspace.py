@@ -27,10 +27,12 @@ Coordinates (``coords``):
 
 mu and Pi come from the joint-space dynamics, exactly: with qdot = J^-1 xdot,
     mu(xdot) = J^-T b(q, qdot) - Lambda (Jdot qdot)(xdot),   b = C(q, qdot) qdot,
-a quadratic form in xdot, whose coefficients (the columns of Pi in the order of eq. 5) are
-recovered by polarisation: pi_i,jj = mu_i(e_j) and 2 pi_i,jk = mu_i(e_j + e_k) - mu_i(e_j) -
-mu_i(e_k). test/test_opspace.py checks them against the Christoffel symbols of eq. (3) taken by
-finite differences of Lambda along x.
+a quadratic form in xdot, whose coefficients are the columns of Pi in the order of eq. 5.
+``evaluate`` builds it from quadratic forms in qdot (one Coriolis matrix and one Jacobian time
+variation per moving joint give b and Jdot qdot), pulled back to xdot by qdot = J^-1 xdot.
+test/test_opspace.py checks Pi against the Christoffel symbols of eq. (3) taken by finite
+differences of Lambda along x, and mu against an independent route (RNEA and the frame's
+classical acceleration, ``mu_direct``).
 
 Singular configurations: ``evaluate`` and ``kinematics`` compute cond(J) (2-norm). When J is not
 finite or cond(J) > ``cond_max`` they raise ``SingularConfigurationError`` carrying the condition
@@ -39,6 +41,7 @@ number; nothing returns inf or NaN. The nodes use lower thresholds to slow down 
 
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import eigenpy
 import numpy as np
@@ -52,6 +55,8 @@ DEFAULT_COND_MAX = 1.0e4
 # Planar coordinates need the held joints 1 and 4 at zero (the plane of motion is then x-z).
 PLANAR_HELD_TOLERANCE = 1e-6  # [rad]
 _SPATIAL_EULER_EPS = 1e-9
+_F64 = np.dtype(np.float64)
+_LWA = pin.LOCAL_WORLD_ALIGNED
 
 
 _TRIU = {m: np.triu_indices(m) for m in range(1, 7)}
@@ -86,19 +91,19 @@ class Kinematics:
     condition_number: float
 
 
-@dataclass(frozen=True)
-class OpSpaceDynamics:
+class OpSpaceDynamics(NamedTuple):
     """The operational-space model at one configuration.
 
     Units: x [m, m, rad] (planar) or [m, m, m, rad, rad, rad] (spatial); Lambda [kg] / [kg m] /
-    [kg m^2] by block; p [N] or [N m]; Pi such that Pi v(xdot) is a force like p.
+    [kg m^2] by block; p [N] or [N m]; Pi such that Pi v(xdot) is a force like p. (An immutable
+    record; a NamedTuple because a frozen dataclass costs ~0.15 us per field to build.)
     """
 
     coords: str
     q: np.ndarray
     x: np.ndarray
     J: np.ndarray
-    Jdot_qdot: np.ndarray
+    Jdot_qdot: np.ndarray  # zeros, read-only, when no qdot was given
     Lambda: np.ndarray
     Pi: np.ndarray
     p: np.ndarray
@@ -122,12 +127,14 @@ def _euler_rate_matrix(a: float, b: float) -> np.ndarray:
 
 def _euler_rate_matrix_inv(a: float, b: float) -> np.ndarray:
     """E^-1(a, b) in closed form (det E = -cos b)."""
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    return np.array([
-        [sa * sb / cb, 1.0, ca * sb / cb],
-        [ca, 0.0, -sa],
-        [sa / cb, 0.0, ca / cb],
-    ])
+    return _euler_rate_matrix_inv_cs(math.cos(a), math.sin(a), math.cos(b), math.sin(b))
+
+
+def _euler_rate_matrix_inv_cs(ca: float, sa: float, cb: float, sb: float) -> np.ndarray:
+    """E^-1 from the cosines and sines of a and b."""
+    return np.array((sa * sb / cb, 1.0, ca * sb / cb,
+                     ca, 0.0, -sa,
+                     sa / cb, 0.0, ca / cb)).reshape(3, 3)
 
 
 def _euler_rate_matrix_dot_times(a: float, b: float, rdot: np.ndarray) -> np.ndarray:
@@ -139,13 +146,18 @@ def _euler_rate_matrix_dot_times(a: float, b: float, rdot: np.ndarray) -> np.nda
     return (ad * dE_da + bd * dE_db) @ rdot
 
 
-def _euler_rate_matrix_partials(a: float, b: float) -> np.ndarray:
-    """Q[l, i, j] = d E[l, j] / d r_i for r = (a, b, c) (E does not depend on c)."""
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    Q = np.zeros((3, 3, 3))
-    Q[:, 0, :] = [[0.0, -sa, ca * cb], [0.0, 0.0, 0.0], [0.0, -ca, -sa * cb]]
-    Q[:, 1, :] = [[0.0, 0.0, -sa * sb], [0.0, 0.0, -cb], [0.0, 0.0, -ca * sb]]
-    return Q
+def _euler_rate_pair_sums(ca: float, sa: float, cb: float, sb: float) -> list:
+    """Edot rdot as a quadratic form in rdot, by pairs: with Q[l, i, j] = d E[l, j] / d r_i
+    (r = (a, b, c); E does not depend on c), the coefficients Q[l, i, j] + Q[l, j, i] of
+    rdot_i rdot_j for the pairs (i, j) = (a, b), (a, c), (b, c), row l by row l (the
+    diagonal ones, Q[l, i, i], are zero):
+        dE/da = [[0, -sa, ca cb], [0, 0, 0], [0, -ca, -sa cb]],
+        dE/db = [[0, 0, -sa sb], [0, 0, -cb], [0, 0, -ca sb]]
+    (from the cosines and sines of a and b).
+    """
+    return [-sa, ca * cb, -sa * sb,
+            0.0, 0.0, -cb,
+            -ca, -sa * cb, -ca * sb]
 
 
 def euler_yxz_to_matrix(r) -> np.ndarray:
@@ -159,14 +171,14 @@ def euler_yxz_to_matrix(r) -> np.ndarray:
     return Ry @ Rx @ Rz
 
 
-def _largest_eigenvalue_gram3(A) -> float:
-    """Largest eigenvalue of A^T A for a 3x3 A given as rows (= |A|_2^2), in closed form.
+def _largest_eigenvalue_gram3(a, b, c, d, e, f, g, h, i) -> float:
+    """Largest eigenvalue of A^T A for the 3x3 A = [[a, b, c], [d, e, f], [g, h, i]]
+    (= |A|_2^2), in closed form.
 
     Symmetric S = A^T A: lambda_max = q + 2 p cos(phi) with q = tr(S) / 3,
     p^2 = (|S - q I|_F^2) / 6, phi = acos(det((S - q I) / p) / 2) / 3 (the trigonometric
     solution of the characteristic cubic).
     """
-    (a, b, c), (d, e, f), (g, h, i) = A
     s00, s11, s22 = a * a + d * d + g * g, b * b + e * e + h * h, c * c + f * f + i * i
     s01, s02, s12 = a * b + d * e + g * h, a * c + d * f + g * i, b * c + e * f + h * i
     q = (s00 + s11 + s22) / 3.0
@@ -200,8 +212,10 @@ class OperationalSpaceModel:
         if not (cond_max > 1.0):
             raise InvalidInputError(f'cond_max: expected a number > 1, got {cond_max}')
         self.coords = coords
+        self._planar = coords == 'planar'
         self.model = model
         self.data = model.createData()
+        self._oMf = self.data.oMf  # the placements' vector (a live view; one lookup saved)
         self.model_no_gravity = model.copy()
         self.model_no_gravity.gravity.setZero()
         self.data_no_gravity = self.model_no_gravity.createData()
@@ -220,13 +234,6 @@ class OperationalSpaceModel:
         for col, (j, k) in enumerate(self._pairs):
             self._pair_map[j * self.m + k, col] = 1.0
             self._pair_map[k * self.m + j, col] = 1.0
-        if coords == 'spatial':
-            # the rotational block's pairs: Pi columns of (3 + a, 3 + b)
-            self._rot_pairs = np.zeros((9, npairs))
-            for col, (j, k) in enumerate(self._pairs):
-                if j >= 3 and k >= 3:
-                    self._rot_pairs[(j - 3) * 3 + (k - 3), col] = 1.0
-                    self._rot_pairs[(k - 3) * 3 + (j - 3), col] = 1.0
         self._zero6 = np.zeros(6)
         # Flat indices for ndarray.take (one call each, no fancy-index temporaries):
         # the task rows and moving columns of the 6x6 frame Jacobian,
@@ -236,19 +243,46 @@ class OperationalSpaceModel:
         lo, hi = np.minimum.outer(self.active, self.active), np.maximum.outer(self.active,
                                                                                self.active)
         self._idx_M = lo * 6 + hi
-        # and, in a buffer raw[0, k] = C(q, e_k), raw[1, k] = dJ(q, e_k) (6x6 each), the
-        # tensors B[i, j * n + k] = C(q, e_k)[a_i, a_j] and D[l, j * n + k] = dJ(q, e_k)[r_l, a_j]
-        # (a: moving joints, r: task rows).
+        # A buffer of 6x6 blocks, raw[k] = C(q, e_k) and raw[n + k] = dJ(q, e_k), and the
+        # quadratic forms in the moving joints' rates that evaluate() takes from it in one
+        # piece, one form per row (a: moving joints, r: task rows):
+        #   BD[i, j * n + k] = C(q, e_k)[a_i, a_j]        (b_i = qdot^T B_i qdot)
+        #   BD[n + l, j * n + k] = dJ(q, e_k)[r_l, a_j]   ((Jdot qdot)_l = qdot^T D_l qdot)
         n = self.m
-        self._raw = np.zeros((2, n, 6, 6))
-        i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
-        self._idx_B = (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n)
+        self._raw = np.zeros((2 * n, 6, 6))
         rows = np.array(self._task_rows)
-        self._idx_D = (n * 36 + k * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)
+        i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
+        self._idx_BD = np.concatenate([
+            (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n),
+            ((n + k) * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)])
+        # per moving joint k: (e_k, the buffer's C(q, e_k), the buffer's dJ(q, e_k))
+        self._quadratic_slots = [(e_k, self._raw[k], self._raw[n + k])
+                                 for k, e_k in enumerate(self._units)]
+        if coords == 'spatial':
+            # the Euler-rate term's pairs, Pi columns of (3 + a, 3 + b), a < b: where the pair
+            # sums of _euler_rate_pair_sums go in a 3 x (number of pairs) matrix
+            cols = [self._pairs.index((3 + a, 3 + b)) for a, b in ((0, 1), (0, 2), (1, 2))]
+            self._euler_pairs = np.zeros((3, npairs))
+            self._euler_put = np.array([l * npairs + c for l in range(3) for c in cols])
+        self._ones = np.ones(self.m * self.m)
+        self._no_drift = np.zeros(self.m)  # Jdot qdot without qdot (shared, read-only)
+        self._no_drift.flags.writeable = False
+        # Eigen's decompositions of an m x m matrix, allocated once (m > 3)
+        self._svd = eigenpy.NoPrecondJacobiSVD(self.m, self.m)
+        self._lu = eigenpy.PartialPivLU(self.m)
 
     # -- coordinates --------------------------------------------------------------------
 
     def _check_q(self, q) -> np.ndarray:
+        # The common case in Python floats: a float64 6-vector whose sum is finite has finite
+        # entries only (NaN and inf propagate). Anything else takes the checked path below,
+        # which says what is wrong (a finite sum that overflows lands there too).
+        if type(q) is np.ndarray and q.dtype is _F64 and q.shape == (6,):
+            v = q.tolist()
+            if math.isfinite(v[0] + v[1] + v[2] + v[3] + v[4] + v[5]) and (
+                    not self._planar or (abs(v[0]) <= PLANAR_HELD_TOLERANCE
+                                         and abs(v[3]) <= PLANAR_HELD_TOLERANCE)):
+                return q
         q = check_vector('q', q, 6, 'rad')
         if self.coords == 'planar' and (abs(q[0]) > PLANAR_HELD_TOLERANCE
                                         or abs(q[3]) > PLANAR_HELD_TOLERANCE):
@@ -258,21 +292,24 @@ class OperationalSpaceModel:
         return q
 
     def _x_from_placement(self, oMf: pin.SE3) -> np.ndarray:
-        if self.coords == 'planar':
-            h = oMf.homogeneous.ravel().tolist()  # row-major 4x4: R[0, 2] = h[2], R[2, 2] = h[10]
+        h = oMf.homogeneous.ravel().tolist()  # row-major 4x4: R[i, j] = h[4 i + j], t = h[3::4]
+        if self._planar:
             return np.array([h[3], h[11], math.atan2(h[2], h[10])])
-        return np.concatenate([oMf.translation, euler_yxz(oMf.rotation)])
+        # euler_yxz of R, in floats
+        return np.array([h[3], h[7], h[11], math.atan2(h[2], h[10]),
+                         math.atan2(-h[6], math.hypot(h[2], h[10])), math.atan2(h[4], h[5])])
 
-    def _select(self, J6: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns."""
-        if self.coords == 'planar':
+    def _select(self, J6: np.ndarray, x: np.ndarray, Einv=None) -> np.ndarray:
+        """Rows of the 6xn world-aligned frame Jacobian that give xdot, active columns
+        (spatial: ``Einv`` = E^-1(x) if the caller has it). ``J6`` is Pinocchio's fresh copy,
+        used up: spatial coordinates turn its angular rows into Euler-angle rates in place."""
+        if self._planar:
             return J6.take(self._idx_J)
-        Jx = J6.copy()
-        Jx[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ J6[3:]
-        return Jx
+        J6[3:] = (_euler_rate_matrix_inv(x[3], x[4]) if Einv is None else Einv) @ J6[3:]
+        return J6
 
     def _check_spatial_representation(self, x: np.ndarray):
-        if self.coords == 'spatial' and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
+        if not self._planar and abs(math.cos(x[4])) < _SPATIAL_EULER_EPS:
             raise SingularConfigurationError(
                 'spatial coordinates: the Euler angle b is at +-90 deg (tool z axis along the '
                 'base y axis), where the y-x-z Euler representation is singular', math.inf)
@@ -300,8 +337,7 @@ class OperationalSpaceModel:
         Otherwise an Eigen SVD and LU (eigenpy).
         """
         if self.m == 3:
-            rows = J.tolist()
-            (a, b, c), (d, e, f), (g, h, i) = rows
+            a, b, c, d, e, f, g, h, i = J.ravel().tolist()
             if not math.isfinite(a + b + c + d + e + f + g + h + i):
                 raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
             c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g  # cofactors of row 0
@@ -309,29 +345,37 @@ class OperationalSpaceModel:
             if det == 0.0:
                 self._check_condition(math.inf)  # raises: exactly singular
             r = 1.0 / det
-            inv = ((c0 * r, (c * h - b * i) * r, (b * f - c * e) * r),
-                   (c1 * r, (a * i - c * g) * r, (c * d - a * f) * r),
-                   (c2 * r, (b * g - a * h) * r, (a * e - b * d) * r))
-            cond = self._check_condition(
-                math.sqrt(_largest_eigenvalue_gram3(rows) * _largest_eigenvalue_gram3(inv)))
-            return (np.array(inv) if inverse else None), cond
-        if not math.isfinite(J.sum()):  # an SVD of a non-finite matrix returns garbage
+            inv = (c0 * r, (c * h - b * i) * r, (b * f - c * e) * r,
+                   c1 * r, (a * i - c * g) * r, (c * d - a * f) * r,
+                   c2 * r, (b * g - a * h) * r, (a * e - b * d) * r)
+            cond = self._check_condition(math.sqrt(
+                _largest_eigenvalue_gram3(a, b, c, d, e, f, g, h, i)
+                * _largest_eigenvalue_gram3(*inv)))
+            return (np.array(inv).reshape(3, 3) if inverse else None), cond
+        # an SVD of a non-finite matrix returns garbage (NaN and inf propagate into the sum)
+        if not math.isfinite(J.ravel().dot(self._ones)) and not np.isfinite(J).all():
             raise SingularConfigurationError('the task Jacobian is not finite', math.inf)
-        sv = eigenpy.NoPrecondJacobiSVD(J).singularValues().tolist()  # descending
+        svd = self._svd
+        svd.compute(J)  # singular values only, descending
+        sv = svd.singularValues().tolist()
         cond = self._check_condition(math.inf if sv[-1] <= 0.0 else sv[0] / sv[-1])
-        return (eigenpy.PartialPivLU(J).inverse() if inverse else None), cond
+        if not inverse:
+            return None, cond
+        lu = self._lu
+        lu.compute(J)
+        return lu.inverse(), cond
 
     def forward(self, q) -> np.ndarray:
         """x(q) (no Jacobian, no singularity check)."""
         q = self._check_q(q)
         pin.framesForwardKinematics(self.model, self.data, q)
-        return self._x_from_placement(self.data.oMf[self.frame_id])
+        return self._x_from_placement(self._oMf[self.frame_id])
 
     def tool_position(self, q) -> np.ndarray:
         """Position of the task point in base_link (3,) [m] (no singularity check)."""
         q = self._check_q(q)
         pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.frame_id].translation.copy()
+        return self._oMf[self.frame_id].translation.copy()
 
     def kinematics(self, q, qdot) -> Kinematics:
         """x, xdot = J qdot and J at a joint state (held joints' rates are ignored)."""
@@ -339,7 +383,7 @@ class OperationalSpaceModel:
         qdot = check_vector('qdot', qdot, 6, 'rad/s')
         J6 = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
                                       pin.LOCAL_WORLD_ALIGNED)
-        x = self._x_from_placement(self.data.oMf[self.frame_id])
+        x = self._x_from_placement(self._oMf[self.frame_id])
         self._check_spatial_representation(x)
         J = self._select(J6, x)
         cond = self._condition(J)
@@ -369,66 +413,73 @@ class OperationalSpaceModel:
     def evaluate(self, q, qdot=None) -> OpSpaceDynamics:
         """The full operational-space model at q; Jdot qdot and mu too when qdot is given.
 
-        Quadratic terms as tensors over the n moving joints: B[i, j, k] = C(q, e_k)[i, j] (so
-        b = C(q, qdot) qdot = B qdot qdot) and D[l, j, k] = dJ(q, e_k)[l, j] (so Jdot qdot =
-        D qdot qdot); with qdot = J^-1 xdot, mu = S xdot xdot, S_i = J^-T (J^-T B - Lambda D)_i
-        J^-1, plus the Euler-rate term of the spatial coordinates. Pi's column (j, k) is
-        S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
+        The quadratic terms as forms in the moving joints' rates: b = C(q, qdot) qdot has
+        b_i = qdot^T B_i qdot with B_i[j, k] = C(q, e_k)[i, j], and the drift Jdot qdot has
+        (Jdot qdot)_l = qdot^T D_l qdot with D_l[j, k] = dJ(q, e_k)[l, j] (the Euler angles'
+        rows mapped by E^-1). Then mu = J^-T b - Lambda Jdot qdot = qdot^T T_i qdot with
+        T = J^-T B - Lambda D, and with qdot = J^-1 xdot, mu_i = xdot^T S_i xdot with
+        S_i = J^-T T_i J^-1, plus the Euler-rate term of the spatial coordinates. Pi's column
+        (j, k) is S_i,jj for j = k and S_i,jk + S_i,kj for j < k (eq. 5).
         """
         q = self._check_q(q)
         if qdot is not None:
             qdot = check_vector('qdot', qdot, 6, 'rad/s')
         model, data, fid = self.model, self.data, self.frame_id
-        J6 = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-        x = self._x_from_placement(data.oMf[fid])
-        self._check_spatial_representation(x)
-        J = self._select(J6, x)
+        J6 = pin.computeFrameJacobian(model, data, q, fid, _LWA)
+        x = self._x_from_placement(self._oMf[fid])
+        if self._planar:
+            Einv = None
+            J = J6.take(self._idx_J)
+        else:
+            a, b = x[3], x[4]
+            trig = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+            if abs(trig[2]) < _SPATIAL_EULER_EPS:
+                self._check_spatial_representation(x)  # raises
+            Einv = _euler_rate_matrix_inv_cs(*trig)
+            J = self._select(J6, x, Einv)
         Jinv, cond = self._inverse_and_condition(J)
         JinvT = Jinv.T
         M = pin.crba(model, data, q).take(self._idx_M)  # the moving block, symmetric
         g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
         # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
         Lambda = JinvT @ M @ Jinv
-        Lambda += Lambda.T
+        Lambda = Lambda + Lambda.T.copy()  # symmetric to the last bit (a contiguous operand)
         Lambda *= 0.5
         p = JinvT @ g
-        # Quadratic terms (eqs. 2-5): one Coriolis matrix and one Jacobian derivative per
-        # moving joint k, into the buffer that B and D are taken from.
+        # Quadratic terms (eqs. 2-5): per moving joint k one Coriolis matrix C(q, e_k) and the
+        # frame's dJ(q, e_k), into the buffer the forms are taken from. computeCoriolisMatrix's
+        # forward pass leaves the joint Jacobians' time variation at qdot = e_k in data (the
+        # very expressions of computeJointJacobiansTimeVariation), which dJ is read from.
+        coriolis, jacobian_dot = pin.computeCoriolisMatrix, pin.getFrameJacobianTimeVariation
+        for e_k, C_k, dJ_k in self._quadratic_slots:
+            C_k[...] = coriolis(model, data, q, e_k)
+            dJ_k[...] = jacobian_dot(model, data, fid, _LWA)
         n = self.m
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        raw = self._raw
-        for k, e_k in enumerate(self._units):
-            raw[0, k] = pin.computeCoriolisMatrix(model, data, q, e_k)
-            pin.computeJointJacobiansTimeVariation(model, data, q, e_k)
-            raw[1, k] = pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
-        B = raw.take(self._idx_B)  # B[i, j * n + k] = C(q, e_k)[i, j]
-        D = raw.take(self._idx_D)  # D[l, j * n + k] = dJ(q, e_k)[l, j]
-        if self.coords == 'spatial':
-            D[3:] = _euler_rate_matrix_inv(x[3], x[4]) @ D[3:]  # rates of the Euler angles
-        # mu_i = qdot^T T_i qdot with T = J^-T B - Lambda D, and qdot = J^-1 xdot, so
-        # mu_i = xdot^T S_i xdot with S_i = J^-T T_i J^-1 (one batched product over i), and
-        # Pi's column (a, b) is S_i,aa for a = b and S_i,ab + S_i,ba for a < b (eq. 5).
+        BD = self._raw.take(self._idx_BD)  # rows: the forms B_0 .. B_n-1, D_0 .. D_n-1
+        B, D = BD[:n], BD[n:]
+        if Einv is not None:
+            D[3:] = Einv @ D[3:]  # rates of the Euler angles
+        # T = J^-T B - Lambda D, S_i = J^-T T_i J^-1 (the right factor as one product of the
+        # stacked rows), and Pi's columns from S by eq. 5's pairs.
         T = (JinvT @ B - Lambda @ D).reshape(n, n, n)
-        Pi = (JinvT @ T @ Jinv).reshape(n, n * n) @ self._pair_map
-        if self.coords == 'spatial':
+        S = ((JinvT @ T).reshape(n * n, n) @ Jinv).reshape(n, n * n)
+        Pi = S @ self._pair_map
+        if Einv is not None:
             # xddot_rot = E^-1 (omegadot - Edot rdot): the -E^-1 Edot rdot part of the drift,
             # quadratic in rdot = xdot[3:], enters mu with the sign of -Lambda drift.
-            Einv = _euler_rate_matrix_inv(x[3], x[4])
-            Q = _euler_rate_matrix_partials(x[3], x[4])  # Q[l, a, b] = dE/dr_a [l, b]
-            Pi += (Lambda[:, 3:] @ Einv) @ (Q.reshape(3, 9) @ self._rot_pairs)
+            R = self._euler_pairs
+            R.put(self._euler_put, _euler_rate_pair_sums(*trig))
+            Pi += (Lambda[:, 3:] @ Einv) @ R
         mu = None
-        Jdot_qdot = np.zeros(n)
+        Jdot_qdot = self._no_drift
         if qdot is not None:
             qa = qdot.take(self.active)
             Jdot_qdot = D @ np.outer(qa, qa).ravel()
-            Einv = None
             xdot = J @ qa
-            if self.coords == 'spatial':
-                Einv = _euler_rate_matrix_inv(x[3], x[4])
+            if Einv is not None:
                 Jdot_qdot[3:] -= Einv @ _euler_rate_matrix_dot_times(x[3], x[4], xdot[3:])
             mu = Pi @ velocity_products(xdot)
-        return OpSpaceDynamics(coords=self.coords, q=q, x=x, J=J, Jdot_qdot=Jdot_qdot,
-                               Lambda=Lambda, Pi=Pi, p=p, mu=mu, condition_number=cond)
+        return OpSpaceDynamics(self.coords, q, x, J, Jdot_qdot, Lambda, Pi, p, mu, cond)
 
     def mu_direct(self, q, qdot) -> np.ndarray:
         """mu from the joint-space dynamics, J^-T b - Lambda Jdot qdot (independent of Pi)."""
