@@ -141,6 +141,48 @@ def counted_publisher(node, msg_type, topic: str, qos_profile) -> CountedPublish
     return pub
 
 
+MATCHED_PREFIX = 'publisher matched '
+"""Start of the line a node logs when the number of subscriptions one of its counted
+publishers has matched changes: ``publisher matched /topic, subscriptions: n``."""
+MATCH_POLL_S = 0.05
+"""[s] how often a node looks at its publishers' matched subscriptions."""
+
+
+def matched_lines(text: str) -> dict:
+    """``{topic: subscriptions}`` from the last ``publisher matched`` line per topic of a
+    node's log text."""
+    out = {}
+    for line in text.splitlines():
+        at = line.find(MATCHED_PREFIX)
+        if at < 0:
+            continue
+        topic, _, rest = line[at + len(MATCHED_PREFIX):].partition(', subscriptions: ')
+        try:
+            out[topic] = int(rest.split()[0])
+        except (ValueError, IndexError):
+            continue
+    return out
+
+
+def report_matches(node):
+    """Log when a counted publisher's matched subscriptions change (the writer's side of
+    discovery: a sample reaches a subscription only once the writer has matched it, which can
+    be later than the subscription matched the writer)."""
+    counted = node.__dict__.get('_puma_osc_counted', {})
+    if not counted:
+        return
+    last = {}
+
+    def poll():
+        for topic, pub in counted.items():
+            n = pub.publisher.get_subscription_count()
+            if n != last.get(topic):
+                last[topic] = n
+                node.get_logger().info(f'{MATCHED_PREFIX}{topic}, subscriptions: {n}')
+    poll()
+    node.create_timer(MATCH_POLL_S, poll)
+
+
 def published_counts(node) -> dict:
     """``{topic: messages published}`` of the node's counted publishers."""
     return {t: p.count for t, p in sorted(node.__dict__.get('_puma_osc_counted', {}).items())}
@@ -253,6 +295,7 @@ def run(node_class, args=None, executor_class=None) -> int:
     code = 0
     try:
         node = node_class()
+        report_matches(node)
         executor = (executor_class or SingleThreadedExecutor)()
         executor.add_node(node)
         start = getattr(node, 'on_start', None)

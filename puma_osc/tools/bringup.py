@@ -76,7 +76,7 @@ import time
 
 import yaml
 
-from puma_osc.nodes.common import parse_published_lines
+from puma_osc.nodes.common import matched_lines, parse_published_lines
 from puma_osc.paths import (
     DDS_PROFILE_VARIABLES,
     ExecutableNotFound,
@@ -311,6 +311,35 @@ def _wait_recorder_matched(procs: dict, topics, spin=None):
         raise BringupError(f'{err}; its last lines:\n{procs["record"].tail()}') from None
 
 
+WRITER_MATCHES = {
+    ('servo', '/joint_torques'): 2,  # the sim, the recorder
+    ('servo', '/osc/state'): 2,  # the recorder, bringup
+    ('servo', '/osc/goal_status'): 2,  # the recorder, bringup
+    ('parameter', '/osc/dynamics'): 2,  # the servo, the recorder
+    ('sim', '/sim/stats'): 1,  # the recorder
+    ('sim', '/robot_description'): 1,  # the recorder
+}
+"""(node, topic) -> the subscriptions its publisher must have matched before the sim's first
+joint state. The recorder matching a writer is one side of discovery; the writer sends to a
+subscription only once it has matched it too, which can come later (seen: the servo's first
+torques and states missing from a real-time bag when all four nodes started together)."""
+LOCKSTEP_WRITER_MATCHES = {('sim', '/clock'): 2}  # the recorder's reader and its time source
+
+
+def _wait_writers_matched(procs: dict, mode: str, spin=None):
+    want = {**WRITER_MATCHES, **(LOCKSTEP_WRITER_MATCHES if mode == 'lockstep' else {})}
+
+    def missing():
+        have = {n: matched_lines(procs[n].text()) for n in {n for n, _ in want}}
+        return {f'{n} {t}': f'{have[n].get(t, 0)} of {k}' for (n, t), k in want.items()
+                if have[n].get(t, 0) < k}
+    try:
+        _wait(lambda: not missing(), MATCH_TIMEOUT_S,
+              "the nodes' publishers did not match their subscriptions", procs, spin)
+    except BringupError as err:
+        raise BringupError(f'{err}: matched {missing()}') from None
+
+
 class _Client:
     """bringup's own node: the goal client, and the probe that opens the sim's start gate."""
 
@@ -443,6 +472,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
             client.subscriber_nodes('/joint_states')), START_TIMEOUT_S,
             "bringup's graph did not show the /joint_states subscriptions of parameter, "
             'servo and record', procs, client.spin)
+        _wait_writers_matched(procs, mode, client.spin)
         client.open_probe()
         _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
               f"the sim's start gate did not open (start_subscribers {GATE_SUBSCRIBERS})", procs,
