@@ -19,6 +19,8 @@ servo:
     goal_path_samples: 12          # [-] points of a goal's straight path checked by IK
     lockstep_state_timeout_s: 2.0  # [s] wall: lockstep, say so when joint states stop
     lockstep_start_on_goal: false  # lockstep: answer no tick before the first goal (bringup: on)
+    dynamics_source: /parameter    # command authority: the node whose /osc/dynamics count (fully
+                                   #   qualified); another publisher on the topic = hold
     # --- Table 1 ---
     lam: 35.0                      # lambda [1/s]                      Table 1: 35.0
     v_max: 0.381                   # V_max [m/s]                       Table 1: 15.0 in/s

@@ -24,3 +24,5 @@ sim:
     reject_log_period_s: 1.0      # at most one log line per rejection reason per .. [s]
     start_subscribers: 0          # start gate: first publish once /joint_states has .. matched
                                   #   subscriptions (bringup: its recorder and nodes) [-]; 0 = off
+    commander: /servo             # command authority: the node whose /joint_torques count (fully
+                                  #   qualified); another publisher on the topic = brakes on

@@ -105,8 +105,8 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
 
     print(f'== realtime mode, 1 kHz physics and /joint_states, ~{seconds:g} s')
     log_path = tmp / 'sim_realtime.log'
-    proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'report_period_s:=1.0'], env,
-                           log_path)
+    proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'report_period_s:=1.0',
+                       '-p', 'commander:=/bench_realtime_client'], env, log_path)
     graph = _Graph(domain_id, 'bench_realtime_client')
     model = build_model()
     data = model.createData()
@@ -157,7 +157,8 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
 
     print(f'== lockstep mode, {label} (control period 10 ms = 10 physics steps), ~{seconds:g} s')
     log_path = tmp / f'sim_lockstep_{len(params)}.log'
-    args = ['-p', 'clock_mode:=lockstep', '-p', 'report_period_s:=1.0']
+    args = ['-p', 'clock_mode:=lockstep', '-p', 'report_period_s:=1.0',
+            '-p', 'commander:=/bench_lockstep_responder']
     for p in params:
         args += ['-p', p]
     proc = _start_sim(args, env, log_path)

@@ -39,6 +39,13 @@ both directions. N = 0 (the default) publishes at once.
 Safety: the brakes hold every joint at start, after ``~/reset`` and when no valid command came
 for ``command_timeout_s`` (wall time in realtime, sim time in lockstep); the next valid command
 releases them. Invalid commands are rejected, counted and logged (throttled per reason).
+
+Command authority (``puma_osc.nodes.authority``): commands count only while the node named by
+``commander`` (fully qualified, default ``/servo``) is the one publisher of ``/joint_torques``
+that the graph reports. While any other publisher is on the topic (another name, or a second
+node with the commander's name) the sim refuses every command and holds the brakes, logs each
+intruder's name once, and takes commands again when the intruder has left (the next valid
+command releases the brakes).
 """
 
 from dataclasses import dataclass
@@ -58,9 +65,11 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from puma_osc.core import robot
+from puma_osc.core.authority import check_node_name
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
+from puma_osc.nodes.authority import TopicGuard
 from puma_osc.nodes.common import counted_publisher, run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
@@ -111,6 +120,10 @@ PARAMETERS = {
     'start_subscribers': (0, 'start gate: hold the first /joint_states and /clock publication '
                              '(and the realtime physics) until /joint_states has at least this '
                              'many matched subscriptions [-]; 0 = publish at once'),
+    'commander': ('/servo', 'command authority: fully qualified name of the node whose '
+                            '/joint_torques the sim obeys [-]; while any other publisher (or a '
+                            'second one of that name) is on /joint_torques every command is '
+                            'refused and the brakes are on'),
 }
 
 GATE_CHECK_PERIOD_S = 0.005  # [s] wall, how often a closed start gate looks at the graph
@@ -133,6 +146,7 @@ class SimConfig:
     report_period_s: float
     reject_log_period_s: float
     start_subscribers: int = 0
+    commander: str = '/servo'
 
     @property
     def lockstep(self) -> bool:
@@ -204,6 +218,10 @@ def make_config(p: dict) -> SimConfig:
     gate = p['start_subscribers']
     if isinstance(gate, bool) or not isinstance(gate, int) or gate < 0:
         raise ConfigError(f'start_subscribers: expected an integer >= 0, got {gate!r}')
+    try:
+        commander = check_node_name('commander', p['commander'])
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     catch_up = _positive('max_catch_up_s', p['max_catch_up_s'])
     if catch_up < dt:
         raise ConfigError(f'max_catch_up_s: expected at least one physics step ({dt} s)')
@@ -216,7 +234,7 @@ def make_config(p: dict) -> SimConfig:
         max_catch_up_s=catch_up,
         report_period_s=_positive('report_period_s', p['report_period_s']),
         reject_log_period_s=_positive('reject_log_period_s', p['reject_log_period_s']),
-        start_subscribers=gate)
+        start_subscribers=gate, commander=commander)
 
 
 def _stamp(ns: int) -> Time:
@@ -251,8 +269,11 @@ class SimNode(Node):
             self._description_pub.publish(String(data=f.read()))
         self._clock_pub = (counted_publisher(self, Clock, '/clock', qos.CLOCK)
                            if self.cfg.lockstep else None)
-        self.create_subscription(JointState, '/joint_torques', self._on_command,
-                                 qos.JOINT_TORQUES)
+        self._authority = TopicGuard(self, '/joint_torques', self.cfg.commander,
+                                     self._on_authority)
+        self._authority.attach(self.create_subscription(
+            JointState, '/joint_torques', self._on_command, qos.JOINT_TORQUES,
+            event_callbacks=self._authority.event_callbacks))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_startup()
 
@@ -279,6 +300,7 @@ class SimNode(Node):
             self._last_stamp_ns = None
             self._min_stamp_ns = 0
             self._reset_request = None  # threading.Event while a reset is pending
+            self._intruder_brake = False  # command authority: brakes on at the next step
             self._stop = threading.Event()
             self._steps = 0
             self._late = 0
@@ -356,6 +378,8 @@ class SimNode(Node):
             self.get_logger().warning(line)
 
     def _on_command(self, msg: JointState):
+        if not self._authority.allowed():
+            return  # command authority: not from the commander alone (counted by the guard)
         # No message may kill the node: everything that goes wrong is a rejection.
         try:
             tau = torques_from_command(msg.name, msg.effort)
@@ -388,6 +412,26 @@ class SimNode(Node):
             f'{self.cfg.command_timeout_s:g} s, {"sim" if self.cfg.lockstep else "wall"} time), '
             f'sim time {self.plant.time:.3f} s; a fresh command releases them')
 
+    def _on_authority(self, authority):
+        """The verdict on /joint_torques changed: an intruder puts the brakes on now."""
+        if authority.allowed or not authority.intruded:
+            return
+        if self.cfg.lockstep:
+            self._brake_for_intruder()
+        else:
+            with self._lock:
+                self._inbox = None
+                self._intruder_brake = True
+
+    def _brake_for_intruder(self):
+        if not self._brakes_on:
+            self.plant.engage_brakes()
+            self._brakes_on = True
+            self.get_logger().warning(
+                f'brakes on: /joint_torques is not from {self.cfg.commander} alone (command '
+                f'authority), sim time {self.plant.time:.3f} s; commands are refused until '
+                'the intruder has left')
+
     def _reset_plant(self):
         self.plant.reset()
         self._brakes_on = True
@@ -414,7 +458,8 @@ class SimNode(Node):
 
     def _counters(self) -> str:
         clipped = self.plant.clip_count
-        return (f'commands accepted {self._accepted}, stale {self._stale}, rejected '
+        return (f'commands accepted {self._accepted}, refused {self._authority.refused} '
+                f'(command authority), stale {self._stale}, rejected '
                 f'{self._rejects.total} ({self._rejects.summary()}), clipped '
                 f'{self.plant.commands_clipped} (per joint {clipped.tolist()}), watchdog trips '
                 f'{self._watchdog_trips}, brakes {"on" if self._brakes_on else "off"}')
@@ -566,6 +611,7 @@ class SimNode(Node):
         with self._lock:
             command, self._inbox = self._inbox, None
             reset, self._reset_request = self._reset_request, None
+            intruder, self._intruder_brake = self._intruder_brake, False
         if reset is not None:
             self._reset_plant()
             command = None
@@ -575,6 +621,8 @@ class SimNode(Node):
             reset.set()
         if command is not None:
             self._apply(*command)
+        if intruder:  # after a command taken before the intrusion was seen
+            self._brake_for_intruder()
         if not self._brakes_on and self._last_valid is not None:
             age = now - self._last_valid
             if age >= self.cfg.command_timeout_s:

@@ -68,6 +68,8 @@ def start_sim(ros_env, tmp_path):
     procs = []
 
     def start(name='sim', **params):
+        # command authority: the sim obeys the test's node (the default Peer) unless told
+        params.setdefault('commander', '/sim_test_peer')
         args = ['sim', '--ros-args']
         for key, value in params.items():
             args += ['-p', f'{key}:={value}']
@@ -201,7 +203,7 @@ def test_node_starts_publishes_and_exits_0_on_sigint(start_sim, peer):
 def _lockstep_run(start_sim, env, name: str, ticks: int):
     """A lockstep run with a deterministic state-feedback responder; its first ``ticks``."""
     sim = start_sim(name, clock_mode='lockstep', held_joints='[1,4,6]', friction='true',
-                    payload_mass=1.5)
+                    payload_mass=1.5, commander=f'/{name}_responder')
     peer = Peer(env, name=f'{name}_responder')
 
     def respond(k, msg):

@@ -13,6 +13,7 @@ import numpy as np
 
 from puma_osc.control import gains as G
 from puma_osc.control.rule import RuleConfig
+from puma_osc.core.authority import check_node_name
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.opspace import COORDS
 from puma_osc.core.params import Param, check_values
@@ -55,6 +56,10 @@ SERVO_PARAMETERS = (
     Param('lockstep_start_on_goal', False, 'lockstep: answer no tick before the first goal, so '
           'the motion starts at t = 0 whatever the wall time it arrives at (bringup sets it; '
           'makes a whole run a function of its inputs) [bool]', kind='bool'),
+    Param('dynamics_source', '/parameter', 'command authority: fully qualified name of the '
+          'node whose /osc/dynamics the servo uses [-]; while any other publisher (or a second '
+          'one of that name) is on /osc/dynamics every evaluation is refused and the servo '
+          'holds', kind='str'),
     # --- Table 1 (sliding law) ---
     Param('lam', G.TABLE1_LAMBDA, 'lambda = k_p / k_v [1/s], bandwidth (Table 1: 35)', lo=0.0,
           live=True),
@@ -174,6 +179,10 @@ def make_servo_config(values: dict) -> ServoConfig:
             whose period is not a whole number of nanoseconds, or gains the law refuses.
     """
     v = check_values(SERVO_PARAMETERS, values)
+    try:
+        check_node_name('dynamics_source', v['dynamics_source'])
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     if v['cond_hold'] <= v['cond_slow']:
         raise ConfigError(f'cond_hold ({v["cond_hold"]:g}) must be larger than cond_slow '
                           f'({v["cond_slow"]:g})')

@@ -19,6 +19,9 @@ class Status(IntEnum):
     """cond(J) >= cond_hold, or the law gave a non-finite torque: no torque."""
     WAITING = 3
     """No dynamics received yet (lockstep: the tick is retried when they come)."""
+    HOLD_UNAUTHORISED = 4
+    """/osc/dynamics is not from the parameter node alone (command authority): every
+    evaluation is refused, no torque."""
 
     @property
     def label(self) -> str:
@@ -31,4 +34,5 @@ _LABELS = {
     Status.HOLD_NO_DATA: 'hold: no fresh data',
     Status.HOLD_SINGULAR: 'hold: singular',
     Status.WAITING: 'waiting for dynamics',
+    Status.HOLD_UNAUTHORISED: 'hold: dynamics from an unauthorised publisher',
 }

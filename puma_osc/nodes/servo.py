@@ -13,6 +13,11 @@ every tick, holds included) and /osc/goal_status (one JSON answer per goal recei
 Without a goal the servo holds the pose it found at its first tick. When it holds it publishes
 no torque (the simulator's watchdog engages the brakes), says why once and resumes, with the
 law's memory reset, when fresh data comes.
+
+Command authority (``puma_osc.nodes.authority``): /osc/dynamics counts only while the node
+named by ``dynamics_source`` (default ``/parameter``) is its one publisher. While another is on
+the topic every evaluation is refused and each tick holds (``Status.HOLD_UNAUTHORISED``).
+Goals stay open to any node.
 """
 
 import collections
@@ -36,6 +41,7 @@ from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.core.status import Status
+from puma_osc.nodes.authority import TopicGuard
 from puma_osc.nodes.common import (
     Throttle,
     counted_publisher,
@@ -79,8 +85,10 @@ class ServoNode(Node):
         self.status_pub = counted_publisher(self, String, '/osc/goal_status', qos.GOAL_STATUS)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
                                  qos.JOINT_STATES)
-        self.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
-                                 qos.DYNAMICS)
+        self.dynamics_guard = TopicGuard(self, '/osc/dynamics', cfg.values['dynamics_source'])
+        self.dynamics_guard.attach(self.create_subscription(
+            Float64MultiArray, '/osc/dynamics', self._on_dynamics, qos.DYNAMICS,
+            event_callbacks=self.dynamics_guard.event_callbacks))
         self.create_subscription(PoseStamped, '/osc/goal', self._on_goal, qos.GOAL)
         if cfg.lockstep:
             self.create_timer(min(1.0, cfg.lockstep_state_timeout_s / 2), self._on_lockstep_watch)
@@ -107,6 +115,8 @@ class ServoNode(Node):
 
     @guarded
     def _on_dynamics(self, msg: Float64MultiArray):
+        if not self.dynamics_guard.allowed():
+            return  # command authority: not from the parameter node alone
         try:
             dyn = decode_dynamics(msg)
             if dyn.p.size != self.osm.m:
@@ -224,6 +234,9 @@ class ServoNode(Node):
     def _tick(self, msg: JointState, dyn):
         t0 = time.perf_counter()
         stamp = stamp_to_ns(msg.header.stamp)
+        if self.dynamics_guard.authority.intruded:
+            self._hold_unauthorised(stamp)
+            return
         try:
             q, qdot = read_joint_state(msg)
             out = self.rule.update(q, qdot, stamp, dyn, self.desk.x_goal)
@@ -247,6 +260,17 @@ class ServoNode(Node):
         self._publish(out)
         if torque is not None:
             self.compute_us.append((time.perf_counter() - t0) * 1e6)
+
+    def _hold_unauthorised(self, stamp: int):
+        """Command authority: an intruder on /osc/dynamics; hold (no torque) until it left."""
+        out = self.rule.hold_without_state(
+            Status.HOLD_UNAUTHORISED, f'/osc/dynamics is not from '
+            f'{self.dynamics_guard.authority.entitled} alone '
+            f'({self.dynamics_guard.authority.verdict.reason})', stamp, self.desk.x_goal)
+        self.last_stamp = stamp
+        if self.lockstep is not None:
+            self.lockstep.answered(stamp, None)
+        self._publish(out)
 
     def _log(self, out):
         if out.event is not None:  # (rclpy wants one severity per call site)

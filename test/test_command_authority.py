@@ -1,0 +1,171 @@
+"""Command authority over DDS: a rogue participant cannot move the arm.
+
+sim, parameter and servo run in real time in their own processes (the servo holds the start
+pose, no goal); a rogue node in this process, in a Context of its own on the graph's domain,
+publishes valid-looking messages (finite, the right names and sizes, fresh stamps) for one
+second. The sim obeys only ``/servo`` on /joint_torques, the servo only ``/parameter`` on
+/osc/dynamics; goals stay open to any node (the test's peer sends one).
+"""
+
+import time
+
+from builtin_interfaces.msg import Time
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from test_nodes_graph import GOAL_DOWN, Graph
+
+from puma_osc.core.model import build_model
+from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.core.status import Status
+from puma_osc.ros import qos
+from puma_osc.ros.joints import joint_state_msg
+from puma_osc.ros.osc_msgs import encode_dynamics
+
+ROGUE_S = 1.0  # [s] wall, how long the rogue publishes
+STILL_RAD = 1e-3  # [rad] how far a joint may move while the rogue publishes
+ROGUE_TORQUE = np.array([0.0, 150.0, 60.0, 0.0, 15.0, 0.0])  # [N m] valid, and far off gravity
+
+
+class Rogue:
+    """A node of the given name on the graph's domain, in a Context of its own."""
+
+    def __init__(self, env: dict, name: str):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def holding_graph(tmp_path):
+    """A real-time graph whose servo tracks (holds the start pose); stopped at the end."""
+    g = Graph('authority', tmp_path, 'realtime')
+    try:
+        for node in ('sim', 'parameter', 'servo'):
+            g.start(node)
+        peer = g.peer
+        assert peer.spin_until(lambda: len(peer.records) > 50 and peer.last['status'][0] ==
+                               Status.TRACKING and peer.latest_q() is not None, 60.0), g.logs()
+        yield g
+    finally:
+        g.stop()
+
+
+def _wait_matched(g: Graph, rogue: Rogue, pub, topic: str):
+    """Until the rogue's publisher has matched every subscription of ``topic`` (the guarded
+    node's among them), so that what it publishes is delivered."""
+    def matched():
+        rogue.executor.spin_once(timeout_sec=0.0)
+        subs = rogue.node.get_subscriptions_info_by_topic(topic)
+        return len(subs) >= 1 and pub.get_subscription_count() >= len(subs)
+    assert g.peer.spin_until(matched, 30.0), g.logs()
+
+
+def _publish_for(g: Graph, rogue: Rogue, seconds: float, publish, period: float):
+    """Spin the peer and the rogue for ``seconds``, calling ``publish()`` every ``period``."""
+    end = time.monotonic() + seconds
+    next_pub = 0.0
+    while time.monotonic() < end:
+        if time.monotonic() >= next_pub:
+            publish()
+            next_pub = time.monotonic() + period
+        rogue.executor.spin_once(timeout_sec=0.0)
+        g.peer.executor.spin_once(timeout_sec=0.002)
+
+
+def _joint_travel(g: Graph, since_ns: int) -> float:
+    """Largest |q - q(first sample at or after since_ns)| over the later joint states [rad]."""
+    stamps = sorted(s for s in g.peer.q if s >= since_ns)
+    assert len(stamps) > 100, 'too few joint states received'
+    q = np.array([g.peer.q[s][0] for s in stamps])
+    return float(np.abs(q - q[0]).max())
+
+
+def _goal_arrives(g: Graph):
+    """A goal from the test's peer is accepted and reached within 1 mm."""
+    status = g.peer.goal_status(GOAL_DOWN, timeout=15.0)
+    assert status['accepted'], status
+    seq = status['goal_seq']
+
+    def arrived():
+        moves = g.peer.move(seq)
+        return bool(moves) and np.linalg.norm(moves[-1]['x_tilde'][:2]) < 1e-3
+    assert g.peer.spin_until(arrived, 20.0), g.logs()
+
+
+@pytest.mark.parametrize('rogue_name', ['rogue', 'servo'])
+def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
+    """Valid torques from another node (named 'rogue', or 'servo' like the real one) for 1 s:
+    the arm stays within 1e-3 rad, the sim names the intruder once and holds the brakes; when
+    the rogue leaves, the servo commands again and a goal arrives."""
+    g = holding_graph
+    sim = g.procs['sim']
+    rogue = Rogue(g.env, rogue_name)
+    pub = rogue.node.create_publisher(JointState, '/joint_torques', qos.JOINT_TORQUES)
+    try:
+        _wait_matched(g, rogue, pub, '/joint_torques')
+        start = max(g.peer.q)
+
+        def publish():
+            sec, nanosec = divmod(time.time_ns(), 10**9)
+            pub.publish(joint_state_msg(Time(sec=sec, nanosec=nanosec), effort=ROGUE_TORQUE))
+        _publish_for(g, rogue, ROGUE_S, publish, 0.01)
+        travel = _joint_travel(g, start)
+        assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'
+        log = sim.log()
+        expected = '2 publishers named /servo' if rogue_name == 'servo' else 'intruder /rogue'
+        assert expected in log, log[-3000:]
+        assert log.count('/joint_torques: intruder') == 1, log[-3000:]
+        assert 'brakes on: /joint_torques is not from /servo alone' in log
+    finally:
+        rogue.close()
+    assert g.peer.spin_until(lambda: '/joint_torques: the intruder left' in sim.log(), 20.0), \
+        sim.log()[-3000:]
+    _goal_arrives(g)
+
+
+def test_rogue_dynamics_do_not_count(holding_graph):
+    """Valid-looking /osc/dynamics from another node for 1 s (fresh stamps, gravity three
+    times too strong): the servo refuses them and holds (status HOLD_UNAUTHORISED, the brakes
+    hold the arm within 1e-3 rad) and names the intruder; when it leaves, control resumes and a
+    goal arrives."""
+    g = holding_graph
+    servo = g.procs['servo']
+    osm = OperationalSpaceModel(build_model(), 'planar')
+    rogue = Rogue(g.env, 'rogue')
+    pub = rogue.node.create_publisher(Float64MultiArray, '/osc/dynamics', qos.DYNAMICS)
+    try:
+        _wait_matched(g, rogue, pub, '/osc/dynamics')
+        start = max(g.peer.q)
+        n_records = len(g.peer.records)
+
+        def publish():
+            stamp = max(g.peer.q)
+            q = g.peer.q[stamp][0]
+            d = osm.evaluate(q)
+            pub.publish(encode_dynamics(stamp, q, d.x, d.Lambda, d.Pi, 3.0 * d.p,
+                                        d.condition_number))
+        _publish_for(g, rogue, ROGUE_S, publish, 0.02)
+        travel = _joint_travel(g, start)
+        assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'
+        statuses = {int(r['status'][0]) for r in g.peer.records[n_records:]}
+        assert Status.HOLD_UNAUTHORISED in statuses, (statuses, g.logs())
+        log = servo.log()
+        assert '/osc/dynamics: intruder /rogue' in log, log[-3000:]
+        assert log.count('/osc/dynamics: intruder') == 1, log[-3000:]
+    finally:
+        rogue.close()
+    assert g.peer.spin_until(lambda: '/osc/dynamics: the intruder left' in servo.log(), 20.0), \
+        servo.log()[-3000:]
+    assert g.peer.spin_until(lambda: g.peer.last['status'][0] == Status.TRACKING, 10.0)
+    _goal_arrives(g)
