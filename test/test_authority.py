@@ -51,7 +51,8 @@ def test_an_intrusion_is_logged_once_and_its_end_once():
     """The intruder's name is logged once however often the graph is looked at, a second
     intruder once more, and the end of the intrusion once; a later intrusion is new."""
     a = Authority('/joint_torques', '/servo')
-    assert a.observe(['/servo'], 1) == [] and a.allowed
+    assert a.observe(['/servo'], 1) == [('info', '/joint_torques: /servo is the one publisher: '
+                                                 'accepting its messages')] and a.allowed
     first = a.observe(['/servo', '/rogue'], 2)
     assert len(first) == 1 and first[0][0] == 'warning' and '/rogue' in first[0][1]
     assert not a.allowed and a.intruded and a.intrusions == 1
@@ -96,7 +97,7 @@ def test_a_single_unnamed_publisher_is_refused_but_is_no_intruder():
     a = Authority('/joint_torques', '/servo')
     assert a.observe([UNKNOWN_NAME], 1) == [] and not a.allowed and not a.intruded
     assert a.observe([], 1) == [] and not a.allowed and not a.intruded
-    assert a.observe(['/servo'], 1) == [] and a.allowed
+    assert len(a.observe(['/servo'], 1)) == 1 and a.allowed
 
 
 def test_the_commander_leaving_ends_the_intrusion_but_not_the_refusal():

@@ -300,6 +300,7 @@ def test_malformed_and_non_finite_commands_are_rejected_with_the_node_alive(star
     sim = start_sim(clock_mode='lockstep', lockstep_timeout_s=60.0, reject_log_period_s=60.0)
     stream = Stream(peer)
     assert peer.spin_until(lambda: stream.samples, 30.0), sim.log()
+    assert peer.spin_until(lambda: '/sim_test_peer is the one publisher' in sim.log(), 10.0)
     t0 = Time(sec=0, nanosec=0)
     g = gravity(Q0)
     nan, inf = float('nan'), float('inf')

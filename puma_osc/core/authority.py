@@ -24,7 +24,8 @@ message on the topic:
 
 ``Authority`` keeps the verdict between observations and says what to log: each intruder's name
 once per intrusion (an unnamed one waits for its name, for ``UNNAMED_LOG_AFTER`` observations at
-most), and once when the topic is clean again.
+most), once when the topic is clean again, and when the entitled node becomes the one publisher
+(at the start, or when it came back).
 """
 
 from dataclasses import dataclass, field
@@ -158,6 +159,9 @@ class Authority:
                 lines.append(('warning', f'{self.topic}: intruder {names} ({now.reason}); '
                                          f'refusing every message on {self.topic} until only '
                                          f'{self.entitled} publishes'))
+        if now.allowed and not before.allowed and not before.intruders:
+            lines.append(('info', f'{self.topic}: {self.entitled} is the one publisher: '
+                                  'accepting its messages'))
         if before.intruders and not now.intruders:
             gone = ', '.join(sorted(self._logged)) or 'unnamed'
             state = (f'{self.entitled} is its only publisher again: accepting its messages'

@@ -118,6 +118,20 @@ def topic_types(path) -> Dict[str, str]:
         return {topic: info.msgtype for topic, info in sorted(reader.topics.items())}
 
 
+def custom_data(path) -> Dict[str, str]:
+    """The ``custom_data`` strings of a rosbag2 directory's metadata.yaml ({} if it has none,
+    or for a bare .mcap/.db3 file)."""
+    import yaml
+    meta = Path(path) / 'metadata.yaml'
+    if not meta.is_file():
+        return {}
+    try:
+        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+    except (yaml.YAMLError, KeyError, TypeError) as err:
+        raise BagError(f'{meta}: cannot read the metadata: {err}') from err
+    return {str(k): str(v) for k, v in (info.get('custom_data') or {}).items()}
+
+
 @contextmanager
 def _open(path) -> Iterator[Reader]:
     path = Path(path)

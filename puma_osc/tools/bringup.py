@@ -2,6 +2,7 @@
 
     bringup --experiment paper [--mode realtime|lockstep] [--out results/paper]
             [--controllers sliding pd] [--scenario FILE] [--domain-id N] [--open-discovery]
+            [--prefix NODE=COMMAND ...] [--accept-recorded-gaps]
 
 For each controller of the experiment it starts ``record``, ``parameter``, ``servo`` and
 ``sim`` as separate processes (the executables of this package's layout, ``puma_osc.paths``)
@@ -32,7 +33,13 @@ fails (exit 1, ``status: failed``) when a topic's recorded count differs from it
 
 DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and ROS_DOMAIN_ID from
 --domain-id, else the environment's, else a random one in 1..100 (printed). --open-discovery
-keeps the environment's discovery settings. A node that dies is reported with its last log
+keeps the environment's discovery settings. ``--prefix NODE=COMMAND`` puts COMMAND before a
+node's command line (NODE one of record, sim, parameter, servo), as ros2 launch's
+``prefix``: e.g. ``ip netns exec daproc`` runs it on another (emulated) host
+(``puma_osc.tools.two_hosts``). ``--accept-recorded-gaps``: a bag short of what was published
+is accepted (status ok, ``messages_complete`` false, the ``gaps`` in the run record) when the
+recorder's own gaps (``record``: sequence numbers it never got) account for every missing
+message; for runs that cut a link on purpose. A node that dies is reported with its last log
 lines and the rest are stopped; the exit code is then non-zero.
 
 Experiment files (config/experiments/NAME.yaml) hold: description, coords, controllers, goals
@@ -49,7 +56,10 @@ Run records (JSON). ``OUT/bags/<controller>.run.json``, one per run (``analyze``
      "vmax_mps": 0.381, "bag": "OUT/bags/sliding", "domain_id": 42,
      "executables": {"sim": [argv...], ...},
      "messages": {"/joint_states": {"published": 601, "recorded": 601}, ...},
-     "messages_complete": true}
+     "messages_complete": true, "goal_round_trip_ms": [6.1]}
+
+``goal_round_trip_ms``: per goal, from bringup's first publication to the servo's answer
+(wall clock).
 
 ``messages`` has every topic a node or bringup published, with ``recorded`` read from the bag
 (``published`` is null for a topic that only the bag has). ``OUT/runs.json``:
@@ -334,9 +344,14 @@ class _Client:
 
 
 def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, env: dict,
-            say=print) -> dict:
+            say=print, prefixes=None, on_progress=None, accept_recorded_gaps=False) -> dict:
     """One run of one controller; returns its run record (module docstring), also written to
-    OUT/bags/<controller>.run.json. Never raises BringupError: a failure is in the record."""
+    OUT/bags/<controller>.run.json. Never raises BringupError: a failure is in the record.
+
+    ``prefixes``: {node: [argv prefix]} (``--prefix``); ``on_progress(fraction, state)`` is
+    called while a goal is under way (fraction of its distance done, the servo's last
+    /osc/state record); ``accept_recorded_gaps`` as ``--accept-recorded-gaps``."""
+    prefixes = prefixes or {}
     run_dir = out / 'bags' / controller
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -371,12 +386,13 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         path = params_dir / f'{node}.yaml'
         with open(path, 'w') as f:
             yaml.safe_dump({node: {'ros__parameters': params}}, f, sort_keys=False)
-        argv = [*executable(node), '--ros-args', '--params-file', str(path)]
+        argv = [*prefixes.get(node, []), *executable(node), '--ros-args', '--params-file',
+                str(path)]
         record['executables'][node] = argv
         procs[node] = Process(node, argv, env, logs)
 
     try:
-        rec = [*executable('record'), '-o', str(run_dir)]
+        rec = [*prefixes.get('record', []), *executable('record'), '-o', str(run_dir)]
         if mode == 'lockstep':
             rec.append('--use-sim-time')
         record['executables']['record'] = rec
@@ -404,7 +420,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
               client.spin)
         client.close_probe()
         say(f'  {controller}: sim, parameter, servo, record started ({mode})')
-        record.update(_drive(exp, procs, client, controller, say))
+        record.update(_drive(exp, procs, client, controller, say, on_progress))
     except (BringupError, ExecutableNotFound, OSError) as err:
         errors.append(str(err))
     finally:
@@ -421,7 +437,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         errors.append('not every process exited 0:\n' + '\n'.join(
             f'  {n} exited {c}; its last lines:\n{procs[n].tail()}' for n, c in bad.items()))
     if (run_dir / 'metadata.yaml').exists() and not bad and 'sim' in procs:
-        _count_messages(record, procs, goal_count, errors)
+        _count_messages(record, procs, goal_count, errors, accept_recorded_gaps)
     elif not errors:
         errors.append(f'no closed bag in {run_dir}')
     record['status'] = 'failed' if errors else 'ok'
@@ -435,9 +451,11 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
     return record
 
 
-def _count_messages(record: dict, procs: dict, goal_count, errors: list):
+def _count_messages(record: dict, procs: dict, goal_count, errors: list,
+                    accept_recorded_gaps: bool = False):
     """Published (the nodes' ``published:`` lines, bringup's goals) against recorded (the bag's
-    index), into ``record``; a difference is an error."""
+    index), into ``record``; a difference is an error (unless ``accept_recorded_gaps`` and the
+    recorder's gaps account for it exactly)."""
     from puma_osc.ros import bag as rbag
     published = {}
     for name in NODES:
@@ -454,11 +472,24 @@ def _count_messages(record: dict, procs: dict, goal_count, errors: list):
         return
     record['messages'], short = compare_counts(published, recorded)
     record['messages_complete'] = not short
+    if short and accept_recorded_gaps:
+        from puma_osc.core.gaps import explained_by_gaps
+        try:
+            gaps = json.loads(rbag.custom_data(record['bag']).get('gaps', '[]'))
+        except (rbag.BagError, ValueError) as err:
+            errors.append(f"the recorder's gaps cannot be read: {err}")
+            return
+        record['gaps'] = gaps
+        explained, why = explained_by_gaps(published, recorded, gaps)
+        if explained:
+            return
+        short = why
     if short:
         errors.append('the bag does not hold every message published: ' + '; '.join(short))
 
 
-def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dict:
+def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
+           on_progress=None) -> dict:
     """Send the goals through bringup's GoalClient; return the outcome."""
     import numpy as np
 
@@ -480,13 +511,15 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dic
     say(f'  {controller}: graph ready, servo holding the start pose')
     timeout = float(exp.get('goal_timeout_s', 10.0))
     tolerance = float(exp.get('tolerance_m', 1e-3))
-    arrived = []
+    arrived, round_trips = [], []
     for i, entry in enumerate(exp['goals']):
         try:
             wp = parse_waypoint(entry)
         except InvalidInputError as err:
             raise BringupError(f'goal {i + 1}: {err}') from None
+        sent = time.monotonic()
         status = node.send(executor, node.make_goal(wp), timeout=15.0)
+        round_trips.append(round((time.monotonic() - sent) * 1e3, 3))
         _check_alive(procs)
         if status is None:
             raise BringupError('no answer from the servo on /osc/goal_status in 15 s')
@@ -507,6 +540,8 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dic
             first = err if first is None else first
             bar.update(1.0 - err / max(first, 1e-9), f'{err * 1e3:8.2f} mm to go, '
                        f'{speed:.3f} m/s')
+            if on_progress is not None:
+                on_progress(1.0 - err / max(first, 1e-9), s)
             if err <= (wp.tolerance or tolerance) and rot <= ORIENTATION_TOLERANCE:
                 ok = True
                 break
@@ -525,10 +560,26 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dic
         executor.spin_once(timeout_sec=0.02)
     m = node.state['x'].size
     final = float(np.linalg.norm(node.state['x_tilde'][:2 if m == 3 else 3]))
-    return {'arrived': all(arrived), 'final_error_m_at_stop': final}
+    return {'arrived': all(arrived), 'final_error_m_at_stop': final,
+            'goal_round_trip_ms': round_trips}
 
 
-def main(args=None) -> int:
+def parse_prefixes(items) -> dict:
+    """``['sim=ip netns exec h', ...]`` -> ``{'sim': ['ip', 'netns', 'exec', 'h']}``; raises
+    BringupError for an unknown node or an empty command."""
+    import shlex
+    out = {}
+    for item in items or ():
+        node, sep, command = item.partition('=')
+        if not sep or node not in (*NODES, 'record') or not command.strip():
+            raise BringupError(f'--prefix: expected NODE=COMMAND with NODE one of '
+                               f'{[*NODES, "record"]}, got {item!r}')
+        out[node] = shlex.split(command)
+    return out
+
+
+def main(args=None, on_progress=None) -> int:
+    """The command line (module docstring); ``on_progress`` as in ``run_one``."""
     ap = argparse.ArgumentParser(
         prog='bringup', description=__doc__.split('\n')[0],
         epilog='Run records and exit codes: python -m pydoc puma_osc.tools.bringup')
@@ -542,6 +593,12 @@ def main(args=None) -> int:
     ap.add_argument('--open-discovery', action='store_true',
                     help="keep the environment's discovery settings (for several machines)")
     ap.add_argument('--no-analyze', action='store_true', help='skip the analysis')
+    ap.add_argument('--prefix', action='append', metavar='NODE=COMMAND',
+                    help="put COMMAND before a node's command line (as ros2 launch's prefix), "
+                         "e.g. sim='ip netns exec daproc'; NODE: record, sim, parameter, servo")
+    ap.add_argument('--accept-recorded-gaps', action='store_true',
+                    help="accept a bag short of what was published when the recorder's gaps "
+                         'account for every missing message (runs that cut a link)')
     ns = ap.parse_args(args)
     try:
         exp_path = resolve('experiment', ns.experiment)
@@ -550,6 +607,7 @@ def main(args=None) -> int:
         controllers = ns.controllers or exp.get('controllers') or ['sliding']
         if not exp.get('goals'):
             raise BringupError(f'{exp_path}: expected a non-empty list goals')
+        prefixes = parse_prefixes(ns.prefix)
     except (BringupError, OSError, yaml.YAMLError) as e:
         print(f'bringup: error: {e}', file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -569,7 +627,8 @@ def main(args=None) -> int:
 
     for controller in controllers:
         t = time.monotonic()
-        run = run_one(exp, scenario, controller, ns.mode, out, env)
+        run = run_one(exp, scenario, controller, ns.mode, out, env, prefixes=prefixes,
+                      on_progress=on_progress, accept_recorded_gaps=ns.accept_recorded_gaps)
         summary['runs'].append(run)
         if run['status'] != 'ok':
             summary['status'], summary['error'] = 'failed', f'{controller}: {run["error"]}'

@@ -29,6 +29,13 @@
   a warning at the stop and in the bag's ``custom_data`` (``goals_not_recorded``, JSON list of
   stamps [ns]). ``goal`` waits for every subscription it sees, and ``ros2 topic pub --once``
   needs ``-w 2 --keep-alive 1`` for a recorder to hold its goal (README).
+* Gaps: the recorder follows each topic's publication sequence numbers
+  (``puma_osc.core.gaps``; topics with one publisher, goals aside) and names every jump, i.e.
+  samples it never got (a reliable KEEP_LAST writer dropped them before it could repair them,
+  as after a cut link): one line at the stop per gap and the list in the bag's ``custom_data``
+  (``gaps``: JSON list of {topic, first_missing, last_missing, missing, after_log_time_ns,
+  before_log_time_ns}). ``delivery_ms`` in ``custom_data`` gives per topic the DDS delivery
+  time (received minus source timestamp, both on the system clock) [ms]: n, p50, p99, max.
 """
 
 import argparse
@@ -60,6 +67,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
+from puma_osc.core.gaps import GapTracker
 from puma_osc.ros import qos
 from puma_osc.ros.bag import jazzy_typestore, register_from_share
 
@@ -89,6 +97,7 @@ discovery completes after they were sent; a volatile writer (``ros2 topic pub``)
 the volatile reader. A sample both readers get (same source time stamp and sequence number) is
 written once."""
 SEEN_KEPT = 4096  # (source time stamp, sequence number) pairs remembered per topic
+DELIVERY_KEPT = 200_000  # delivery times kept per topic (minutes at 1 kHz)
 
 
 def default_output_dir(now: datetime.datetime | None = None) -> Path:
@@ -162,6 +171,9 @@ class Recorder(Node):
         self.received = 0  # callbacks run (the drain at shutdown watches it)
         self.goal_stamps = set()  # [ns] of the goals recorded on /osc/goal
         self.answered_stamps = set()  # [ns] of the goals the servo answered
+        self.gaps = GapTracker()
+        self.matched_publishers = {}  # topic -> matched publishers (the last matched event)
+        self.delivery_ns = {}  # topic -> received minus source timestamps [ns]
         for topic in sorted(self._wanted & SYSTEM_TOPICS.keys()):
             msgtype, offered = SYSTEM_TOPICS[topic]
             self._subscribe(topic, msgtype, reader_qos(offered), offered)
@@ -203,7 +215,8 @@ class Recorder(Node):
             self._extra[topic] = subs[1:]
         else:
             sub = self.create_subscription(
-                msg_class, topic, lambda data, topic=topic: self._on_message(topic, data),
+                msg_class, topic,
+                lambda data, info, topic=topic: self._on_message(topic, data, info),
                 profile, raw=True, event_callbacks=SubscriptionEventCallbacks(
                     matched=lambda info, topic=topic: self._on_matched(topic, info)))
         self._subs[topic] = (sub, msgtype, offered)
@@ -238,6 +251,8 @@ class Recorder(Node):
 
     def _on_matched(self, topic: str, info, tag: str = ''):
         """Say when a publisher connects or leaves: from then on its messages are received."""
+        if not tag:
+            self.matched_publishers[topic] = int(info.current_count)
         print(f'record: matched {topic}{tag}, publishers: {info.current_count}', flush=True)
 
     def _on_message_once(self, topic: str, data: bytes, info: dict):
@@ -252,9 +267,11 @@ class Recorder(Node):
             seen.popitem(last=False)
         self._on_message(topic, data)
 
-    def _on_message(self, topic: str, data: bytes):
+    def _on_message(self, topic: str, data: bytes, info=None):
         log_time_ns = self.get_clock().now().nanoseconds
         self.received += 1
+        if info is not None:
+            self._follow(topic, info, log_time_ns)
         connection = self._connections.get(topic)
         if connection is None:
             connection = self._connect(topic)
@@ -273,6 +290,29 @@ class Recorder(Node):
                 self.answered_stamps.add(int(json.loads(msg.data)['stamp_ns']))
         except Exception:  # noqa: BLE001 - not a goal or answer of ours: nothing to check
             pass
+
+    def _follow(self, topic: str, info: dict, log_time_ns: int):
+        """Sequence numbers (gaps) and delivery times of a topic's samples."""
+        seq = info.get('publication_sequence_number')
+        if seq is not None and topic not in LATCHED_TOO:
+            self.gaps.note(topic, int(seq), log_time_ns,
+                           self.matched_publishers.get(topic, 1))
+        sent, got = info.get('source_timestamp'), info.get('received_timestamp')
+        if sent and got:
+            kept = self.delivery_ns.setdefault(topic, [])
+            if len(kept) < DELIVERY_KEPT:
+                kept.append(int(got) - int(sent))
+
+    def delivery_ms(self) -> dict:
+        """``{topic: {'n', 'p50', 'p99', 'max'}}`` of the delivery times [ms]."""
+        import numpy as np
+        out = {}
+        for topic, values in sorted(self.delivery_ns.items()):
+            v = np.asarray(values, dtype=float) * 1e-6
+            p50, p99 = np.percentile(v, [50, 99])
+            out[topic] = {'n': int(v.size), 'p50': round(float(p50), 4),
+                          'p99': round(float(p99), 4), 'max': round(float(v.max()), 4)}
+        return out
 
     def goals_not_recorded(self) -> list:
         """Stamps [ns] of the goals the servo answered that are not in the bag (sorted); empty
@@ -373,6 +413,7 @@ def main(args=None):
     counts = {}
     queued = 0
     missing = []
+    gaps = []
     try:
         writer.open()
         node = Recorder(writer, opts.topics, opts.all, opts.use_sim_time)
@@ -398,14 +439,22 @@ def main(args=None):
         if node is not None:
             counts = node.unsubscribe()
             missing = node.goals_not_recorded()
+            gaps = [g.as_dict() for g in node.gaps.gaps]
             if writer.storage is not None:
                 writer.set_custom_data('goals_not_recorded', json.dumps(missing))
+                writer.set_custom_data('gaps', json.dumps(gaps))
+                writer.set_custom_data('delivery_ms', json.dumps(node.delivery_ms()))
             node.destroy_node()
         if writer.storage is not None:
             writer.close()
         rclpy.try_shutdown()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+    for g in gaps:
+        print(f"record: gap on {g['topic']}: {g['missing']} messages never received (sequence "
+              f"{g['first_missing']}..{g['last_missing']}) between log times "
+              f"{g['after_log_time_ns'] / NS_PER_S:.3f} s and "
+              f"{g['before_log_time_ns'] / NS_PER_S:.3f} s", flush=True)
     total = sum(counts.values())
     print(f'record: wrote {total} messages ({queued} still queued at the stop) on '
           f'{len(counts)} topics to {out}')
