@@ -9,7 +9,7 @@ DEPS := $(VENV)/.deps-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
-.PHONY: all install test demo demo-lockstep demo-spatial robustness bench lint clean
+.PHONY: all install test demo demo-lockstep demo-spatial demo-two-hosts robustness bench lint clean
 
 all: test
 
@@ -34,6 +34,11 @@ demo-lockstep: install
 # the 6-DOF experiment (config/experiments/spatial.yaml), sliding and velocity PD, lockstep
 demo-spatial: install
 	$(VENV)/bin/bringup --experiment spatial --mode lockstep --out results/spatial
+
+# ESPRIT and DAPROC on emulated hosts (network namespaces, root): the paper experiment in three
+# layouts and both modes, cut links, a capture of the machine's interfaces (results/two-hosts/)
+demo-two-hosts: install
+	$(PY) -m puma_osc.tools.two_hosts --out results/two-hosts
 
 robustness: install
 	$(PY) -m puma_osc.tools.robustness --out results/robustness

@@ -41,10 +41,12 @@ def lockstep_ticks_complete(stamps_ns, period_ns: int = 10_000_000) -> bool:
                 np.array_equal(st, np.arange(st.size, dtype=np.int64) * period_ns))
 
 
-def hold_after_cut(stamps_ns, status, age_s, down_ns: int, up_ns: int) -> dict:
+def hold_after_cut(stamps_ns, status, age_s, down_ns: int, up_ns: int,
+                   until_ns: 'int | None' = None) -> dict:
     """The servo's answer to a cut link, from its /osc/state records (stamp order):
 
-    * held: it stopped tracking after the link went down;
+    * held: it stopped tracking after the link went down (and before ``until_ns``, default
+      one second after the link came up: a later hold is not the cut's);
     * hold_after_down_ms: from the cut to the first hold record;
     * hold_statuses: the statuses while it held (1 = no fresh data);
     * last_age_before_hold_ms: the dynamics age of the last tracking tick before the hold;
@@ -55,7 +57,8 @@ def hold_after_cut(stamps_ns, status, age_s, down_ns: int, up_ns: int) -> dict:
     st = np.asarray(stamps_ns, dtype=np.int64)
     status = np.asarray(status, dtype=int)
     age = np.asarray(age_s, dtype=float)
-    after = np.flatnonzero((st >= down_ns) & (status != Status.TRACKING))
+    until = up_ns + NS if until_ns is None else until_ns
+    after = np.flatnonzero((st >= down_ns) & (st <= until) & (status != Status.TRACKING))
     out = {'held': bool(after.size), 'hold_after_down_ms': None, 'hold_statuses': [],
            'last_age_before_hold_ms': None, 'fresh_after_up_ms': None,
            'age_at_resume_ms': None, 'hold_ms': None}
@@ -76,13 +79,15 @@ def hold_after_cut(stamps_ns, status, age_s, down_ns: int, up_ns: int) -> dict:
     return out
 
 
-def braking(stamps_ns, q, qdot, start_ns: int, end_ns: int, before_ns: int) -> dict:
+def braking(stamps_ns, q, qdot, start_ns: int, end_ns: int, before_ns: int,
+            max_interval_ns: int = 2_000_000) -> dict:
     """The arm around a hold, from /joint_states:
 
     * max_speed_braked_rad_s: the largest joint speed between start and end (brakes on: ~0);
     * max_step_rad: the largest change of a joint between two consecutive samples in
       [start - before, end + before], and max_step_moving_rad the largest in the move before
-      that window (a jump would be a step well above what the motion itself makes).
+      that window (a jump would be a step well above what the motion itself makes); only
+      samples at most ``max_interval_ns`` apart are compared (a gap in the bag is no step).
     """
     st = np.asarray(stamps_ns, dtype=np.int64)
     q = np.asarray(q, dtype=float)
@@ -90,13 +95,26 @@ def braking(stamps_ns, q, qdot, start_ns: int, end_ns: int, before_ns: int) -> d
     braked = (st >= start_ns) & (st <= end_ns)
     window = (st >= start_ns - before_ns) & (st <= end_ns + before_ns)
     steps = np.abs(np.diff(q, axis=0)).max(axis=1) if len(q) > 1 else np.zeros(0)
-    in_window = window[1:] & window[:-1]
-    moving = (st[1:] < start_ns - before_ns) & (st[1:] >= start_ns - 4 * before_ns)
+    close = np.diff(st) <= max_interval_ns
+    in_window = window[1:] & window[:-1] & close
+    moving = (st[1:] < start_ns - before_ns) & (st[1:] >= start_ns - 4 * before_ns) & close
     return {
         'max_speed_braked_rad_s': float(np.abs(qdot[braked]).max()) if braked.any() else None,
         'max_step_rad': float(steps[in_window].max()) if in_window.any() else None,
         'max_step_moving_rad': float(steps[moving].max()) if moving.any() else None,
     }
+
+
+def progress_m(stamps_ns, x, start_ns: int, end_ns: int) -> 'float | None':
+    """How far the task point went [m] from the last record at or before ``start_ns`` to the
+    first at or after ``end_ns`` (position axes: the first two of planar x)."""
+    st = np.asarray(stamps_ns, dtype=np.int64)
+    x = np.asarray(x, dtype=float)
+    before = np.flatnonzero(st <= start_ns)
+    after = np.flatnonzero(st >= end_ns)
+    if not before.size or not after.size:
+        return None
+    return float(np.linalg.norm(x[after[0]] - x[before[-1]]))
 
 
 _LOG_TIME = re.compile(r'^\[(?:INFO|WARN|ERROR)\] \[(\d+)\.(\d{9})\] \[(\w+)\]: (.*)$')

@@ -7,7 +7,9 @@ switch: a bridge ``br0`` in a namespace of its own, like a lab's LAN. Addresses 
 documentation range 198.51.100.0/24 (RFC 5737, TEST-NET-2), and no host has a route beyond
 that subnet, so nothing a host sends can leave the switch. Taking a host's switch port down
 cuts its link (the host keeps its address and routes; its frames go nowhere), as pulling the
-cable at the switch would.
+cable at the switch would. Neighbours are found by ARP as on any LAN; ``neighbour_commands``
+pins them instead (permanent entries), which takes the kernel's ARP retry (up to its 1 s
+retransmission time) out of the recovery after a cut.
 
 Layouts (which node runs on which host):
 
@@ -36,6 +38,9 @@ PREFIX_LENGTH = 24
 ADDRESSES = {'esprit': '198.51.100.1', 'daproc': '198.51.100.2', 'model': '198.51.100.3',
              'one': '198.51.100.2'}
 """Each host's address on the switch (``one``, the single host, takes daproc's)."""
+MACS = {'esprit': '02:00:00:00:00:01', 'daproc': '02:00:00:00:00:02',
+        'model': '02:00:00:00:00:03', 'one': '02:00:00:00:00:02'}
+"""Each host's link-layer address (locally administered), so that neighbours can be pinned."""
 
 BRIDGE = 'br0'
 HOST_LINK = 'eth0'
@@ -127,10 +132,18 @@ class NetPlan:
                       HOST_LINK, 'netns', ns],
                      ['ip', '-n', lan, 'link', 'set', h, 'master', BRIDGE],
                      ['ip', '-n', lan, 'link', 'set', h, 'up'],
+                     ['ip', '-n', ns, 'link', 'set', HOST_LINK, 'address', MACS[h]],
                      ['ip', '-n', ns, 'addr', 'add', f'{ADDRESSES[h]}/{PREFIX_LENGTH}', 'dev',
                       HOST_LINK],
                      ['ip', '-n', ns, 'link', 'set', HOST_LINK, 'up']]
         return cmds
+
+    def neighbour_commands(self) -> list:
+        """Pin every host's neighbours (permanent ARP entries), as static ARP tables do: after
+        a cut the first frames need not wait for a new ARP resolution."""
+        return [['ip', '-n', self.namespace(a), 'neigh', 'replace', ADDRESSES[b], 'lladdr',
+                 MACS[b], 'dev', HOST_LINK, 'nud', 'permanent']
+                for a in self.hosts for b in self.hosts if a != b]
 
     def teardown_commands(self) -> list:
         """The ``ip`` command lines that remove every namespace (the links go with them)."""

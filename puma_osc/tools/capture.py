@@ -8,7 +8,9 @@ from or to 198.51.100.0/24). Until SIGINT / SIGTERM (or ``--duration`` wall seco
 counts; then it writes FILE.json: the interfaces seen, the counts, the first examples of RTPS
 or documentation-range frames, and the kernel's own counters for the socket (frames it saw and
 frames it had to drop because this reader fell behind: a non-zero ``kernel_drops`` means the
-counts are a lower bound). It prints ``capture: listening on ...`` once the socket is open.
+counts are a lower bound), and each interface's packets sent and received meanwhile (sysfs
+statistics: a second witness that does not depend on this reader). It prints
+``capture: listening on ...`` once the socket is open.
 
 Why not tcpdump: nothing to install (it is not in every image; the check runs where the
 namespaces are made, as root, anyway), and the same classifier is tested on crafted frames.
@@ -38,6 +40,30 @@ def interfaces() -> list:
     return sorted(name for _, name in socket.if_nameindex())
 
 
+def interface_counters() -> dict:
+    """``{interface: {'tx_packets': n, 'rx_packets': n}}`` of this namespace, from sysfs."""
+    out = {}
+    for name in interfaces():
+        stats = {}
+        for key in ('tx_packets', 'rx_packets'):
+            try:
+                with open(f'/sys/class/net/{name}/statistics/{key}') as f:
+                    stats[key] = int(f.read())
+            except (OSError, ValueError):
+                stats[key] = None
+        out[name] = stats
+    return out
+
+
+def _counter_delta(before: dict, after: dict) -> dict:
+    out = {}
+    for name, stats in after.items():
+        b = before.get(name, {})
+        out[name] = {k: (None if v is None or b.get(k) is None else v - b[k])
+                     for k, v in stats.items()}
+    return out
+
+
 def _kernel_stats(sock) -> tuple:
     """(frames, drops) since the last call (PACKET_STATISTICS resets them)."""
     packets, drops = struct.unpack('II', sock.getsockopt(SOL_PACKET, PACKET_STATISTICS, 8))
@@ -54,6 +80,7 @@ def run(out_path: str, skip=(), duration=None, say=print) -> dict:
     kernel_frames = kernel_drops = 0
     skipped = 0
     names = interfaces()
+    counters = interface_counters()
     start = time.time_ns()
     say(f'capture: listening on {", ".join(n for n in names if n not in skip)} '
         f'(skipping {", ".join(skip) or "none"}), pid {os.getpid()}', flush=True)
@@ -81,6 +108,7 @@ def run(out_path: str, skip=(), duration=None, say=print) -> dict:
     result = {'namespace_interfaces': names, 'skipped_interfaces': list(skip),
               'skipped_frames': skipped, 'start_ns': start, 'end_ns': time.time_ns(),
               'kernel_frames': kernel_frames + frames, 'kernel_drops': kernel_drops + drops,
+              'interface_packets': _counter_delta(counters, interface_counters()),
               **tally.summary()}
     with open(out_path, 'w') as f:
         json.dump(result, f, indent=1)

@@ -142,6 +142,11 @@ class Hosts:
         if left:
             raise NetnsError(f'namespaces {sorted(left)} could not be deleted')
 
+    def pin_neighbours(self):
+        """Permanent ARP entries between the hosts (``NetPlan.neighbour_commands``)."""
+        for argv in self.plan.neighbour_commands():
+            ip(argv)
+
     def cut(self, host: str) -> int:
         """Take ``host``'s switch port down; returns time.time_ns() when it is down."""
         ip(self.plan.link_command(host, up=False))

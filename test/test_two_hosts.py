@@ -1,0 +1,99 @@
+"""ESPRIT and DAPROC on separate emulated hosts (network namespaces, root only).
+
+Each test runs ``python -m puma_osc.tools.two_hosts`` (which makes the hosts, runs bringup
+across them, and tears everything down) and reads its OUT/metrics.json and bags. Where
+namespaces cannot be made (not root, no iproute2) the tests skip and say why.
+"""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+from puma_osc.core.status import Status
+from puma_osc.ros import bag
+from puma_osc.tools import netns
+
+ROOT = Path(__file__).resolve().parents[1]
+WHY = netns.unavailable()
+pytestmark = pytest.mark.skipif(WHY is not None, reason=f'cannot make network namespaces: '
+                                                         f'{WHY}')
+
+
+def _two_hosts(out: Path, *args, timeout=600) -> tuple:
+    r = subprocess.run([sys.executable, '-m', 'puma_osc.tools.two_hosts', '--out', str(out),
+                        *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    doc = json.loads((out / 'metrics.json').read_text()) if (out / 'metrics.json').exists() \
+        else None
+    return r, doc
+
+
+def _no_namespace_left():
+    left = sorted(n for n in netns.existing() if n.startswith('osc'))
+    mine = [n for n in left if n.split('-')[0][3:].isdigit()
+            and not Path(f'/proc/{n.split("-")[0][3:]}').exists()]
+    assert not mine, f'namespaces left behind: {mine}'
+
+
+def test_the_split_graph_in_lockstep_arrives_with_a_complete_bag(tmp_path):
+    """The paper's split (sim, parameter, servo on daproc; bringup and the recorder on
+    esprit) in lockstep: the goal arrives, the fidelity targets of the sliding run are met,
+    the bag on esprit holds every message from tick 0 with none missing, the machine's own
+    interfaces saw no DDS frame, and no namespace is left."""
+    r, doc = _two_hosts(tmp_path, '--layouts', 'paper', '--modes', 'lockstep',
+                        '--controllers', 'sliding', '--cuts')
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    run = doc['runs'][0]
+    assert run['hosts']['servo'] == 'daproc' and run['hosts']['record'] == 'esprit'
+    assert run['run_status'] == 'ok' and run['arrived'] and run['bag_complete']
+    assert all(c['published'] == c['recorded'] for c in run['messages'].values())
+    assert doc['targets'][0]['all_met'], doc['targets']
+    assert run['goal_round_trip_ms'] and run['dynamics_age_ms']['max'] <= 20.0
+    exe = json.loads((tmp_path / 'paper-lockstep' / 'runs.json').read_text())['runs'][0]
+    assert exe['executables']['sim'][:3] == ['ip', 'netns', 'exec']
+    assert exe['executables']['record'][0] != 'ip'  # on esprit, where bringup runs
+    cap = doc['capture']
+    assert cap['machine_clean'] and cap['machine']['rtps'] == 0
+    assert cap['switch']['paper']['rtps'] > 0  # the same capture sees DDS where it flows
+    _no_namespace_left()
+
+
+def test_a_cut_link_is_survived_and_the_bag_says_where_its_gap_is(tmp_path):
+    """Real time, 0.5 s cuts mid-move. model's link (the parameter level): the servo holds on
+    stale dynamics (status 1) after dynamics_timeout_s, the brakes hold the arm (no joint
+    moves, no step above the motion's own), fresh dynamics come after the link returns, and
+    the goal is reached. esprit's link (the user's host): the motion goes on (no hold, no
+    brake), the recorder got nothing while the link was down and names the gaps, which
+    account for every message the bag misses."""
+    r, doc = _two_hosts(tmp_path, '--layouts', 'paper', 'model', '--modes', '--controllers',
+                        'sliding', '--cuts', '0.5', '--cut-neighbours', 'arp')
+    cuts = {c['host']: c for c in doc['cuts']}
+    assert r.returncode == 0, (r.stdout[-3000:], cuts)
+    model, esprit = cuts['model'], cuts['esprit']
+    assert model['survived'] and esprit['survived']
+    s = model['servo']
+    assert s['held'] and s['hold_statuses'] == [Status.HOLD_NO_DATA]
+    assert 30.0 <= s['hold_after_down_ms'] <= 200.0  # the 60 ms timeout, one period late
+    assert s['fresh_after_up_ms'] > 0 and s['age_at_resume_ms'] <= 60.0
+    assert model['arm']['max_speed_braked_rad_s'] <= 1e-3
+    assert model['arrived'] and model['final_error_m'] <= 1e-3
+    # the motion goes on (a stall of this machine may hold a tick or two: not the cut's)
+    assert esprit['progress_in_cut_m'] >= 0.5 * esprit['expected_progress_m'] > 0.05
+    assert esprit['servo_hold_ticks_in_cut'] <= 5 and esprit['arrived']
+    ms = esprit['seconds'] * 1e3
+    in_cut = [g for g in esprit['gaps'] if g['topic'] == '/joint_states'
+              and g['from_down_ms'] < ms and g['to_up_ms'] > -ms]  # it spans the cut
+    assert in_cut and in_cut[0]['missing'] >= 0.5 * ms, esprit['gaps']  # 1 kHz, minus history
+    run = json.loads((tmp_path / 'cut-esprit-0.5s-arp' / 'runs.json').read_text())['runs'][0]
+    assert run['status'] == 'ok' and not run['messages_complete'] and run['gaps']
+    for topic, c in run['messages'].items():
+        missing = sum(g['missing'] for g in run['gaps'] if g['topic'] == topic)
+        assert c['published'] - c['recorded'] == missing, topic
+    cut = json.loads((tmp_path / 'cut-esprit-0.5s-arp' / 'cut.json').read_text())
+    during = [m.topic for m in bag.read_bag(run['bag'])  # /osc/goal: esprit's own
+              if cut['down_ns'] + 50_000_000 < m.log_time_ns < cut['up_ns']
+              and m.topic != '/osc/goal']
+    assert during == [], f'{len(during)} messages reached esprit while its link was down'
+    _no_namespace_left()
