@@ -246,7 +246,7 @@ def cut_figures(entry: dict, cut: dict, run_dir: Path) -> dict:
     res['servo'] = link_metrics.hold_after_cut(a['stamp'], a['status'], a['age'], down, up)
     logs = run_dir / 'logs' / 'sliding'
     sim = (logs / 'sim.log').read_text() if (logs / 'sim.log').exists() else ''
-    brakes = link_metrics.log_events(sim, 'brakes on', down, up + int(1e8))
+    brakes = link_metrics.log_events(sim, 'brakes on:', down, up + int(1e8))
     res['sim_brakes_on'] = [{'after_down_ms': (t - down) / 1e6, 'text': text[:120]}
                             for t, text in brakes]
     # braked from the sim's 'brakes on' (plus one physics step) to the link's return
@@ -424,7 +424,8 @@ def report(out: Path, runs, cuts, capture, controls, started_ns, say=print) -> i
            'started_ns': started_ns}
     with open(out / 'metrics.json', 'w') as f:
         json.dump(json_ready(doc), f, indent=1)
-    say(f'two_hosts: wrote {out / "metrics.json"}')
+    (out / 'report.md').write_text(markdown(doc))
+    say(f'two_hosts: wrote {out / "metrics.json"} and {out / "report.md"}')
     for r in runs:
         age = r.get('dynamics_age_ms') or {}
         say(f"  {r['label']:28s} {r.get('run_status')} arrived {r.get('arrived')} bag complete "
@@ -447,6 +448,81 @@ def report(out: Path, runs, cuts, capture, controls, started_ns, say=print) -> i
              for r in runs) and all(t['all_met'] for t in targets) and \
         all(c['survived'] for c in cuts) and clean
     return 0 if ok else 1
+
+
+def _f(value, scale=1.0, fmt='.2f') -> str:
+    return '-' if value is None else format(value * scale, fmt)
+
+
+def markdown(doc: dict) -> str:
+    """OUT/report.md: the tables of metrics.json (every figure from it)."""
+    lines = ['# Two hosts: the paper experiment across emulated hosts', '',
+             'Made by `make demo-two-hosts` (`puma_osc.tools.two_hosts`); every figure is '
+             'from `metrics.json` beside this file.', '', '## Runs', '',
+             '| layout, mode | controller | path deviation [mm] | cruise / V_max | layer '
+             'entered [s] | settled [s] | saturation | dynamics age at the servo p50 / p99 / '
+             'max [ms] | state -> torque at the recorder p50 / p99 [ms] | goal -> accepted '
+             '[ms] | /joint_states delivery at the recorder p50 / p99 [ms] | bag complete | '
+             'sim RTF, overruns; servo holds |', '|' + '---|' * 13]
+    for r in doc['runs']:
+        a = r.get('dynamics_age_ms') or {}
+        dl = (r.get('delivery_ms') or {}).get('/joint_states') or {}
+        rt = r.get('sim_realtime') or {}
+        rtt = r.get('goal_round_trip_ms') or [None]
+        lines.append(
+            f"| {r['layout']}, {r['mode']} | {r.get('controller')} | "
+            f"{_f(r.get('path_deviation_max_m'), 1e3, '.3f')} | "
+            f"{_f(r.get('cruise_speed_ratio'), 1, '.4f')} | "
+            f"{_f(r.get('boundary_layer_entry_s'), 1, '.3f')} | "
+            f"{_f(r.get('settle_time_s'))} | {_f(r.get('saturation_fraction'), 1, '.3f')} | "
+            f"{_f(a.get('p50'), 1, '.1f')} / {_f(a.get('p99'), 1, '.1f')} / "
+            f"{_f(a.get('max'), 1, '.1f')} | {_f(r.get('latency_p50_ms'))} / "
+            f"{_f(r.get('latency_p99_ms'), 1, '.1f')} | {_f(rtt[0], 1, '.1f')} | "
+            f"{_f(dl.get('p50'))} / {_f(dl.get('p99'), 1, '.1f')} | {r.get('bag_complete')} | "
+            f"{rt.get('rtf', '-')}, {rt.get('overruns', '-')}; {r.get('hold_ticks', '-')} |")
+    failed = [r for r in doc['runs'] if r.get('run_status') != 'ok']
+    for r in failed:
+        lines.append(f"\n{r['label']} failed: {(r.get('error') or '').splitlines()[0]}")
+    lines += ['', '## Fidelity targets', '', '| layout, mode | all met | missed |',
+              '|---|---|---|']
+    for t in doc['targets']:
+        missed = ', '.join(f"{c['target']} ({c['value']})" for c in t['checks']
+                           if c['met'] is not True) or '-'
+        lines.append(f"| {t['layout']}, {t['mode']} | {t['all_met']} | {missed} |")
+    lines += ['', '## Cut links (real time, sliding, cut when half the move is done)', '',
+              '| cut | neighbours | servo holds after the cut [ms] | statuses | fresh '
+              'dynamics after the link is up [ms] | held [ms] | joint speed braked [rad/s] | '
+              'largest joint step in the cut / in the move [mrad] | gaps the recorder names '
+              '(messages) | moved while cut / at V_max [mm] | hold ticks in the cut | '
+              'arrived | survived |', '|' + '---|' * 13]
+    for c in doc['cuts']:
+        sv, arm = c.get('servo') or {}, c.get('arm') or {}
+        held = c['host'] == 'model'
+        gaps = ', '.join(f"{g['topic']} {g['missing']}" for g in c.get('gaps', [])) or 'none'
+        lines.append(
+            f"| {c['host']} {c['seconds']:g} s | {c.get('neighbours')} | "
+            f"{_f(sv.get('hold_after_down_ms'), 1, '.0f') if held else '-'} | "
+            f"{sv.get('hold_statuses') if held else '-'} | "
+            f"{_f(sv.get('fresh_after_up_ms'), 1, '.0f') if held else '-'} | "
+            f"{_f(sv.get('hold_ms'), 1, '.0f') if held else '-'} | "
+            f"{_f(arm.get('max_speed_braked_rad_s'), 1, '.1e')} | "
+            f"{_f(arm.get('max_step_rad'), 1e3, '.3f')} / "
+            f"{_f(arm.get('max_step_moving_rad'), 1e3, '.3f')} | {gaps} | "
+            f"{_f(c.get('progress_in_cut_m'), 1e3, '.0f')} / "
+            f"{_f(c.get('expected_progress_m'), 1e3, '.0f')} | "
+            f"{c.get('servo_hold_ticks_in_cut')} | {c.get('arrived')} | {c.get('survived')} |")
+    m = doc['capture']['machine']
+    sent = {k: v.get('tx_packets') for k, v in (m.get('interface_packets') or {}).items()}
+    lines += ['', '## Capture', '',
+              f"The machine's interfaces ({', '.join(m.get('namespace_interfaces', []))}; lo "
+              f"skipped), for the whole demo: {m.get('frames')} frames, {m.get('rtps')} RTPS, "
+              f"{m.get('doc_range')} from or to 198.51.100.0/24, kernel drops "
+              f"{m.get('kernel_drops')}; packets sent per interface (sysfs): {sent}."]
+    for layout, c in doc['capture']['switch'].items():
+        lines.append(f"The same capture on the switch of `{layout}` for "
+                     f"{(c.get('end_ns', 0) - c.get('start_ns', 0)) / 1e9:.1f} s: "
+                     f"{c.get('frames')} frames, {c.get('rtps')} RTPS.")
+    return '\n'.join(lines) + '\n'
 
 
 if __name__ == '__main__':
