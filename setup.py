@@ -23,6 +23,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         share('config', '*.yaml'),
+        share('config', '*.xml'),
         share('config/experiments', '*.yaml'),
         share('config/scenarios', '*.yaml'),
         share('launch', '*.launch.py'),

@@ -378,10 +378,10 @@ class SimNode(Node):
             self.get_logger().warning(line)
 
     def _on_command(self, msg: JointState):
-        if not self._authority.allowed():
-            return  # command authority: not from the commander alone (counted by the guard)
         # No message may kill the node: everything that goes wrong is a rejection.
         try:
+            if not self._authority.allowed():
+                return  # command authority: not from the commander alone (the guard counts)
             tau = torques_from_command(msg.name, msg.effort)
             stamp_ns = stamp_to_ns(msg.header.stamp)
             if self.cfg.lockstep:

@@ -6,12 +6,16 @@ namespaces cannot be made (not root, no iproute2) the tests skip and say why.
 """
 
 import json
+import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
+from puma_osc.core.netplan import NetPlan
 from puma_osc.core.status import Status
 from puma_osc.ros import bag
 from puma_osc.tools import netns
@@ -97,3 +101,50 @@ def test_a_cut_link_is_survived_and_the_bag_says_where_its_gap_is(tmp_path):
               and m.topic != '/osc/goal']
     assert during == [], f'{len(during)} messages reached esprit while its link was down'
     _no_namespace_left()
+
+
+def _dead_pid() -> int:
+    pid = 4_000_000
+    while Path(f'/proc/{pid}').exists():
+        pid += 1
+    return pid
+
+
+def test_hosts_are_torn_down_after_a_failure_and_stale_ones_removed():
+    """An exception inside the block: the namespaces are deleted and a process still inside is
+    killed; namespaces left by a run whose process is gone (SIGKILL) are removed at the next
+    start, while other names are left alone."""
+    stale = f'osc{_dead_pid()}-esprit'
+    netns.ip(['ip', 'netns', 'add', stale])
+    plan = NetPlan.for_layout('model', f'osc{os.getpid()}t')
+    sleeper = None
+    try:
+        with pytest.raises(RuntimeError, match='boom'):
+            with netns.Hosts(plan, say=lambda *a: None):
+                assert stale not in netns.existing()
+                assert set(plan.namespaces) <= netns.existing()
+                sleeper = subprocess.Popen(plan.exec_prefix('daproc') + ['sleep', '60'])
+                raise RuntimeError('boom')
+        assert not set(plan.namespaces) & netns.existing()
+        assert sleeper.wait(10) == -signal.SIGKILL
+    finally:
+        netns.ip(['ip', 'netns', 'delete', stale], check=False)
+
+
+def test_sigterm_to_the_tool_tears_the_hosts_down(tmp_path):
+    """SIGTERM while a run is under way: the tool exits, its runs are stopped and no namespace
+    of it is left."""
+    p = subprocess.Popen([sys.executable, '-m', 'puma_osc.tools.two_hosts', '--out',
+                          str(tmp_path), '--layouts', 'paper', '--modes', 'lockstep',
+                          '--controllers', 'sliding', '--cuts'], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    mine = f'osc{p.pid}-'
+    deadline = time.monotonic() + 60
+    while not any(n.startswith(mine) for n in netns.existing()):
+        assert time.monotonic() < deadline and p.poll() is None, p.stdout.read()
+        time.sleep(0.2)
+    time.sleep(3.0)  # bringup and its nodes are starting on the hosts
+    p.send_signal(signal.SIGTERM)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode != 0
+    assert not [n for n in netns.existing() if n.startswith(mine)], out[-2000:]

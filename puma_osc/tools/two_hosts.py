@@ -10,7 +10,7 @@ on one host, for comparison under the same settings; ``paper``: sim, parameter a
 ``model`` beside ``daproc``) it makes the hosts (``puma_osc.tools.netns``), runs ``bringup``
 on the host of the goals with ``--prefix NODE='ip netns exec HOST'`` for the nodes placed
 elsewhere, in each mode, and tears the hosts down. DDS discovery crosses the links only
-(``netplan.discovery_env``), UDPv4 only.
+(``netplan.discovery_env``), UDPv4 only, with 4 MiB socket buffers (config/fastdds_hosts.xml).
 
 Cut links (real time, sliding): in ``paper`` the link of ``esprit`` (the user's host), in
 ``model`` the link of ``model`` (the parameter level) goes down when the move is half done
@@ -123,8 +123,14 @@ def inner(ns) -> int:
 
 # -- on the machine ------------------------------------------------------------------------
 
+FASTDDS_PROFILE = 'fastdds_hosts.xml'
+"""config/ file with the participants' socket buffers for the hosts (4 MiB; see its comment)."""
+
+
 def _env(discovery: str, hosts, domain_id: int) -> dict:
-    env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(domain_id))
+    from puma_osc.paths import config_path
+    env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(domain_id),
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(config_path(FASTDDS_PROFILE)))
     for key, value in netplan.discovery_env(discovery, hosts).items():
         if value is None:
             env.pop(key, None)
@@ -337,7 +343,7 @@ def outer(ns, say=print) -> int:
     machine = _start_capture(out / 'capture-machine.json')
     say(f"two_hosts: capturing the machine's interfaces; layouts {ns.layouts}, modes "
         f'{ns.modes}, cuts {ns.cuts}, discovery {ns.discovery}, ROS_DOMAIN_ID={domain}')
-    runs, cuts, controls = [], [], {}
+    runs, cuts, controls, udp = [], [], {}, {}
     started = time.time_ns()
     try:
         for layout in ns.layouts:
@@ -364,12 +370,13 @@ def outer(ns, say=print) -> int:
                                              env, ns, domain, say))
                 if control is not None:
                     controls[layout] = _stop_capture(*control)
+                udp[layout] = {h: _udp_counters(plan.namespace(h)) for h in plan.hosts}
     finally:
         capture = _stop_capture(machine, out / 'capture-machine.json')
         left = sorted(n for n in netns.existing() if n.startswith(prefix + '-'))
         if left:
             say(f'two_hosts: WARNING: namespaces left: {left}')
-    return report(out, runs, cuts, capture, controls, started, say)
+    return report(out, runs, cuts, capture, controls, started, say, udp)
 
 
 def _cut_run(plan, layout, host, seconds, neighbours, run_dir, env, ns, domain, say) -> dict:
@@ -402,7 +409,21 @@ def _cut_experiment(name: str, seconds: float, run_dir: Path) -> Path:
     return path
 
 
-def report(out: Path, runs, cuts, capture, controls, started_ns, say=print) -> int:
+def _udp_counters(namespace: str) -> dict:
+    """The Udp counters of a namespace's /proc/net/snmp (datagrams, buffer errors)."""
+    from puma_osc.tools.netns import ip
+    lines = [line.split() for line in ip(['ip', 'netns', 'exec', namespace, 'cat',
+                                          '/proc/net/snmp']).stdout.splitlines()
+             if line.startswith('Udp:')]
+    if len(lines) < 2:
+        return {}
+    values = dict(zip(lines[0][1:], lines[1][1:], strict=False))
+    return {k: int(values[k]) for k in ('InDatagrams', 'OutDatagrams', 'RcvbufErrors',
+                                        'SndbufErrors', 'InErrors') if k in values}
+
+
+def report(out: Path, runs, cuts, capture, controls, started_ns, say=print,
+           udp=None) -> int:
     """OUT/metrics.json and the summary lines; the exit code."""
     from puma_osc.core.analysis import json_ready
     targets = []
@@ -419,7 +440,7 @@ def report(out: Path, runs, cuts, capture, controls, started_ns, say=print) -> i
         c['survived'] = cut_survived(c)
     clean = capture.get('rtps') == 0 and capture.get('doc_range') == 0 and \
         'error' not in capture
-    doc = {'runs': runs, 'targets': targets, 'cuts': cuts,
+    doc = {'runs': runs, 'targets': targets, 'cuts': cuts, 'udp_by_layout': udp or {},
            'capture': {'machine': capture, 'machine_clean': clean, 'switch': controls},
            'started_ns': started_ns}
     with open(out / 'metrics.json', 'w') as f:
@@ -511,6 +532,13 @@ def markdown(doc: dict) -> str:
             f"{_f(c.get('progress_in_cut_m'), 1e3, '.0f')} / "
             f"{_f(c.get('expected_progress_m'), 1e3, '.0f')} | "
             f"{c.get('servo_hold_ticks_in_cut')} | {c.get('arrived')} | {c.get('survived')} |")
+    lines += ['', '## UDP counters per host (each layout, all its runs)', '',
+              '| layout | host | datagrams in | receive buffer errors | send buffer errors |',
+              '|---|---|---|---|---|']
+    for layout, hosts in doc.get('udp_by_layout', {}).items():
+        for host, c in hosts.items():
+            lines.append(f"| {layout} | {host} | {c.get('InDatagrams')} | "
+                         f"{c.get('RcvbufErrors')} | {c.get('SndbufErrors')} |")
     m = doc['capture']['machine']
     sent = {k: v.get('tx_packets') for k, v in (m.get('interface_packets') or {}).items()}
     lines += ['', '## Capture', '',
