@@ -1,0 +1,36 @@
+servo:
+  ros__parameters:
+    rate_hz: 100.0
+    controller: pd
+    coords: planar
+    clock_mode: realtime
+    realtime_trigger: joint_state
+    parameter_rate_hz: 50.0
+    dynamics_timeout_s: 0.06
+    state_timeout_s: 0.05
+    lockstep_dynamics_wait_s: 0.5
+    cond_slow: 60.0
+    cond_hold: 150.0
+    goal_path_samples: 12
+    lockstep_state_timeout_s: 2.0
+    lockstep_start_on_goal: false
+    dynamics_source: /parameter
+    lam: 35.0
+    v_max: 0.381
+    omega_max: 1.0
+    alpha_0_position: 2.54
+    alpha_0_orientation: 6.666666666666667
+    alpha_1_position: 7.874015748031496
+    alpha_1_orientation: 20.66670800008267
+    beta_0: 1.2
+    g_0: 1.0
+    eta_position: 0.1
+    eta_orientation: 0.26246719160104987
+    omega_c: 20.0
+    zeta_c: 1.0
+    k_L_position: 7.62
+    k_L_orientation: 20.0
+    alpha_L_position: 0.07366
+    alpha_L_orientation: 0.1933333333333333
+    kv: 35.0
+    kp: 1225.0
