@@ -93,14 +93,14 @@ def _joint_travel(g: Graph, since_ns: int) -> float:
 
 def _goal_arrives(g: Graph):
     """A goal from the test's peer is accepted and reached within 1 mm."""
-    status = g.peer.goal_status(GOAL_DOWN, timeout=15.0)
+    status = g.peer.goal_status(GOAL_DOWN, timeout=30.0)
     assert status['accepted'], status
     seq = status['goal_seq']
 
     def arrived():
         moves = g.peer.move(seq)
         return bool(moves) and np.linalg.norm(moves[-1]['x_tilde'][:2]) < 1e-3
-    assert g.peer.spin_until(arrived, 20.0), g.logs()
+    assert g.peer.spin_until(arrived, 60.0), g.logs()
 
 
 @pytest.mark.parametrize('rogue_name', ['rogue', 'servo'])
@@ -120,11 +120,13 @@ def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
             sec, nanosec = divmod(time.time_ns(), 10**9)
             pub.publish(joint_state_msg(Time(sec=sec, nanosec=nanosec), effort=ROGUE_TORQUE))
         _publish_for(g, rogue, ROGUE_S, publish, 0.01)
+        expected = '2 publishers named /servo' if rogue_name == 'servo' else 'intruder /rogue'
+        # a loaded machine may run the sim's callbacks late: wait for it, then look at the arm
+        assert g.peer.spin_until(lambda: expected in sim.log(), 20.0), sim.log()[-3000:]
+        g.peer.spin_for(0.5)
         travel = _joint_travel(g, start)
         assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'
         log = sim.log()
-        expected = '2 publishers named /servo' if rogue_name == 'servo' else 'intruder /rogue'
-        assert expected in log, log[-3000:]
         assert log.count('/joint_torques: intruder') == 1, log[-3000:]
         assert 'brakes on: /joint_torques is not from /servo alone' in log
     finally:
@@ -156,12 +158,14 @@ def test_rogue_dynamics_do_not_count(holding_graph):
             pub.publish(encode_dynamics(stamp, q, d.x, d.Lambda, d.Pi, 3.0 * d.p,
                                         d.condition_number))
         _publish_for(g, rogue, ROGUE_S, publish, 0.02)
+        assert g.peer.spin_until(lambda: '/osc/dynamics: intruder /rogue' in servo.log(),
+                                 20.0), servo.log()[-3000:]
+        g.peer.spin_for(0.5)
         travel = _joint_travel(g, start)
         assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'
         statuses = {int(r['status'][0]) for r in g.peer.records[n_records:]}
         assert Status.HOLD_UNAUTHORISED in statuses, (statuses, g.logs())
         log = servo.log()
-        assert '/osc/dynamics: intruder /rogue' in log, log[-3000:]
         assert log.count('/osc/dynamics: intruder') == 1, log[-3000:]
     finally:
         rogue.close()

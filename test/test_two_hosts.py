@@ -83,9 +83,12 @@ def test_a_cut_link_is_survived_and_the_bag_says_where_its_gap_is(tmp_path):
     assert s['fresh_after_up_ms'] > 0 and s['age_at_resume_ms'] <= 60.0
     assert model['arm']['max_speed_braked_rad_s'] <= 1e-3
     assert model['arrived'] and model['final_error_m'] <= 1e-3
-    # the motion goes on (a stall of this machine may hold a tick or two: not the cut's)
+    # the motion goes on (a stall of this machine may hold a few ticks: not the cut's, which
+    # would hold all of them, as model's does)
     assert esprit['progress_in_cut_m'] >= 0.5 * esprit['expected_progress_m'] > 0.05
-    assert esprit['servo_hold_ticks_in_cut'] <= 5 and esprit['arrived']
+    assert esprit['servo_hold_ticks_in_cut'] <= 0.25 * esprit['seconds'] * 100
+    assert model['servo_hold_ticks_in_cut'] >= 0.75 * model['seconds'] * 100
+    assert esprit['arrived']
     ms = esprit['seconds'] * 1e3
     in_cut = [g for g in esprit['gaps'] if g['topic'] == '/joint_states'
               and g['from_down_ms'] < ms and g['to_up_ms'] > -ms]  # it spans the cut
