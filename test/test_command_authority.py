@@ -127,7 +127,9 @@ def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
         travel = _joint_travel(g, start)
         assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'
         log = sim.log()
-        assert log.count('/joint_torques: intruder') == 1, log[-3000:]
+        named = '/joint_torques: intruder /servo' if rogue_name == 'servo' else \
+            '/joint_torques: intruder /rogue'
+        assert log.count(named) == 1, log[-3000:]  # its name once (maybe 'unnamed' before)
         assert 'brakes on: /joint_torques is not from /servo alone' in log
     finally:
         rogue.close()
@@ -166,7 +168,7 @@ def test_rogue_dynamics_do_not_count(holding_graph):
         statuses = {int(r['status'][0]) for r in g.peer.records[n_records:]}
         assert Status.HOLD_UNAUTHORISED in statuses, (statuses, g.logs())
         log = servo.log()
-        assert log.count('/osc/dynamics: intruder') == 1, log[-3000:]
+        assert log.count('/osc/dynamics: intruder /rogue') == 1, log[-3000:]
     finally:
         rogue.close()
     assert g.peer.spin_until(lambda: '/osc/dynamics: the intruder left' in servo.log(), 20.0), \
