@@ -9,7 +9,8 @@ DEPS := $(VENV)/.deps-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
-.PHONY: all install test demo demo-lockstep demo-spatial demo-switch demo-rates robustness bench lint clean
+.PHONY: all install test demo demo-lockstep demo-spatial demo-switch demo-rates demo-two-hosts \
+	robustness bench lint clean
 
 all: test
 
@@ -40,6 +41,11 @@ demo-rates: install
 
 demo-switch: install
 	$(PY) -m puma_osc.tools.switch_study --realtime --out results/switch
+
+# ESPRIT and DAPROC on emulated hosts (network namespaces, root): the paper experiment in three
+# layouts and both modes, cut links, a capture of the machine's interfaces (results/two-hosts/)
+demo-two-hosts: install
+	$(PY) -m puma_osc.tools.two_hosts --out results/two-hosts
 
 robustness: install
 	$(PY) -m puma_osc.tools.robustness --out results/robustness

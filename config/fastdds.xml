@@ -10,6 +10,10 @@
     one created after another's five initial announcements found it only at the next periodic
     one, so bringup's start gate opened 2.5-3 s after the last node was up in most runs here,
     and in 0.03-0.13 s with this profile.
+  * Socket buffers of 4 MiB (the kernel caps them at net.core.rmem_max / wmem_max; the OS
+    default is 208 KiB). Between emulated hosts (tools/two_hosts, UDPv4 only) a starved
+    recorder's socket overflowed (37 UDP RcvbufErrors in one lockstep run) and samples were
+    lost; with 4 MiB there were none. On one host the samples go through shared memory.
   * The default writer's heartbeat every 50 ms (Fast DDS: 3 s). A reliable reader acknowledges
     on a heartbeat, so a node that waits at its shutdown until every subscription acknowledged
     what it published (nodes/common.wait_for_acks, at most 2 s) often waited the whole 2 s for
@@ -24,6 +28,8 @@
   <profiles>
     <participant profile_name="puma_osc_participant" is_default_profile="true">
       <rtps>
+        <sendSocketBufferSize>4194304</sendSocketBufferSize>
+        <listenSocketBufferSize>4194304</listenSocketBufferSize>
         <builtin>
           <discovery_config>
             <initialAnnouncements>

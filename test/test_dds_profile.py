@@ -20,7 +20,7 @@ def _seconds(element) -> float:
     return int(element.find(f'{NS}sec').text) + int(element.find(f'{NS}nanosec').text) * 1e-9
 
 
-def test_the_profile_sets_the_participants_announcements_only():
+def test_the_profile_sets_the_participants_announcements_and_socket_buffers_only():
     root = ET.parse(config_path('fastdds.xml')).getroot()
     parts = root.findall(f'{NS}profiles/{NS}participant')
     assert len(parts) == 1 and parts[0].get('is_default_profile') == 'true'
@@ -30,10 +30,13 @@ def test_the_profile_sets_the_participants_announcements_only():
     assert _seconds(initial.find(f'{NS}period')) == 0.1
     assert _seconds(disc.find(f'{NS}leaseAnnouncement')) == 0.5
     assert [e.tag[len(NS):] for e in disc] == ['initialAnnouncements', 'leaseAnnouncement']
+    rtps = parts[0].find(f'{NS}rtps')
+    for size in ('sendSocketBufferSize', 'listenSocketBufferSize'):
+        assert int(rtps.find(f'{NS}{size}').text) == 4 * 1024 * 1024
     assert [e.tag[len(NS):] for e in parts[0].iter()
             if e.tag[len(NS):] not in ('sec', 'nanosec', 'count', 'period')] == [
-        'participant', 'rtps', 'builtin', 'discovery_config', 'initialAnnouncements',
-        'leaseAnnouncement']
+        'participant', 'rtps', 'sendSocketBufferSize', 'listenSocketBufferSize', 'builtin',
+        'discovery_config', 'initialAnnouncements', 'leaseAnnouncement']
 
 
 def test_the_profile_sets_the_default_writers_heartbeat_only():

@@ -69,6 +69,8 @@ def start_sim(ros_env, tmp_path):
     procs = []
 
     def start(name='sim', **params):
+        # command authority: the sim obeys the test's node (the default Peer) unless told
+        params.setdefault('commander', '/sim_test_peer')
         args = ['sim', '--ros-args']
         for key, value in params.items():
             args += ['-p', f'{key}:={value}']
@@ -202,7 +204,7 @@ def test_node_starts_publishes_and_exits_0_on_sigint(start_sim, peer):
 def _lockstep_run(start_sim, env, name: str, ticks: int):
     """A lockstep run with a deterministic state-feedback responder; its first ``ticks``."""
     sim = start_sim(name, clock_mode='lockstep', held_joints='[1,4,6]', friction='true',
-                    payload_mass=1.5)
+                    payload_mass=1.5, commander=f'/{name}_responder')
     peer = Peer(env, name=f'{name}_responder')
 
     def respond(k, msg):
@@ -301,6 +303,7 @@ def test_malformed_and_non_finite_commands_are_rejected_with_the_node_alive(star
     sim = start_sim(clock_mode='lockstep', lockstep_timeout_s=60.0, reject_log_period_s=60.0)
     stream = Stream(peer)
     assert peer.spin_until(lambda: stream.samples, 30.0), sim.log()
+    assert peer.spin_until(lambda: '/sim_test_peer is the one publisher' in sim.log(), 10.0)
     t0 = Time(sec=0, nanosec=0)
     g = gravity(Q0)
     nan, inf = float('nan'), float('inf')
