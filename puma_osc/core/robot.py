@@ -93,6 +93,25 @@ PLANAR_ACTIVE = (1, 2, 4)
 PLANAR_HELD = (0, 3, 5)
 
 
+# Visual and collision shapes: cylinders from p0 to p1 [m] in URDF link i's frame (= the frame
+# of joint i, DH frame i-1 rotated by q_i) with a radius [m]. The forearm (link 3's second
+# cylinder) runs from joint 4's origin (a_3, 0, d_3) towards the wrist centre, which lies at
+# (a_3, d_4, d_3) in that frame (joint 4's rpy is alpha_3 = -90 deg), and stops 0.06 m short
+# of it, where link 5's cylinder covers the wrist. The controller's obstacle geometry
+# (puma_osc.control.obstacles) is made of the same segments.
+LINK_SHAPES = {
+    1: (((0, 0, DH_D[0] - 0.05), (0, 0, DH_D[0] + 0.05), 0.10),),
+    2: (((0, 0, 0), (0, 0, -0.2), 0.09), ((0, 0, 0), (DH_A[1], 0, 0), 0.07)),
+    3: (((0, 0, 0), (0, 0, DH_D[2]), 0.06),
+        ((DH_A[2], 0, DH_D[2]), (DH_A[2], DH_D[3] - 0.06, DH_D[2]), 0.05)),
+    4: (((0, 0, -0.06), (0, 0, 0.0), 0.045),),
+    5: (((0, 0, -0.03), (0, 0, 0.03), 0.04),),
+    6: (((0, 0, 0), (0, 0, FLANGE_OFFSET), 0.03),),
+}
+BASE_SHAPE = ((0, 0, 0), (0, 0, DH_D[0] - 0.05), 0.12)
+"""The pedestal: a cylinder in base_link from the floor to just below link 1's."""
+
+
 @dataclass(frozen=True)
 class UrdfOptions:
     """Options of the generated URDF."""
@@ -187,19 +206,10 @@ def urdf_text(options: UrdfOptions = UrdfOptions()) -> str:
         f'<robot name="{options.name}">\n',
         '  <link name="base_link">\n',
         _zero_inertial(),
-        _cylinder(DH_D[0] - 0.05, 0.12, (0, 0, (DH_D[0] - 0.05) / 2), (0, 0, 0), dark, 'pedestal'),
+        _segment(*BASE_SHAPE, dark, 'pedestal'),
         '  </link>\n',
     ]
-    # Shapes per URDF link (in the URDF link frame = DH frame i-1 rotated by q_i).
-    shapes = {
-        1: [((0, 0, DH_D[0] - 0.05), (0, 0, DH_D[0] + 0.05), 0.10)],
-        2: [((0, 0, 0), (0, 0, -0.2), 0.09), ((0, 0, 0), (DH_A[1], 0, 0), 0.07)],
-        3: [((0, 0, 0), (0, 0, DH_D[2]), 0.06),
-            ((DH_A[2], 0, DH_D[2]), (DH_A[2], -DH_D[3] + 0.06, DH_D[2]), 0.05)],
-        4: [((0, 0, -0.06), (0, 0, 0.0), 0.045)],
-        5: [((0, 0, -0.03), (0, 0, 0.03), 0.04)],
-        6: [((0, 0, 0), (0, 0, FLANGE_OFFSET), 0.03)],
-    }
+    shapes = LINK_SHAPES
     for i in range(6):
         parent = LINK_NAMES[i]
         child = LINK_NAMES[i + 1]

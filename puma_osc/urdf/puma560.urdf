@@ -99,12 +99,12 @@
       <geometry><cylinder length="0.15005" radius="0.06"/></geometry>
     </collision>
     <visual>
-      <origin xyz="0.0203 -0.1859 0.15005" rpy="0.0 1.5707963267948966 -1.5707963267948966"/>
+      <origin xyz="0.0203 0.1859 0.15005" rpy="0.0 1.5707963267948966 1.5707963267948966"/>
       <geometry><cylinder length="0.3718" radius="0.05"/></geometry>
       <material name="link_3_color"><color rgba="0.75 0.75 0.78 1"/></material>
     </visual>
     <collision>
-      <origin xyz="0.0203 -0.1859 0.15005" rpy="0.0 1.5707963267948966 -1.5707963267948966"/>
+      <origin xyz="0.0203 0.1859 0.15005" rpy="0.0 1.5707963267948966 1.5707963267948966"/>
       <geometry><cylinder length="0.3718" radius="0.05"/></geometry>
     </collision>
   </link>
