@@ -44,3 +44,20 @@ servo:
     # --- PD baselines ---
     kv: 35.0                       # k_v [1/s] of eqs. (13)-(14): lambda, equal bandwidth
     kp: 1225.0                     # k_p [1/s^2] of eq. (13): lambda k_v, so k_p / k_v = lambda
+    # --- obstacle avoidance (puma_osc.control.obstacles; Khatib, IJRR 1986) ---
+    obstacle_avoidance: true       # act on the obstacles of /osc/obstacles [bool]
+    obstacle_eta: 0.0008           # eta of U = eta/2 (1/rho - 1/rho_0)^2 per unit mass [m^4/s^2]
+    obstacle_rho_0: 0.05           # rho_0, influence distance [m]; goals nearer are refused
+    obstacle_rho_stop: 0.02        # [m] where the approach-speed limit reaches 0
+    obstacle_accel_max: 20.0       # [m/s^2] cap of the potential's acceleration (and in contact)
+    obstacle_mass_max: 30.0        # [kg] cap of a point's effective mass
+    obstacle_scaling: inertia      # inertia (Lambda_p a n, Khatib) | unit (1 kg: F = -grad U)
+    obstacle_points: tool,wrist,forearm,elbow,upper_arm   # capsules subject to the potential
+    obstacle_approach_speed: 0.381 # [m/s] reference of v_lim = f(rho) max(c, this) (V_max)
+    obstacle_scale_min: 0.4        # [-] floor of the approach-speed scale of V_max
+    stall_speed: 0.005             # [m/s] a stall: slower than this ...
+    stall_distance: 0.01           # [m] ... farther than this from the goal ...
+    stall_time_s: 0.3              # [s] ... for this long, with an obstacle within rho_0
+    stall_response: hold           # hold | escape (bounded tangential acceleration, once)
+    escape_accel: 2.0              # [m/s^2] size of the escape acceleration
+    escape_time_s: 3.0             # [s] longest escape, then hold

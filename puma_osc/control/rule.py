@@ -25,6 +25,12 @@ so nothing changes there.
 
 Memory: the law's state (phi, the filter), the status, the pose held before the first goal, the
 stamp of the last tracking tick.
+
+Obstacles (``puma_osc.control.obstacles``): with ``RuleConfig.avoidance`` set and obstacles in
+force (``set_obstacles``), each tracking tick also evaluates the potential field on the arm's
+capsules: its speed scale joins the singularity band's (the smaller wins), its escape
+acceleration joins u in eq. (8) and its torques Gamma_O join J^T F before the clip. With no
+obstacle in force none of it runs: the tick computes exactly what it computed before.
 """
 
 from dataclasses import dataclass, field
@@ -33,6 +39,7 @@ import math
 import numpy as np
 
 from puma_osc.control import gains as G
+from puma_osc.control import obstacles as avoidance
 from puma_osc.control import pd as pd_laws
 from puma_osc.control import sliding
 from puma_osc.core import robot
@@ -114,6 +121,7 @@ class ServoOutput:
     cond: float
     saturated: int
     event: 'tuple | None' = None
+    obstacle: 'avoidance.AvoidanceOutput | None' = None  # None: no obstacle term this tick
 
 
 @dataclass(frozen=True)
@@ -128,6 +136,7 @@ class RuleConfig:
     cond_slow: float
     cond_hold: float
     tau_max: np.ndarray = field(default_factory=lambda: robot.TAU_MAX)
+    avoidance: 'avoidance.AvoidanceGains | None' = None  # None: obstacles are ignored
 
     def __post_init__(self):
         if self.controller not in ('sliding', 'sliding_sgn', 'pd', 'velocity_pd'):
@@ -148,6 +157,9 @@ class ServoRule:
         self.last_tick_ns = None  # stamp of the last tick the law ran on
         self._zeros = LawSignals.zeros(osm.m)
         self._nan_m = np.full(osm.m, np.nan)
+        self.field = None  # the ObstacleField (config.avoidance)
+        self.obstacles = None  # ObstacleArrays in force, None when there is none
+        self.avoid_state = avoidance.AvoidanceState()
         self.configure(config)
 
     def configure(self, config: RuleConfig):
@@ -159,10 +171,22 @@ class ServoRule:
             self.state = None
         elif getattr(self, 'state', None) is None:
             self.state = sliding.SlidingState()
+        if config.avoidance is None:
+            self.field = None
+        elif self.field is None:
+            self.field = avoidance.ObstacleField(self.osm, config.avoidance)
+        else:
+            self.field.configure(config.avoidance)
+
+    def set_obstacles(self, obstacles):
+        """The obstacles in force (a list of ``obstacle_set.Obstacle``; empty: none)."""
+        obstacles = list(obstacles)
+        self.obstacles = avoidance.ObstacleArrays(obstacles) if obstacles else None
 
     def reset(self):
         """Forget the law's memory (a new goal, or resuming after a hold)."""
         self.last_tick_ns = None
+        self.avoid_state.reset()
         if self.sliding:
             self.state = sliding.SlidingState()
 
@@ -231,11 +255,22 @@ class ServoRule:
                     gap = min(gap, MAX_GAP_PERIODS * c.period_ns)
                     sliding.sliding_catch_up(c.gains, self.state, (gap - c.period_ns) * 1e-9)
             self.last_tick_ns = stamp_ns
+            obstacle = None
+            if self.obstacles is not None and self.field is not None:
+                obstacle = self.field.evaluate(
+                    np.asarray(q, dtype=float), kin.J, x_tilde, kin.xdot, dynamics.Lambda,
+                    avoidance.desired_velocity_blocks(c.controller, c.gains, self.layout,
+                                                      x_tilde),
+                    self.obstacles, self.avoid_state, stamp_ns)
+                scale = min(scale, obstacle.scale)
             sig = self.law(x_tilde, kin.xdot, scale)
             # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
-            F = dynamics.Lambda @ sig.u + dynamics.Pi @ velocity_products(kin.xdot) + \
+            u = sig.u if obstacle is None else sig.u + obstacle.u_escape
+            F = dynamics.Lambda @ u + dynamics.Pi @ velocity_products(kin.xdot) + \
                 dynamics.p
             tau = self.osm.joint_torques(kin.J, F)
+            if obstacle is not None:
+                tau = tau + obstacle.tau  # Gamma_O = sum_p J_p^T F_p ([K86] eq. 20)
         except Exception as e:  # noqa: BLE001 - a law that fails must not kill the servo: hold
             return self._hold(Status.HOLD_SINGULAR, f'the law failed: {type(e).__name__}: {e}',
                               stamp_ns, kin, goal, age)
@@ -245,7 +280,7 @@ class ServoRule:
         clipped = np.clip(tau, -c.tau_max, c.tau_max)
         saturated = int(np.count_nonzero(clipped != tau))
         return ServoOutput(stamp_ns, Status.TRACKING, '', clipped, kin.x, kin.xdot, goal,
-                           x_tilde, sig, F, clipped, age, cond, saturated, event)
+                           x_tilde, sig, F, clipped, age, cond, saturated, event, obstacle)
 
     def hold_without_state(self, status: Status, reason: str, stamp_ns: int,
                            goal=None) -> ServoOutput:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_osc.control import gains as G
+from puma_osc.control import obstacles as avoidance
 from puma_osc.control.rule import RuleConfig
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.opspace import COORDS
@@ -94,6 +95,45 @@ SERVO_PARAMETERS = (
     Param('kv', 35.0, 'k_v of eqs. (13), (14) [1/s] (equal bandwidth: lambda)', lo=0.0,
           live=True),
     Param('kp', 1225.0, 'k_p of eq. (13) [1/s^2] (lambda k_v)', lo=0.0, live=True),
+    # --- obstacle avoidance (puma_osc.control.obstacles; Khatib, IJRR 1986) ---
+    Param('obstacle_avoidance', True, 'apply the potential field of the obstacles received on '
+          '/osc/obstacles (false: receive and report them, never act on them) [bool]',
+          kind='bool'),
+    Param('obstacle_eta', 8e-4, 'eta of the FIRAS potential U = eta/2 (1/rho - 1/rho_0)^2 per '
+          'unit mass [m^4/s^2]', lo=0.0, live=True),
+    Param('obstacle_rho_0', 0.05, 'rho_0, the influence distance of the potential (no force '
+          'beyond it; goals closer to an obstacle are refused) [m]', lo=1e-3, hi=2.0,
+          live=True),
+    Param('obstacle_rho_stop', 0.02, 'distance at which the approach-speed limit reaches 0 '
+          '(below rho_0) [m]', lo=0.0, hi=2.0, live=True),
+    Param('obstacle_accel_max', 20.0, 'cap of the acceleration a = eta (1/rho - 1/rho_0) / '
+          'rho^2 of the potential (and its value in contact) [m/s^2]', lo=0.0, live=True),
+    Param('obstacle_mass_max', 30.0, 'cap of the size of a point force |Lambda_p a n| / a, '
+          'Lambda_p = (J_p M^-1 J_p^T)^+ the point inertia [kg]', lo=0.0, live=True),
+    Param('obstacle_scaling', 'inertia', 'force on a point subject to the potential: inertia '
+          '= Lambda_p a n, its inertia times the acceleration of the potential (Khatib); unit '
+          '= a n times 1 kg (F = -grad U)', kind='str', choices=avoidance.SCALINGS,
+          live=True),
+    Param('obstacle_points', ','.join(avoidance.DEFAULT_POINTS), 'the capsules subject to the '
+          f'potential, comma separated, of {", ".join(avoidance.CAPSULES)} (the collision '
+          'cylinders of the arm; tool ends at the task point)', kind='str'),
+    Param('obstacle_approach_speed', 0.381, 'reference approach speed of the limit v_lim = '
+          'f(rho) max(c, this) [m/s] (V_max)', lo=0.0, live=True),
+    Param('obstacle_scale_min', 0.4, 'floor of the approach-speed scale of V_max [-]',
+          lo=1e-3, hi=1.0, live=True),
+    Param('stall_speed', 0.005, 'a stall is reported when the task point is slower than this '
+          '(with stall_distance, stall_time_s) [m/s]', lo=1e-6, live=True),
+    Param('stall_distance', 0.01, 'a stall needs the task point farther than this from the '
+          'goal; it is cleared once it came this much closer than where it stalled [m]',
+          lo=1e-6, live=True),
+    Param('stall_time_s', 0.3, 'a stall needs the slow spell to last this long, with an '
+          'obstacle within rho_0 [s]', lo=1e-3, live=True),
+    Param('stall_response', 'hold', 'what a stall does: hold = stay where the field balances '
+          'the law, keep the goal; escape = a bounded tangential acceleration, once per goal',
+          kind='str', choices=avoidance.STALL_RESPONSES, live=True),
+    Param('escape_accel', 2.0, 'magnitude of the tangential escape acceleration [m/s^2]',
+          lo=0.0, live=True),
+    Param('escape_time_s', 3.0, 'longest escape; then hold [s]', lo=1e-3, live=True),
 )
 
 
@@ -129,6 +169,7 @@ class ServoConfig:
     lockstep_state_timeout_s: float
     lockstep_start_on_goal: bool
     gains: object
+    avoidance: 'avoidance.AvoidanceGains | None'
     values: dict  # every checked value by name (for a live change: changed copy -> new config)
 
     @property
@@ -188,11 +229,27 @@ def make_servo_config(values: dict) -> ServoConfig:
         lockstep_state_timeout_s=v['lockstep_state_timeout_s'],
         lockstep_start_on_goal=v['lockstep_start_on_goal'],
         gains=make_gains(v, layout_of(v['coords'])),
+        avoidance=make_avoidance_gains(v),
         values=v)
+
+
+def make_avoidance_gains(v: dict) -> 'avoidance.AvoidanceGains | None':
+    """The AvoidanceGains of the checked values (None with obstacle_avoidance false)."""
+    if not v['obstacle_avoidance']:
+        return None
+    return avoidance.AvoidanceGains(
+        eta=v['obstacle_eta'], rho_0=v['obstacle_rho_0'], rho_stop=v['obstacle_rho_stop'],
+        accel_max=v['obstacle_accel_max'], mass_max=v['obstacle_mass_max'],
+        scaling=v['obstacle_scaling'], points=avoidance.parse_points(v['obstacle_points']),
+        approach_speed=v['obstacle_approach_speed'], scale_min=v['obstacle_scale_min'],
+        stall_speed=v['stall_speed'], stall_distance=v['stall_distance'],
+        stall_time_s=v['stall_time_s'], stall_response=v['stall_response'],
+        escape_accel=v['escape_accel'], escape_time_s=v['escape_time_s'])
 
 
 def rule_config(cfg: ServoConfig) -> RuleConfig:
     """What ``ServoRule`` takes of a ServoConfig."""
     return RuleConfig(controller=cfg.controller, gains=cfg.gains, dt=1.0 / cfg.rate_hz,
                       period_ns=cfg.period_ns, dynamics_timeout_ns=cfg.dynamics_timeout_ns,
-                      cond_slow=cfg.cond_slow, cond_hold=cfg.cond_hold)
+                      cond_slow=cfg.cond_slow, cond_hold=cfg.cond_hold,
+                      avoidance=cfg.avoidance)

@@ -1,0 +1,686 @@
+"""Obstacle avoidance beside the goal-positioned sliding law: Khatib's artificial potential
+field, an approach-speed limit, and local minima said and handled. Pure: numpy and Pinocchio.
+
+Source: O. Khatib, "Real-time obstacle avoidance for manipulators and mobile robots",
+IJRR 5(1), 1986 [K86]: the FIRAS potential (his eq. 19), its force on a point subject to the
+potential (PSP, eq. 20), the PSPs on the links (section 4) and the operational-space
+formulation F = Lambda F* (eq. 6): the potential is specified per unit mass and scaled by the
+point's inertia. The paper this package follows ends where [K86] begins: its u_L (eq. 34)
+monitors convergence "when the algorithm is used in the context of obstacle avoidance".
+
+Symbol -> code name:
+    rho           rho        shortest distance from a PSP's capsule to an obstacle [m]
+    rho_0         rho_0      influence distance: no force beyond it [m]
+    eta           eta        gain of the potential [m^4/s^2]
+    U* = eta/2 (1/rho - 1/rho_0)^2      potential per unit mass [m^2/s^2] (rho <= rho_0)
+    a = -dU*/drho = eta (1/rho - 1/rho_0) / rho^2    its acceleration [m/s^2], capped at
+                  accel_max (a contact, rho <= 0, gets accel_max)
+    n             n          unit gradient of rho at the PSP (away from the obstacle)
+    J_p           -          Jacobian of the PSP (the capsule point closest to the obstacle)
+    m_p           mass       the PSP's effective mass along n: 1 / (n^T J_p M^-1 J_p^T n) [kg]
+                             (Khatib's Lambda_p(q) in the direction of the force), capped at
+                             mass_max; with scaling='unit' it is 1 kg and F_p = -grad U
+    F_p = m_p a n            force on the PSP [N];  Gamma_O = sum_p J_p^T F_p  [N m]
+
+The points subject to the potential are capsules: the segments of the arm's collision
+cylinders (``puma_osc.core.robot.LINK_SHAPES``, the shapes the simulator collides) with their
+radii, named in ``CAPSULES``. 'tool' is the flange cylinder, which ends at the task point, so
+the task point is one of its points. For each capsule and obstacle, the PSP is the capsule
+point closest to the obstacle (``puma_osc.core.distance``) and rho is that distance minus the
+capsule's radius: the distance between the capsule's surface and the solid.
+
+How it enters the servo (``puma_osc.control.rule``):
+
+    F     = Lambda (u + u_esc) + Pi v(xdot) + p          (8), u the law's (35)
+    Gamma = J^T F + Gamma_O,  clipped                     (7) + [K86] eq. (20) per PSP
+
+Gamma_O is what the potential adds; in the operational space of the law it is the acceleration
+u_O = Lambda^-1 J^-T Gamma_O of the unit mass (reported in /osc/state as ``u_obstacle``, with
+u_esc). The law does not know of it: to the sliding law the field is a disturbance. Inside the
+boundary layer u_r = -kbar sat(s / phi) resists it like a velocity servo of gain kbar / phi
+(about lambda / beta_0 = 29 /s); when the field pushes s out of the layer, u_L (34) adds up to
+k_L more, always towards the surface s = 0, and phi grows with k_d as usual. Both are bounded
+(|u_r| <= kbar, |u_L| < k_L); a grows without bound as rho -> 0, so near an obstacle the field
+always wins: the arm stops where a(rho) equals the law's push. The goal is never changed.
+
+The approach-speed limit keeps that push small near an obstacle, so that a fast approach
+cannot overrun the field: it lowers the law's speed scale (the one that also slows the law
+near a singularity; the sliding law and velocity PD scale V_max and omega_max, PD of eq. (13)
+scales k_p). For a PSP at rho, f(rho) = clip((rho - rho_stop) / (rho_0 - rho_stop), 0, 1) and
+c the speed at which the PSP would approach the obstacle if the arm followed the law's desired
+velocity at scale 1 (c = -n . J_p J^-1 xdot_d). The PSP may approach at no more than
+v_lim = f(rho) max(c, approach_speed); the scale is the largest that keeps every PSP within
+its limit (the desired velocity at scale s is xdot_d min(1, s / sigma), sigma = min(1,
+lambda |x~| / V) per block), floored at scale_min. At rho_0 it is 1 (continuous), at rho_stop
+scale_min: the law then asks for at most scale_min V_max towards the obstacle, and the field
+stops the arm well before contact. Moving away or past an obstacle is not slowed.
+
+Local minima. An obstacle on the straight line can balance the goal's attraction. A stall is
+reported when the task point has moved slower than ``stall_speed`` for ``stall_time_s``,
+farther than ``stall_distance`` from the goal, with an obstacle within rho_0. Then, by
+``stall_response``:
+
+* 'hold': nothing changes; the arm rests where the field balances the law (a stable
+  equilibrium, no switching, so no chattering) and keeps its goal; it moves on by itself when
+  the obstacle moves away (the stall is then cleared) or takes a new goal.
+* 'escape': a tangential acceleration u_esc = escape_accel t (bounded), t a unit vector of the
+  position block perpendicular to the direction of the goal (``_escape_direction``): in
+  spatial coordinates around joint 1's axis, out of the arm's plane; in planar ones towards
+  joint 1's axis, the only side on which the arm's links can follow the tool past an obstacle
+  near the tool's line (they trail behind it towards the base). It is chosen once and kept
+  (no switching: no chattering) until the stall is cleared, or for escape_time_s at most, after
+  which the arm holds as above ('escape failed'); one escape per goal.
+
+A stall is cleared when the task point has come ``stall_distance`` closer to the goal than
+where it stalled, or no obstacle is within rho_0 any more, or the way is free: the law's
+desired velocity (towards the goal) no longer leads any PSP towards its obstacle. Every change
+is an ``event`` ('stalled', 'escaping', 'stall_cleared', 'escape_failed') that the servo reports on
+/osc/goal_status; /osc/state carries ``stall`` (0 none, 1 stalled and holding, 2 escaping).
+"""
+
+from dataclasses import dataclass
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from puma_osc.core import distance as dist
+from puma_osc.core import goals, robot
+from puma_osc.core.errors import ConfigError, InvalidInputError
+from puma_osc.core.obstacle_set import MAX_OBSTACLES, clear_of_obstacles
+
+# -- the points subject to the potential ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A segment [a, b] in the frame of Pinocchio joint ``joint`` (1..6) [m] with a radius [m]."""
+
+    name: str
+    joint: int
+    a: tuple
+    b: tuple
+    radius: float
+
+
+def _capsule(name: str, link: int, k: int) -> Capsule:
+    a, b, r = robot.LINK_SHAPES[link][k]
+    return Capsule(name, link, tuple(float(v) for v in a), tuple(float(v) for v in b), float(r))
+
+
+CAPSULES = {c.name: c for c in (
+    _capsule('tool', 6, 0),  # wrist centre -> flange (the task point), r 0.03
+    _capsule('wrist', 5, 0),  # across the wrist centre along joint 5's axis, r 0.04
+    _capsule('forearm', 3, 1),  # joint 4 -> 0.06 m short of the wrist centre, r 0.05
+    _capsule('forearm_root', 4, 0),  # just behind joint 4, r 0.045
+    _capsule('elbow', 3, 0),  # the elbow's offset d_3 across, r 0.06
+    _capsule('upper_arm', 2, 1),  # joint 2 -> joint 3, r 0.07
+    _capsule('shoulder', 2, 0),  # the shoulder, r 0.09
+)}
+"""The arm's collision cylinders as capsules (``robot.LINK_SHAPES``), by name."""
+
+DEFAULT_POINTS = ('tool', 'wrist', 'forearm', 'elbow', 'upper_arm')
+
+SCALINGS = ('inertia', 'unit')
+STALL_RESPONSES = ('hold', 'escape')
+STALL_NONE, STALL_HOLD, STALL_ESCAPE = 0, 1, 2
+
+_TINY = 1e-12
+APPROACH_SPEED_TOLERANCE = 1e-4
+"""[m/s] a PSP the desired velocity moves towards its obstacle slower than this is not
+approaching it (the way to the goal is free)."""
+RANK_TOLERANCE = 1e-6
+"""Eigenvalues of J_p M^-1 J_p^T below this fraction of the largest are directions the joints
+cannot move the PSP in (the pseudo-inverse ignores them)."""
+
+
+# -- gains -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AvoidanceGains:
+    """The avoidance parameters (servo parameters ``obstacle_*``, ``stall_*``, ``escape_*``).
+
+    eta [m^4/s^2], rho_0 [m], rho_stop [m] (< rho_0), accel_max [m/s^2], mass_max [kg],
+    scaling ('inertia' | 'unit'), points (names of CAPSULES), approach_speed [m/s],
+    scale_min [-] in (0, 1], stall_speed [m/s], stall_distance [m], stall_time_s [s],
+    stall_response ('hold' | 'escape'), escape_accel [m/s^2], escape_time_s [s].
+    """
+
+    eta: float = 8e-4
+    rho_0: float = 0.05
+    rho_stop: float = 0.02
+    accel_max: float = 20.0
+    mass_max: float = 30.0
+    scaling: str = 'inertia'
+    points: tuple = DEFAULT_POINTS
+    approach_speed: float = 0.381
+    scale_min: float = 0.4
+    stall_speed: float = 0.005
+    stall_distance: float = 0.01
+    stall_time_s: float = 0.3
+    stall_response: str = 'hold'
+    escape_accel: float = 2.0
+    escape_time_s: float = 3.0
+
+    def __post_init__(self):
+        for name in ('eta', 'rho_0', 'accel_max', 'mass_max', 'approach_speed', 'stall_speed',
+                     'stall_distance', 'stall_time_s', 'escape_time_s'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f'{name}: expected a finite number > 0, got {v!r}')
+        if not 0.0 <= self.rho_stop < self.rho_0:
+            raise ConfigError(f'rho_stop: expected 0 <= rho_stop < rho_0 = {self.rho_0:g} m, '
+                              f'got {self.rho_stop!r}')
+        if not 0.0 < self.scale_min <= 1.0:
+            raise ConfigError(f'scale_min: expected a number in (0, 1], got {self.scale_min!r}')
+        if not (math.isfinite(self.escape_accel) and self.escape_accel >= 0.0):
+            raise ConfigError(f'escape_accel: expected a finite number >= 0, got '
+                              f'{self.escape_accel!r}')
+        if self.scaling not in SCALINGS:
+            raise ConfigError(f'scaling: expected one of {SCALINGS}, got {self.scaling!r}')
+        if self.stall_response not in STALL_RESPONSES:
+            raise ConfigError(f'stall_response: expected one of {STALL_RESPONSES}, got '
+                              f'{self.stall_response!r}')
+        unknown = [p for p in self.points if p not in CAPSULES]
+        if unknown or not self.points or len(set(self.points)) != len(self.points):
+            raise ConfigError(f'points: expected distinct names of {list(CAPSULES)}, got '
+                              f'{list(self.points)}')
+
+    @property
+    def rho_cap(self) -> float:
+        """[m] the distance below which a is capped at accel_max (a(rho_cap) = accel_max)."""
+        return _rho_at_accel(self.eta, self.rho_0, self.accel_max)
+
+
+def parse_points(text: str) -> tuple:
+    """'tool, wrist,forearm' -> ('tool', 'wrist', 'forearm')."""
+    return tuple(p.strip() for p in str(text).split(',') if p.strip())
+
+
+# -- the potential (per unit mass) ---------------------------------------------------------
+
+
+def _rho_at_accel(eta: float, rho_0: float, accel: float) -> float:
+    """The rho in (0, rho_0) with eta (1/rho - 1/rho_0) / rho^2 = accel (decreasing in rho)."""
+    lo, hi = 1e-9, rho_0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if eta * (1.0 / mid - 1.0 / rho_0) / (mid * mid) > accel:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def firas_accel(rho, eta: float, rho_0: float, accel_max: float = math.inf):
+    """a(rho) = eta (1/rho - 1/rho_0) / rho^2 for 0 < rho <= rho_0, 0 beyond, min(., accel_max)
+    and accel_max for rho <= 0 [m/s^2] ([K86] eq. 20 per unit mass). Scalar or array."""
+    r = np.asarray(rho, dtype=float)
+    safe = np.where(r > 0.0, r, 1.0)
+    a = np.where(r < rho_0, eta * (1.0 / safe - 1.0 / rho_0) / (safe * safe), 0.0)
+    a = np.where(r > 0.0, np.minimum(a, accel_max), accel_max)
+    return float(a) if a.ndim == 0 else a
+
+
+def firas_potential(rho, eta: float, rho_0: float, accel_max: float = math.inf):
+    """U*(rho) = eta / 2 (1/rho - 1/rho_0)^2 for rho <= rho_0, 0 beyond ([K86] eq. 19 per unit
+    mass) [m^2/s^2]; below rho_cap, where the force is capped, the potential of the capped
+    force: U*(rho_cap) + accel_max (rho_cap - rho). Scalar or array."""
+    r = np.asarray(rho, dtype=float)
+    if math.isinf(accel_max):
+        safe = np.where(r > 0.0, r, 1.0)
+        u = np.where(r < rho_0, 0.5 * eta * (1.0 / safe - 1.0 / rho_0) ** 2, 0.0)
+        u = np.where(r > 0.0, u, math.inf)
+    else:
+        rc = _rho_at_accel(eta, rho_0, accel_max)
+        u_rc = 0.5 * eta * (1.0 / rc - 1.0 / rho_0) ** 2
+        safe = np.maximum(r, rc)
+        u = np.where(r < rho_0, 0.5 * eta * (1.0 / safe - 1.0 / rho_0) ** 2, 0.0)
+        u = np.where(r < rc, u_rc + accel_max * (rc - r), u)
+    return float(u) if u.ndim == 0 else u
+
+
+def approach_fraction(rho, rho_stop: float, rho_0: float):
+    """f(rho) = clip((rho - rho_stop) / (rho_0 - rho_stop), 0, 1) [-]: the share of the
+    approach speed a PSP at rho may keep (1 at and beyond rho_0)."""
+    return np.clip((np.asarray(rho, dtype=float) - rho_stop) / (rho_0 - rho_stop), 0.0, 1.0)
+
+
+# -- obstacles as arrays -------------------------------------------------------------------
+
+
+class ObstacleArrays:
+    """The obstacles in force (``ObstacleSet.ordered()``) as arrays for one tick's geometry:
+    centres C (K, 3) [m], bounding radii (K,) [m], the marker ids (K,), the Obstacles."""
+
+    def __init__(self, obstacles):
+        self.obstacles = list(obstacles)
+        k = len(self.obstacles)
+        self.C = np.array([o.center for o in self.obstacles], dtype=float).reshape(k, 3)
+        self.bound = np.array([o.bounding_radius for o in self.obstacles], dtype=float)
+        self.sphere = np.array([o.kind == 'sphere' for o in self.obstacles], dtype=bool)
+        self.ids = np.array([o.key[1] for o in self.obstacles], dtype=float)
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+
+# -- memory and output ---------------------------------------------------------------------
+
+
+@dataclass
+class AvoidanceState:
+    """The avoidance's memory (the rule owns it; ``reset`` for a new goal).
+
+    slow_since_ns: first tick of the present slow spell (None: moving); stalled: a stall is
+    reported; error_at_stall [m]: distance to the goal when it stalled; escape: the unit
+    direction (m,) of the escape (None: none); escape_since_ns; escape_tried: this goal had
+    its escape.
+    """
+
+    slow_since_ns: 'int | None' = None
+    stalled: bool = False
+    error_at_stall: float = 0.0
+    escape: 'np.ndarray | None' = None
+    escape_since_ns: int = 0
+    escape_tried: bool = False
+
+    def reset(self):
+        self.slow_since_ns = None
+        self.stalled = False
+        self.error_at_stall = 0.0
+        self.escape = None
+        self.escape_since_ns = 0
+        self.escape_tried = False
+
+
+@dataclass(frozen=True)
+class AvoidanceOutput:
+    """What the avoidance adds to one tick.
+
+    tau: Gamma_O (6,) [N m] (zero on held joints); scale: the approach-speed scale [-];
+    u_escape: (m,) [m/s^2] added to u (zeros unless escaping); u_obstacle: (m,) the whole
+    term as an acceleration of the unit mass, Lambda^-1 J^-T Gamma_O + u_escape [m/s^2];
+    report: per obstacle in force, in slots of MAX_OBSTACLES (NaN where empty): ``ids``
+    (marker id), ``point`` (index into the points), ``rho`` [m], ``force`` [N] of its nearest
+    PSP, for the obstacles within rho_0 (sorted by rho); ``within``: their count;
+    min_rho [m] over every pair (inf: none computed); stall: STALL_*; event: None or
+    (name, detail).
+    """
+
+    tau: np.ndarray
+    scale: float
+    u_escape: np.ndarray
+    u_obstacle: np.ndarray
+    ids: np.ndarray
+    point: np.ndarray
+    rho: np.ndarray
+    force: np.ndarray
+    within: int
+    min_rho: float
+    stall: int
+    event: 'tuple | None' = None
+
+
+_NAN_SLOTS = np.full(MAX_OBSTACLES, np.nan)
+
+
+def empty_report() -> dict:
+    """The obstacle fields of /osc/state when there is no obstacle (constant arrays)."""
+    return {'ids': _NAN_SLOTS, 'point': _NAN_SLOTS, 'rho': _NAN_SLOTS, 'force': _NAN_SLOTS}
+
+
+# -- the desired velocity of the law, for the approach limit -------------------------------
+
+
+def desired_velocity_blocks(controller: str, gains, layout, x_tilde: np.ndarray):
+    """(xdot_d at speed scale 1 (m,), sigma per axis (m,)): the law's desired velocity
+    (eq. 15: -lambda nu x~, nu = min(1, V / |lambda x~_block|); PD of eq. (13): -(k_p / k_v) x~)
+    and sigma = min(1, |lambda x~_block| / V), the scale below which a block's desired velocity
+    shrinks (at scale s it is xdot_d min(1, s / sigma); PD: sigma = 1, it shrinks with s)."""
+    m = x_tilde.shape[0]
+    if controller == 'pd':
+        return -(np.asarray(gains.kp) / np.asarray(gains.kv)) * x_tilde, np.ones(m)
+    lam = np.broadcast_to(np.asarray(gains.lam, dtype=float), (m,))
+    w = lam * x_tilde
+    out = np.zeros(m)
+    sigma = np.ones(m)
+    for axes, limit in ((layout.position_axes, gains.v_max), (layout.orientation_axes,
+                                                               gains.omega_max)):
+        if len(axes) == 0:
+            continue
+        norm = float(np.linalg.norm(w[axes]))
+        nu = 1.0 if norm <= limit else limit / norm
+        out[axes] = -nu * w[axes]
+        sigma[axes] = min(1.0, norm / limit)
+    return out, sigma
+
+
+# -- the field -----------------------------------------------------------------------------
+
+
+class ObstacleField:
+    """The avoidance of one servo: capsules of ``gains.points`` on the model of ``osm`` (an
+    ``OperationalSpaceModel``); ``evaluate`` is one tick (module docstring)."""
+
+    def __init__(self, osm, gains: AvoidanceGains):
+        self.osm = osm
+        self.model = osm.model
+        self.data = osm.data
+        self.configure(gains)
+        self.active = np.array(osm.active)
+        na = len(self.active)
+        caps = [CAPSULES[p] for p in gains.points]
+        self.cap_joint = np.array([c.joint for c in caps])
+        self.cap_a = np.array([c.a for c in caps], dtype=float)
+        self.cap_b = np.array([c.b for c in caps], dtype=float)
+        self.cap_r = np.array([c.radius for c in caps], dtype=float)
+        # moves[s, k]: active joint k (0-based index a_k) moves capsule s (it is upstream)
+        self.moves = np.array([[self.active[k] + 1 <= c.joint for k in range(na)]
+                               for c in caps], dtype=float)
+        self.pos = np.asarray(osm.position_axes)
+        self.m = osm.m
+
+    def configure(self, gains: AvoidanceGains):
+        if hasattr(self, 'gains') and tuple(gains.points) != tuple(self.gains.points):
+            raise ConfigError('obstacle_points cannot change while the servo runs')
+        self.gains = gains
+        self.rho_cap = gains.rho_cap
+
+    # -- geometry ---------------------------------------------------------------------------
+
+    def placements(self) -> np.ndarray:
+        """(6, 4, 4) world placements of joints 1..6 (from the last forward kinematics: the
+        servo's kinematics just ran on this model's data)."""
+        oMi = self.data.oMi
+        return np.array([oMi[j].np for j in range(1, 7)])
+
+    def capsules(self, H: np.ndarray):
+        """World end points A, B (S, 3) of the capsules for joint placements H (6, 4, 4)."""
+        Hs = H[self.cap_joint - 1]
+        Rs, os_ = Hs[:, :3, :3], Hs[:, :3, 3]
+        A = os_ + np.einsum('sij,sj->si', Rs, self.cap_a)
+        B = os_ + np.einsum('sij,sj->si', Rs, self.cap_b)
+        return A, B
+
+    def pairs(self, A, B, obstacles: ObstacleArrays):
+        """Every (capsule s, obstacle k) pair with rho < rho_0: arrays s, k, rho [m], P (n, 3)
+        the PSPs, N (n, 3) the unit directions; and the smallest rho over all pairs [m] (inf
+        when every pair is culled: beyond rho_0 by its bounding sphere)."""
+        rho_0 = self.gains.rho_0
+        t, P, r = dist.segments_to_points(A, B, obstacles.C)
+        lower = r - obstacles.bound[None, :] - self.cap_r[:, None]
+        cand_s, cand_k = np.nonzero(lower < rho_0)
+        out_s, out_k, out_rho, out_p, out_n = [], [], [], [], []
+        min_rho = math.inf
+        for s, k in zip(cand_s.tolist(), cand_k.tolist(), strict=True):
+            o = obstacles.obstacles[k]
+            if o.kind == 'sphere':
+                rk = float(r[s, k])
+                p = P[s, k]
+                n = (p - obstacles.C[k]) / rk if rk > _TINY else np.array([1.0, 0.0, 0.0])
+                rho = rk - o.size[0] - self.cap_r[s]
+            else:
+                c = dist.segment_to_solid(A[s], B[s], o.center, o.R, o.kind, o.size)
+                p, n = c.p, c.n
+                rho = (c.d if c.d > 0.0 else c.depth) - self.cap_r[s]
+            min_rho = min(min_rho, rho)
+            if rho < rho_0:
+                out_s.append(s)
+                out_k.append(k)
+                out_rho.append(rho)
+                out_p.append(p)
+                out_n.append(n)
+        n_pairs = len(out_s)
+        return (np.array(out_s, dtype=int), np.array(out_k, dtype=int), np.array(out_rho),
+                np.array(out_p).reshape(n_pairs, 3), np.array(out_n).reshape(n_pairs, 3),
+                min_rho)
+
+    def jacobians(self, H, s, P) -> np.ndarray:
+        """J_p (n, 3, na): the linear-velocity Jacobian of each PSP over the active joints,
+        column k = z_k x (p - o_k) for the joints upstream of the PSP's link, else 0 (z_k, o_k:
+        axis and origin of joint k in the world)."""
+        Ha = H[self.active]
+        Z, O = Ha[:, :3, 2], Ha[:, :3, 3]
+        cols = np.cross(Z[None, :, :], P[:, None, :] - O[None, :, :])  # (n, na, 3)
+        return np.transpose(cols * self.moves[s][:, :, None], (0, 2, 1))
+
+    def forces(self, q, Jp, N, accel) -> np.ndarray:
+        """F_p (n, 3) [N]: with scaling='inertia' Lambda_p (a n), Lambda_p = (J_p M^-1
+        J_p^T)^+ the PSP's inertia (M: joint-space inertia of the active joints, rotor inertia
+        included; the pseudo-inverse drops the directions the joints cannot move the PSP in,
+        e.g. out of the plane), so that alone it would accelerate the PSP by a n (projected on
+        what it can do); its size is capped at mass_max a. With scaling='unit': a n times 1 kg
+        (F = -grad U)."""
+        g = self.gains
+        aN = accel[:, None] * N
+        if g.scaling == 'unit':
+            return aN
+        M = pin.crba(self.model, self.data, q)
+        a = self.active
+        Ma = np.triu(M)[np.ix_(a, a)]
+        Ma = Ma + np.triu(Ma, 1).T
+        inv_lam = Jp @ np.linalg.solve(Ma, np.transpose(Jp, (0, 2, 1)))  # (n, 3, 3)
+        vals, vecs = np.linalg.eigh(inv_lam)
+        keep = vals > RANK_TOLERANCE * vals[:, -1:]
+        inv_vals = np.where(keep, 1.0 / np.where(keep, vals, 1.0), 0.0)
+        coeff = np.einsum('nij,ni->nj', vecs, aN) * inv_vals  # Lambda_p = V diag(1/l) V^T
+        F = np.einsum('nij,nj->ni', vecs, coeff)
+        size = np.sqrt(np.einsum('ni,ni->n', F, F))
+        cap = g.mass_max * accel
+        return F * np.where(size > cap, cap / np.maximum(size, _TINY), 1.0)[:, None]
+
+    def clearance_at(self, q, obstacles: ObstacleArrays) -> tuple:
+        """(rho [m], point name, obstacle label) of the closest capsule-obstacle pair at the
+        configuration q [rad] (forward kinematics on this model's data); rho is inf when every
+        pair is beyond rho_0 by its bounding sphere."""
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        A, B = self.capsules(self.placements())
+        t, P, r = dist.segments_to_points(A, B, obstacles.C)
+        best = (math.inf, '', '')
+        for s in range(A.shape[0]):
+            for k, o in enumerate(obstacles.obstacles):
+                if o.kind == 'sphere':
+                    rho = float(r[s, k]) - o.size[0] - self.cap_r[s]
+                else:
+                    c = dist.segment_to_solid(A[s], B[s], o.center, o.R, o.kind, o.size)
+                    rho = (c.d if c.d > 0.0 else c.depth) - self.cap_r[s]
+                if rho < best[0]:
+                    best = (rho, self.gains.points[s], o.label)
+        return best
+
+    # -- one tick ---------------------------------------------------------------------------
+
+    def evaluate(self, q, J, x_tilde, xdot, Lambda, desired, obstacles: ObstacleArrays,
+                 state: AvoidanceState, stamp_ns: int) -> AvoidanceOutput:
+        """The avoidance at one tick (module docstring): q [rad] (6,), J (m, m) the task
+        Jacobian over the active joints (the servo's kinematics of q just ran on this model's
+        data), x_tilde, xdot (m,), Lambda (m, m) of the dynamics in use, ``desired`` =
+        ``desired_velocity_blocks(...)``, the obstacles, the memory (updated), the stamp [ns].
+        """
+        g = self.gains
+        m = self.m
+        H = self.placements()
+        A, B = self.capsules(H)
+        s, k, rho, P, N, min_rho = self.pairs(A, B, obstacles)
+        tau = np.zeros(6)
+        scale = 1.0
+        u_field = np.zeros(m)
+        n_pairs = rho.size
+        force = np.zeros(n_pairs)
+        approaching = False
+        if n_pairs:
+            Jp = self.jacobians(H, s, P)
+            accel = firas_accel(rho, g.eta, g.rho_0, g.accel_max)
+            F = self.forces(q, Jp, N, accel)
+            force = np.sqrt(np.einsum('ni,ni->n', F, F))
+            tau_a = np.einsum('nik,ni->k', Jp, F)  # sum_p J_p^T F_p
+            W = np.einsum('nik,ni->nk', Jp, N)  # J_p^T n: the PSPs' joint-space directions
+            tau[self.active] = tau_a
+            # u_O = Lambda^-1 J^-T Gamma_O: the field as an acceleration of the unit mass
+            u_field = np.linalg.solve(Lambda, np.linalg.solve(J.T, tau_a))
+            scale, approaching = self._approach_scale(J, W, rho, desired)
+        report = self._report(obstacles, s, k, rho, force)
+        stall, event, u_esc = self._stall(state, stamp_ns, x_tilde, xdot, n_pairs > 0,
+                                          approaching, u_field, H)
+        return AvoidanceOutput(tau, scale, u_esc, u_field + u_esc, *report, min_rho, stall,
+                               event)
+
+    def _approach_scale(self, J, W, rho, desired) -> tuple:
+        """(the largest speed scale in [scale_min, 1] that keeps every PSP's approach speed
+        within v_lim = f(rho) max(c, approach_speed) (module docstring), whether some PSP
+        would approach its obstacle (c > 0) at all)."""
+        g = self.gains
+        xdot_d, sigma = desired
+        qdot_d = np.linalg.solve(J, xdot_d)
+        c = -(W @ qdot_d)  # approach speed of each PSP at scale 1 [m/s]
+        near = c > APPROACH_SPEED_TOLERANCE
+        if not near.any():
+            return 1.0, False
+        frac = approach_fraction(rho[near], g.rho_stop, g.rho_0)
+        allowed = frac * np.maximum(c[near], g.approach_speed) / c[near]
+        worst = float(allowed.min())
+        if worst >= 1.0:
+            return 1.0, True
+        moving = np.abs(xdot_d) > _TINY
+        sig = float(sigma[moving].min()) if moving.any() else 1.0
+        return max(g.scale_min, min(1.0, sig * worst)), True
+
+    def _report(self, obstacles, s, k, rho, force):
+        ids = _NAN_SLOTS.copy()
+        point = _NAN_SLOTS.copy()
+        rho_out = _NAN_SLOTS.copy()
+        force_out = _NAN_SLOTS.copy()
+        best = {}
+        for i, (kk, r) in enumerate(zip(k.tolist(), rho.tolist(), strict=True)):
+            if kk not in best or r < rho[best[kk]]:
+                best[kk] = i
+        order = sorted(best.values(), key=lambda i: rho[i])
+        for slot, i in enumerate(order[:MAX_OBSTACLES]):
+            ids[slot] = obstacles.ids[k[i]]
+            point[slot] = s[i]
+            rho_out[slot] = rho[i]
+            force_out[slot] = force[i]
+        return ids, point, rho_out, force_out, len(order)
+
+    # -- local minima -----------------------------------------------------------------------
+
+    def _stall(self, st: AvoidanceState, stamp_ns: int, x_tilde, xdot, near: bool,
+               approaching: bool, u_field, H):
+        """(stall code, event, u_escape) for this tick; updates the memory. ``near``: some
+        obstacle within rho_0; ``approaching``: the law's desired velocity leads some PSP
+        towards its obstacle; u_field: u_O (m,)."""
+        g = self.gains
+        pos = self.pos
+        error = float(np.linalg.norm(x_tilde[pos]))
+        speed = float(np.linalg.norm(xdot[pos]))
+        u_esc = np.zeros(self.m)
+        event = None
+        if st.stalled:
+            cleared = (not near or not approaching or error <= g.stall_distance
+                       or error <= st.error_at_stall - g.stall_distance)
+            if cleared:
+                event = ('stall_cleared', f'{error * 1e3:.1f} mm from the goal, '
+                         f'{speed:.3f} m/s')
+                st.stalled = False
+                st.escape = None
+                st.slow_since_ns = None
+            elif st.escape is not None:
+                if (stamp_ns - st.escape_since_ns) * 1e-9 > g.escape_time_s:
+                    st.escape = None
+                    event = ('escape_failed', f'no progress after {g.escape_time_s:g} s of '
+                             f'escape; holding {error * 1e3:.1f} mm from the goal')
+                else:
+                    u_esc[pos] = g.escape_accel * st.escape
+        else:
+            slow = near and speed < g.stall_speed and error > g.stall_distance
+            if not slow:
+                st.slow_since_ns = None
+            elif st.slow_since_ns is None:
+                st.slow_since_ns = stamp_ns
+            elif (stamp_ns - st.slow_since_ns) * 1e-9 >= g.stall_time_s:
+                st.stalled = True
+                st.error_at_stall = error
+                detail = (f'local minimum: {speed * 1e3:.1f} mm/s for '
+                          f'{(stamp_ns - st.slow_since_ns) * 1e-9:.2f} s, '
+                          f'{error * 1e3:.1f} mm from the goal')
+                if g.stall_response == 'escape' and not st.escape_tried and g.escape_accel > 0:
+                    st.escape = self._escape_direction(x_tilde, u_field, H)
+                    st.escape_since_ns = stamp_ns
+                    st.escape_tried = True
+                    u_esc[pos] = g.escape_accel * st.escape
+                    event = ('escaping', detail + f'; escaping along '
+                             f'{np.round(st.escape, 3).tolist()}')
+                else:
+                    event = ('stalled', detail + '; holding')
+        code = STALL_NONE if not st.stalled else (STALL_ESCAPE if st.escape is not None
+                                                   else STALL_HOLD)
+        return code, event, u_esc
+
+    def _escape_direction(self, x_tilde, u_field, H) -> np.ndarray:
+        """The escape's unit direction in the position block, across the goal direction:
+        spatial, around joint 1's axis, out of the arm's vertical plane (the sense the field
+        pushes to, else counter-clockwise seen from above); planar, towards joint 1's axis (the
+        arm's links trail behind the tool towards the base, so passing an obstacle on that
+        side keeps the whole chain on one side of it). Else the first axis across."""
+        pos = self.pos
+        goal_dir = -x_tilde[pos]
+        goal_dir = goal_dir / max(float(np.linalg.norm(goal_dir)), _TINY)
+
+        def across(v):
+            v = np.asarray(v, dtype=float)
+            return v - (v @ goal_dir) * goal_dir
+
+        wrist = H[4, :3, 3]  # joint 5's origin: the wrist centre
+        radial = np.array([wrist[0], wrist[1], 0.0])
+        radial /= max(float(np.linalg.norm(radial)), _TINY)
+        if len(pos) == 3:
+            first = np.array([-radial[1], radial[0], 0.0])
+            if float(u_field[pos] @ first) < 0.0:
+                first = -first
+        else:
+            first = np.array([-radial[0], 0.0])  # (X, Z): towards the axis
+        for v in (first, *np.eye(len(pos))):
+            t = across(v)
+            size = float(np.linalg.norm(t))
+            if size > 0.1:
+                return t / size
+        return np.eye(len(pos))[0]  # pragma: no cover - the axes span the block
+
+
+def check_goal(field: ObstacleField, obstacles, x_goal, q_now, samples: int):
+    """Refuse (InvalidInputError, with the reason) a goal x_goal (m,) whose task point lies in an
+    obstacle or within rho_0 of one (``obstacle_set.clear_of_obstacles``), or at whose
+    configuration (the straight path's end, ``goals.check_straight_path`` from q_now [rad]
+    with ``samples`` points) a capsule of ``field`` would be within rho_0 of one: the field
+    would then hold the arm off the goal. ``obstacles``: the Obstacles in force."""
+    obstacles = list(obstacles)
+    if not obstacles:
+        return
+    osm = field.osm
+    rho_0 = field.gains.rho_0
+    if osm.coords == 'planar':
+        point = [x_goal[0], float(osm.tool_position(q_now)[1]), x_goal[1]]
+    else:
+        point = x_goal[:3]
+    clear_of_obstacles(obstacles, point, rho_0)
+    q_goal = goals.check_straight_path(osm, q_now, x_goal, math.inf, samples=samples)
+    rho, name, label = field.clearance_at(q_goal, ObstacleArrays(obstacles))
+    if rho < rho_0:
+        raise InvalidInputError(
+            f'goal: at the goal the {name} would be {rho * 1e3:.1f} mm from obstacle {label}, '
+            f'within its influence distance rho_0 = {rho_0 * 1e3:.0f} mm: the field would '
+            'hold the arm off the goal')
+
+
+def stall_event_json(answer, event: tuple) -> str:
+    """The /osc/goal_status message of a stall event for the goal ``answer`` (a GoalAnswer):
+    the goal's answer with ``event`` and ``detail`` added (clients that match answers by stamp
+    read it as the same accepted goal)."""
+    name, detail = event
+    return json.dumps({'stamp_ns': answer.stamp_ns, 'accepted': answer.accepted,
+                       'reason': answer.reason,
+                       'goal': None if answer.goal is None else list(answer.goal),
+                       'goal_seq': answer.goal_seq, 'event': name, 'detail': detail})

@@ -1,0 +1,300 @@
+"""The avoidance law (puma_osc.control.obstacles): the FIRAS potential and its force, the
+torque mapping Gamma = sum J_p^T F_p, the inertia scaling, the approach-speed limit, local
+minima, and the goal check. Finite differences with fixed steps; no ROS."""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from puma_osc.control import obstacles as av
+from puma_osc.control.gains import SlidingGains, axis_layout
+from puma_osc.core import robot
+from puma_osc.core.errors import ConfigError, InvalidInputError
+from puma_osc.core.model import build_model
+from puma_osc.core.obstacle_set import ADD, CUBE, CYLINDER, SPHERE, MarkerData, ObstacleSet
+from puma_osc.core.opspace import OperationalSpaceModel
+
+G = av.AvoidanceGains()
+Q0 = robot.Q_PAPER_START.copy()
+PLANE_Y = -0.15005
+TOOL = np.array([0.6709662599, PLANE_Y, 0.8790197058])  # the task point at Q0
+
+
+def _arrays(*markers):
+    s = ObstacleSet()
+    s.receive(list(markers), 0)
+    return av.ObstacleArrays(s.ordered())
+
+
+def _sphere(i, c, r=0.05):
+    return MarkerData('', i, SPHERE, ADD, position=tuple(c), scale=(2 * r,) * 3)
+
+
+def _field(coords='planar', **kw):
+    osm = OperationalSpaceModel(build_model(), coords)
+    return osm, av.ObstacleField(osm, av.AvoidanceGains(**kw))
+
+
+def _evaluate(osm, field, q, arrays, x_tilde=None, state=None, stamp=0):
+    kin = osm.kinematics(q, np.zeros(6))
+    d = osm.evaluate(q)
+    osm.kinematics(q, np.zeros(6))  # the field reads the placements of the last kinematics
+    m = osm.m
+    x_tilde = np.zeros(m) if x_tilde is None else x_tilde
+    layout = axis_layout(m, osm.position_axes, osm.orientation_axes)
+    gains = SlidingGains.from_table1(m, osm.position_axes, osm.orientation_axes)
+    desired = av.desired_velocity_blocks('sliding', gains, layout, x_tilde)
+    return field.evaluate(q, kin.J, x_tilde, np.zeros(m), d.Lambda, desired, arrays,
+                          state or av.AvoidanceState(), stamp)
+
+
+# -- the potential -------------------------------------------------------------------------
+
+def test_force_is_minus_the_derivative_of_the_potential():
+    """a(rho) = -dU/drho by central differences (1e-7 m), inside rho_0, where the cap acts
+    (below rho_cap) and between."""
+    rho_cap = G.rho_cap
+    for rho in np.r_[np.linspace(0.3 * rho_cap, 0.999 * G.rho_0, 40), rho_cap * 1.01]:
+        h = 1e-7
+        du = (av.firas_potential(rho + h, G.eta, G.rho_0, G.accel_max)
+              - av.firas_potential(rho - h, G.eta, G.rho_0, G.accel_max)) / (2 * h)
+        assert av.firas_accel(rho, G.eta, G.rho_0, G.accel_max) == pytest.approx(-du,
+                                                                                 rel=1e-5)
+
+
+def test_firas_formula():
+    """U = eta/2 (1/rho - 1/rho_0)^2 and a = eta (1/rho - 1/rho_0) / rho^2 where not capped."""
+    rho = 0.04
+    assert av.firas_potential(rho, 2.0, 0.05) == pytest.approx(0.5 * 2.0 * (25 - 20) ** 2)
+    assert av.firas_accel(rho, 2.0, 0.05) == pytest.approx(2.0 * 5 / 0.04 ** 2)
+    assert av.firas_accel(-0.01, G.eta, G.rho_0, G.accel_max) == G.accel_max
+
+
+def test_zero_beyond_rho_0():
+    """No potential and no force at or beyond rho_0; a sphere just beyond rho_0 of every
+    capsule gives no torque, no pair, scale 1."""
+    for rho in (G.rho_0, G.rho_0 * 1.001, 1.0, 10.0):
+        assert av.firas_accel(rho, G.eta, G.rho_0, G.accel_max) == 0.0
+        assert av.firas_potential(rho, G.eta, G.rho_0, G.accel_max) == 0.0
+    osm, field = _field()
+    # below the tool: the tool capsule (r 0.03) is the nearest; 1 mm beyond rho_0
+    c = TOOL - [0.0, 0.0, 0.05 + 0.03 + G.rho_0 + 1e-3]
+    out = _evaluate(osm, field, Q0, _arrays(_sphere(1, c)))
+    assert not out.tau.any() and out.scale == 1.0 and out.within == 0
+
+
+def test_continuity_at_rho_0():
+    """The potential, the force and the torque go to 0 as rho -> rho_0 from inside; the
+    approach fraction goes to 1."""
+    eps = 1e-6
+    assert av.firas_potential(G.rho_0 - eps, G.eta, G.rho_0) < 1e-10
+    assert av.firas_accel(G.rho_0 - eps, G.eta, G.rho_0) < 1e-2
+    assert av.approach_fraction(G.rho_0 - eps, G.rho_stop, G.rho_0) == pytest.approx(1.0,
+                                                                                     abs=1e-4)
+    osm, field = _field()
+    taus = []
+    for gap in (G.rho_0 - 1e-3, G.rho_0 - 1e-4, G.rho_0 - 1e-5):
+        c = TOOL - [0.0, 0.0, 0.05 + 0.03 + gap]
+        taus.append(np.abs(_evaluate(osm, field, Q0, _arrays(_sphere(1, c))).tau).max())
+    # a(rho) ~ (rho_0 - rho) near rho_0: ten times nearer, ten times smaller
+    assert taus[0] > 0 and taus[1] / taus[0] == pytest.approx(0.1, rel=0.1)
+    assert taus[2] / taus[1] == pytest.approx(0.1, rel=0.1)
+
+
+# -- the torque mapping ----------------------------------------------------------------------
+
+def _potential(osm, field, q, arrays):
+    """V(q) = sum over pairs of U(rho) [J per kg]: 1 kg per PSP (scaling 'unit')."""
+    pin.forwardKinematics(osm.model, osm.data, q)
+    A, B = field.capsules(field.placements())
+    _, _, rho, _, _, _ = field.pairs(A, B, arrays)
+    g = field.gains
+    return float(np.sum(av.firas_potential(rho, g.eta, g.rho_0, g.accel_max)))
+
+
+@pytest.mark.parametrize('coords', ['planar', 'spatial'])
+def test_torque_is_minus_the_joint_gradient_of_the_potential(coords):
+    """With scaling 'unit' (F = -grad U, 1 kg), Gamma_O = sum J_p^T F_p equals -dV/dq by
+    central differences (1e-7 rad) for a sphere, a box and a cylinder near the tool, the wrist
+    and the forearm at once (rotated generically: a segment parallel to a face has a kink in
+    its distance, where no derivative exists)."""
+    osm, field = _field(coords, scaling='unit', points=tuple(av.CAPSULES))
+    c = 2 ** -0.5
+    arrays = _arrays(
+        _sphere(1, TOOL + [0.02, 0.0, -0.11]),
+        MarkerData('', 2, CUBE, ADD, position=(0.60, PLANE_Y, 0.99),
+                   orientation=tuple(np.array([0.2, 0.3, 0.1, 0.9]) / math.sqrt(0.95)),
+                   scale=(0.06, 0.3, 0.04)),
+        MarkerData('', 3, CYLINDER, ADD, position=(0.40, PLANE_Y + 0.02, 0.89),
+                   orientation=(c, 0.0, 0.0, c), scale=(0.05, 0.05, 0.3)))
+    q = Q0.copy()
+    out = _evaluate(osm, field, q, arrays)
+    assert out.within == 3
+    for k in osm.active:
+        e = np.zeros(6)
+        e[k] = 1e-7
+        dv = (_potential(osm, field, q + e, arrays) - _potential(osm, field, q - e, arrays)) \
+            / 2e-7
+        assert out.tau[k] == pytest.approx(-dv, rel=1e-5, abs=1e-6)
+    held = np.setdiff1d(np.arange(6), osm.active)
+    assert not out.tau[held].any()
+
+
+def test_inertia_scaling_gives_the_point_the_potentials_acceleration():
+    """With scaling 'inertia', the torque of one PSP alone accelerates that point by a n
+    (J_p M^-1 Gamma = a n), 6 joints free, a sphere near the forearm."""
+    osm, field = _field('spatial', points=('forearm',), mass_max=1e6)
+    arrays = _arrays(_sphere(1, (0.40, PLANE_Y, 1.02)))
+    q = Q0.copy()
+    pin.forwardKinematics(osm.model, osm.data, q)
+    H = field.placements()
+    A, B = field.capsules(H)
+    s, k, rho, P, N, _ = field.pairs(A, B, arrays)
+    assert rho.size == 1
+    out = _evaluate(osm, field, q, arrays)
+    M = pin.crba(osm.model, osm.data, q)
+    M = np.triu(M) + np.triu(M, 1).T
+    Jp = field.jacobians(H, s, P)[0]
+    accel = av.firas_accel(rho[0], field.gains.eta, field.gains.rho_0, field.gains.accel_max)
+    np.testing.assert_allclose(Jp @ np.linalg.solve(M, out.tau), accel * N[0], rtol=1e-8,
+                               atol=1e-10)
+
+
+def test_planar_inertia_scaling_acts_in_the_plane_only():
+    """In planar coordinates a PSP can move in the x-z plane only: its acceleration is a
+    times n projected on that plane."""
+    osm, field = _field('planar', points=('tool',), mass_max=1e6)
+    arrays = _arrays(_sphere(1, TOOL + [0.03, 0.04, -0.11]))
+    q = Q0.copy()
+    out = _evaluate(osm, field, q, arrays)
+    pin.forwardKinematics(osm.model, osm.data, q)
+    H = field.placements()
+    A, B = field.capsules(H)
+    s, _, rho, P, N, _ = field.pairs(A, B, arrays)
+    a = osm.active
+    M = pin.crba(osm.model, osm.data, q)
+    M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(a, a)]
+    acc = field.jacobians(H, s, P)[0] @ np.linalg.solve(M, out.tau[a])
+    expected = av.firas_accel(rho[0], field.gains.eta, field.gains.rho_0,
+                              field.gains.accel_max) * N[0] * [1.0, 0.0, 1.0]
+    np.testing.assert_allclose(acc, expected, rtol=1e-8, atol=1e-10)
+
+
+# -- the approach-speed limit ----------------------------------------------------------------
+
+def test_approach_scale_limits_the_approach_speed():
+    """Towards a sphere below the tool, the scale makes the law's desired approach speed of
+    the nearest PSP f(rho) max(c, v_ref) (at most), and stays 1 when the goal lies away
+    from it."""
+    osm, field = _field()
+    gap = 0.5 * (G.rho_0 + G.rho_stop)  # halfway into the field: f = 0.5
+    c = TOOL - [0.0, 0.0, 0.05 + 0.03 + gap]
+    down = np.array([0.0, 0.3, 0.0])  # x~ = x - x_goal: the goal 0.3 m below
+    out = _evaluate(osm, field, Q0, _arrays(_sphere(1, c)), x_tilde=down)
+    f = float(av.approach_fraction(gap, G.rho_stop, G.rho_0))
+    # the law's desired velocity at scale 1 is V_max down: the tool approaches at V_max
+    assert out.scale == pytest.approx(max(G.scale_min, f), rel=1e-6)
+    up = _evaluate(osm, field, Q0, _arrays(_sphere(1, c)), x_tilde=-down)
+    assert up.scale == 1.0
+
+
+# -- local minima ----------------------------------------------------------------------------
+
+def _stall_sequence(response, speeds, near=True, error=0.2, dt_ns=10_000_000, **kw):
+    osm, field = _field(stall_response=response, **kw)
+    st = av.AvoidanceState()
+    pinocchio_data = osm.data  # noqa: F841 - placements: any configuration will do
+    pin.forwardKinematics(osm.model, osm.data, Q0)
+    H = field.placements()
+    out = []
+    for i, v in enumerate(speeds):
+        x_tilde = np.array([0.0, error, 0.0])
+        xdot = np.array([0.0, -v, 0.0])
+        u_field = np.array([0.0, 1.0, 0.0])
+        out.append(field._stall(st, i * dt_ns, x_tilde, xdot, near, True, u_field, H))
+    return out, st
+
+
+def test_a_stall_is_reported_after_stall_time():
+    """Slower than stall_speed for stall_time_s, far from the goal, an obstacle near: one
+    'stalled' event at stall_time_s, then STALL_HOLD; no event before, none when moving."""
+    out, _ = _stall_sequence('hold', [0.001] * 50, stall_time_s=0.3)
+    codes = [o[0] for o in out]
+    events = [(i, o[1][0]) for i, o in enumerate(out) if o[1] is not None]
+    assert events == [(30, 'stalled')]
+    assert set(codes[:30]) == {av.STALL_NONE} and set(codes[30:]) == {av.STALL_HOLD}
+    moving, _ = _stall_sequence('hold', [0.05] * 50)
+    assert all(o[0] == av.STALL_NONE and o[1] is None for o in moving)
+    no_obstacle, _ = _stall_sequence('hold', [0.0] * 50, near=False)
+    assert all(o[0] == av.STALL_NONE for o in no_obstacle)
+    at_goal, _ = _stall_sequence('hold', [0.0] * 50, error=0.005)
+    assert all(o[0] == av.STALL_NONE for o in at_goal)
+
+
+def test_escape_is_bounded_latched_and_once():
+    """With 'escape' the stall starts an escape of constant direction and size escape_accel
+    (never switching), which ends after escape_time_s ('escape_failed') and holds; it is not
+    tried twice for the goal."""
+    out, st = _stall_sequence('escape', [0.0] * 200, stall_time_s=0.1, escape_time_s=0.5,
+                              escape_accel=1.5)
+    events = [(i, o[1][0]) for i, o in enumerate(out) if o[1] is not None]
+    assert events == [(10, 'escaping'), (61, 'escape_failed')]
+    escapes = np.array([o[2] for o in out[10:61]])
+    assert np.allclose(escapes, escapes[0]) and np.linalg.norm(escapes[0]) == \
+        pytest.approx(1.5)
+    assert escapes[0] @ [0.0, 1.0, 0.0] == pytest.approx(0.0, abs=1e-12)  # across the goal
+    assert all(not o[2].any() for o in out[61:])
+    assert {o[0] for o in out[61:]} == {av.STALL_HOLD} and st.escape_tried
+
+
+def test_a_stall_clears_with_progress():
+    """A stall is cleared (one 'stall_cleared') once the task point is stall_distance nearer
+    the goal than where it stalled."""
+    osm, field = _field(stall_time_s=0.1)
+    st = av.AvoidanceState()
+    pin.forwardKinematics(osm.model, osm.data, Q0)
+    H = field.placements()
+    events = []
+    for i in range(60):
+        error = 0.2 if i < 30 else 0.2 - (i - 29) * 0.001
+        o = field._stall(st, i * 10_000_000, np.array([0.0, error, 0.0]),
+                         np.array([0.0, 0.0 if i < 30 else -0.1, 0.0]), True, True,
+                         np.zeros(3), H)
+        if o[1] is not None:
+            events.append((i, o[1][0]))
+    assert events == [(10, 'stalled'), (39, 'stall_cleared')]
+
+
+# -- gains and the goal check ----------------------------------------------------------------
+
+def test_gains_are_checked():
+    """Gains out of range are refused with the name."""
+    with pytest.raises(ConfigError, match='rho_stop'):
+        av.AvoidanceGains(rho_stop=0.2)
+    with pytest.raises(ConfigError, match='points'):
+        av.AvoidanceGains(points=('tool', 'nose'))
+    with pytest.raises(ConfigError, match='eta'):
+        av.AvoidanceGains(eta=-1.0)
+    assert av.parse_points(' tool, wrist ,forearm') == ('tool', 'wrist', 'forearm')
+
+
+def test_goal_check_refuses_the_task_point_and_the_arm_near_obstacles():
+    """A goal is refused when its task point is within rho_0 of an obstacle, or when at its
+    configuration a capsule is (here the forearm); a goal clear of both is accepted."""
+    osm, field = _field()
+    x_goal = osm.forward(Q0) + [0.0, -0.3, 0.0]
+    goal_point = TOOL + [0.0, 0.0, -0.3]
+    near_point = ObstacleSet()
+    near_point.receive([_sphere(1, goal_point + [0.11, 0.0, 0.0])], 0)
+    with pytest.raises(InvalidInputError, match='within its influence distance'):
+        av.check_goal(field, near_point.ordered(), x_goal, Q0, 12)
+    near_arm = ObstacleSet()
+    near_arm.receive([_sphere(1, (0.49, PLANE_Y, 0.73))], 0)
+    with pytest.raises(InvalidInputError, match='at the goal the forearm'):
+        av.check_goal(field, near_arm.ordered(), x_goal, Q0, 12)
+    clear = ObstacleSet()
+    clear.receive([_sphere(1, (0.69, PLANE_Y, 0.729))], 0)
+    av.check_goal(field, clear.ordered(), x_goal, Q0, 12)
+    assert math.isfinite(field.clearance_at(Q0, av.ObstacleArrays(clear.ordered()))[0])
