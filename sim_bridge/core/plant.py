@@ -242,6 +242,16 @@ class Plant:
     # -- state ------------------------------------------------------------------------------
 
     @property
+    def physics_client(self) -> int:
+        """The PyBullet client id (``sim_bridge.core.obstacles`` adds bodies to this world)."""
+        return self._client
+
+    @property
+    def robot_body(self) -> int:
+        """The arm's PyBullet body id."""
+        return self._body
+
+    @property
     def step_count(self) -> int:
         """Physics steps since the start [-]."""
         return self._step
