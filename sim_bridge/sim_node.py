@@ -497,9 +497,13 @@ class SimNode(Node):
             self._gate_timer = self.create_timer(GATE_CHECK_PERIOD_S, self._on_gate_timer)
 
     def _on_gate_timer(self):
-        if self._gate_open():
+        # The EventsExecutor may run a timer event already queued after destroy_timer: start
+        # the physics thread once only (a second start raised and killed the node).
+        if self._gate_timer is not None and self._gate_open():
             self.destroy_timer(self._gate_timer)
+            self._gate_timer = None
             self._thread.start()
+
 
     on_start = start  # hooks of puma_osc.nodes.common.run
 
