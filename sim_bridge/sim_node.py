@@ -12,6 +12,14 @@ Topics and services (contracts in docs/design.md, QoS in ``puma_osc.ros.qos``):
   (rosgraph_msgs/Clock) in lockstep.
 * service ``~/reset`` (std_srvs/Trigger): initial pose, at rest, brakes on every joint until
   the next valid command.
+* subscribes ``/osc/obstacles`` (visualization_msgs/MarkerArray, ``puma_osc.core.obstacle_set``):
+  each obstacle becomes a static collision body (``sim_bridge.core.obstacles``); a bad message
+  is refused with a log line and the bodies stay. A marker stamped later than the sim time
+  waits for it (lockstep: the tick whose time it is; realtime: the physics step).
+* publishes ``/sim/clearance`` (std_msgs/Float64MultiArray, ``puma_osc.ros.osc_msgs``
+  CLEARANCE_FIELDS) with every ``/joint_states`` sample while there is an obstacle: the smallest
+  distance between the arm's collision shapes and each obstacle, from PyBullet's closest
+  points (the ground truth of the obstacle metrics); a contact is logged.
 
 Clock modes (parameter ``clock_mode``):
 
@@ -54,22 +62,27 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from puma_osc.core import robot
-from puma_osc.core.errors import ConfigError
+from puma_osc.core.errors import ConfigError, InvalidInputError
+from puma_osc.core.obstacle_set import ObstacleSet
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
 from puma_osc.nodes.common import counted_publisher, run
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
+from puma_osc.ros.markers import markers_from_msg
+from puma_osc.ros.osc_msgs import encode_clearance
 from sim_bridge.core.commands import (
     CommandRejected,
     RejectLog,
     check_stamp_order,
     torques_from_command,
 )
+from sim_bridge.core.obstacles import ObstacleBodies
 from sim_bridge.core.plant import Plant, PlantOptions
 
 # name -> (default, description). Every default is mirrored in config/sim.yaml.
@@ -253,6 +266,14 @@ class SimNode(Node):
                            if self.cfg.lockstep else None)
         self.create_subscription(JointState, '/joint_torques', self._on_command,
                                  qos.JOINT_TORQUES)
+        self._obstacles = ObstacleSet()  # guarded by _lock (executor and physics threads)
+        self._bodies = ObstacleBodies(self.plant.physics_client, self.plant.robot_body)
+        self._bodies_version = self._obstacles.version
+        self._in_contact = False
+        self._clearance_pub = counted_publisher(self, Float64MultiArray, '/sim/clearance',
+                                                qos.CLEARANCE)
+        self.create_subscription(MarkerArray, '/osc/obstacles', self._on_obstacles,
+                                 qos.OBSTACLES_READER)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._log_startup()
 
@@ -349,6 +370,54 @@ class SimNode(Node):
         s = self.plant.state()
         self._state_pub.publish(joint_state_msg(stamp, s.q, s.qdot, s.effort))
         self._published += 1
+        if len(self._bodies):
+            self._publish_clearance(stamp_to_ns(stamp))
+
+    # -- obstacles --------------------------------------------------------------------------
+
+    def _on_obstacles(self, msg: MarkerArray):
+        # No message may kill the node: a bad one is refused and the bodies stay.
+        before = len(self._obstacles)
+        try:
+            markers = markers_from_msg(msg)
+            now = self._tick_ns() if self.cfg.lockstep else \
+                self.get_clock().now().nanoseconds
+            with self._lock:
+                self._obstacles.receive(markers, now)
+            if self.cfg.lockstep:
+                self._sync_obstacles(now)
+        except InvalidInputError as err:
+            self.get_logger().warning(f'rejected /osc/obstacles: {err}; the {before} '
+                                      'obstacle(s) in force stay')
+        except Exception as err:  # noqa: B902 - deliberately broad
+            self.get_logger().error(f'/osc/obstacles: {type(err).__name__}: {err}')
+
+    def _sync_obstacles(self, now_ns: int):
+        """Make the PyBullet bodies follow the obstacle set at sim time ``now_ns`` (in the
+        thread that steps the physics)."""
+        with self._lock:
+            if self._obstacles.due(now_ns):
+                self._obstacles.advance(now_ns)
+            if self._obstacles.version == self._bodies_version:
+                return
+            self._bodies_version = self._obstacles.version
+            obstacles = self._obstacles.ordered()
+        count = len(self._bodies)
+        self._bodies.sync(obstacles)
+        if len(obstacles) != count:
+            self.get_logger().info(f'obstacles: {len(obstacles)} collision bodies '
+                                   f'({", ".join(o.label for o in obstacles)})')
+        self._clearance_ids = [float(o.key[1]) for o in obstacles]
+
+    def _publish_clearance(self, stamp_ns: int):
+        c = self._bodies.clearance()
+        self._clearance_pub.publish(encode_clearance(stamp_ns, self._clearance_ids, c.distance,
+                                                     c.link, c.min_distance, c.contact))
+        if c.contact and not self._in_contact:
+            self.get_logger().warning(f'contact: the arm touches an obstacle (distance '
+                                      f'{c.min_distance * 1e3:.1f} mm, sim time '
+                                      f'{stamp_ns / NS:.3f} s)')
+        self._in_contact = c.contact
 
     def _reject(self, reason: str, message: str):
         line = self._rejects.note(reason, message, time.monotonic())
@@ -425,6 +494,7 @@ class SimNode(Node):
         return self._tick * self.cfg.period_ns
 
     def _publish_tick(self):
+        self._sync_obstacles(self._tick_ns())
         stamp = _stamp(self._tick_ns())
         self._clock_pub.publish(Clock(clock=stamp))
         self._publish_state(stamp)
@@ -504,7 +574,6 @@ class SimNode(Node):
             self._gate_timer = None
             self._thread.start()
 
-
     on_start = start  # hooks of puma_osc.nodes.common.run
 
     def stop(self):
@@ -579,6 +648,9 @@ class SimNode(Node):
             reset.set()
         if command is not None:
             self._apply(*command)
+        if self._obstacles.version != self._bodies_version or self._obstacles.pending or \
+                len(self._bodies):
+            self._sync_obstacles(self.get_clock().now().nanoseconds)
         if not self._brakes_on and self._last_valid is not None:
             age = now - self._last_valid
             if age >= self.cfg.command_timeout_s:

@@ -9,7 +9,11 @@ singularity thresholds and the time-outs can be changed live (``ros2 param set``
 parameters are read-only.
 
 Publishes /joint_torques (stamped with the joint state it answers), /osc/state (every signal of
-every tick, holds included) and /osc/goal_status (one JSON answer per goal received).
+every tick, holds included) and /osc/goal_status (one JSON answer per goal received, and the
+stall events of the obstacle avoidance: the goal's answer with ``event`` and ``detail``).
+Subscribes /osc/obstacles (visualization_msgs/MarkerArray, ``puma_osc.core.obstacle_set``): a bad
+message is refused with a log line and the obstacles in force stay; goals within rho_0 of an
+obstacle are refused; ``puma_osc.control.obstacles`` is what the rule does with them.
 Without a goal the servo holds the pose it found at its first tick. When it holds it publishes
 no torque (the simulator's watchdog engages the brakes), says why once and resumes, with the
 law's memory reset, when fresh data comes.
@@ -26,13 +30,16 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
 from puma_osc.control.goal_desk import GoalDesk
+from puma_osc.control.obstacles import check_goal, stall_event_json
 from puma_osc.control.rule import ServoRule
 from puma_osc.control.schedule import DynamicsBuffer, LockstepSchedule, RealtimeGrid
 from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
 from puma_osc.core import model as pm
 from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.obstacle_set import ObstacleSet
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.core.status import Status
@@ -45,6 +52,7 @@ from puma_osc.nodes.common import (
 )
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
+from puma_osc.ros.markers import markers_from_msg
 from puma_osc.ros.osc_msgs import decode_dynamics, encode_output
 
 
@@ -58,7 +66,10 @@ class ServoNode(Node):
             declare_table(self, SERVO_PARAMETERS, self._on_parameters))
         self.osm = OperationalSpaceModel(pm.build_model(), cfg.coords)
         self.rule = ServoRule(self.osm, rule_config(cfg))
-        self.desk = GoalDesk(self.osm, cfg.cond_slow, cfg.goal_path_samples)
+        self.desk = GoalDesk(self.osm, cfg.cond_slow, cfg.goal_path_samples,
+                             checks=[self._goal_clear_of_obstacles])
+        self.obstacle_set = ObstacleSet()
+        self.goal_answer = None  # the answer to the goal in force (stall events quote it)
         self.dynamics = DynamicsBuffer()
         self.lockstep = (LockstepSchedule(cfg.parameter_period_ns, cfg.lockstep_start_on_goal,
                                           self.dynamics) if cfg.lockstep else None)
@@ -82,6 +93,8 @@ class ServoNode(Node):
         self.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
                                  qos.DYNAMICS)
         self.create_subscription(PoseStamped, '/osc/goal', self._on_goal, qos.GOAL)
+        self.create_subscription(MarkerArray, '/osc/obstacles', self._on_obstacles,
+                                 qos.OBSTACLES_READER)
         if cfg.lockstep:
             self.create_timer(min(1.0, cfg.lockstep_state_timeout_s / 2), self._on_lockstep_watch)
         else:
@@ -204,6 +217,7 @@ class ServoNode(Node):
                                         self.plane_y)
         if new:
             if answer.accepted:
+                self.goal_answer = answer
                 self.rule.reset()
                 self.get_logger().info(f'goal {answer.goal_seq} accepted: x = '
                                        f'{np.round(self.desk.x_goal, 5)}')
@@ -212,6 +226,30 @@ class ServoNode(Node):
         self.status_pub.publish(String(data=answer.to_json()))
         if new and answer.accepted and self.lockstep is not None:
             self._do(self.lockstep.on_goal_accepted())
+
+    @guarded
+    def _on_obstacles(self, msg: MarkerArray):
+        now = self.last_stamp if self.last_stamp is not None else 0
+        before = len(self.obstacle_set)
+        try:
+            self.obstacle_set.receive(markers_from_msg(msg), now)
+        except InvalidInputError as e:
+            self.get_logger().warning(f'rejected /osc/obstacles: {e}; the {before} obstacle(s) '
+                                      'in force stay')
+            return
+        self._obstacles_changed(before)
+
+    def _obstacles_changed(self, before: int):
+        self.rule.set_obstacles(self.obstacle_set.ordered())
+        if len(self.obstacle_set) != before:
+            self.get_logger().info(f'obstacles: {len(self.obstacle_set)} in force '
+                                   f'({", ".join(o.label for o in self.obstacle_set.ordered())})')
+
+    def _goal_clear_of_obstacles(self, x_goal, q_now):
+        """GoalDesk check (``obstacles.check_goal``): refuse a goal in or near an obstacle."""
+        if self.rule.field is not None and len(self.obstacle_set):
+            check_goal(self.rule.field, self.obstacle_set.ordered(), x_goal, q_now,
+                       self.desk.path_samples)
 
     def _remember(self, q):
         """The configuration goals are checked from, and the plane of motion (planar)."""
@@ -224,6 +262,10 @@ class ServoNode(Node):
     def _tick(self, msg: JointState, dyn):
         t0 = time.perf_counter()
         stamp = stamp_to_ns(msg.header.stamp)
+        if self.obstacle_set.due(stamp):
+            before = len(self.obstacle_set)
+            self.obstacle_set.advance(stamp)
+            self._obstacles_changed(before)
         try:
             q, qdot = read_joint_state(msg)
             out = self.rule.update(q, qdot, stamp, dyn, self.desk.x_goal)
@@ -258,7 +300,13 @@ class ServoNode(Node):
 
     def _publish(self, out):
         self._log(out)
-        self.state_pub.publish(encode_output(out, self.desk.goal_seq))
+        if out.obstacle is not None and out.obstacle.event is not None:
+            name, detail = out.obstacle.event
+            self.get_logger().info(f'obstacles: {name}: {detail}')
+            if self.goal_answer is not None:
+                self.status_pub.publish(String(data=stall_event_json(self.goal_answer,
+                                                                     out.obstacle.event)))
+        self.state_pub.publish(encode_output(out, self.desk.goal_seq, len(self.obstacle_set)))
 
     def on_shutdown(self):
         if self.compute_us:

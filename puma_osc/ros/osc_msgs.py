@@ -4,6 +4,7 @@ import numpy as np
 
 from puma_osc.control.rule import Dynamics
 from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.obstacle_set import MAX_OBSTACLES
 from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields
 
@@ -12,6 +13,21 @@ STATE_AXIS_FIELDS = ('x', 'xdot', 'x_goal', 'x_tilde', 'nu', 'nu_dot', 's', 'phi
                      'u_hat', 'u_r', 'u_L', 'u', 'F')
 STATE_FIELDS = ('stamp',) + STATE_AXIS_FIELDS + (
     'tau', 'dynamics_age', 'status', 'goal_seq', 'cond', 'saturated')
+OBSTACLE_STATE_FIELDS = (
+    'obstacle_count', 'obstacle_within', 'obstacle_scale', 'stall', 'u_obstacle',
+    'tau_obstacle', 'obstacle_id', 'obstacle_point', 'obstacle_rho', 'obstacle_force')
+"""The obstacle fields of /osc/state (after STATE_FIELDS; a record without them, e.g. in an
+older bag, still decodes): obstacles in force (1), within rho_0 (1), the approach-speed scale
+(1) [-], stall (1: 0 none, 1 holding, 2 escaping), u_obstacle (m) [m/s^2 | rad/s^2],
+tau_obstacle (6) [N m], and per obstacle within rho_0, nearest first, in MAX_OBSTACLES slots
+(NaN where empty): its marker id, the index of its nearest point in the servo's
+obstacle_points, rho [m] and the force on that point [N]."""
+CLEARANCE_FIELDS = ('stamp', 'count', 'min_distance', 'contact', 'obstacle_id', 'distance',
+                    'link')
+"""/sim/clearance: the sim's stamp (2), obstacles (1), the smallest distance between the arm and
+any obstacle (1) [m], contact (1: 0 or 1), and per obstacle in MAX_OBSTACLES slots (NaN where
+empty; the obstacles sorted by (ns, id)): marker id, distance [m] (negative: penetration), the
+arm's nearest link (PyBullet link index, -1 the pedestal)."""
 
 
 def encode_dynamics(stamp_ns: int, q, x, Lambda, Pi, p, cond: float):
@@ -36,16 +52,42 @@ def decode_dynamics(msg) -> Dynamics:
 
 
 def encode_state(fields: dict):
-    """Encode a servo tick; ``fields`` has every name of STATE_FIELDS ('stamp' as ns)."""
+    """Encode a servo tick; ``fields`` has every name of STATE_FIELDS ('stamp' as ns), and
+    those of OBSTACLE_STATE_FIELDS it has are added after them."""
     out = {'stamp': ns_to_stamp_fields(fields['stamp'])}
     for name in STATE_FIELDS[1:]:
         out[name] = np.atleast_1d(fields[name])
+    for name in OBSTACLE_STATE_FIELDS:
+        if name in fields:
+            out[name] = np.atleast_1d(fields[name])
     return encode_record(out)
 
 
-def encode_output(out, goal_seq: int):
-    """The /osc/state record of one servo tick (a ``puma_osc.control.rule.ServoOutput``) and
-    the number of goals accepted so far."""
+_NO_OBSTACLE = {}
+
+
+def obstacle_fields(obstacle, m: int, count: int) -> dict:
+    """The OBSTACLE_STATE_FIELDS of a tick: ``obstacle`` the rule's AvoidanceOutput (None: no
+    obstacle term: constant arrays, built once per m), ``count`` the obstacles in force."""
+    if obstacle is None:
+        base = _NO_OBSTACLE.get(m)
+        if base is None:
+            nan = np.full(MAX_OBSTACLES, np.nan)
+            base = _NO_OBSTACLE[m] = {
+                'obstacle_within': 0.0, 'obstacle_scale': 1.0, 'stall': 0.0,
+                'u_obstacle': np.zeros(m), 'tau_obstacle': np.zeros(6), 'obstacle_id': nan,
+                'obstacle_point': nan, 'obstacle_rho': nan, 'obstacle_force': nan}
+        return {'obstacle_count': float(count), **base}
+    return {'obstacle_count': float(count), 'obstacle_within': float(obstacle.within),
+            'obstacle_scale': obstacle.scale, 'stall': float(obstacle.stall),
+            'u_obstacle': obstacle.u_obstacle, 'tau_obstacle': obstacle.tau,
+            'obstacle_id': obstacle.ids, 'obstacle_point': obstacle.point,
+            'obstacle_rho': obstacle.rho, 'obstacle_force': obstacle.force}
+
+
+def encode_output(out, goal_seq: int, obstacle_count: int = 0):
+    """The /osc/state record of one servo tick (a ``puma_osc.control.rule.ServoOutput``), the
+    number of goals accepted so far and of the obstacles in force."""
     s = out.signals
     return encode_state({
         'stamp': out.stamp_ns, 'x': out.x, 'xdot': out.xdot, 'x_goal': out.x_goal,
@@ -53,11 +95,30 @@ def encode_output(out, goal_seq: int):
         'k': s.k, 'k_d': s.k_d, 'u_hat': s.u_hat, 'u_r': s.u_r, 'u_L': s.u_L, 'u': s.u,
         'F': out.F, 'tau': out.tau_record, 'dynamics_age': out.dynamics_age_s,
         'status': float(out.status), 'goal_seq': float(goal_seq), 'cond': out.cond,
-        'saturated': float(out.saturated)})
+        'saturated': float(out.saturated),
+        **obstacle_fields(out.obstacle, out.x.shape[0], obstacle_count)})
 
 
 def decode_state(msg) -> dict:
     """Decode a /osc/state message to {name: array}, 'stamp_ns' added."""
     r = decode_record(msg, STATE_FIELDS)
+    r['stamp_ns'] = stamp_fields_to_ns(r['stamp'])
+    return r
+
+
+def encode_clearance(stamp_ns: int, ids, distance, link, min_distance: float,
+                     contact: bool):
+    """The /sim/clearance record (CLEARANCE_FIELDS) of one sample of the sim."""
+    k = len(distance)
+    slots = np.full((3, MAX_OBSTACLES), np.nan)
+    slots[0, :k], slots[1, :k], slots[2, :k] = ids, distance, link
+    return encode_record({'stamp': ns_to_stamp_fields(stamp_ns), 'count': [float(k)],
+                          'min_distance': [min_distance], 'contact': [float(contact)],
+                          'obstacle_id': slots[0], 'distance': slots[1], 'link': slots[2]})
+
+
+def decode_clearance(msg) -> dict:
+    """Decode a /sim/clearance message to {name: array}, 'stamp_ns' added."""
+    r = decode_record(msg, CLEARANCE_FIELDS)
     r['stamp_ns'] = stamp_fields_to_ns(r['stamp'])
     return r

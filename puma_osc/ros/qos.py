@@ -17,6 +17,10 @@
   robot_state_publisher) get the URDF.
 * ``/clock``: RELIABLE, KEEP_LAST 10 (compatible with the best-effort clock subscription of
   ROS time sources).
+* ``/osc/obstacles``: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 10 on the writer (a sim or servo
+  started later still gets the obstacles in force: publishers send whole sets), RELIABLE
+  TRANSIENT_LOCAL readers of depth 100 (``OBSTACLES_READER``); RViz's volatile reader matches.
+* ``/sim/clearance``: RELIABLE, KEEP_LAST 100, like ``/osc/state`` (every sample is wanted).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -36,3 +40,6 @@ GOAL_WRITER = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
 GOAL_STATUS = _reliable(10)
 ROBOT_DESCRIPTION = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK = _reliable(10)
+OBSTACLES = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
+OBSTACLES_READER = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+CLEARANCE = _reliable(100)

@@ -73,9 +73,12 @@ SYSTEM_TOPICS = {
     '/osc/state': ('std_msgs/msg/Float64MultiArray', qos.STATE),
     '/osc/goal': ('geometry_msgs/msg/PoseStamped', qos.GOAL),
     '/osc/goal_status': ('std_msgs/msg/String', qos.GOAL_STATUS),
+    '/osc/obstacles': ('visualization_msgs/msg/MarkerArray', qos.OBSTACLES),
+    '/sim/clearance': ('std_msgs/msg/Float64MultiArray', qos.CLEARANCE),
 }
 
-READER_DEPTH = 1000  # samples each reader keeps while the executor is busy (1 s at 1 kHz)
+READER_DEPTH = 3000  # samples each reader keeps while the executor is busy (3 s at 1 kHz; 1.5 s
+# of /joint_states with /sim/clearance beside it at 1 kHz in real time)
 DISCOVERY_PERIOD_S = 0.5  # [s] wall, graph look-up for --all and for topics not yet seen
 SPIN_PERIOD_S = 0.1  # [s] longest wait before a signal is noticed
 DRAIN_TIMEOUT_S = 2.0  # [s] longest time spent writing what the readers hold at shutdown
