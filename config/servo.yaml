@@ -61,3 +61,4 @@ servo:
     stall_response: hold           # hold | escape (bounded tangential acceleration, once)
     escape_accel: 2.0              # [m/s^2] size of the escape acceleration
     escape_time_s: 3.0             # [s] longest escape, then hold
+    obstacle_damping: 40.0         # [1/s] k_d of the approach damper k_d (1 - f(rho)) max(0, -n.v)

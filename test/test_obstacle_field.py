@@ -200,6 +200,48 @@ def test_approach_scale_limits_the_approach_speed():
     assert up.scale == 1.0
 
 
+def test_a_tiny_orientation_error_does_not_floor_the_scale():
+    """A position block cruising at V_max beside a tiny orientation error (its own block in
+    its linear range) gives the same scale as without it: each block's desired velocity
+    shrinks with the scale in its own way (a single sigma for both floored the scale and
+    made it jump between 1 and scale_min, tick after tick)."""
+    osm, field = _field()
+    gap = 0.5 * (G.rho_0 + G.rho_stop)
+    c = TOOL - [0.0, 0.0, 0.05 + 0.03 + gap]
+    arrays = _arrays(_sphere(1, c))
+    alone = _evaluate(osm, field, Q0, arrays, x_tilde=np.array([0.0, 0.3, 0.0])).scale
+    tilted = _evaluate(osm, field, Q0, arrays, x_tilde=np.array([0.0, 0.3, 1e-4])).scale
+    assert alone < 0.9 and tilted == pytest.approx(alone, abs=0.02)
+
+
+def test_the_approach_damper_is_one_sided_and_vanishes_at_rho_0():
+    """A PSP moving towards the obstacle gets more force than at rest, one moving away the
+    same as at rest (the damper never attracts), and at rho_0 the damper adds nothing."""
+    osm, field = _field(points=('tool',))
+    gap = 0.5 * (G.rho_0 + G.rho_stop)
+    c = TOOL - [0.0, 0.0, 0.05 + 0.03 + gap]
+    arrays = _arrays(_sphere(1, c))
+    kin = osm.kinematics(Q0, np.zeros(6))
+    d = osm.evaluate(Q0)
+    layout = axis_layout(3, osm.position_axes, osm.orientation_axes)
+    desired = av.desired_velocity_blocks('sliding', SlidingGains.from_table1(3, [0, 1], [2]),
+                                         layout, np.zeros(3))
+
+    def force(v_z, sphere_c=c):
+        osm.kinematics(Q0, np.zeros(6))
+        return field.evaluate(Q0, kin.J, np.zeros(3), np.array([0.0, v_z, 0.0]), d.Lambda,
+                              desired, _arrays(_sphere(1, sphere_c)), av.AvoidanceState(),
+                              0).force[0]
+    rest, towards, away = force(0.0), force(-0.1), force(0.1)
+    a = av.firas_accel(gap, G.eta, G.rho_0, G.accel_max)
+    f = float(av.approach_fraction(gap, G.rho_stop, G.rho_0))
+    assert towards / rest == pytest.approx((a + G.damping * (1 - f) * 0.1) / a, rel=0.01)
+    assert away == pytest.approx(rest, rel=1e-12)
+    edge = TOOL - [0.0, 0.0, 0.05 + 0.03 + G.rho_0 - 1e-6]
+    assert force(-0.3, edge) == pytest.approx(force(0.0, edge), abs=1e-2)  # vs 12 N mid-way
+    assert arrays is not None
+
+
 # -- local minima ----------------------------------------------------------------------------
 
 def _stall_sequence(response, speeds, near=True, error=0.2, dt_ns=10_000_000, **kw):

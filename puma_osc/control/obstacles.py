@@ -17,10 +17,11 @@ Symbol -> code name:
                   accel_max (a contact, rho <= 0, gets accel_max)
     n             n          unit gradient of rho at the PSP (away from the obstacle)
     J_p           -          Jacobian of the PSP (the capsule point closest to the obstacle)
-    m_p           mass       the PSP's effective mass along n: 1 / (n^T J_p M^-1 J_p^T n) [kg]
-                             (Khatib's Lambda_p(q) in the direction of the force), capped at
-                             mass_max; with scaling='unit' it is 1 kg and F_p = -grad U
-    F_p = m_p a n            force on the PSP [N];  Gamma_O = sum_p J_p^T F_p  [N m]
+    Lambda_p      -          the PSP's inertia (J_p M^-1 J_p^T)^+ (Khatib's Lambda_p(q); the
+                             pseudo-inverse keeps only the directions the joints can move it
+                             in), |F_p| capped at mass_max a; scaling='unit': 1 kg, F = -grad U
+    F_p = Lambda_p a n       force on the PSP [N];  Gamma_O = sum_p J_p^T F_p  [N m]
+    k_d           damping    the approach damper: a += k_d (1 - f(rho)) max(0, -n . v_p) [1/s]
 
 The points subject to the potential are capsules: the segments of the arm's collision
 cylinders (``puma_osc.core.robot.LINK_SHAPES``, the shapes the simulator collides) with their
@@ -50,10 +51,16 @@ scales k_p). For a PSP at rho, f(rho) = clip((rho - rho_stop) / (rho_0 - rho_sto
 c the speed at which the PSP would approach the obstacle if the arm followed the law's desired
 velocity at scale 1 (c = -n . J_p J^-1 xdot_d). The PSP may approach at no more than
 v_lim = f(rho) max(c, approach_speed); the scale is the largest that keeps every PSP within
-its limit (the desired velocity at scale s is xdot_d min(1, s / sigma), sigma = min(1,
-lambda |x~| / V) per block), floored at scale_min. At rho_0 it is 1 (continuous), at rho_stop
+its limit (the desired velocity at scale s is xdot_d min(1, s / sigma) on each block, sigma =
+min(1, lambda |x~| / V) the block's; ``_approach_scale``), floored at scale_min. At rho_0 it is 1 (continuous), at rho_stop
 scale_min: the law then asks for at most scale_min V_max towards the obstacle, and the field
 stops the arm well before contact. Moving away or past an obstacle is not slowed.
+
+The approach damper. FIRAS is a spring without damping; on a heavy link (the elbow's inertia
+is that of joint 2's rotor, about 30 kg at the elbow) the spring and the law's velocity servo
+make a lightly damped mode of a few hertz. Within rho_0 each PSP's acceleration gets
+k_d (1 - f(rho)) max(0, -n . v_p) (v_p = J_p J^-1 xdot its velocity): it damps the approach
+only, never attracts, and vanishes at rho_0 (continuous); the sum is capped at accel_max.
 
 Local minima. An obstacle on the straight line can balance the goal's attraction. A stall is
 reported when the task point has moved slower than ``stall_speed`` for ``stall_time_s``,
@@ -145,7 +152,8 @@ class AvoidanceGains:
     eta [m^4/s^2], rho_0 [m], rho_stop [m] (< rho_0), accel_max [m/s^2], mass_max [kg],
     scaling ('inertia' | 'unit'), points (names of CAPSULES), approach_speed [m/s],
     scale_min [-] in (0, 1], stall_speed [m/s], stall_distance [m], stall_time_s [s],
-    stall_response ('hold' | 'escape'), escape_accel [m/s^2], escape_time_s [s].
+    stall_response ('hold' | 'escape'), escape_accel [m/s^2], escape_time_s [s], damping
+    k_d [1/s] of the approach damper.
     """
 
     eta: float = 8e-4
@@ -163,6 +171,7 @@ class AvoidanceGains:
     stall_response: str = 'hold'
     escape_accel: float = 2.0
     escape_time_s: float = 3.0
+    damping: float = 40.0
 
     def __post_init__(self):
         for name in ('eta', 'rho_0', 'accel_max', 'mass_max', 'approach_speed', 'stall_speed',
@@ -175,6 +184,10 @@ class AvoidanceGains:
                               f'got {self.rho_stop!r}')
         if not 0.0 < self.scale_min <= 1.0:
             raise ConfigError(f'scale_min: expected a number in (0, 1], got {self.scale_min!r}')
+        for name in ('escape_accel', 'damping'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ConfigError(f'{name}: expected a finite number >= 0, got {v!r}')
         if not (math.isfinite(self.escape_accel) and self.escape_accel >= 0.0):
             raise ConfigError(f'escape_accel: expected a finite number >= 0, got '
                               f'{self.escape_accel!r}')
@@ -381,6 +394,8 @@ class ObstacleField:
         self.moves = np.array([[self.active[k] + 1 <= c.joint for k in range(na)]
                                for c in caps], dtype=float)
         self.pos = np.asarray(osm.position_axes)
+        self.layout_pos = np.asarray(osm.position_axes)
+        self.layout_ori = np.asarray(osm.orientation_axes)
         self.m = osm.m
 
     def configure(self, gains: AvoidanceGains):
@@ -514,6 +529,12 @@ class ObstacleField:
         if n_pairs:
             Jp = self.jacobians(H, s, P)
             accel = firas_accel(rho, g.eta, g.rho_0, g.accel_max)
+            if g.damping > 0.0:
+                # the approach damper: k_d (1 - f(rho)) max(0, -n . v_p), repulsive only
+                v_p = Jp @ np.linalg.solve(J, xdot)
+                approach = np.maximum(-np.einsum('ni,ni->n', N, v_p), 0.0)
+                accel = np.minimum(accel + g.damping * (1.0 - approach_fraction(
+                    rho, g.rho_stop, g.rho_0)) * approach, g.accel_max)
             F = self.forces(q, Jp, N, accel)
             force = np.sqrt(np.einsum('ni,ni->n', F, F))
             tau_a = np.einsum('nik,ni->k', Jp, F)  # sum_p J_p^T F_p
@@ -531,22 +552,45 @@ class ObstacleField:
     def _approach_scale(self, J, W, rho, desired) -> tuple:
         """(the largest speed scale in [scale_min, 1] that keeps every PSP's approach speed
         within v_lim = f(rho) max(c, approach_speed) (module docstring), whether some PSP
-        would approach its obstacle (c > 0) at all)."""
+        would approach its obstacle (c > 0) at all).
+
+        Per PSP and block b (position, orientation): c_b = -w . J^-1 (xdot_d on block b), the
+        approach the block's desired velocity causes at scale 1; at scale s it causes
+        c_b min(1, s / sigma_b). The approach h(s) = sum_b max(c_b, 0) min(1, s / sigma_b)
+        is piecewise linear and nondecreasing in s; the PSP's scale is the largest s with
+        h(s) <= v_lim (exactly, over the breakpoints sigma_b)."""
         g = self.gains
         xdot_d, sigma = desired
-        qdot_d = np.linalg.solve(J, xdot_d)
-        c = -(W @ qdot_d)  # approach speed of each PSP at scale 1 [m/s]
-        near = c > APPROACH_SPEED_TOLERANCE
-        if not near.any():
+        blocks = []
+        for axes in (self.layout_pos, self.layout_ori):
+            if len(axes) and np.any(np.abs(xdot_d[axes]) > _TINY):
+                part = np.zeros_like(xdot_d)
+                part[axes] = xdot_d[axes]
+                blocks.append((-(W @ np.linalg.solve(J, part)), float(sigma[axes[0]])))
+        if not blocks:
             return 1.0, False
-        frac = approach_fraction(rho[near], g.rho_stop, g.rho_0)
-        allowed = frac * np.maximum(c[near], g.approach_speed) / c[near]
-        worst = float(allowed.min())
-        if worst >= 1.0:
-            return 1.0, True
-        moving = np.abs(xdot_d) > _TINY
-        sig = float(sigma[moving].min()) if moving.any() else 1.0
-        return max(g.scale_min, min(1.0, sig * worst)), True
+        c = sum(cb for cb, _ in blocks)  # approach speed of each PSP at scale 1 [m/s]
+        approaching = bool(np.any(c > APPROACH_SPEED_TOLERANCE))
+        v_lim = approach_fraction(rho, g.rho_stop, g.rho_0) * np.maximum(c, g.approach_speed)
+        scale = 1.0
+        for i in range(rho.size):
+            parts = [(max(float(cb[i]), 0.0), max(sb, _TINY)) for cb, sb in blocks]
+
+            def h(s, parts=parts):
+                return sum(cp * min(1.0, s / sb) for cp, sb in parts)
+            limit = float(v_lim[i])
+            if h(1.0) <= limit:
+                continue
+            lo = 0.0
+            for b in sorted({sb for _, sb in parts if sb < 1.0} | {1.0}):
+                if h(b) > limit:  # h is linear on [lo, b]: the crossing is in there
+                    h_lo = h(lo)
+                    s_i = lo + (b - lo) * (limit - h_lo) / (h(b) - h_lo) if h(b) > h_lo \
+                        else lo
+                    break
+                lo = b
+            scale = min(scale, s_i)
+        return max(g.scale_min, min(1.0, scale)), approaching
 
     def _report(self, obstacles, s, k, rho, force):
         ids = _NAN_SLOTS.copy()

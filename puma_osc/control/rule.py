@@ -184,9 +184,14 @@ class ServoRule:
         self.obstacles = avoidance.ObstacleArrays(obstacles) if obstacles else None
 
     def reset(self):
-        """Forget the law's memory (a new goal, or resuming after a hold)."""
-        self.last_tick_ns = None
+        """Forget the law's memory (a new goal, or resuming after a hold) and the avoidance's
+        (its stall state belongs to a goal: ``reset_law`` on resuming keeps it)."""
         self.avoid_state.reset()
+        self.reset_law()
+
+    def reset_law(self):
+        """Forget the law's memory only (resuming after a hold)."""
+        self.last_tick_ns = None
         if self.sliding:
             self.state = sliding.SlidingState()
 
@@ -246,7 +251,7 @@ class ServoRule:
         if self.status != Status.TRACKING:
             if self.status is not None:
                 event = ('info', 'fresh data: resuming control')
-            self.reset()
+            self.reset_law()
             self.status = Status.TRACKING
         try:
             if self.sliding and self.last_tick_ns is not None:

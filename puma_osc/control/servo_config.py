@@ -134,6 +134,9 @@ SERVO_PARAMETERS = (
     Param('escape_accel', 2.0, 'magnitude of the tangential escape acceleration [m/s^2]',
           lo=0.0, live=True),
     Param('escape_time_s', 3.0, 'longest escape; then hold [s]', lo=1e-3, live=True),
+    Param('obstacle_damping', 40.0, 'k_d of the approach damper: a point within rho_0 gets '
+          'k_d (1 - f(rho)) max(0, -n . v) more acceleration away from the obstacle [1/s]',
+          lo=0.0, live=True),
 )
 
 
@@ -244,7 +247,8 @@ def make_avoidance_gains(v: dict) -> 'avoidance.AvoidanceGains | None':
         approach_speed=v['obstacle_approach_speed'], scale_min=v['obstacle_scale_min'],
         stall_speed=v['stall_speed'], stall_distance=v['stall_distance'],
         stall_time_s=v['stall_time_s'], stall_response=v['stall_response'],
-        escape_accel=v['escape_accel'], escape_time_s=v['escape_time_s'])
+        escape_accel=v['escape_accel'], escape_time_s=v['escape_time_s'],
+        damping=v['obstacle_damping'])
 
 
 def rule_config(cfg: ServoConfig) -> RuleConfig:
