@@ -42,6 +42,14 @@ overrides under sim, parameter, servo. Scenario files (config/scenarios/NAME.yam
 overrides (and, optionally, per-controller servo overrides under servo_by_controller) that are
 applied on top.
 
+Obstacles: an experiment's optional ``obstacles`` (the entries of
+``puma_osc.core.obstacle_set.markers_from_config``) are published by bringup on /osc/obstacles
+(one MarkerArray with every obstacle) once the servo, the sim and the recorder have matched its
+publisher, and acknowledged before the first goal. An obstacle with a ``velocity`` moves from
+the goal's first tick: bringup publishes the whole set every 1 / ``obstacle_rate_hz`` (default
+50 Hz) of sim time, each message stamped with the time it is for and sent OBSTACLE_LEAD_S
+ahead (the sim and the servo apply a marker at its stamp).
+
 Run records (JSON). ``OUT/bags/<controller>.run.json``, one per run (``analyze`` reads it):
 
     {"controller": "sliding", "mode": "lockstep", "status": "ok" | "failed",
@@ -93,8 +101,12 @@ PUBLISHERS = {
     '/joint_states': 'sim',
     '/robot_description': 'sim',
     '/clock': 'sim',  # lockstep only
+    '/osc/obstacles': 'bringup',
+    '/sim/clearance': 'sim',  # while there is an obstacle
 }
 MATCHED_PREFIX = 'record: matched '
+OBSTACLE_RATE_HZ = 50.0  # [Hz] default rate at which a moving obstacle's pose is published
+OBSTACLE_LEAD_S = 0.1  # [s] of sim time a moving obstacle's pose is sent ahead of its stamp
 
 
 class BringupError(Exception):
@@ -294,6 +306,24 @@ class _Client:
         self.executor.add_node(self.node)
         self.probe = None
         self.probe_messages = 0
+        from visualization_msgs.msg import MarkerArray
+
+        from puma_osc.nodes.common import counted_publisher
+        from puma_osc.ros import qos
+        self.obstacle_pub = counted_publisher(self.node, MarkerArray, '/osc/obstacles',
+                                              qos.OBSTACLES)
+        self.obstacle_count = None
+
+    def publish_obstacles(self, markers):
+        """Publish MarkerData ``markers`` as one MarkerArray on /osc/obstacles."""
+        from puma_osc.ros.markers import marker_array
+        self.obstacle_pub.publish(marker_array(markers))
+
+    def obstacles_matched(self) -> bool:
+        """The obstacle publisher has matched the sim's, the servo's and the recorder's
+        subscriptions (and any other the graph shows)."""
+        known = len(self.node.get_subscriptions_info_by_topic('/osc/obstacles'))
+        return known >= 3 and self.obstacle_pub.get_subscription_count() >= known
 
     def spin(self, seconds: float):
         self.executor.spin_once(timeout_sec=seconds)
@@ -327,6 +357,8 @@ class _Client:
         from rclpy.duration import Duration
         self.close_probe()
         self.node.pub.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        self.obstacle_pub.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        self.obstacle_count = self.obstacle_pub.count
         count = self.node.pub.count
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
@@ -395,8 +427,8 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
             'servo and record', procs, client.spin)
         gate = len(client.subscriber_nodes('/joint_states')) + 1
         start_node('sim', {'start_subscribers': gate})
-        sim_topics = ['/joint_states', '/robot_description'] + (['/clock'] if mode ==
-                                                                'lockstep' else [])
+        sim_topics = ['/joint_states', '/robot_description', '/sim/clearance'] + (
+            ['/clock'] if mode == 'lockstep' else [])
         _wait_recorder_matched(procs, sim_topics, client.spin)
         client.open_probe()
         _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
@@ -404,7 +436,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
               client.spin)
         client.close_probe()
         say(f'  {controller}: sim, parameter, servo, record started ({mode})')
-        record.update(_drive(exp, procs, client, controller, say))
+        record.update(_drive(exp, procs, client, controller, say, mode))
     except (BringupError, ExecutableNotFound, OSError) as err:
         errors.append(str(err))
     finally:
@@ -421,7 +453,8 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         errors.append('not every process exited 0:\n' + '\n'.join(
             f'  {n} exited {c}; its last lines:\n{procs[n].tail()}' for n, c in bad.items()))
     if (run_dir / 'metadata.yaml').exists() and not bad and 'sim' in procs:
-        _count_messages(record, procs, goal_count, errors)
+        _count_messages(record, procs, goal_count, errors,
+                        client.obstacle_count if client is not None else None)
     elif not errors:
         errors.append(f'no closed bag in {run_dir}')
     record['status'] = 'failed' if errors else 'ok'
@@ -435,9 +468,10 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
     return record
 
 
-def _count_messages(record: dict, procs: dict, goal_count, errors: list):
-    """Published (the nodes' ``published:`` lines, bringup's goals) against recorded (the bag's
-    index), into ``record``; a difference is an error."""
+def _count_messages(record: dict, procs: dict, goal_count, errors: list,
+                    obstacle_count=None):
+    """Published (the nodes' ``published:`` lines, bringup's goals and obstacles) against
+    recorded (the bag's index), into ``record``; a difference is an error."""
     from puma_osc.ros import bag as rbag
     published = {}
     for name in NODES:
@@ -447,6 +481,8 @@ def _count_messages(record: dict, procs: dict, goal_count, errors: list):
         published.update(counts)
     if goal_count is not None:
         published['/osc/goal'] = goal_count
+    if obstacle_count is not None:
+        published['/osc/obstacles'] = obstacle_count
     try:
         recorded = rbag.topic_counts(record['bag'])
     except rbag.BagError as err:
@@ -458,8 +494,42 @@ def _count_messages(record: dict, procs: dict, goal_count, errors: list):
         errors.append('the bag does not hold every message published: ' + '; '.join(short))
 
 
-def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dict:
-    """Send the goals through bringup's GoalClient; return the outcome."""
+def _send_obstacles(exp: dict, procs: dict, client: _Client, mode: str, say):
+    """Publish the experiment's obstacles before the goals (module docstring); returns the
+    ObstacleMover of the moving ones (None: no obstacle)."""
+    from rclpy.duration import Duration
+
+    from puma_osc.core.errors import InvalidInputError
+    from puma_osc.core.obstacle_set import ObstacleMover, markers_from_config
+    try:
+        entries = markers_from_config(exp.get('obstacles'))
+        rate = float(exp.get('obstacle_rate_hz', OBSTACLE_RATE_HZ))
+        if not rate > 0:
+            raise InvalidInputError(f'obstacle_rate_hz: expected a rate > 0 [Hz], got {rate}')
+    except (InvalidInputError, TypeError, ValueError) as err:
+        raise BringupError(f'experiment: {err}') from None
+    if not entries:
+        return None
+    _wait(client.obstacles_matched, START_TIMEOUT_S, 'the obstacle publisher did not match '
+          'the sim, the servo and the recorder', procs, client.spin)
+    mover = ObstacleMover(entries, int(round(1e9 / rate)), int(round(OBSTACLE_LEAD_S * 1e9)))
+    mover.start(0)
+    # lockstep: the motion starts at t = 0, so the first poses go out now, stamped ahead
+    first = mover.due(0) if mode == 'lockstep' and mover.moving else [mover.message(0)]
+    for markers in first:
+        client.publish_obstacles(markers)
+    if not client.obstacle_pub.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+        raise BringupError('the obstacles were not acknowledged by the sim, the servo and the '
+                           f'recorder within {ACK_TIMEOUT_S:g} s')
+    say(f'  obstacles: {len(entries)} sent ({sum(v is not None for _, v in entries)} moving)')
+    if mode != 'lockstep':
+        mover.t0_ns = None  # realtime: the motion starts at the goal's first tick
+    return mover
+
+
+def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
+           mode: str = 'realtime') -> dict:
+    """Send the obstacles and the goals through bringup's client; return the outcome."""
     import numpy as np
 
     from puma_osc.core.errors import InvalidInputError
@@ -478,6 +548,18 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dic
     _wait(ready, START_TIMEOUT_S, 'the servo did not start tracking (or the recorder and the '
           'servo did not match the goal publisher)', procs, client.spin)
     say(f'  {controller}: graph ready, servo holding the start pose')
+    mover = _send_obstacles(exp, procs, client, mode, say)
+
+    def move_obstacles():
+        s = node.state
+        if mover is None or not mover.moving or s is None:
+            return
+        if mover.t0_ns is None:
+            if int(s['goal_seq'][0]) < 1:
+                return
+            mover.start(int(s['stamp_ns']))  # realtime: the goal's first tick seen
+        for markers in mover.due(int(s['stamp_ns'])):
+            client.publish_obstacles(markers)
     timeout = float(exp.get('goal_timeout_s', 10.0))
     tolerance = float(exp.get('tolerance_m', 1e-3))
     arrived = []
@@ -500,6 +582,7 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dic
         while time.monotonic() < t_end:
             _check_alive(procs)
             executor.spin_once(timeout_sec=0.02)
+            move_obstacles()
             s = node.state
             if s is None or int(s['goal_seq'][0]) != seq:
                 continue
@@ -523,6 +606,7 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say) -> dic
         if time.monotonic() > t_end:
             break
         executor.spin_once(timeout_sec=0.02)
+        move_obstacles()
     m = node.state['x'].size
     final = float(np.linalg.norm(node.state['x_tilde'][:2 if m == 3 else 3]))
     return {'arrived': all(arrived), 'final_error_m_at_stop': final}
