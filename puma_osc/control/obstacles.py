@@ -52,13 +52,16 @@ c the speed at which the PSP would approach the obstacle if the arm followed the
 velocity at scale 1 (c = -n . J_p J^-1 xdot_d). The PSP may approach at no more than
 v_lim = f(rho) max(c, approach_speed); the scale is the largest that keeps every PSP within
 its limit (the desired velocity at scale s is xdot_d min(1, s / sigma) on each block, sigma =
-min(1, lambda |x~| / V) the block's; ``_approach_scale``), floored at scale_min. At rho_0 it is 1 (continuous), at rho_stop
-scale_min: the law then asks for at most scale_min V_max towards the obstacle, and the field
-stops the arm well before contact. Moving away or past an obstacle is not slowed.
+min(1, lambda |x~| / V) the block's; ``_approach_scale``), floored at scale_min. At rho_0 it
+is 1 (continuous), at rho_stop scale_min: the law then asks for at most scale_min V_max
+towards the obstacle, and the field stops the arm well before contact. Moving away or past an obstacle is not slowed.
 
-The approach damper. FIRAS is a spring without damping; on a heavy link (the elbow's inertia
-is that of joint 2's rotor, about 30 kg at the elbow) the spring and the law's velocity servo
-make a lightly damped mode of a few hertz. Within rho_0 each PSP's acceleration gets
+The size of the force is capped at mass_max a (10 kg): near the base the points are heavy (the
+elbow's inertia is mostly joint 2's rotor, about 30 kg there), and an arm that starts near an
+obstacle would get a kick from its first tick.
+
+The approach damper. FIRAS is a spring without damping; on a heavy link the spring and the
+law's velocity servo make a lightly damped mode. Within rho_0 each PSP's acceleration gets
 k_d (1 - f(rho)) max(0, -n . v_p) (v_p = J_p J^-1 xdot its velocity): it damps the approach
 only, never attracts, and vanishes at rho_0 (continuous); the sum is capped at accel_max.
 
@@ -89,6 +92,7 @@ from dataclasses import dataclass
 import json
 import math
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -160,7 +164,7 @@ class AvoidanceGains:
     rho_0: float = 0.05
     rho_stop: float = 0.02
     accel_max: float = 20.0
-    mass_max: float = 30.0
+    mass_max: float = 10.0
     scaling: str = 'inertia'
     points: tuple = DEFAULT_POINTS
     approach_speed: float = 0.381
@@ -390,9 +394,16 @@ class ObstacleField:
         self.cap_a = np.array([c.a for c in caps], dtype=float)
         self.cap_b = np.array([c.b for c in caps], dtype=float)
         self.cap_r = np.array([c.radius for c in caps], dtype=float)
+        S = len(caps)
+        self._cap_ends = np.ones((S, 4, 2))  # columns: a and b in homogeneous coordinates
+        self._cap_ends[:, :3, 0], self._cap_ends[:, :3, 1] = self.cap_a, self.cap_b
         # moves[s, k]: active joint k (0-based index a_k) moves capsule s (it is upstream)
         self.moves = np.array([[self.active[k] + 1 <= c.joint for k in range(na)]
                                for c in caps], dtype=float)
+        self.moves_list = [[bool(v) for v in row] for row in self.moves]
+        a = self.active
+        lo, hi = np.minimum.outer(a, a), np.maximum.outer(a, a)
+        self._idx_M = lo * 6 + hi  # the moving block of M from CRBA's upper triangle
         self.pos = np.asarray(osm.position_axes)
         self.layout_pos = np.asarray(osm.position_axes)
         self.layout_ori = np.asarray(osm.orientation_axes)
@@ -414,11 +425,8 @@ class ObstacleField:
 
     def capsules(self, H: np.ndarray):
         """World end points A, B (S, 3) of the capsules for joint placements H (6, 4, 4)."""
-        Hs = H[self.cap_joint - 1]
-        Rs, os_ = Hs[:, :3, :3], Hs[:, :3, 3]
-        A = os_ + np.einsum('sij,sj->si', Rs, self.cap_a)
-        B = os_ + np.einsum('sij,sj->si', Rs, self.cap_b)
-        return A, B
+        ends = H[self.cap_joint - 1] @ self._cap_ends  # (S, 4, 2): homogeneous a and b
+        return ends[:, :3, 0], ends[:, :3, 1]
 
     def pairs(self, A, B, obstacles: ObstacleArrays):
         """Every (capsule s, obstacle k) pair with rho < rho_0: arrays s, k, rho [m], P (n, 3)
@@ -458,9 +466,22 @@ class ObstacleField:
         column k = z_k x (p - o_k) for the joints upstream of the PSP's link, else 0 (z_k, o_k:
         axis and origin of joint k in the world)."""
         Ha = H[self.active]
-        Z, O = Ha[:, :3, 2], Ha[:, :3, 3]
-        cols = np.cross(Z[None, :, :], P[:, None, :] - O[None, :, :])  # (n, na, 3)
-        return np.transpose(cols * self.moves[s][:, :, None], (0, 2, 1))
+        Z, O = Ha[:, :3, 2].tolist(), Ha[:, :3, 3].tolist()
+        moves = self.moves_list
+        out = []
+        for si, (px, py, pz) in zip(s.tolist(), P.tolist(), strict=True):
+            rows = ([], [], [])
+            for k, ((zx, zy, zz), (ox, oy, oz)) in enumerate(zip(Z, O, strict=True)):
+                if moves[si][k]:
+                    dx, dy, dz = px - ox, py - oy, pz - oz
+                    c = (zy * dz - zz * dy, zz * dx - zx * dz, zx * dy - zy * dx)
+                else:
+                    c = (0.0, 0.0, 0.0)
+                rows[0].append(c[0])
+                rows[1].append(c[1])
+                rows[2].append(c[2])
+            out.append(rows)
+        return np.array(out).reshape(len(out), 3, len(Z))
 
     def forces(self, q, Jp, N, accel) -> np.ndarray:
         """F_p (n, 3) [N]: with scaling='inertia' Lambda_p (a n), Lambda_p = (J_p M^-1
@@ -473,19 +494,24 @@ class ObstacleField:
         aN = accel[:, None] * N
         if g.scaling == 'unit':
             return aN
-        M = pin.crba(self.model, self.data, q)
-        a = self.active
-        Ma = np.triu(M)[np.ix_(a, a)]
-        Ma = Ma + np.triu(Ma, 1).T
-        inv_lam = Jp @ np.linalg.solve(Ma, np.transpose(Jp, (0, 2, 1)))  # (n, 3, 3)
-        vals, vecs = np.linalg.eigh(inv_lam)
-        keep = vals > RANK_TOLERANCE * vals[:, -1:]
-        inv_vals = np.where(keep, 1.0 / np.where(keep, vals, 1.0), 0.0)
-        coeff = np.einsum('nij,ni->nj', vecs, aN) * inv_vals  # Lambda_p = V diag(1/l) V^T
-        F = np.einsum('nij,nj->ni', vecs, coeff)
-        size = np.sqrt(np.einsum('ni,ni->n', F, F))
-        cap = g.mass_max * accel
-        return F * np.where(size > cap, cap / np.maximum(size, _TINY), 1.0)[:, None]
+        n = Jp.shape[0]
+        Ma = pin.crba(self.model, self.data, q).take(self._idx_M)
+        # M^-1 J_p^T of every PSP at once (one LU), then Lambda_p^-1 = J_p M^-1 J_p^T each
+        X = np.reshape(eigenpy.PartialPivLU(Ma).solve(
+            np.transpose(Jp, (2, 0, 1)).reshape(-1, 3 * n)), (Ma.shape[0], 3 * n))
+        F = np.zeros((n, 3))
+        for i in range(n):
+            inv_lam = Jp[i] @ X[:, 3 * i:3 * i + 3]
+            es = eigenpy.SelfAdjointEigenSolver(0.5 * (inv_lam + inv_lam.T))
+            vals, vecs = es.eigenvalues(), es.eigenvectors()  # ascending
+            top = float(vals[-1])
+            inv_vals = np.array([1.0 / v if v > RANK_TOLERANCE * top else 0.0
+                                 for v in vals.tolist()])
+            f = vecs @ (inv_vals * (vecs.T @ aN[i]))  # Lambda_p (a n), the pseudo-inverse
+            size = math.sqrt(float(f @ f))
+            cap = g.mass_max * float(accel[i])
+            F[i] = f * (cap / size) if size > cap else f
+        return F
 
     def clearance_at(self, q, obstacles: ObstacleArrays) -> tuple:
         """(rho [m], point name, obstacle label) of the closest capsule-obstacle pair at the
@@ -509,13 +535,14 @@ class ObstacleField:
     # -- one tick ---------------------------------------------------------------------------
 
     def evaluate(self, q, J, x_tilde, xdot, Lambda, desired, obstacles: ObstacleArrays,
-                 state: AvoidanceState, stamp_ns: int) -> AvoidanceOutput:
+                 state: AvoidanceState, stamp_ns: int, qdot=None) -> AvoidanceOutput:
         """The avoidance at one tick (module docstring): q [rad] (6,), J (m, m) the task
         Jacobian over the active joints (the servo's kinematics of q just ran on this model's
         data), x_tilde, xdot (m,), Lambda (m, m) of the dynamics in use, ``desired`` =
-        ``desired_velocity_blocks(...)``, the obstacles, the memory (updated), the stamp [ns].
+        ``desired_velocity_blocks(...)`` (or a function that returns it, called only when an
+        obstacle is within rho_0), the obstacles, the memory (updated), the stamp [ns];
+        qdot (6,) [rad/s] (None: J^-1 xdot on the active joints).
         """
-        g = self.gains
         m = self.m
         H = self.placements()
         A, B = self.capsules(H)
@@ -528,26 +555,39 @@ class ObstacleField:
         approaching = False
         if n_pairs:
             Jp = self.jacobians(H, s, P)
-            accel = firas_accel(rho, g.eta, g.rho_0, g.accel_max)
-            if g.damping > 0.0:
-                # the approach damper: k_d (1 - f(rho)) max(0, -n . v_p), repulsive only
-                v_p = Jp @ np.linalg.solve(J, xdot)
-                approach = np.maximum(-np.einsum('ni,ni->n', N, v_p), 0.0)
-                accel = np.minimum(accel + g.damping * (1.0 - approach_fraction(
-                    rho, g.rho_stop, g.rho_0)) * approach, g.accel_max)
+            W = (np.transpose(Jp, (0, 2, 1)) @ N[:, :, None])[:, :, 0]  # J_p^T n per PSP
+            qdot_a = eigenpy.PartialPivLU(J).solve(xdot) if qdot is None else \
+                np.asarray(qdot, dtype=float).take(self.active)
+            v_n = (W @ qdot_a).tolist()  # n . v_p: each PSP's speed away from its obstacle
+            rho_list = rho.tolist()
+            accel = np.array([self._accel(r, v) for r, v in zip(rho_list, v_n, strict=True)])
             F = self.forces(q, Jp, N, accel)
-            force = np.sqrt(np.einsum('ni,ni->n', F, F))
-            tau_a = np.einsum('nik,ni->k', Jp, F)  # sum_p J_p^T F_p
-            W = np.einsum('nik,ni->nk', Jp, N)  # J_p^T n: the PSPs' joint-space directions
+            force = np.sqrt((F * F).sum(axis=1))
+            # sum_p J_p^T F_p
+            tau_a = (np.transpose(Jp, (0, 2, 1)) @ F[:, :, None]).sum(axis=0)[:, 0]
             tau[self.active] = tau_a
             # u_O = Lambda^-1 J^-T Gamma_O: the field as an acceleration of the unit mass
-            u_field = np.linalg.solve(Lambda, np.linalg.solve(J.T, tau_a))
+            u_field = eigenpy.PartialPivLU(J.T @ Lambda).solve(tau_a)
+            if callable(desired):
+                desired = desired()
             scale, approaching = self._approach_scale(J, W, rho, desired)
         report = self._report(obstacles, s, k, rho, force)
         stall, event, u_esc = self._stall(state, stamp_ns, x_tilde, xdot, n_pairs > 0,
                                           approaching, u_field, H)
         return AvoidanceOutput(tau, scale, u_esc, u_field + u_esc, *report, min_rho, stall,
                                event)
+
+    def _accel(self, rho: float, v_n: float) -> float:
+        """a(rho) of the potential plus the approach damper k_d (1 - f(rho)) max(0, -v_n)
+        (v_n = n . v_p), capped at accel_max [m/s^2] (floats: one PSP)."""
+        g = self.gains
+        if rho <= 0.0:
+            return g.accel_max
+        a = g.eta * (1.0 / rho - 1.0 / g.rho_0) / (rho * rho) if rho < g.rho_0 else 0.0
+        if v_n < 0.0 and g.damping > 0.0 and rho < g.rho_0:
+            f = min(max((rho - g.rho_stop) / (g.rho_0 - g.rho_stop), 0.0), 1.0)
+            a -= g.damping * (1.0 - f) * v_n
+        return a if a < g.accel_max else g.accel_max
 
     def _approach_scale(self, J, W, rho, desired) -> tuple:
         """(the largest speed scale in [scale_min, 1] that keeps every PSP's approach speed
@@ -561,34 +601,39 @@ class ObstacleField:
         h(s) <= v_lim (exactly, over the breakpoints sigma_b)."""
         g = self.gains
         xdot_d, sigma = desired
-        blocks = []
+        parts_rhs, sigmas = [], []
         for axes in (self.layout_pos, self.layout_ori):
             if len(axes) and np.any(np.abs(xdot_d[axes]) > _TINY):
                 part = np.zeros_like(xdot_d)
                 part[axes] = xdot_d[axes]
-                blocks.append((-(W @ np.linalg.solve(J, part)), float(sigma[axes[0]])))
-        if not blocks:
+                parts_rhs.append(part)
+                sigmas.append(max(float(sigma[axes[0]]), _TINY))
+        if not parts_rhs:
             return 1.0, False
-        c = sum(cb for cb, _ in blocks)  # approach speed of each PSP at scale 1 [m/s]
-        approaching = bool(np.any(c > APPROACH_SPEED_TOLERANCE))
-        v_lim = approach_fraction(rho, g.rho_stop, g.rho_0) * np.maximum(c, g.approach_speed)
+        # c_b = -w . J^-1 (xdot_d on block b): one solve for both blocks
+        qdot_d = eigenpy.PartialPivLU(J).solve(np.stack(parts_rhs, axis=1))
+        cb_all = (-(W @ np.reshape(qdot_d, (J.shape[1], len(parts_rhs))))).tolist()
+        rho_list = rho.tolist()
+        approaching = False
         scale = 1.0
-        for i in range(rho.size):
-            parts = [(max(float(cb[i]), 0.0), max(sb, _TINY)) for cb, sb in blocks]
-
-            def h(s, parts=parts):
-                return sum(cp * min(1.0, s / sb) for cp, sb in parts)
-            limit = float(v_lim[i])
-            if h(1.0) <= limit:
+        rng = g.rho_0 - g.rho_stop
+        for i, row in enumerate(cb_all):
+            c = sum(row)  # approach speed of the PSP at scale 1 [m/s]
+            if c > APPROACH_SPEED_TOLERANCE:
+                approaching = True
+            f = min(max((rho_list[i] - g.rho_stop) / rng, 0.0), 1.0)
+            limit = f * max(c, g.approach_speed)
+            parts = [(cb if cb > 0.0 else 0.0, sb) for cb, sb in zip(row, sigmas, strict=True)]
+            if sum(cp for cp, _ in parts) <= limit:  # h(1) <= limit: no limit needed
                 continue
-            lo = 0.0
+            # h(s) = sum cp min(1, s / sb) is linear between the sorted breakpoints sb
+            lo, h_lo = 0.0, 0.0
             for b in sorted({sb for _, sb in parts if sb < 1.0} | {1.0}):
-                if h(b) > limit:  # h is linear on [lo, b]: the crossing is in there
-                    h_lo = h(lo)
-                    s_i = lo + (b - lo) * (limit - h_lo) / (h(b) - h_lo) if h(b) > h_lo \
-                        else lo
+                h_b = sum(cp * (1.0 if b >= sb else b / sb) for cp, sb in parts)
+                if h_b > limit:
+                    s_i = lo + (b - lo) * (limit - h_lo) / (h_b - h_lo) if h_b > h_lo else lo
                     break
-                lo = b
+                lo, h_lo = b, h_b
             scale = min(scale, s_i)
         return max(g.scale_min, min(1.0, scale)), approaching
 
@@ -618,8 +663,8 @@ class ObstacleField:
         towards its obstacle; u_field: u_O (m,)."""
         g = self.gains
         pos = self.pos
-        error = float(np.linalg.norm(x_tilde[pos]))
-        speed = float(np.linalg.norm(xdot[pos]))
+        error = math.sqrt(sum(v * v for v in x_tilde[pos].tolist()))
+        speed = math.sqrt(sum(v * v for v in xdot[pos].tolist()))
         u_esc = np.zeros(self.m)
         event = None
         if st.stalled:

@@ -264,9 +264,9 @@ class ServoRule:
             if self.obstacles is not None and self.field is not None:
                 obstacle = self.field.evaluate(
                     np.asarray(q, dtype=float), kin.J, x_tilde, kin.xdot, dynamics.Lambda,
-                    avoidance.desired_velocity_blocks(c.controller, c.gains, self.layout,
-                                                      x_tilde),
-                    self.obstacles, self.avoid_state, stamp_ns)
+                    lambda: avoidance.desired_velocity_blocks(c.controller, c.gains,
+                                                              self.layout, x_tilde),
+                    self.obstacles, self.avoid_state, stamp_ns, qdot)
                 scale = min(scale, obstacle.scale)
             sig = self.law(x_tilde, kin.xdot, scale)
             # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)

@@ -236,11 +236,11 @@ def segments_to_points(A, B, C):
     [m]. The sphere distances are r - radius; a solid inside a sphere of radius rb around C[j]
     is at least r - rb away."""
     D = B - A  # (S, 3)
-    dd = np.einsum('ij,ij->i', D, D)
-    dd = np.where(dd > _EPS * _EPS, dd, 1.0)
+    dd = (D * D).sum(axis=1)
+    dd[dd <= _EPS * _EPS] = 1.0
     AC = C[None, :, :] - A[:, None, :]  # (S, K, 3)
-    t = np.clip(np.einsum('skc,sc->sk', AC, D) / dd[:, None], 0.0, 1.0)
+    t = np.clip((AC @ D[:, :, None])[:, :, 0] / dd[:, None], 0.0, 1.0)
     P = A[:, None, :] + t[:, :, None] * D[:, None, :]
     off = P - C[None, :, :]
-    r = np.sqrt(np.einsum('skc,skc->sk', off, off))
+    r = np.sqrt((off * off).sum(axis=2))
     return t, P, r
