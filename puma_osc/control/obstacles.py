@@ -54,7 +54,8 @@ v_lim = f(rho) max(c, approach_speed); the scale is the largest that keeps every
 its limit (the desired velocity at scale s is xdot_d min(1, s / sigma) on each block, sigma =
 min(1, lambda |x~| / V) the block's; ``_approach_scale``), floored at scale_min. At rho_0 it
 is 1 (continuous), at rho_stop scale_min: the law then asks for at most scale_min V_max
-towards the obstacle, and the field stops the arm well before contact. Moving away or past an obstacle is not slowed.
+towards the obstacle, and the field stops the arm well before contact. Moving away or past
+an obstacle is not slowed.
 
 The size of the force is capped at mass_max a (10 kg): near the base the points are heavy (the
 elbow's inertia is mostly joint 2's rotor, about 30 kg there), and an arm that starts near an
