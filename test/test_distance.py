@@ -94,6 +94,22 @@ def test_point_distance_matches_surface_sampling(kind):
         ref = float(np.sqrt(((S - p) ** 2).sum(1).min()))
         assert got.d == pytest.approx(ref, abs=1.5e-3)
         assert np.linalg.norm(got.p - got.q) == pytest.approx(got.d, abs=1e-12)
+        assert _on_surface(kind, size, R.T @ (got.q - c)), (kind, got.q)  # exactly there
+
+
+def _on_surface(kind, size, q) -> bool:
+    """q (the solid's frame) lies on the surface of the solid, by its definition."""
+    tol = 1e-9
+    if kind == 'sphere':
+        return abs(np.linalg.norm(q) - size) < tol
+    if kind == 'box':
+        h = np.asarray(size)
+        return bool(np.all(np.abs(q) <= h + tol) and np.any(np.abs(np.abs(q) - h) < tol))
+    radius, half = size
+    r = float(np.hypot(q[0], q[1]))
+    side = abs(r - radius) < tol and abs(q[2]) <= half + tol
+    cap = abs(abs(q[2]) - half) < tol and r <= radius + tol
+    return side or cap
 
 
 @pytest.mark.parametrize('kind', sorted(SOLIDS))
