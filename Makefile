@@ -9,7 +9,7 @@ DEPS := $(VENV)/.deps-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
-.PHONY: all install test demo demo-lockstep demo-spatial robustness bench lint clean
+.PHONY: all install test demo demo-lockstep demo-spatial demo-obstacle robustness bench lint clean
 
 all: test
 
@@ -35,6 +35,11 @@ demo-lockstep: install
 demo-spatial: install
 	$(VENV)/bin/bringup --experiment spatial --mode lockstep --out results/spatial
 
+# obstacle avoidance (issue 11): four experiments x (sliding, velocity PD lockstep; sliding real
+# time), metrics from the sim's ground-truth clearance, figures, the stall study
+demo-obstacle: install
+	$(PY) -m puma_osc.tools.obstacle_demo --out results/obstacle
+
 robustness: install
 	$(PY) -m puma_osc.tools.robustness --out results/robustness
 
@@ -43,6 +48,7 @@ bench: install
 	$(PY) -m sim_bridge.bench
 	$(PY) -m puma_osc.bench.control
 	$(PY) -m puma_osc.bench.graph
+	$(PY) -m puma_osc.bench.obstacles
 
 lint: $(DEPS)
 	$(VENV)/bin/ruff check puma_osc sim_bridge test

@@ -1,10 +1,12 @@
 # The paper's move with the same sphere (radius 5 cm) near the path of the forearm's root, not
 # the tool's: above the elbow, between the upper arm's plane (y = 0) and the forearm's
 # (y = -0.150). Without avoidance the elbow passes 16.7 mm below it (< 0.5 rho_0); the tool's
-# path stays 0.27 m away. In planar coordinates the arm is not redundant (3 joints, 3
-# coordinates): where the tool is, the elbow is, so the link points can keep the elbow clear
-# only by stopping the arm before it (a local minimum, reported) or by pushing the tool off its
-# line, which the goal-positioned law resists.
+# path stays 0.27 m away; the arm starts 29.5 mm from it, inside rho_0 (in the paper's move no
+# sphere comes nearer the forearm's path than 0.5 rho_0 while the start and the goal stay
+# outside rho_0: the forearm sweeps a thin wedge between its start and goal poses). In planar
+# coordinates the arm is not redundant (3 joints, 3 coordinates): where the tool is, the elbow
+# is, so the link points can keep the elbow clear only by stopping the arm before it (a local
+# minimum, reported) or by pushing the tool off its line, which the goal-positioned law resists.
 description: Paper move with a 5 cm sphere near the forearm's root (elbow), not the tool (planar)
 coords: planar
 controllers: [sliding, velocity_pd]
