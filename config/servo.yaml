@@ -50,7 +50,7 @@ servo:
     obstacle_rho_0: 0.05           # rho_0, influence distance [m]; goals nearer are refused
     obstacle_rho_stop: 0.02        # [m] where the approach-speed limit reaches 0
     obstacle_accel_max: 20.0       # [m/s^2] cap of the potential's acceleration (and in contact)
-    obstacle_mass_max: 30.0        # [kg] cap of a point's effective mass
+    obstacle_mass_max: 10.0        # [kg] cap of |F_p| / a (the elbow would weigh 30 kg)
     obstacle_scaling: inertia      # inertia (Lambda_p a n, Khatib) | unit (1 kg: F = -grad U)
     obstacle_points: tool,wrist,forearm,elbow,upper_arm   # capsules subject to the potential
     obstacle_approach_speed: 0.381 # [m/s] reference of v_lim = f(rho) max(c, this) (V_max)

@@ -108,7 +108,7 @@ SERVO_PARAMETERS = (
           '(below rho_0) [m]', lo=0.0, hi=2.0, live=True),
     Param('obstacle_accel_max', 20.0, 'cap of the acceleration a = eta (1/rho - 1/rho_0) / '
           'rho^2 of the potential (and its value in contact) [m/s^2]', lo=0.0, live=True),
-    Param('obstacle_mass_max', 30.0, 'cap of the size of a point force |Lambda_p a n| / a, '
+    Param('obstacle_mass_max', 10.0, 'cap of the size of a point force |Lambda_p a n| / a, '
           'Lambda_p = (J_p M^-1 J_p^T)^+ the point inertia [kg]', lo=0.0, live=True),
     Param('obstacle_scaling', 'inertia', 'force on a point subject to the potential: inertia '
           '= Lambda_p a n, its inertia times the acceleration of the potential (Khatib); unit '
