@@ -1,0 +1,31 @@
+sim:
+  ros__parameters:
+    clock_mode: lockstep
+    gui: false
+    physics_rate_hz: 1000.0
+    publish_rate_hz: 1000.0
+    control_period_s: 0.01
+    lockstep_republish_s: 0.1
+    lockstep_timeout_s: 1.0
+    command_timeout_s: 0.05
+    rotor_inertia: true
+    friction: false
+    friction_velocity_scale: 0.01
+    payload_mass: 0.0
+    payload_com:
+    - 0.0
+    - 0.0
+    - 0.0
+    held_joints: []
+    initial_pose_deg:
+    - 0.0
+    - 60.0
+    - -170.0
+    - 0.0
+    - 20.0
+    - 0.0
+    brake_time_constant_s: 0.02
+    max_catch_up_s: 0.02
+    report_period_s: 5.0
+    reject_log_period_s: 1.0
+    start_subscribers: 4
