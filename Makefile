@@ -10,7 +10,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
 .PHONY: all install test demo demo-lockstep demo-spatial demo-switch demo-rates demo-two-hosts \
-	robustness bench lint clean
+	demo-obstacle robustness bench lint clean
 
 all: test
 
@@ -47,6 +47,11 @@ demo-switch: install
 demo-two-hosts: install
 	$(PY) -m puma_osc.tools.two_hosts --out results/two-hosts
 
+# obstacle avoidance (issue 11): four experiments x (sliding, velocity PD lockstep; sliding real
+# time), metrics from the sim's ground-truth clearance, figures, the stall study
+demo-obstacle: install
+	$(PY) -m puma_osc.tools.obstacle_demo --out results/obstacle
+
 robustness: install
 	$(PY) -m puma_osc.tools.robustness --out results/robustness
 
@@ -55,6 +60,7 @@ bench: install
 	$(PY) -m sim_bridge.bench
 	$(PY) -m puma_osc.bench.control
 	$(PY) -m puma_osc.bench.graph
+	$(PY) -m puma_osc.bench.obstacles
 
 lint: $(DEPS)
 	$(VENV)/bin/ruff check puma_osc sim_bridge test

@@ -84,6 +84,8 @@ SYSTEM_TOPICS = {
     '/osc/goal': ('geometry_msgs/msg/PoseStamped', qos.GOAL),
     '/osc/goal_status': ('std_msgs/msg/String', qos.GOAL_STATUS),
     '/sim/stats': ('std_msgs/msg/Float64MultiArray', qos.SIM_STATS),
+    '/osc/obstacles': ('visualization_msgs/msg/MarkerArray', qos.OBSTACLES),
+    '/sim/clearance': ('std_msgs/msg/Float64MultiArray', qos.CLEARANCE),
 }
 
 READER_DEPTH = 20000
