@@ -60,6 +60,7 @@ bench: install
 	$(PY) -m sim_bridge.bench
 	$(PY) -m puma_osc.bench.control
 	$(PY) -m puma_osc.bench.graph
+	$(PY) -m puma_osc.bench.loop
 	$(PY) -m puma_osc.bench.obstacles
 
 lint: $(DEPS)
