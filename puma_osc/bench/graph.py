@@ -48,10 +48,11 @@ from std_msgs.msg import Float64MultiArray, String
 from puma_osc.core import goals, robot
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import stamp_fields_to_ns, stamp_to_ns
+from puma_osc.nodes.common import freeze_garbage_collector
 from puma_osc.paths import ExecutableNotFound, executable, with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
-from puma_osc.ros.osc_msgs import decode_dynamics, decode_state, encode_output
+from puma_osc.ros.osc_msgs import DynamicsReader, decode_state, encode_output
 from puma_osc.ros.records import decode_record
 from puma_osc.tools.bringup import Process
 
@@ -104,6 +105,7 @@ def record_inputs(seconds_per_move: float = 2.0):
     from sim_bridge.core.plant import Plant, PlantOptions
 
     servo, param = ServoNode(), ParameterNode()
+    reader = DynamicsReader(servo.osm.m)
     plant = Plant(PlantOptions(held_joints=tuple(robot.PLANAR_HELD)))
     try:
         plant.release_brakes()
@@ -118,8 +120,8 @@ def record_inputs(seconds_per_move: float = 2.0):
             s = plant.state()
             js = joint_state_msg(_stamp(k * SERVO_PERIOD_NS), s.q, s.qdot, s.effort)
             if (k * SERVO_PERIOD_NS) % PARAMETER_PERIOD_NS == 0:
-                param._evaluate(js)
-                dyn = decode_dynamics(param.last_msg)
+                param._evaluate((k * SERVO_PERIOD_NS, s.q.copy(), s.qdot.copy()))
+                dyn = reader.read(param.last_msg)  # serialized /osc/dynamics
             goal = None
             if k % ticks_per_move == 0 and k > 0 or k == 1:
                 goal = _goal_msg(goal_list[(k // ticks_per_move)])
@@ -164,6 +166,7 @@ def bench_in_process(repeat: int = 5):
         # serialized joint state to both publishes, and the part up to the /joint_torques
         # publish (what the joint state -> torque latency sees), of the ticks that command
         servo = ServoNode()
+        freeze_garbage_collector()  # as nodes.common.run does before the node spins
         publish = servo.torque_pub.publish
         published_at = []
 
@@ -237,11 +240,11 @@ def bench_in_process(repeat: int = 5):
 
     param = ParameterNode()
     try:
-        evals = [(js,) for js, _, _ in inputs
+        evals = [((stamp_to_ns(js.header.stamp), *read_joint_state(js)),) for js, _, _ in inputs
                  if int(js.header.stamp.nanosec) % PARAMETER_PERIOD_NS == 0]
         _row('parameter ParameterNode._evaluate (whole)', _timed(param._evaluate, evals,
                                                                  repeat))
-        qs = [(read_joint_state(js)[0],) for (js,) in evals]
+        qs = [(sample[1],) for (sample,) in evals]
         _row('  osm.evaluate (Lambda, Pi, p)', _timed(param.osm.evaluate, qs, repeat))
     finally:
         param.destroy_node()
