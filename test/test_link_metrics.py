@@ -21,6 +21,7 @@ def test_a_hold_on_stale_dynamics_and_its_end_are_timed_from_the_cut():
     assert h['held'] and h['hold_statuses'] == [Status.HOLD_NO_DATA]
     assert h['hold_after_down_ms'] == 60.0 and h['fresh_after_up_ms'] == 100.0
     assert h['hold_ms'] == 540.0 and h['age_at_resume_ms'] == 10.0
+    assert h['last_age_before_hold_ms'] == 10.0 and h['age_at_hold_ms'] == 300.0
     late = np.where(stamps >= 2500 * MS, Status.HOLD_NO_DATA, Status.TRACKING)
     assert not link_metrics.hold_after_cut(stamps, late, age, down, up)['held']
 

@@ -79,7 +79,12 @@ def test_a_cut_link_is_survived_and_the_bag_says_where_its_gap_is(tmp_path):
     assert model['survived'] and esprit['survived']
     s = model['servo']
     assert s['held'] and s['hold_statuses'] == [Status.HOLD_NO_DATA]
-    assert 30.0 <= s['hold_after_down_ms'] <= 200.0  # the 60 ms timeout, one period late
+    # held for want of fresh data: the last tracking tick's dynamics were at most the 60 ms
+    # timeout old, the first hold's above it; the hold after the cut began (the ip command's
+    # start) and within the timeout plus a few periods of its end. (From the command's end
+    # alone a hold can come 23 ms after: the ip process itself took the rest.)
+    assert s['last_age_before_hold_ms'] <= 60.0 < s['age_at_hold_ms'], s
+    assert 0.0 < s['hold_after_request_ms'] and s['hold_after_down_ms'] <= 200.0, s
     assert s['fresh_after_up_ms'] > 0 and s['age_at_resume_ms'] <= 60.0
     assert model['arm']['max_speed_braked_rad_s'] <= 1e-3
     assert model['arrived'] and model['final_error_m'] <= 1e-3

@@ -32,6 +32,7 @@ from pathlib import Path
 import random
 import re
 import signal
+import struct
 import sys
 import tempfile
 import time
@@ -40,14 +41,13 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from puma_osc.core import goals, robot
 from puma_osc.core.stamps import NS_PER_S as NS
-from puma_osc.core.stamps import stamp_fields_to_ns, stamp_to_ns
+from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.nodes.common import freeze_garbage_collector
 from puma_osc.paths import ExecutableNotFound, executable, with_dds_profile
 from puma_osc.ros import qos
@@ -57,6 +57,8 @@ from puma_osc.ros.records import decode_record
 from puma_osc.tools.bringup import Process
 
 SERVO_PERIOD_NS = 10_000_000
+_STAMP = struct.Struct('<iI')
+_TWO_DOUBLES = struct.Struct('<dd')
 PARAMETER_PERIOD_NS = 20_000_000
 PLANE_Y = -0.15005
 MOVE = 0.30  # [m]
@@ -295,61 +297,82 @@ def _config_dir() -> Path:
 
 
 class Recorder:
-    """This process's node on the graph's domain: goals out; receive times and stamps in."""
+    """This process's node on the graph's domain: goals out; receive times and stamps in.
+
+    Light enough not to starve the graph it measures at 1 kHz: an EventsExecutor (a third of
+    SingleThreadedExecutor's CPU per message here), the fast topics taken raw with their stamps
+    read from the bytes, the receive time taken in the callback (time.time_ns(): an upper
+    bound of the DDS receive time; rclpy 7.1's EventsExecutor fails on callbacks that take a
+    MessageInfo).
+    """
 
     def __init__(self, domain_id: int):
+        from rclpy.experimental import EventsExecutor
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('bench_graph', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)  # (EventsExecutor
-        # of rclpy 7.1 fails on callbacks that take a MessageInfo)
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.recording = False
         self.state, self.dynamics, self.torques = [], [], []  # (stamp_ns, received_ns)
         self.goals_sent = []  # system time [ns]
         self.goal_answers = {}  # goal stamp [ns] -> receive time of its /osc/goal_status
         self.sim_lags = []  # (receive time [ns], largest physics lag since the last [s])
-        self.last_state = None
+        self._last_state = None  # serialized
+        self._stamp_at = {}  # (topic, message length) -> offset of the record's stamp
         self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
         self.node.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
-                                      qos.STATE)
+                                      qos.STATE, raw=True)
         self.node.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
-                                      qos.DYNAMICS)
+                                      qos.DYNAMICS, raw=True)
         self.node.create_subscription(JointState, '/joint_torques', self._on_torque,
-                                      qos.JOINT_TORQUES)
+                                      qos.JOINT_TORQUES, raw=True)
         self.node.create_subscription(String, '/osc/goal_status', self._on_status,
                                       qos.GOAL_STATUS)
         self.node.create_subscription(Float64MultiArray, '/sim/stats', self._on_sim_stats,
                                       qos.SIM_STATS)
 
-    @staticmethod
-    def _received(info) -> int:
-        t = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
-        return t or time.time_ns()
+    @property
+    def last_state(self):
+        """The newest /osc/state as a message (None before the first)."""
+        if self._last_state is None:
+            return None
+        return deserialize_message(self._last_state, Float64MultiArray)
 
-    def _on_state(self, msg, info):
-        self.last_state = msg
+    def _record_stamp(self, topic: str, raw: bytes) -> int:
+        """The stamp [ns] of a record (its first field, (sec, nanosec) as floats): found by
+        deserializing the first message of each length (the layout is constant), then read
+        from the bytes."""
+        key = (topic, len(raw))
+        at = self._stamp_at.get(key)
+        if at is None:
+            msg = deserialize_message(raw, Float64MultiArray)
+            s = msg.layout.dim[0].stride + msg.layout.data_offset
+            at = self._stamp_at[key] = len(raw) - 8 * (len(msg.data) - s)
+        sec, nanosec = _TWO_DOUBLES.unpack_from(raw, at)
+        return int(sec) * NS + int(nanosec)
+
+    def _on_state(self, raw):
+        self._last_state = raw
         if self.recording:
-            s = msg.layout.dim[0].stride  # 'stamp' (sec, nanosec)
-            self.state.append((stamp_fields_to_ns(msg.data[s:s + 2]), self._received(info)))
+            self.state.append((self._record_stamp('/osc/state', raw), time.time_ns()))
 
-    def _on_dynamics(self, msg, info):
+    def _on_dynamics(self, raw):
         if self.recording:
-            s = msg.layout.dim[0].stride
-            self.dynamics.append((stamp_fields_to_ns(msg.data[s:s + 2]), self._received(info)))
+            self.dynamics.append((self._record_stamp('/osc/dynamics', raw), time.time_ns()))
 
-    def _on_sim_stats(self, msg, info):
+    def _on_sim_stats(self, msg):
         if self.recording:
             r = decode_record(msg)
-            self.sim_lags.append((self._received(info), float(r['max_lag_s'][0])))
+            self.sim_lags.append((time.time_ns(), float(r['max_lag_s'][0])))
 
-    def _on_status(self, msg, info):
-        self.goal_answers[int(json.loads(msg.data)['stamp_ns'])] = self._received(info)
+    def _on_status(self, msg):
+        self.goal_answers[int(json.loads(msg.data)['stamp_ns'])] = time.time_ns()
 
-    def _on_torque(self, msg, info):
+    def _on_torque(self, raw):
         if self.recording:
-            self.torques.append((msg.header.stamp.sec * NS + msg.header.stamp.nanosec,
-                                 self._received(info)))
+            sec, nanosec = _STAMP.unpack_from(raw, 4)  # after the CDR encapsulation header
+            self.torques.append((sec * NS + nanosec, time.time_ns()))
 
     def spin_for(self, seconds: float, until=None):
         deadline = time.monotonic() + seconds

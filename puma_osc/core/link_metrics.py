@@ -49,7 +49,9 @@ def hold_after_cut(stamps_ns, status, age_s, down_ns: int, up_ns: int,
       one second after the link came up: a later hold is not the cut's);
     * hold_after_down_ms: from the cut to the first hold record;
     * hold_statuses: the statuses while it held (1 = no fresh data);
-    * last_age_before_hold_ms: the dynamics age of the last tracking tick before the hold;
+    * last_age_before_hold_ms: the dynamics age of the last tracking tick before the hold,
+      and age_at_hold_ms that of the first hold record (a hold for want of fresh data lies
+      between them: at most dynamics_timeout_s before, above it at the hold);
     * fresh_after_up_ms: from the link's return to the first tracking tick after the hold
       (fresh dynamics at the servo), and that tick's dynamics age;
     * hold_ms: how long it held.
@@ -60,12 +62,13 @@ def hold_after_cut(stamps_ns, status, age_s, down_ns: int, up_ns: int,
     until = up_ns + NS if until_ns is None else until_ns
     after = np.flatnonzero((st >= down_ns) & (st <= until) & (status != Status.TRACKING))
     out = {'held': bool(after.size), 'hold_after_down_ms': None, 'hold_statuses': [],
-           'last_age_before_hold_ms': None, 'fresh_after_up_ms': None,
+           'last_age_before_hold_ms': None, 'age_at_hold_ms': None, 'fresh_after_up_ms': None,
            'age_at_resume_ms': None, 'hold_ms': None}
     if not after.size:
         return out
     k0 = int(after[0])
     out['hold_after_down_ms'] = float((st[k0] - down_ns) / 1e6)
+    out['age_at_hold_ms'] = float(age[k0] * 1e3)
     before = np.flatnonzero(status[:k0] == Status.TRACKING)
     if before.size:
         out['last_age_before_hold_ms'] = float(age[before[-1]] * 1e3)

@@ -88,6 +88,8 @@ SYSTEM_TOPICS = {
     '/sim/clearance': ('std_msgs/msg/Float64MultiArray', qos.CLEARANCE),
 }
 
+TAKE_BATCH = 100
+"""Messages a callback takes from its reader after its own (Recorder._on_messages)."""
 READER_DEPTH = 20000
 """Samples each reader keeps while the executor is busy: 20 s at 1 kHz. The DDS threads go on
 receiving while the Python executor stalls; a depth of 1000 lost 44 consecutive lockstep ticks
@@ -224,7 +226,7 @@ class Recorder(Node):
         else:
             sub = self.create_subscription(
                 msg_class, topic,
-                lambda data, info, topic=topic: self._on_message(topic, data, info),
+                lambda data, info, topic=topic: self._on_messages(topic, data, info),
                 profile, raw=True, event_callbacks=SubscriptionEventCallbacks(
                     matched=lambda info, topic=topic: self._on_matched(topic, info)))
         self._subs[topic] = (sub, msgtype, offered)
@@ -274,6 +276,22 @@ class Recorder(Node):
         if len(seen) > SEEN_KEPT:
             seen.popitem(last=False)
         self._on_message(topic, data)
+
+    def _on_messages(self, topic: str, data: bytes, info: dict):
+        """A message, then what else its reader already holds (at most TAKE_BATCH).
+
+        The executor runs one callback per message, at ~300 us of CPU each here (its wait set,
+        its task); taking the rest straight from the subscription (as the executor's own
+        _take_subscription does) costs a tenth of that, which keeps a recorder of 1 kHz streams
+        from starving the graph it records on two cores."""
+        self._on_message(topic, data, info)
+        sub = self._subs[topic][0]
+        for _ in range(TAKE_BATCH):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return
+            self._on_message(topic, *taken)
 
     def _on_message(self, topic: str, data: bytes, info=None):
         log_time_ns = self.get_clock().now().nanoseconds

@@ -72,7 +72,8 @@ class Cutter:
         self.plan, self.host, self.seconds, self.at = plan, host, seconds, at
         self.thread = None
         self.result = {'host': host, 'seconds': seconds, 'at_fraction': None,
-                       'down_ns': None, 'up_ns': None, 'error': None}
+                       'down_requested_ns': None, 'down_ns': None, 'up_ns': None,
+                       'error': None}
 
     def __call__(self, fraction: float, state):
         if self.thread is None and fraction >= self.at:
@@ -83,6 +84,9 @@ class Cutter:
     def _cut(self):
         from puma_osc.tools.netns import ip
         try:
+            # the link goes down somewhere inside the ip command (a process start: tens of ms
+            # on a busy machine): the cut lies between these two stamps
+            self.result['down_requested_ns'] = time.time_ns()
             ip(self.plan.link_command(self.host, up=False))
             self.result['down_ns'] = time.time_ns()
             time.sleep(self.seconds)
@@ -252,6 +256,10 @@ def cut_figures(entry: dict, cut: dict, run_dir: Path) -> dict:
         return res
     down, up = cut['down_ns'], cut['up_ns']
     res['servo'] = link_metrics.hold_after_cut(a['stamp'], a['status'], a['age'], down, up)
+    requested = cut.get('down_requested_ns') or down
+    if res['servo']['hold_after_down_ms'] is not None:
+        res['servo']['hold_after_request_ms'] = (
+            res['servo']['hold_after_down_ms'] + (down - requested) / 1e6)
     logs = run_dir / 'logs' / 'sliding'
     sim = (logs / 'sim.log').read_text() if (logs / 'sim.log').exists() else ''
     brakes = link_metrics.log_events(sim, 'brakes on:', down, up + int(1e8))
