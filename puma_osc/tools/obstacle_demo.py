@@ -52,7 +52,7 @@ TITLES = {
                          '(planar, moved at 50 Hz)',
 }
 TOPICS = ('/osc/state', '/sim/clearance', '/osc/goal_status', '/osc/obstacles',
-          '/joint_states')
+          '/joint_states', '/sim/stats')
 
 
 def run_dir(out: Path, experiment: str, mode: str) -> Path:
@@ -80,6 +80,7 @@ def _load(bag_path: str) -> dict:
     from puma_osc.ros import bag as rbag
     from puma_osc.ros.markers import markers_from_msg
     from puma_osc.ros.osc_msgs import decode_clearance, decode_state
+    from puma_osc.tools.analyze import sim_stats_from_messages
     counts = rbag.topic_counts(bag_path)
     topics = rbag.read_topics(bag_path, [t for t in TOPICS if counts.get(t)])
     series = analysis.series_from_records([decode_state(m.msg) for m in topics['/osc/state']])
@@ -93,7 +94,8 @@ def _load(bag_path: str) -> dict:
     states = [(int(m.stamp_ns), np.array(m.msg.position, dtype=float))
               for m in topics.get('/joint_states', [])]
     return {'series': series, 'clearance': clearance, 'events': events,
-            'obstacles': obstacle_msgs, 'states': states}
+            'obstacles': obstacle_msgs, 'states': states,
+            'sim_stats': sim_stats_from_messages(topics.get('/sim/stats', []))}
 
 
 def _stall_events(loaded: dict) -> list:
@@ -129,10 +131,22 @@ def analyse_run(record: dict, experiment: str, exp: dict, servo_values: dict):
                                window_s=window, tolerance_m=float(exp.get('tolerance_m', 1e-3)),
                                label=label, experiment=experiment,
                                controller=record['controller'], mode=record['mode'])
+    # what the machine did during the window (real time): the sim's /sim/stats and the holds
+    k0 = analysis.goal_segment(series.column('goal_seq'))
+    t0 = int(series.stamp_ns[k0])
+    t1 = t0 + int(round(window * 1e9))
+    metrics.update(analysis.stall_metrics(loaded['sim_stats'], t0, t1))
+    # holds while the run went on: up to its last tracking tick (a real-time servo holds once
+    # the sim has stopped at the end)
+    status = series.column('status')
+    tracking = np.flatnonzero(status == 0)
+    last = int(tracking[-1]) if tracking.size else -1
+    idx = np.arange(len(series))
+    in_run = (idx >= k0) & (idx <= last) & (series.stamp_ns <= t1)
+    metrics['hold_ticks'] = int(np.count_nonzero(status[in_run] != 0))
     metrics['bag'] = record['bag']
     metrics['run_status'] = record['status']
     metrics['messages_complete'] = record['messages_complete']
-    k0 = analysis.goal_segment(series.column('goal_seq'))
     t = analysis.relative_time(series.stamp_ns, series.stamp_ns[k0])
     keep = (t >= -0.05) & (t <= window)
     m = series.m
@@ -185,11 +199,22 @@ def _fmt(v, digits=3):
     return f'{v:.{digits}g}' if isinstance(v, float) else str(v)
 
 
+def _machine(r: dict) -> str:
+    """The sim's overruns, largest lag and watchdog trips and the servo's holds in the window
+    (lockstep: sim time, no lag to report)."""
+    if r.get('mode') == 'lockstep':
+        return '-'
+    if r.get('sim_overruns') is None:
+        return f'no /sim/stats / - / - / {r.get("hold_ticks", "-")}'
+    return (f'{r["sim_overruns"]} / {r["sim_max_lag_ms"]:.1f} / {r["watchdog_trips"]} / '
+            f'{r["hold_ticks"]}')
+
+
 def table(rows: list) -> str:
     """The metrics as a Markdown table (one row per run)."""
     head = ('experiment', 'run', 'min clearance [mm]', 'clearance / rho_0', 'contact',
             'arrived', 'final error [mm]', 'duration [s]', 'path [m]', 'peak torque [% of max]',
-            'saturation', 'stalled')
+            'saturation', 'stalled', 'machine: overruns / largest lag [ms] / watchdog / holds')
     out = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for r in rows:
         cells = (r['experiment'].replace('obstacle_', ''), r['label'],
@@ -199,7 +224,7 @@ def table(rows: list) -> str:
                  _fmt(None if r['final_error_m'] is None else r['final_error_m'] * 1e3),
                  _fmt(r['duration_s']), _fmt(r['path_length_m']),
                  _fmt(100 * r['peak_torque_fraction'], 3),
-                 _fmt(r['saturation_fraction'], 2), _fmt(r['stalled']))
+                 _fmt(r['saturation_fraction'], 2), _fmt(r['stalled']), _machine(r))
         out.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(out) + '\n'
 

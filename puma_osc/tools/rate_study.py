@@ -27,8 +27,9 @@ import numpy as np
 import yaml
 
 from puma_osc.core import analysis
+from puma_osc.core.status import Status
 from puma_osc.ros import bag as rbag
-from puma_osc.tools.robustness import analyse_bag, run_bringup
+from puma_osc.tools.robustness import analyse_bag, experiment_window_s, run_bringup
 
 RATES = (50.0, 100.0, 250.0, 500.0, 1000.0)
 """[Hz] the servo rates run in lockstep."""
@@ -57,6 +58,17 @@ def realtime_figures(bag: Path, period_s: float) -> dict:
             'jitter_p99_ms': float(np.percentile(jitter_ms, 99)) if jitter_ms.size else None}
 
 
+def holds_in_move(series) -> int:
+    """The servo's hold ticks from the goal's first tick to its last tracking tick (a
+    real-time servo holds once the sim has stopped at the end: those are not the move's)."""
+    status = series.column('status')
+    k0 = analysis.goal_segment(series.column('goal_seq'))
+    tracking = np.flatnonzero(status == Status.TRACKING)
+    if not tracking.size:
+        return int(status.size - k0)
+    return int(np.count_nonzero(status[k0:tracking[-1] + 1] != Status.TRACKING))
+
+
 def run_case(rate: float, mode: str, out: Path, domain_id: int, reuse: bool,
              param_rate: float = None) -> list:
     if param_rate is None:
@@ -77,11 +89,13 @@ def run_case(rate: float, mode: str, out: Path, domain_id: int, reuse: bool,
     rows = []
     for c in controllers:
         bag = cdir / 'bags' / c
-        m, series = analyse_bag(bag, c, 0.381, mode=mode)
+        m, series = analyse_bag(bag, c, 0.381, mode=mode,
+                                window_s=experiment_window_s())
         m['servo_rate_set_hz'], m['parameter_rate_set_hz'] = rate, param_rate
         m['s_over_phi_after_reaching'] = m.get('s_over_phi_after_reaching')
         if mode == 'realtime':
             m.update(realtime_figures(bag, 1.0 / rate))
+            m['holds_in_move'] = holds_in_move(series)
         rows.append(m)
     return rows
 
@@ -107,7 +121,7 @@ def lockstep_table(rows) -> list:
 
 def realtime_table(rows) -> list:
     out = ['| servo [Hz] | achieved [Hz] | of the set rate | parameter [Hz] | jitter p50 / p99 '
-           '[ms] | latency p50 / p99 [ms] | held ticks | sim overruns / largest lag [ms] | '
+           '[ms] | latency p50 / p99 [ms] | holds in the move | sim overruns / largest lag [ms] | '
            'path dev. [mm] | s/phi after reaching |', '|' + '---|' * 10]
     for r in rows:
         achieved = r['servo_rate_hz']
@@ -116,7 +130,7 @@ def realtime_table(rows) -> list:
             f'| {r["servo_rate_set_hz"]:g} | {_fmt(achieved, ".1f")} | {_fmt(frac, ".2%")} | '
             f'{_fmt(r["parameter_rate_hz"], ".1f")} | {_fmt(r["jitter_p50_ms"], ".3f")} / '
             f'{_fmt(r["jitter_p99_ms"], ".3f")} | {_fmt(r["latency_p50_ms"], ".3f")} / '
-            f'{_fmt(r["latency_p99_ms"], ".3f")} | {r["hold_ticks"]} | '
+            f'{_fmt(r["latency_p99_ms"], ".3f")} | {r["holds_in_move"]} | '
             f'{_fmt(r["sim_overruns"], "d")} / {_fmt(r["sim_max_lag_ms"], ".1f")} | '
             f'{_fmt(1e3 * r["path_deviation_max_m"], ".3g")} | '
             f'{_fmt(r["s_over_phi_after_reaching"], ".3f")} |')

@@ -64,10 +64,22 @@ EXPERIMENT = 'paper'
 LAMBDA = 35.0  # [1/s] the servo's lambda (config/servo.yaml); read from the params when there
 
 
-def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep'):
-    """(metrics, series) of one bag: ``analysis.run_metrics`` as ``analyze`` computes it."""
+def experiment_window_s(experiment: str = EXPERIMENT):
+    """The experiment's analysis_window_s [s] (config/experiments/<experiment>.yaml), or None."""
+    doc = yaml.safe_load(config_path('experiments', f'{experiment}.yaml').read_text()) or {}
+    window = doc.get('analysis_window_s')
+    return None if window is None else float(window)
+
+
+def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep',
+                window_s: float = None):
+    """(metrics, series) of one bag: ``analysis.run_metrics`` as ``analyze`` computes it, over
+    the goal's first ``window_s`` seconds when given (as bringup's ``analyze --window``: a
+    real-time run's servo goes on with hold records after the sim stopped)."""
     from puma_osc.tools.analyze import LoadedBag
     loaded = LoadedBag(bag)
+    if window_s is not None:
+        loaded.series = analysis.window(loaded.series, window_s)
     metrics = analysis.run_metrics(
         loaded.series, controller=controller, mode=mode, vmax_mps=vmax,
         dynamics_stamps_ns=loaded.dynamics_stamps_ns, latencies_ms=loaded.latencies_ms,
@@ -205,7 +217,7 @@ def main(argv=None) -> int:
     ap.add_argument('--no-defaults', action='store_true',
                     help="skip the extra sliding run with the servo's default gains")
     ap.add_argument('--safety', type=float, default=1.2,
-                    help="factor on the switch filter's share of alpha_0 (bounds --safety)")
+                    help="factor on the discrete-time switch's share of alpha_0 (bounds --safety)")
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)

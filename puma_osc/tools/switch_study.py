@@ -29,7 +29,7 @@ import numpy as np
 import yaml
 
 from puma_osc.core import analysis
-from puma_osc.tools.robustness import analyse_bag, run_bringup
+from puma_osc.tools.robustness import analyse_bag, experiment_window_s, run_bringup
 
 VARIANTS = {
     'paper_filter_sigma': {'switch_band': 0.0, 'filter_on': 'sigma'},
@@ -73,7 +73,8 @@ def run_variant(name: str, mode: str, out: Path, domain_id: int, reuse: bool) ->
                                     mode=mode)
             if not failed:
                 break
-    metrics, series = analyse_bag(bag, 'sliding', 0.381, mode=mode)
+    metrics, series = analyse_bag(bag, 'sliding', 0.381, mode=mode,
+                                   window_s=experiment_window_s())
     metrics.update(switch_metrics(series))
     metrics['variant'], metrics['overrides'] = name, VARIANTS[name]
     return metrics, series
