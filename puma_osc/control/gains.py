@@ -11,7 +11,8 @@ Paper symbol -> field (Table 1 value, its SI conversion; 1 in = 0.0254 m):
     eta_i         eta        not in Table 1: 0.1 m/s^2 (our choice)                     (21)
     omega_c       omega_c    20 rad/s               cutoff of the second-order filter
     (none)        zeta_c     1.0 (our choice)       damping ratio of that filter
-    (none)        filter_on  'sigma' (our choice)   what the filter smooths (see sliding.py)
+    (none)        filter_on  'none' (our choice)    what the filter smooths (see sliding.py)
+    (none)        switch_band 0.5 (our choice)      C^1 blend of the speed profile (sliding.py)
     k_L           k_L        300 in/s^2 = 7.62 m/s^2                                    (33)-(34)
     alpha_L       alpha_L    2.9 in/s = 0.07366 m/s                                     (34)
 
@@ -238,11 +239,12 @@ class SlidingGains:
     """Gains of the sliding law of section 3 (eqs. 15-35); see the module docstring.
 
     Per-axis fields (a scalar or m values): lam [1/s], alpha_0 [m/s^2 | rad/s^2],
-    alpha_1 [1/m | rad/m^2] (multiplies |v(xdot)|, mixed units as in eq. 23), eta
+    alpha_1 [1/m | rad/m^2] (multiplies |v(xdot)|, the rates in length units), eta
     [m/s^2 | rad/s^2], k_L [m/s^2 | rad/s^2], alpha_L [m/s | rad/s].
     Scalars: v_max [m/s], omega_max [rad/s], beta_0 [-] >= 1, g_0 [-] > 0, omega_c [rad/s],
-    zeta_c [-], switching: 'boundary_layer' (eq. 27) or 'sgn' (eq. 20), filter_on: 'sigma'
-    (filter sigma = nudot / nu^2, the default), 'nu_dot' (filter nudot) or 'none' (see the
+    zeta_c [-], switching: 'boundary_layer' (eq. 27) or 'sgn' (eq. 20), filter_on: 'none'
+    (the default: the C^1 profile's nudot is exact), 'sigma' (filter sigma = nudot / nu^2) or
+    'nu_dot' (filter nudot), switch_band [-] in [0, 1) (0: the paper's kink; see the
     docstring of puma_osc.control.sliding).
     After construction the per-axis fields are read-only float arrays, of shape (m,) when any of
     them was given per axis and of shape () otherwise; ``m`` is then that m, or None.

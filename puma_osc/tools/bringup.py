@@ -19,10 +19,12 @@ Complete bags. The order is what makes them complete:
    only, and the sim's start gate (``start_subscribers`` = GATE_SUBSCRIBERS: the recorder,
    parameter, servo and bringup's probe) holds its first joint state (and /sim/stats);
 2. bringup waits until the recorder says it matched every publisher of the run (``record:
-   matched <topic>, publishers: n``: parameter, servo, the sim, and its own goal publisher),
-   then subscribes a probe to /joint_states, the last subscription the gate waits for: the
-   sim's first tick is sent when the sim and the recorder know each other in both
-   directions, so the bag holds it;
+   matched <topic>, publishers: n``: parameter, servo, the sim, and its own goal publisher)
+   and until each node's publishers say they matched their subscriptions (``publisher
+   matched <topic>, subscriptions: n``, WRITER_MATCHES: the writer's side of discovery can
+   complete later than the reader's), then subscribes a probe to /joint_states, the last
+   subscription the gate waits for: the sim's first tick is sent when every writer and every
+   reader of the run know each other in both directions, so the bag holds it;
 3. the goals, only once the recorder and the servo have matched the goal publisher;
 4. stop: sim, then servo and parameter together (every publisher of the run), bringup's goal
    publisher once its goals are acknowledged, and the recorder last, which writes what its

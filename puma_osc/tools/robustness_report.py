@@ -277,9 +277,10 @@ def findings(results) -> list:
         f'{len(stays)} of {len(results)} scenarios, and the final error was within phi/lambda in '
         f"{len(within)} of them. With the servo's defaults it left the layer in "
         f'{len(left)} ({_names(left)}); the largest excursion (|s_Z| - phi_Z) / phi_Z was '
-        f'{worst[0]:.2g} ({worst[1]}). At the velocity-saturation switch the exact uhat brakes by '
-        f'lambda V_max = {lam * G.V_MAX:.3g} m/s^2 at once; the switch filter smooths that '
-        'step and its lag adds to the model error.')
+        f'{worst[0]:.2g} ({worst[1]}). At the velocity switch uhat starts braking by up to '
+        f"lambda V_max = {lam * G.V_MAX:.3g} m/s^2 (over the C^1 profile's blend, or at once "
+        "with the paper's kink); what the discrete-time law needs there beyond the model error "
+        "is the switch's share of alpha_0 below.")
 
     # 2. what the bounds say
     parts = (g.get('nominal') or {}).get('gain_parts') or {}
@@ -289,7 +290,7 @@ def findings(results) -> list:
     out.append(
         f'* **What the bounds say.** On the exact model the model part of alpha_0 on Z is '
         f'{b("nominal", "alpha_0_axis", 1)} m/s^2 (the estimate is up to one parameter period '
-        'old), the switch filter asks '
+        'old), the discrete-time switch asks '
         + ('?' if share is None else f'{share[0]:.3g} m/s^2') + ' more (with the safety factor '
         f'{"?" if safety is None else format(safety, "g")}), against the defaults\' alpha_0 = '
         f'{d["alpha_0_position"]:.3g} m/s^2. An unknown {kg2} payload needs alpha_0 = '
@@ -468,7 +469,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
               'rad/s^2] and ||(Lambda^-1 Pi~ T)_i|| [1/m, rad/m^2] (T: the products of eq. 6 in '
               'length units); friction d = worst-case |(Lambda^-1 '
               'J^-T tau_f)_i| at V_max (a disturbance, not part of eps). alpha_0 set = model + '
-              "friction + the switch filter's share (puma_osc.core.bounds).", ''] \
+              "friction + the discrete-time switch's share (puma_osc.core.bounds).", ''] \
         + bounds_rows(results)
     lines += ['', '## Figures', '']
     for p in figures:
