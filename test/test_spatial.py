@@ -68,3 +68,15 @@ def test_every_joint_moves_and_the_bag_is_complete(spatial, controller):
     travel = np.degrees(q.max(axis=0) - q.min(axis=0))
     assert np.all(travel > 1.0), travel
     assert bag.topic_counts(run['bag'])['/clock'] == run['messages']['/clock']['published']
+
+
+def test_the_sliding_run_reaches_its_layer_and_stays_well_inside(spatial):
+    """Like the planar move: the arm starts outside the boundary layer and enters it within
+    0.1 s, and after reaching it max |s_i| / phi_i <= 0.8 (issue 13). Before eq. (23) took the
+    orientation rates in length units (issue 10), the turn widened the position layer above
+    s_Z and the run started inside."""
+    _, m = spatial['sliding']
+    assert m['starts_outside_boundary_layer'] is True
+    assert m['boundary_layer_entry_s'] <= 0.1
+    assert m['s_over_phi_after_reaching'] <= 0.8
+    assert m['stays_in_boundary_layer_after_entry'] is True
