@@ -33,3 +33,4 @@ sim:
     report_period_s: 5.0
     reject_log_period_s: 1.0
     start_subscribers: 4
+    commander: /servo

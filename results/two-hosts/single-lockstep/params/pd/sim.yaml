@@ -29,6 +29,7 @@ sim:
     - 0.0
     brake_time_constant_s: 0.02
     max_catch_up_s: 0.02
+    stats_rate_hz: 10.0
     report_period_s: 5.0
     reject_log_period_s: 1.0
     start_subscribers: 4

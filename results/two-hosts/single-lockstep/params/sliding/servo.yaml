@@ -28,9 +28,28 @@ servo:
     eta_orientation: 0.26246719160104987
     omega_c: 20.0
     zeta_c: 1.0
+    filter_on: none
+    switch_band: 0.5
     k_L_position: 7.62
     k_L_orientation: 20.0
     alpha_L_position: 0.07366
     alpha_L_orientation: 0.1933333333333333
     kv: 35.0
     kp: 1225.0
+    obstacle_avoidance: true
+    obstacle_eta: 0.0008
+    obstacle_rho_0: 0.05
+    obstacle_rho_stop: 0.02
+    obstacle_accel_max: 20.0
+    obstacle_mass_max: 10.0
+    obstacle_scaling: inertia
+    obstacle_points: tool,wrist,forearm,elbow,upper_arm
+    obstacle_approach_speed: 0.381
+    obstacle_scale_min: 0.4
+    stall_speed: 0.005
+    stall_distance: 0.01
+    stall_time_s: 0.3
+    stall_response: hold
+    escape_accel: 2.0
+    escape_time_s: 3.0
+    obstacle_damping: 40.0

@@ -14,6 +14,7 @@ servo:
     goal_path_samples: 12
     lockstep_state_timeout_s: 2.0
     lockstep_start_on_goal: true
+    dynamics_source: /parameter
     lam: 35.0
     v_max: 0.381
     omega_max: 1.0
@@ -27,6 +28,8 @@ servo:
     eta_orientation: 0.26246719160104987
     omega_c: 20.0
     zeta_c: 1.0
+    filter_on: none
+    switch_band: 0.5
     k_L_position: 7.62
     k_L_orientation: 20.0
     alpha_L_position: 0.07366
