@@ -277,3 +277,38 @@ def test_use_sim_time_logs_messages_at_the_sim_clock(ros_env, tmp_path):
     assert [m.log_time_ns for m in status] == [sim_ns] * 5
     info = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
     assert '/clock' in info['rosbag2_bagfile_information']['custom_data']['log_time']
+
+
+def test_real_time_logs_the_dds_receive_time_and_sim_time_the_clock(ros_env):
+    """Real time (no --use-sim-time): the log time is the sample's DDS receive time, not when
+    the recorder's pass came round to it (REALTIME_PASS_S); with sim time it is the ROS clock
+    (0 here: no /clock yet), whatever the receive time says."""
+    from puma_osc.tools.record import Recorder
+
+    class Writer:
+        def __init__(self):
+            self.log_times = []
+
+        def add_connection(self, topic, msgtype, **kwargs):
+            return topic
+
+        def write(self, connection, log_time_ns, data):
+            self.log_times.append(log_time_ns)
+
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        got = {}
+        for sim in (False, True):
+            writer = Writer()
+            node = Recorder(writer, ['/joint_states'], False, sim, context=context)
+            info = {'received_timestamp': 1_234_567_891, 'source_timestamp': 1_234_000_000}
+            node._on_message('/joint_states', b'\x00' * 8, info)
+            node._on_message('/joint_states', b'\x00' * 8, {'received_timestamp': 0})
+            got[sim] = (node.batched, writer.log_times)
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert got[False][0] is True and got[False][1][0] == 1_234_567_891
+    assert got[False][1][1] > 1_600_000_000 * 10**9  # no receive time: the system clock
+    assert got[True][0] is False and got[True][1] == [0, 0]

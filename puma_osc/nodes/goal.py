@@ -163,12 +163,15 @@ class GoalClient(Node):
         super().__init__(name, **kwargs)
         self.pub = counted_publisher(self, PoseStamped, '/osc/goal', qos.GOAL_WRITER)
         self.statuses = {}
-        self._state_raw = None  # the newest /osc/state, serialized: decoded when read
         self._state = None
-        self.states_seen = 0
         self.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
-        self.create_subscription(Float64MultiArray, '/osc/state', self._on_state, qos.STATE,
-                                 raw=True)
+        # /osc/state comes at the servo's rate (up to 1 kHz, and faster than real time in
+        # lockstep), and a client wants only the newest record when it looks: the reader keeps
+        # one (STATE_NEWEST) on a node of its own that no executor spins, and ``state`` takes
+        # it. A callback per record cost this process a quarter of a core at 1 kHz.
+        self._state_node = Node(f'{name}_state', context=kwargs.get('context'))
+        self._state_sub = self._state_node.create_subscription(
+            Float64MultiArray, '/osc/state', lambda _raw: None, qos.STATE_NEWEST, raw=True)
         self.last_goal = None  # the last goal published, and the matched count then
         self._matched_at_send = 0
         self._repeats_left = 0
@@ -211,16 +214,24 @@ class GoalClient(Node):
         except (ValueError, KeyError, TypeError):
             pass
 
-    def _on_state(self, raw: bytes):
-        # the servo ticks at up to 1 kHz and lockstep runs faster than real time: keep the
-        # bytes, decode only the record that is read (``state``)
-        self._state_raw = raw
-        self.states_seen += 1
+    def _newest_state_raw(self):
+        """The newest /osc/state the reader holds, serialized (None: nothing new)."""
+        sub, raw = self._state_sub, None
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return raw
+            raw = taken[0]
+
+    def destroy_node(self):
+        self._state_node.destroy_node()
+        return super().destroy_node()
 
     @property
     def state(self):
         """The newest /osc/state record ({name: array}, 'stamp_ns'), or None."""
-        raw, self._state_raw = self._state_raw, None
+        raw = self._newest_state_raw()
         if raw is not None:
             try:
                 self._state = decode_state(deserialize_message(raw, Float64MultiArray))

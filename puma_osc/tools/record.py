@@ -89,7 +89,13 @@ SYSTEM_TOPICS = {
 }
 
 TAKE_BATCH = 100
-"""Messages a callback takes from its reader after its own (Recorder._on_messages)."""
+"""Messages a callback takes from a reader after its own (Recorder._on_messages)."""
+REALTIME_PASS_S = 0.005
+"""[s] real time (no --use-sim-time): after a pass that wrote something the recorder lets the
+samples gather this long before it waits again, and a callback takes what every reader holds.
+Each wait of the executor costs ~0.2 ms of Python here; at 1 kHz streams one wait per message
+starved the graph it records. The log time is then the DDS receive time of each sample
+(``received_timestamp``, the system clock), not the time the pass came round to it."""
 READER_DEPTH = 20000
 """Samples each reader keeps while the executor is busy: 20 s at 1 kHz. The DDS threads go on
 receiving while the Python executor stalls; a depth of 1000 lost 44 consecutive lockstep ticks
@@ -165,10 +171,12 @@ def is_hidden(topic: str) -> bool:
 class Recorder(Node):
     """Raw subscriptions that write every received message to a rosbag2 writer."""
 
-    def __init__(self, writer: Writer, topics, discover_all: bool, use_sim_time: bool):
+    def __init__(self, writer: Writer, topics, discover_all: bool, use_sim_time: bool,
+                 **node_kwargs):
         overrides = [Parameter('use_sim_time', value=True)] if use_sim_time else []
-        super().__init__('record', parameter_overrides=overrides)
+        super().__init__('record', parameter_overrides=overrides, **node_kwargs)
         self._writer = writer
+        self.batched = not use_sim_time  # real time: passes of REALTIME_PASS_S, DDS log times
         self._typestore = jazzy_typestore()
         self._discover_all = discover_all
         self._wanted = set(topics)  # outside the system: subscribed once seen on the graph
@@ -285,6 +293,15 @@ class Recorder(Node):
         _take_subscription does) costs a tenth of that, which keeps a recorder of 1 kHz streams
         from starving the graph it records on two cores."""
         self._on_message(topic, data, info)
+        if not self.batched:
+            self._take(topic)
+            return
+        for other in self._subs:  # real time: every reader (latched ones by their callbacks)
+            if other not in LATCHED_TOO:
+                self._take(other)
+
+    def _take(self, topic: str):
+        """Write what the topic's reader holds, at most TAKE_BATCH messages."""
         sub = self._subs[topic][0]
         for _ in range(TAKE_BATCH):
             with sub.handle:
@@ -294,7 +311,8 @@ class Recorder(Node):
             self._on_message(topic, *taken)
 
     def _on_message(self, topic: str, data: bytes, info=None):
-        log_time_ns = self.get_clock().now().nanoseconds
+        received = info.get('received_timestamp') if (self.batched and info) else None
+        log_time_ns = int(received) if received else self.get_clock().now().nanoseconds
         self.received += 1
         if info is not None:
             self._follow(topic, info, log_time_ns)
@@ -455,7 +473,10 @@ def main(args=None):
         print(f'record: recording {" ".join(what)} to {out}', flush=True)
         end = None if opts.duration is None else time.monotonic() + opts.duration
         while not stop and (end is None or time.monotonic() < end):
+            before = node.received
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            if node.batched and node.received != before:
+                time.sleep(REALTIME_PASS_S)
         node.stop_discovery()
         why = signal.Signals(stop.signal).name if stop else f'--duration {opts.duration:g} s'
         print(f'record: stopping ({why})', flush=True)
