@@ -14,6 +14,9 @@ from puma_osc.core.opspace import COORDS, DEFAULT_COND_MAX
 from puma_osc.core.params import Param, check_values
 
 CLOCK_MODES = ('realtime', 'lockstep')
+REALTIME_READER_NODE = 'parameter_joint_states'
+"""Real time: the node that holds the parameter level's one-sample /joint_states reader (no
+executor spins it; the timer takes the newest sample from it)."""
 
 PARAMETER_NODE_PARAMETERS = (
     Param('rate_hz', 50.0, 'evaluation rate [Hz] (paper: 50 Hz, parameter level)', lo=0.1,

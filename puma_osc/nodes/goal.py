@@ -167,11 +167,11 @@ class GoalClient(Node):
         self.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
         # /osc/state comes at the servo's rate (up to 1 kHz, and faster than real time in
         # lockstep), and a client wants only the newest record when it looks: the reader keeps
-        # one (STATE_NEWEST) on a node of its own that no executor spins, and ``state`` takes
+        # one (qos.NEWEST) on a node of its own that no executor spins, and ``state`` takes
         # it. A callback per record cost this process a quarter of a core at 1 kHz.
         self._state_node = Node(f'{name}_state', context=kwargs.get('context'))
         self._state_sub = self._state_node.create_subscription(
-            Float64MultiArray, '/osc/state', lambda _raw: None, qos.STATE_NEWEST, raw=True)
+            Float64MultiArray, '/osc/state', lambda _raw: None, qos.NEWEST, raw=True)
         self.last_goal = None  # the last goal published, and the matched count then
         self._matched_at_send = 0
         self._repeats_left = 0

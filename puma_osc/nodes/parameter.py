@@ -11,11 +11,13 @@ all read-only (the model is built at start). Schedule: ``EvaluationSchedule`` of
 multiple of the period, once). A configuration where the model is singular or not defined is not
 published (the servo then holds when its dynamics grow old) and is logged.
 
-On the wire (every joint state arrives, 1 kHz in real time): the joint states are read raw, the
-sim's layout parsed directly (``puma_osc.ros.cdr.JointStateCodec``; any other layout goes
-through rclpy and ``read_joint_state``), and /osc/dynamics is published serialized
-(``RecordWriter``, laid out as ``encode_dynamics`` lays it out); a lockstep re-send publishes
-the same bytes again.
+On the wire: in lockstep every joint state is a callback; in real time (1 kHz joint states, a
+50 Hz level) the reader keeps the newest sample only, on a node of its own that no executor
+spins (``REALTIME_READER_NODE``), and the timer takes it: a callback per joint state cost the
+level a quarter of a core. The joint states are read raw, the sim's layout parsed directly
+(``puma_osc.ros.cdr.JointStateCodec``; any other layout goes through rclpy and
+``read_joint_state``), and /osc/dynamics is published serialized (``RecordWriter``, laid out
+as ``encode_dynamics`` lays it out); a lockstep re-send publishes the same bytes again.
 """
 
 import sys
@@ -33,6 +35,7 @@ from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.parameter_level import (
     PARAMETER_NODE_PARAMETERS,
+    REALTIME_READER_NODE,
     EvaluationSchedule,
     make_parameter_config,
 )
@@ -68,10 +71,15 @@ class ParameterNode(Node):
         self.evaluations = 0
         self.throttle = Throttle()
         self.pub = counted_publisher(self, Float64MultiArray, '/osc/dynamics', qos.DYNAMICS)
-        self.create_subscription(JointState, '/joint_states', self._on_joint_state,
-                                 qos.JOINT_STATES, raw=True)
+        self.reader_node = None
         if cfg.clock_mode == 'realtime':
+            self.reader_node = Node(REALTIME_READER_NODE, context=self.context)
+            self.reader = self.reader_node.create_subscription(
+                JointState, '/joint_states', lambda _raw: None, qos.NEWEST, raw=True)
             self.create_timer(1.0 / cfg.rate_hz, self._on_timer)
+        else:
+            self.create_subscription(JointState, '/joint_states', self._on_joint_state,
+                                     qos.JOINT_STATES, raw=True)
         e = cfg.estimate
         self.get_logger().info(
             f'parameter level: {cfg.rate_hz:g} Hz, {cfg.clock_mode}, {cfg.coords} coordinates, '
@@ -101,8 +109,21 @@ class ParameterNode(Node):
         self.latest = sample
         self._act(self.schedule.on_state(sample[0]), sample)
 
+    def _take_newest(self):
+        """Real time: the newest valid sample the reader holds becomes ``latest``."""
+        sub = self.reader
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is None:
+                return
+            sample = self._read_state(taken[0])
+            if sample is not None:
+                self.latest = sample
+
     @guarded
     def _on_timer(self):
+        self._take_newest()
         if self.latest is not None:
             self._act(self.schedule.on_evaluation_due(self.latest[0]), self.latest)
 
@@ -132,6 +153,11 @@ class ParameterNode(Node):
 
     def on_shutdown(self):
         self.get_logger().info(f'{self.evaluations} evaluations published')
+
+    def destroy_node(self):
+        if self.reader_node is not None:
+            self.reader_node.destroy_node()
+        return super().destroy_node()
 
 
 def main(args=None):

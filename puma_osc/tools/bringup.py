@@ -96,6 +96,7 @@ import time
 
 import yaml
 
+from puma_osc.core.parameter_level import REALTIME_READER_NODE
 from puma_osc.nodes.common import matched_lines, parse_published_lines
 from puma_osc.paths import (
     DDS_PROFILE_VARIABLES,
@@ -519,10 +520,11 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         _wait_recorder_matched(procs, [t for t, who in PUBLISHERS.items()
                                        if who in ('parameter', 'servo', 'bringup')]
                                + sim_topics, client.spin)
-        _wait(lambda: {'parameter', 'servo', 'record'} <= set(
-            client.subscriber_nodes('/joint_states')), START_TIMEOUT_S,
-            "bringup's graph did not show the /joint_states subscriptions of parameter, "
-            'servo and record', procs, client.spin)
+        readers = {'parameter' if mode == 'lockstep' else REALTIME_READER_NODE, 'servo',
+                   'record'}
+        _wait(lambda: readers <= set(client.subscriber_nodes('/joint_states')),
+              START_TIMEOUT_S, "bringup's graph did not show the /joint_states subscriptions "
+              f'of {", ".join(sorted(readers))}', procs, client.spin)
         _wait_writers_matched(procs, mode, client.spin)
         client.open_probe()
         _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
