@@ -169,7 +169,8 @@ class GoalClient(Node):
         # lockstep), and a client wants only the newest record when it looks: the reader keeps
         # one (qos.NEWEST) on a node of its own that no executor spins, and ``state`` takes
         # it. A callback per record cost this process a quarter of a core at 1 kHz.
-        self._state_node = Node(f'{name}_state', context=kwargs.get('context'))
+        self._state_node = Node(f'{name}_state', context=kwargs.get('context'),
+                                start_parameter_services=False, enable_rosout=False)
         self._state_sub = self._state_node.create_subscription(
             Float64MultiArray, '/osc/state', lambda _raw: None, qos.NEWEST, raw=True)
         self.last_goal = None  # the last goal published, and the matched count then

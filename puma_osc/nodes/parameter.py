@@ -73,7 +73,8 @@ class ParameterNode(Node):
         self.pub = counted_publisher(self, Float64MultiArray, '/osc/dynamics', qos.DYNAMICS)
         self.reader_node = None
         if cfg.clock_mode == 'realtime':
-            self.reader_node = Node(REALTIME_READER_NODE, context=self.context)
+            self.reader_node = Node(REALTIME_READER_NODE, context=self.context,
+                                    start_parameter_services=False, enable_rosout=False)
             self.reader = self.reader_node.create_subscription(
                 JointState, '/joint_states', lambda _raw: None, qos.NEWEST, raw=True)
             self.create_timer(1.0 / cfg.rate_hz, self._on_timer)
