@@ -281,8 +281,8 @@ def test_use_sim_time_logs_messages_at_the_sim_clock(ros_env, tmp_path):
 
 def test_real_time_logs_the_dds_receive_time_and_sim_time_the_clock(ros_env):
     """Real time (no --use-sim-time): the log time is the sample's DDS receive time, not when
-    the recorder's pass came round to it (REALTIME_PASS_S); with sim time it is the ROS clock
-    (0 here: no /clock yet), whatever the receive time says."""
+    the recorder's pass came round to it (PASS_S); with sim time it is the ROS clock (0 here:
+    no /clock yet), whatever the receive time says."""
     from puma_osc.tools.record import Recorder
 
     class Writer:
@@ -305,7 +305,7 @@ def test_real_time_logs_the_dds_receive_time_and_sim_time_the_clock(ros_env):
             info = {'received_timestamp': 1_234_567_891, 'source_timestamp': 1_234_000_000}
             node._on_message('/joint_states', b'\x00' * 8, info)
             node._on_message('/joint_states', b'\x00' * 8, {'received_timestamp': 0})
-            got[sim] = (node.batched, writer.log_times)
+            got[sim] = (node.dds_log_time, writer.log_times)
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

@@ -89,13 +89,15 @@ SYSTEM_TOPICS = {
 }
 
 TAKE_BATCH = 100
-"""Messages a callback takes from a reader after its own (Recorder._on_messages)."""
-REALTIME_PASS_S = 0.005
-"""[s] real time (no --use-sim-time): after a pass that wrote something the recorder lets the
-samples gather this long before it waits again, and a callback takes what every reader holds.
-Each wait of the executor costs ~0.2 ms of Python here; at 1 kHz streams one wait per message
-starved the graph it records. The log time is then the DDS receive time of each sample
-(``received_timestamp``, the system clock), not the time the pass came round to it."""
+"""Messages a callback takes from each reader (Recorder._on_messages)."""
+PASS_S = 0.005
+"""[s] after a pass that wrote something the recorder lets the samples gather this long before
+it waits again, and a callback takes what every reader holds. Each wait of the executor costs
+~0.2 ms of Python here, and one wait per message starved the graph being recorded: at 1 kHz in
+real time, and in lockstep, where the recorder took 1.1-1.3 ms of CPU per tick (0.25 ms so).
+Log times: in real time each sample's DDS receive time (``received_timestamp``, the system
+clock), not the time the pass came round to it; with sim time the ROS clock (from /clock) at
+the pass, as any recorder of sim time has it when it takes the sample."""
 READER_DEPTH = 20000
 """Samples each reader keeps while the executor is busy: 20 s at 1 kHz. The DDS threads go on
 receiving while the Python executor stalls; a depth of 1000 lost 44 consecutive lockstep ticks
@@ -176,7 +178,7 @@ class Recorder(Node):
         overrides = [Parameter('use_sim_time', value=True)] if use_sim_time else []
         super().__init__('record', parameter_overrides=overrides, **node_kwargs)
         self._writer = writer
-        self.batched = not use_sim_time  # real time: passes of REALTIME_PASS_S, DDS log times
+        self.dds_log_time = not use_sim_time  # real time: DDS receive times (PASS_S)
         self._typestore = jazzy_typestore()
         self._discover_all = discover_all
         self._wanted = set(topics)  # outside the system: subscribed once seen on the graph
@@ -286,17 +288,14 @@ class Recorder(Node):
         self._on_message(topic, data)
 
     def _on_messages(self, topic: str, data: bytes, info: dict):
-        """A message, then what else its reader already holds (at most TAKE_BATCH).
+        """A message, then what every reader already holds (at most TAKE_BATCH each).
 
         The executor runs one callback per message, at ~300 us of CPU each here (its wait set,
-        its task); taking the rest straight from the subscription (as the executor's own
-        _take_subscription does) costs a tenth of that, which keeps a recorder of 1 kHz streams
-        from starving the graph it records on two cores."""
+        its task); taking the rest straight from the subscriptions (as the executor's own
+        _take_subscription does) costs a tenth of that, and with PASS_S between passes the
+        recorder no longer starves the graph it records on two cores."""
         self._on_message(topic, data, info)
-        if not self.batched:
-            self._take(topic)
-            return
-        for other in self._subs:  # real time: every reader (latched ones by their callbacks)
+        for other in self._subs:  # every reader (the latched ones by their own callbacks)
             if other not in LATCHED_TOO:
                 self._take(other)
 
@@ -311,7 +310,7 @@ class Recorder(Node):
             self._on_message(topic, *taken)
 
     def _on_message(self, topic: str, data: bytes, info=None):
-        received = info.get('received_timestamp') if (self.batched and info) else None
+        received = info.get('received_timestamp') if (self.dds_log_time and info) else None
         log_time_ns = int(received) if received else self.get_clock().now().nanoseconds
         self.received += 1
         if info is not None:
@@ -475,8 +474,8 @@ def main(args=None):
         while not stop and (end is None or time.monotonic() < end):
             before = node.received
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-            if node.batched and node.received != before:
-                time.sleep(REALTIME_PASS_S)
+            if node.received != before:
+                time.sleep(PASS_S)
         node.stop_discovery()
         why = signal.Signals(stop.signal).name if stop else f'--duration {opts.duration:g} s'
         print(f'record: stopping ({why})', flush=True)
