@@ -274,3 +274,38 @@ def test_serialize_fields_checks_each_size():
     np.testing.assert_array_equal(np.array(back.data), [1, 2, 1, 0, 0, 1])
     with pytest.raises(InvalidInputError, match="'M'"):
         writer.serialize_fields(([1.0, 2.0], np.eye(3)))
+
+
+def test_the_state_reader_reads_what_decode_state_decodes():
+    """osc_msgs.StateReader: the first record the slow way, the next ones of the same layout
+    read from their bytes: the same values as decode_state, record after record; another
+    layout (a planar record after spatial ones) is read right too; bytes that are no record
+    raise InvalidInputError."""
+    import numpy as np
+    import pytest
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from puma_osc.core.errors import InvalidInputError
+    from puma_osc.ros.osc_msgs import STATE_FIELDS, StateReader, decode_state, encode_state
+
+    rng = np.random.default_rng(3)
+
+    def record(m, k):
+        fields = {name: rng.normal(size=m) for name in STATE_FIELDS[1:]}
+        fields.update(stamp=1_000_000_000 + k * 10_000_000, tau=rng.normal(size=6),
+                      dynamics_age=[0.01], status=[0.0], goal_seq=[float(k)], cond=[3.0],
+                      saturated=[0.0])
+        return serialize_message(encode_state(fields))
+
+    reader = StateReader()
+    for m in (6, 6, 6, 3, 3):
+        raw = record(m, m)
+        got, want = reader.read(raw), decode_state(deserialize_message(raw, Float64MultiArray))
+        for name in STATE_FIELDS:
+            np.testing.assert_array_equal(got[name], want[name])
+        assert got['stamp_ns'] == want['stamp_ns']
+        assert reader._reader is not None and reader._reader.size == sum(
+            d.size for d in deserialize_message(raw, Float64MultiArray).layout.dim)
+    with pytest.raises(InvalidInputError):
+        reader.read(b'\x00\x01\x00\x00garbage')

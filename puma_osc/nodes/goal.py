@@ -50,7 +50,7 @@ import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, String
 import yaml
 
@@ -61,7 +61,7 @@ from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
 from puma_osc.nodes.common import counted_publisher
 from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
-from puma_osc.ros.osc_msgs import decode_state
+from puma_osc.ros.osc_msgs import StateReader
 
 EXIT_ARRIVED, EXIT_TIMEOUT, EXIT_BAD_INPUT, EXIT_NO_SERVO, EXIT_REJECTED = 0, 1, 2, 3, 4
 ORIENTATION_TOLERANCE = 0.01  # [rad] for arrival
@@ -73,6 +73,7 @@ LATE_SUBSCRIBER_PERIOD_S = 0.05  # [s] how often a goal client looks for late su
 REPEATS = 3  # the last goal is published this many more times after it was first sent
 REPEAT_PERIOD_S = 0.3  # [s] between those repetitions
 ACK_TIMEOUT_S = 5.0  # [s] longest wait at exit for them to acknowledge the goals
+STATE_KEPT = 2000  # /osc/state records the reader keeps between looks (2 s at 1 kHz)
 
 
 @dataclass
@@ -164,15 +165,21 @@ class GoalClient(Node):
         self.pub = counted_publisher(self, PoseStamped, '/osc/goal', qos.GOAL_WRITER)
         self.statuses = {}
         self._state = None
+        self._pending = []  # the records taken but not yet handed out by new_states
+        self._reader = StateReader()
         self.create_subscription(String, '/osc/goal_status', self._on_status, qos.GOAL_STATUS)
         # /osc/state comes at the servo's rate (up to 1 kHz, and faster than real time in
-        # lockstep), and a client wants only the newest record when it looks: the reader keeps
-        # one (qos.NEWEST) on a node of its own that no executor spins, and ``state`` takes
-        # it. A callback per record cost this process a quarter of a core at 1 kHz.
+        # lockstep). A callback per record cost this process a quarter of a core at 1 kHz, so
+        # the reader (STATE_KEPT samples) is on a node of its own that no executor spins, and
+        # the records are taken when they are looked at: ``state`` (the newest) and
+        # ``new_states`` (every one since the last call, for an arrival check that must not
+        # miss a tick).
         self._state_node = Node(f'{name}_state', context=kwargs.get('context'),
                                 start_parameter_services=False, enable_rosout=False)
         self._state_sub = self._state_node.create_subscription(
-            Float64MultiArray, '/osc/state', lambda _raw: None, qos.NEWEST, raw=True)
+            Float64MultiArray, '/osc/state', lambda _raw: None,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STATE_KEPT,
+                       reliability=ReliabilityPolicy.RELIABLE), raw=True)
         self.last_goal = None  # the last goal published, and the matched count then
         self._matched_at_send = 0
         self._repeats_left = 0
@@ -215,15 +222,21 @@ class GoalClient(Node):
         except (ValueError, KeyError, TypeError):
             pass
 
-    def _newest_state_raw(self):
-        """The newest /osc/state the reader holds, serialized (None: nothing new)."""
-        sub, raw = self._state_sub, None
+    def _pull(self):
+        """Take and decode every record the reader holds (the newest becomes ``state``)."""
+        sub = self._state_sub
         while True:
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, True)
             if taken is None:
-                return raw
-            raw = taken[0]
+                break
+            try:
+                self._state = self._reader.read(taken[0])
+            except (InvalidInputError, ValueError, TypeError):
+                continue
+            self._pending.append(self._state)
+        if len(self._pending) > STATE_KEPT:
+            del self._pending[:-STATE_KEPT]
 
     def destroy_node(self):
         self._state_node.destroy_node()
@@ -232,13 +245,14 @@ class GoalClient(Node):
     @property
     def state(self):
         """The newest /osc/state record ({name: array}, 'stamp_ns'), or None."""
-        raw = self._newest_state_raw()
-        if raw is not None:
-            try:
-                self._state = decode_state(deserialize_message(raw, Float64MultiArray))
-            except (InvalidInputError, ValueError, TypeError):
-                pass
+        self._pull()
         return self._state
+
+    def new_states(self) -> list:
+        """Every /osc/state record received since the last call, oldest first."""
+        self._pull()
+        out, self._pending = self._pending, []
+        return out
 
     def goal_subscriptions(self) -> tuple:
         """(subscriptions of /osc/goal the graph shows, those this publisher matched)."""
@@ -317,9 +331,10 @@ class GoalClient(Node):
         o.x, o.y, o.z, o.w = (float(v) for v in quat)
         return msg
 
-    def errors(self):
-        """(position error [m], orientation error [rad], speed [m/s]) from the last state."""
-        s = self.state
+    def errors(self, s=None):
+        """(position error [m], orientation error [rad], speed [m/s]) of a record (default:
+        the newest state)."""
+        s = self.state if s is None else s
         m = s['x'].size
         pos = slice(0, 2) if m == 3 else slice(0, 3)
         rot = slice(2, 3) if m == 3 else slice(3, 6)
@@ -345,14 +360,18 @@ def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool, timeou
     last_print = 0.0
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.02)
-        s = client.state
-        if s is None or int(s['goal_seq'][0]) != seq:
+        last = None
+        for s in client.new_states():  # every tick since the last look
+            if int(s['goal_seq'][0]) != seq:
+                continue
+            pos_err, rot_err, speed = last = client.errors(s)
+            if pos_err <= tolerance and rot_err <= ORIENTATION_TOLERANCE:
+                out(f'arrived: position error {pos_err * 1e3:.3f} mm, orientation error '
+                    f'{math.degrees(rot_err):.3f} deg')
+                return EXIT_ARRIVED
+        if last is None:
             continue
-        pos_err, rot_err, speed = client.errors()
-        if pos_err <= tolerance and rot_err <= ORIENTATION_TOLERANCE:
-            out(f'arrived: position error {pos_err * 1e3:.3f} mm, orientation error '
-                f'{math.degrees(rot_err):.3f} deg')
-            return EXIT_ARRIVED
+        pos_err, rot_err, speed = last
         if time.monotonic() - last_print > 0.25:
             last_print = time.monotonic()
             out(f'  distance {pos_err:.4f} m, speed {speed:.3f} m/s')

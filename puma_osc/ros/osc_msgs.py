@@ -177,6 +177,41 @@ def decode_state(msg) -> dict:
     return r
 
 
+class StateReader:
+    """/osc/state records read from their CDR bytes: the first one of a layout goes through
+    rclpy and ``decode_state`` (every check), and the records with exactly its table of contents
+    after it are read directly (cdr.RecordReader: the same values, a few microseconds). Any
+    other layout takes the slow way again; bytes that are no record raise InvalidInputError."""
+
+    def __init__(self):
+        self._reader = None
+        self._slices = ()
+
+    def read(self, raw: bytes) -> dict:
+        if self._reader is not None:
+            values = self._reader.read(raw)
+            if values is not None:
+                r = {name: values[sl] for name, sl in self._slices}
+                r['stamp_ns'] = stamp_fields_to_ns(r['stamp'])
+                return r
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import Float64MultiArray
+        try:
+            msg = deserialize_message(raw, Float64MultiArray)
+        except Exception as err:  # noqa: BLE001 - the bytes are not a Float64MultiArray
+            raise InvalidInputError(f'/osc/state: not a Float64MultiArray ({err})') from None
+        r = decode_state(msg)
+        dims = [(d.label, int(d.size)) for d in msg.layout.dim]
+        offsets = [int(d.stride) for d in msg.layout.dim]
+        ends = np.cumsum([n for _, n in dims])
+        if msg.layout.data_offset == 0 and offsets == [int(e - n) for (_, n), e in
+                                                        zip(dims, ends, strict=True)]:
+            self._reader = RecordReader(dims)
+            self._slices = tuple((name, slice(int(e) - n, int(e)))
+                                 for (name, n), e in zip(dims, ends, strict=True))
+        return r
+
+
 def encode_clearance(stamp_ns: int, ids, distance, link, min_distance: float,
                      contact: bool):
     """The /sim/clearance record (CLEARANCE_FIELDS) of one sample of the sim."""

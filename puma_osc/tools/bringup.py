@@ -698,22 +698,28 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
         first = None
         t_end = time.monotonic() + (wp.timeout or timeout)
         ok = False
-        while time.monotonic() < t_end:
+        while time.monotonic() < t_end and not ok:
             _check_alive(procs)
             executor.spin_once(timeout_sec=0.02)
             move_obstacles()
-            s = node.state
-            if s is None or int(s['goal_seq'][0]) != seq:
-                continue
-            err, rot, speed = node.errors()
-            first = err if first is None else first
-            bar.update(1.0 - err / max(first, 1e-9), f'{err * 1e3:8.2f} mm to go, '
-                       f'{speed:.3f} m/s')
-            if on_progress is not None:
-                on_progress(1.0 - err / max(first, 1e-9), s)
-            if err <= (wp.tolerance or tolerance) and rot <= ORIENTATION_TOLERANCE:
-                ok = True
-                break
+            # every record since the last look: arrival is the first tick within tolerance,
+            # whatever the rate of this loop (lockstep runs several ticks per look)
+            last = None
+            for s in node.new_states():
+                if int(s['goal_seq'][0]) != seq:
+                    continue
+                err, rot, speed = node.errors(s)
+                first = err if first is None else first
+                last = s, err, speed
+                if err <= (wp.tolerance or tolerance) and rot <= ORIENTATION_TOLERANCE:
+                    ok = True
+                    break
+            if last is not None:
+                s, err, speed = last
+                bar.update(1.0 - err / max(first, 1e-9), f'{err * 1e3:8.2f} mm to go, '
+                           f'{speed:.3f} m/s')
+                if on_progress is not None:
+                    on_progress(1.0 - err / max(first, 1e-9), s)
         err = node.errors()[0] if node.state is not None else float('nan')
         bar.done(f'{"arrived" if ok else "did NOT arrive"} (position error '
                  f'{err * 1e3:.3f} mm)')
