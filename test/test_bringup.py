@@ -163,3 +163,35 @@ def test_a_fresh_lockstep_run_gives_the_committed_numbers(paper_lockstep):
     assert set(fresh) == set(committed)
     for controller, values in committed.items():
         _compare(fresh[controller], values, controller)
+
+
+def test_a_lockstep_goal_times_out_on_sim_time(tmp_path):
+    """A goal that cannot arrive (a tolerance below what the arm reaches within the limit:
+    1e-16 m) ends after goal_timeout_s of the servo's stamps, sim time in lockstep, then
+    settle_s: the bag spans about 1.0 + 0.5 s of sim time after the goal, not the several
+    times more a wall-clock limit gives a loop that runs faster than real time."""
+    import os
+    import random
+
+    import yaml
+
+    from puma_osc.paths import config_path
+    from puma_osc.ros import bag as rbag
+    from puma_osc.ros.osc_msgs import decode_state
+    exp = yaml.safe_load(config_path('experiments', 'paper.yaml').read_text())
+    exp.update(controllers=['sliding'], tolerance_m=1e-16, goal_timeout_s=1.0, settle_s=0.5,
+               analysis_window_s=1.0)
+    path = tmp_path / 'unreachable.yaml'
+    path.write_text(yaml.safe_dump(exp))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.SystemRandom().randrange(1, 101)))
+    r = subprocess.run([executable('bringup'), '--experiment', str(path), '--mode', 'lockstep',
+                        '--out', str(tmp_path / 'out'), '--no-analyze'], capture_output=True,
+                       text=True, timeout=300, env=env)
+    assert r.returncode == 1, r.stdout[-2000:]  # it did not arrive: a failed run
+    assert 'did NOT arrive' in r.stdout, r.stdout[-2000:]
+    states = [decode_state(m.msg) for m in
+              rbag.read_topics(tmp_path / 'out' / 'bags' / 'sliding', ['/osc/state'])
+              ['/osc/state']]
+    moving = [s['stamp_ns'] for s in states if int(s['goal_seq'][0]) == 1]
+    span_s = (moving[-1] - moving[0]) * 1e-9
+    assert 1.0 + 0.5 - 0.05 <= span_s <= 1.0 + 0.5 + 0.2, span_s

@@ -13,7 +13,7 @@ controllers: [sliding, velocity_pd]
 goals:
   - {xyz: [0.6709662599, -0.15005, 0.5790197058], pitch: 1.5707963267948966}
 tolerance_m: 0.001
-goal_timeout_s: 6.0    # [s] wall (a stall does not end)
+goal_timeout_s: 6.0    # [s] of sim time in lockstep (a stall does not end)
 settle_s: 1.0
 analysis_window_s: 6.0
 obstacles:

@@ -10,7 +10,7 @@ controllers: [sliding, velocity_pd]
 goals:
   - {xyz: [0.6709662599, -0.15005, 0.5790197058], pitch: 1.5707963267948966}
 tolerance_m: 0.001
-goal_timeout_s: 15.0   # [s] wall
+goal_timeout_s: 15.0   # [s] of the servo's stamps (sim time in lockstep)
 settle_s: 1.0          # [s] sim time recorded after arrival
 analysis_window_s: 6.0 # [s] from the goal's first tick
 obstacles:

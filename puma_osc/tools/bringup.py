@@ -47,7 +47,8 @@ lines and the rest are stopped; the exit code is then non-zero.
 
 Experiment files (config/experiments/NAME.yaml) hold: description, coords, controllers, goals
 (the waypoints of ``goal --sequence``, each with an optional tolerance [m] and timeout [s]),
-tolerance_m, goal_timeout_s, settle_s, analysis_window_s, and optional per-node parameter
+tolerance_m, goal_timeout_s (a goal's time limit [s] on the servo's stamps: sim time in
+lockstep), settle_s, analysis_window_s, and optional per-node parameter
 overrides under sim, parameter, servo. Scenario files (config/scenarios/NAME.yaml) hold per-node
 overrides (and, optionally, per-controller servo overrides under servo_by_controller) that are
 applied on top.
@@ -111,6 +112,7 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 MATCH_TIMEOUT_S = 60.0  # [s] wall, longest wait for the recorder to match a publisher
 START_TIMEOUT_S = 60.0  # [s] wall, longest wait for the graph to come up
 ACK_TIMEOUT_S = 5.0  # [s] wall, longest wait for the goals to be acknowledged at the stop
+WALL_PER_SIM = 20.0  # [s wall / s of stamps] bound of a goal or the settling on a stalled graph
 # topic -> who publishes it in a run (the recorder must have matched each before the motion)
 PUBLISHERS = {
     '/osc/dynamics': 'parameter',
@@ -696,9 +698,13 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
         bar = Progress(f'{controller} goal {i + 1}/{len(exp["goals"])}',
                        sys.stdout if say is print else _Quiet())
         first = None
-        t_end = time.monotonic() + (wp.timeout or timeout)
-        ok = False
-        while time.monotonic() < t_end and not ok:
+        # the goal's time limit counts on the servo's stamps (sim time in lockstep, where a run
+        # goes several times faster than real time); the wall clock bounds a stalled graph
+        limit = wp.timeout or timeout
+        limit_ns, goal_t0 = int(round(limit * 1e9)), None
+        wall_end = time.monotonic() + limit * WALL_PER_SIM + 10.0
+        ok = timed_out = False
+        while time.monotonic() < wall_end and not (ok or timed_out):
             _check_alive(procs)
             executor.spin_once(timeout_sec=0.02)
             move_obstacles()
@@ -708,6 +714,10 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
             for s in node.new_states():
                 if int(s['goal_seq'][0]) != seq:
                     continue
+                goal_t0 = int(s['stamp_ns']) if goal_t0 is None else goal_t0
+                if int(s['stamp_ns']) - goal_t0 > limit_ns:
+                    timed_out = True
+                    break
                 err, rot, speed = node.errors(s)
                 first = err if first is None else first
                 last = s, err, speed
@@ -727,7 +737,7 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
     # record the settling: settle_s of sim time (state stamps) after the last goal
     settle = float(exp.get('settle_s', 1.0))
     t0 = int(node.state['stamp_ns'])
-    t_end = time.monotonic() + settle * 20 + 10
+    t_end = time.monotonic() + settle * WALL_PER_SIM + 10
     while int(node.state['stamp_ns']) - t0 < settle * 1e9:
         _check_alive(procs)
         if time.monotonic() > t_end:
