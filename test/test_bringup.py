@@ -195,3 +195,22 @@ def test_a_lockstep_goal_times_out_on_sim_time(tmp_path):
     moving = [s['stamp_ns'] for s in states if int(s['goal_seq'][0]) == 1]
     span_s = (moving[-1] - moving[0]) * 1e-9
     assert 1.0 + 0.5 - 0.05 <= span_s <= 1.0 + 0.5 + 0.2, span_s
+
+
+def test_the_run_record_says_up_to_where_every_run_records(paper_lockstep):
+    """recorded_until_ns = the arrival tick's stamp (the first within 1 mm of the goal) plus
+    settle_s, on the servo's stamps; the bag goes on past it (the stop takes a few ticks), and
+    an analysis up to it gives the same numbers on every lockstep run (make robustness)."""
+    import numpy as np
+
+    from puma_osc.ros import bag as rbag
+    from puma_osc.ros.osc_msgs import decode_state
+    _, out = paper_lockstep
+    for run in json.loads((out / 'runs.json').read_text())['runs']:
+        states = [decode_state(m.msg) for m in
+                  rbag.read_topics(run['bag'], ['/osc/state'])['/osc/state']]
+        moving = [s for s in states if int(s['goal_seq'][0]) == 1]
+        arrival = next(s['stamp_ns'] for s in moving
+                       if np.linalg.norm(s['x_tilde'][:2]) <= 1e-3)
+        assert run['recorded_until_ns'] == arrival + 2_500_000_000, run['controller']
+        assert moving[-1]['stamp_ns'] >= run['recorded_until_ns']

@@ -71,7 +71,9 @@ Run records (JSON). ``OUT/bags/<controller>.run.json``, one per run (``analyze``
      "messages_complete": true, "goal_round_trip_ms": [6.1]}
 
 ``goal_round_trip_ms``: per goal, from bringup's first publication to the servo's answer
-(wall clock).
+(wall clock). ``recorded_until_ns``: the stamp up to which the bag holds the run for sure
+(settle_s after the last goal's arrival tick or time limit; the recording goes on a little
+past it): an analysis that stops there gives the same numbers on every lockstep run.
 
 ``messages`` has every topic a node or bringup published, with ``recorded`` read from the bag
 (``published`` is null for a topic that only the bag has). ``OUT/runs.json``:
@@ -485,7 +487,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         servo_rate = float(node_params('servo', layers['servo']).get('rate_hz', 100.0))
         layers['sim'].append({'control_period_s': 1.0 / servo_rate})
     record = {'controller': controller, 'mode': mode, 'status': 'failed', 'error': None,
-              'arrived': False, 'final_error_m_at_stop': None,
+              'arrived': False, 'final_error_m_at_stop': None, 'recorded_until_ns': None,
               'vmax_mps': float(node_params('servo', layers['servo']).get('v_max', 0.381)),
               'bag': str(run_dir), 'domain_id': int(env['ROS_DOMAIN_ID']), 'executables': {},
               'messages': {}, 'messages_complete': False}
@@ -704,6 +706,7 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
         limit_ns, goal_t0 = int(round(limit * 1e9)), None
         wall_end = time.monotonic() + limit * WALL_PER_SIM + 10.0
         ok = timed_out = False
+        ended_ns = None  # the stamp the goal ended at: its arrival, or its time limit
         while time.monotonic() < wall_end and not (ok or timed_out):
             _check_alive(procs)
             executor.spin_once(timeout_sec=0.02)
@@ -717,12 +720,14 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
                 goal_t0 = int(s['stamp_ns']) if goal_t0 is None else goal_t0
                 if int(s['stamp_ns']) - goal_t0 > limit_ns:
                     timed_out = True
+                    ended_ns = goal_t0 + limit_ns
                     break
                 err, rot, speed = node.errors(s)
                 first = err if first is None else first
                 last = s, err, speed
                 if err <= (wp.tolerance or tolerance) and rot <= ORIENTATION_TOLERANCE:
                     ok = True
+                    ended_ns = int(s['stamp_ns'])
                     break
             if last is not None:
                 s, err, speed = last
@@ -734,11 +739,14 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
         bar.done(f'{"arrived" if ok else "did NOT arrive"} (position error '
                  f'{err * 1e3:.3f} mm)')
         arrived.append(ok)
-    # record the settling: settle_s of sim time (state stamps) after the last goal
+    # record the settling: settle_s of sim time (state stamps) after the last goal ended (its
+    # arrival tick or its time limit: stamps, so that in lockstep the span every run records
+    # for sure, until recorded_until_ns, is the same on every run)
     settle = float(exp.get('settle_s', 1.0))
-    t0 = int(node.state['stamp_ns'])
+    t0 = ended_ns if ended_ns is not None else int(node.state['stamp_ns'])
+    until_ns = t0 + int(round(settle * 1e9))
     t_end = time.monotonic() + settle * WALL_PER_SIM + 10
-    while int(node.state['stamp_ns']) - t0 < settle * 1e9:
+    while int(node.state['stamp_ns']) < until_ns:
         _check_alive(procs)
         if time.monotonic() > t_end:
             break
@@ -747,7 +755,7 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
     m = node.state['x'].size
     final = float(np.linalg.norm(node.state['x_tilde'][:2 if m == 3 else 3]))
     return {'arrived': all(arrived), 'final_error_m_at_stop': final,
-            'goal_round_trip_ms': round_trips}
+            'goal_round_trip_ms': round_trips, 'recorded_until_ns': until_ns}
 
 
 def parse_prefixes(items) -> dict:

@@ -72,19 +72,31 @@ def experiment_window_s(experiment: str = EXPERIMENT):
 
 
 def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep',
-                window_s: float = None):
+                window_s: float = None, until_ns: int = None):
     """(metrics, series) of one bag: ``analysis.run_metrics`` as ``analyze`` computes it, over
     the goal's first ``window_s`` seconds when given (as bringup's ``analyze --window``: a
-    real-time run's servo goes on with hold records after the sim stopped)."""
+    real-time run's servo goes on with hold records after the sim stopped), and up to the stamp
+    ``until_ns`` when given (the run record's ``recorded_until_ns``: what every lockstep run of
+    the same inputs records, whatever its stop's timing)."""
+    from puma_osc.core.analysis import ServoSeries
     from puma_osc.tools.analyze import LoadedBag
     loaded = LoadedBag(bag)
     if window_s is not None:
         loaded.series = analysis.window(loaded.series, window_s)
+    if until_ns is not None:
+        s = loaded.series
+        keep = s.stamp_ns <= int(until_ns)
+        loaded.series = ServoSeries(s.stamp_ns[keep], {k: v[keep] for k, v in s.fields.items()})
+    end = int(loaded.series.stamp_ns[-1])
+    dynamics = loaded.dynamics_stamps_ns[loaded.dynamics_stamps_ns <= end]
     metrics = analysis.run_metrics(
         loaded.series, controller=controller, mode=mode, vmax_mps=vmax,
-        dynamics_stamps_ns=loaded.dynamics_stamps_ns, latencies_ms=loaded.latencies_ms,
+        dynamics_stamps_ns=dynamics, latencies_ms=loaded.latencies_ms,
         latency_clock=loaded.log_clock, label=controller, bag=str(bag),
         sim_stats=loaded.sim_stats)
+    if mode == 'lockstep' or loaded.log_clock == 'sim':
+        # as analyze: the sim clock stands still while the graph computes, no latency to measure
+        metrics['latency_p50_ms'] = metrics['latency_p99_ms'] = None
     return metrics, loaded.series
 
 
@@ -190,12 +202,13 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
             runs[c] = {'controller': law, 'error': f'no bag (bringup exit code {code}; see '
                        f'{bag_of[c].parent.parent / "bringup.log"})'}
             continue
-        m, s = analyse_bag(bag_of[c], law, vmax)
+        run_file = bag_of[c].parent / f'{law}.run.json'
+        run = json.loads(run_file.read_text()) if run_file.exists() else {}
+        m, s = analyse_bag(bag_of[c], law, vmax, until_ns=run.get('recorded_until_ns'))
         m['label'] = c
         runs[c], series[c] = m, s
-        run_file = bag_of[c].parent / f'{law}.run.json'
-        if run_file.exists():
-            m['arrived_1mm'] = json.loads(run_file.read_text()).get('arrived')
+        if run:
+            m['arrived_1mm'] = run.get('arrived')
     start = nominal_start()
     for c, s in series.items():
         runs[c].update(robustness_metrics(s, lam, start))

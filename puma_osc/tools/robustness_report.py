@@ -419,9 +419,10 @@ def findings(results) -> list:
 
     out.append(
         '* **Reproducibility.** Every run is in lockstep and starts at t = 0 on its goal (the '
-        'servo answers no tick before it, `lockstep_start_on_goal`), and the analysis covers a '
-        'fixed window after the goal, so the matrix is a deterministic function of its inputs on '
-        'a given machine (last digits differ between machines).')
+        'servo answers no tick before it, `lockstep_start_on_goal`), its goal ends at its '
+        'arrival tick or its time limit in sim time, and the analysis stops a fixed settling '
+        'time after that, so the matrix is a deterministic function of its inputs on a given '
+        'machine (last digits differ between machines).')
     return out
 
 
@@ -446,9 +447,10 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
              f'{wall_s / 60:.1f} min for this invocation (with --reuse it only redraws).', '',
              'Columns: path dev. = largest distance of the task point from the straight '
              'start-goal line; overshoot along the line; cruise = median speed while the '
-             'velocity is saturated (nu < 1; none for PD); final err. = position error at the '
-             f'end of the bag ({exp.get("settle_s", "?")} s of sim time after arrival, or at the '
-             f'{exp.get("goal_timeout_s", "?")} s goal timeout); layer bound = '
+             'velocity is saturated (nu < 1; none for PD); final err. = position error '
+             f'{exp.get("settle_s", "?")} s of sim time after the arrival tick, or after the '
+             f'{exp.get("goal_timeout_s", "?")} s goal timeout (the run record\'s '
+             '`recorded_until_ns`; every metric is taken up to it); layer bound = '
              '|phi_pos| / lambda at the end, the precision the boundary layer guarantees; settle '
              f'= time after which the error stays below {_tol_mm()} (- = never); BL entry, stays '
              'in BL = boundary layer |s_i| <= phi_i (sliding only); peak tau2 = joint '
