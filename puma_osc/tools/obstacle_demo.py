@@ -122,6 +122,11 @@ def analyse_run(record: dict, experiment: str, exp: dict, servo_values: dict):
     from puma_osc.obstacle_plots import DrawnObstacle, ObstacleRun
     loaded = _load(record['bag'])
     series = loaded['series']
+    until = record.get('recorded_until_ns')
+    if until is not None:  # what every run of the same inputs records (lockstep: deterministic)
+        keep = series.stamp_ns <= int(until)
+        series = analysis.ServoSeries(series.stamp_ns[keep],
+                                      {k: v[keep] for k, v in series.fields.items()})
     rho_0 = float(servo_values['obstacle_rho_0'])
     window = float(exp.get('analysis_window_s', 6.0))
     c_stamps = [int(c['stamp_ns']) for c in loaded['clearance']]
