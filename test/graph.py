@@ -97,3 +97,23 @@ def check_complete_bag(run: dict, lockstep: bool) -> dict:
         torques = {m.stamp_ns for m in msgs['/joint_torques']}
         assert torques <= set(unique.tolist())
     return msgs
+
+
+class ContextNode:
+    """An rclpy node of the test process on a graph's domain (``env['ROS_DOMAIN_ID']``), in a
+    Context of its own, spun by a SingleThreadedExecutor; ``close`` tears all three down."""
+
+    def __init__(self, env: dict, name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self):
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

@@ -10,10 +10,9 @@ second. The sim obeys only ``/servo`` on /joint_torques, the servo only ``/param
 import time
 
 from builtin_interfaces.msg import Time
+from graph import ContextNode
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from test_nodes_graph import GOAL_DOWN, Graph
@@ -30,20 +29,8 @@ STILL_RAD = 1e-3  # [rad] how far a joint may move while the rogue publishes
 ROGUE_TORQUE = np.array([0.0, 150.0, 60.0, 0.0, 15.0, 0.0])  # [N m] valid, and far off gravity
 
 
-class Rogue:
+class Rogue(ContextNode):
     """A node of the given name on the graph's domain, in a Context of its own."""
-
-    def __init__(self, env: dict, name: str):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture

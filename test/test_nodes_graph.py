@@ -16,11 +16,9 @@ import time
 
 from conftest import next_domain_id
 from geometry_msgs.msg import PoseStamped
-from graph import Proc, executable
+from graph import ContextNode, Proc, executable
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 import yaml
@@ -61,15 +59,11 @@ def ros_args(params: dict) -> list:
     return out
 
 
-class Peer:
+class Peer(ContextNode):
     """The test's node on a graph's domain: goals out; /osc/state, torques, joint states in."""
 
     def __init__(self, env: dict, name: str, joint_states: bool = True):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(env, name)
         self.records = []  # every /osc/state record, decoded, in arrival order
         self.by_stamp = {}  # stamp_ns -> (first record, raw data bytes, labels)
         self.moves = {}  # goal_seq -> {stamp_ns: first record}
@@ -161,10 +155,6 @@ class Peer:
         rows = self.moves.get(seq, {})
         return [rows[k] for k in sorted(rows)]
 
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 class Graph:

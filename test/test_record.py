@@ -8,13 +8,11 @@ import time
 
 from builtin_interfaces.msg import Time
 from conftest import next_domain_id
-from graph import Proc, executable, wait_for
+from graph import ContextNode, Proc, executable, wait_for
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader
@@ -39,20 +37,11 @@ def graph_env() -> dict:
     return env
 
 
-class GraphNode:
+class GraphNode(ContextNode):
     """An rclpy node of the test process on the recorder's domain, in a Context of its own."""
 
     def __init__(self, env: dict, name: str = 'record_test'):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        super().__init__(env, name)
 
 
 def start_recorder(env: dict, log_dir: Path, out: Path, *args) -> Proc:

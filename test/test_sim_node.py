@@ -8,12 +8,10 @@ from pathlib import Path
 import signal
 
 from builtin_interfaces.msg import Time
-from graph import Proc, wait_for
+from graph import ContextNode, Proc, wait_for
 import numpy as np
 import pinocchio as pin
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -32,15 +30,11 @@ NS = 1_000_000_000
 PERIOD_NS = 10_000_000  # lockstep control period (default 10 ms)
 
 
-class Peer:
+class Peer(ContextNode):
     """This process's side of the graph: a node on the subprocess's ROS_DOMAIN_ID."""
 
     def __init__(self, env: dict, name: str = 'sim_test_peer'):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(env, name)
 
     def spin_until(self, predicate, timeout: float) -> bool:
         """Spin until ``predicate()`` holds or ``timeout`` [s] passes."""
@@ -49,11 +43,6 @@ class Peer:
 
     def spin_for(self, seconds: float):
         self.spin_until(lambda: False, seconds)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture

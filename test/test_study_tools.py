@@ -1,12 +1,14 @@
 """The studies' own figures on scripted records (no ROS): the holds that count as the move's
-(rate_study), what a real-time obstacle run says of the machine (obstacle_demo), the analysis
-window of the studies' bags (robustness.experiment_window_s)."""
+(analysis.holds_in_move, for rate_study and obstacle_demo), what a real-time obstacle run says
+of the machine (obstacle_demo), the analysis window of the studies' bags
+(robustness.experiment_window_s)."""
 
 import numpy as np
 
+from puma_osc.core import analysis
 from puma_osc.core.analysis import ServoSeries
 from puma_osc.core.status import Status
-from puma_osc.tools import obstacle_demo, rate_study
+from puma_osc.tools import obstacle_demo
 from puma_osc.tools.robustness import experiment_window_s
 
 
@@ -24,9 +26,9 @@ def test_holds_in_the_move_leave_out_the_holds_before_the_goal_and_after_the_sim
     T, H, W = Status.TRACKING, Status.HOLD_NO_DATA, Status.WAITING
     status = [W, W, T, T, T, H, H, T, T, H, H, H]
     goal = [0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    assert rate_study.holds_in_move(_series(status, goal)) == 2
-    assert rate_study.holds_in_move(_series([T] * 5 + [H] * 3, [1] * 8)) == 0
-    assert rate_study.holds_in_move(_series([H] * 4, [0] * 4)) == 4  # never tracked: all held
+    assert analysis.holds_in_move(_series(status, goal)) == 2
+    assert analysis.holds_in_move(_series([T] * 5 + [H] * 3, [1] * 8)) == 0
+    assert analysis.holds_in_move(_series([H] * 4, [0] * 4)) == 4  # never tracked: all held
 
 
 def test_a_real_time_obstacle_run_names_what_the_machine_did():

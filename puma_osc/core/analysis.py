@@ -146,8 +146,29 @@ def window(series: ServoSeries, seconds: float) -> ServoSeries:
     went on after arrival (that depends on the wall clock).
     """
     k0 = goal_segment(series.fields['goal_seq'][:, 0])
-    keep = series.stamp_ns <= series.stamp_ns[k0] + int(round(seconds * 1e9))
+    return up_to(series, int(series.stamp_ns[k0]) + int(round(seconds * 1e9)))
+
+
+def up_to(series: ServoSeries, stamp_ns: int) -> ServoSeries:
+    """The ticks stamped at or before ``stamp_ns`` (e.g. a run record's recorded_until_ns)."""
+    keep = series.stamp_ns <= int(stamp_ns)
     return ServoSeries(series.stamp_ns[keep], {k: v[keep] for k, v in series.fields.items()})
+
+
+def holds_in_move(series: ServoSeries, until_ns: 'int | None' = None) -> int:
+    """The servo's hold ticks from the goal's first tick to its last tracking tick, stamped at
+    or before ``until_ns`` (a real-time servo holds before the first dynamics and once the sim
+    has stopped at the end: those are not the move's). All of the segment when it never
+    tracked."""
+    status = series.column('status')
+    k0 = goal_segment(series.column('goal_seq'))
+    tracking = np.flatnonzero(status == Status.TRACKING)
+    last = int(tracking[-1]) if tracking.size else status.size - 1
+    idx = np.arange(status.size)
+    in_move = (idx >= k0) & (idx <= last)
+    if until_ns is not None:
+        in_move &= series.stamp_ns <= int(until_ns)
+    return int(np.count_nonzero(status[in_move] != Status.TRACKING))
 
 
 def goal_segment(goal_seq) -> int:

@@ -148,20 +148,41 @@ MATCH_POLL_S = 0.05
 """[s] how often a node looks at its publishers' matched subscriptions."""
 
 
-def matched_lines(text: str) -> dict:
-    """``{topic: subscriptions}`` from the last ``publisher matched`` line per topic of a
-    node's log text."""
+def last_counts(text: str, prefix: str, label: str) -> dict:
+    """``{topic: n}`` from the last line per topic of the form ``<prefix><topic>, <label>: n``
+    in a log text (the ``publisher matched`` lines, the recorder's ``record: matched``)."""
     out = {}
+    sep = f', {label}: '
     for line in text.splitlines():
-        at = line.find(MATCHED_PREFIX)
+        at = line.find(prefix)
         if at < 0:
             continue
-        topic, _, rest = line[at + len(MATCHED_PREFIX):].partition(', subscriptions: ')
+        topic, _, rest = line[at + len(prefix):].partition(sep)
         try:
             out[topic] = int(rest.split()[0])
         except (ValueError, IndexError):
             continue
     return out
+
+
+def matched_lines(text: str) -> dict:
+    """``{topic: subscriptions}`` from the last ``publisher matched`` line per topic of a
+    node's log text."""
+    return last_counts(text, MATCHED_PREFIX, 'subscriptions')
+
+
+def take_waiting(sub, limit: int = None):
+    """Yield (data, info) of what a raw subscription's reader holds, oldest first (at most
+    ``limit``), taken straight from it as the executor's own ``_take_subscription`` does: for
+    readers that no executor spins, or to drain a reader after its callback."""
+    n = 0
+    while limit is None or n < limit:
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, True)
+        if taken is None:
+            return
+        n += 1
+        yield taken
 
 
 def report_matches(node):

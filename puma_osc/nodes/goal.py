@@ -58,7 +58,7 @@ from puma_osc.core import goals
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
-from puma_osc.nodes.common import counted_publisher
+from puma_osc.nodes.common import counted_publisher, take_waiting
 from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import StateReader
@@ -224,14 +224,9 @@ class GoalClient(Node):
 
     def _pull(self):
         """Take and decode every record the reader holds (the newest becomes ``state``)."""
-        sub = self._state_sub
-        while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is None:
-                break
+        for raw, _ in take_waiting(self._state_sub):
             try:
-                self._state = self._reader.read(taken[0])
+                self._state = self._reader.read(raw)
             except (InvalidInputError, ValueError, TypeError):
                 continue
             self._pending.append(self._state)

@@ -25,7 +25,6 @@ import sys
 import numpy as np
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -39,11 +38,18 @@ from puma_osc.core.parameter_level import (
     EvaluationSchedule,
     make_parameter_config,
 )
-from puma_osc.core.stamps import ns_to_stamp_fields, stamp_to_ns
-from puma_osc.nodes.common import Throttle, counted_publisher, declare_table, guarded, run
+from puma_osc.core.stamps import ns_to_stamp_fields
+from puma_osc.nodes.common import (
+    Throttle,
+    counted_publisher,
+    declare_table,
+    guarded,
+    run,
+    take_waiting,
+)
 from puma_osc.ros import qos
 from puma_osc.ros.cdr import JointStateCodec, RecordWriter
-from puma_osc.ros.joints import read_joint_state
+from puma_osc.ros.joints import read_sample
 from puma_osc.ros.osc_msgs import encode_dynamics
 
 
@@ -88,19 +94,14 @@ class ParameterNode(Node):
             f'rotor inertia {"on" if e.rotor_inertia else "off"}')
 
     def _read_state(self, raw: bytes):
-        """(stamp_ns, q, qdot) of a serialized JointState: the sim's layout parsed directly,
-        any other one deserialized and checked by ``read_joint_state``; None if invalid."""
-        sample = self.codec.parse(raw)
-        if sample is not None:
-            return sample
+        """(stamp_ns, q, qdot) of a serialized JointState (``read_sample``); None, and a
+        throttled warning, if invalid."""
         try:
-            msg = deserialize_message(raw, JointState)
-            q, qdot = read_joint_state(msg)
+            return read_sample(self.codec, raw)
         except InvalidInputError as e:
             if self.throttle('bad_state'):
                 self.get_logger().warning(f'ignored /joint_states: {e}')
             return None
-        return stamp_to_ns(msg.header.stamp), q, qdot
 
     @guarded
     def _on_joint_state(self, raw: bytes):
@@ -112,13 +113,8 @@ class ParameterNode(Node):
 
     def _take_newest(self):
         """Real time: the newest valid sample the reader holds becomes ``latest``."""
-        sub = self.reader
-        while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is None:
-                return
-            sample = self._read_state(taken[0])
+        for raw, _ in take_waiting(self.reader):
+            sample = self._read_state(raw)
             if sample is not None:
                 self.latest = sample
 

@@ -33,7 +33,6 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
@@ -60,7 +59,7 @@ from puma_osc.nodes.common import (
 )
 from puma_osc.ros import qos
 from puma_osc.ros.cdr import JointStateCodec
-from puma_osc.ros.joints import read_joint_state
+from puma_osc.ros.joints import read_sample
 from puma_osc.ros.markers import markers_from_msg
 from puma_osc.ros.osc_msgs import DynamicsReader, StateWriter
 
@@ -151,19 +150,14 @@ class ServoNode(Node):
             self._do(self.lockstep.on_dynamics(dyn))
 
     def _read_state(self, raw: bytes):
-        """(stamp_ns, q, qdot) of a serialized JointState: the sim's layout parsed directly,
-        any other one deserialized and checked by ``read_joint_state``; None if invalid."""
-        sample = self.codec.parse(raw)
-        if sample is not None:
-            return sample
+        """(stamp_ns, q, qdot) of a serialized JointState (``read_sample``); None, and a
+        throttled warning, if invalid."""
         try:
-            msg = deserialize_message(raw, JointState)
-            q, qdot = read_joint_state(msg)
+            return read_sample(self.codec, raw)
         except InvalidInputError as e:
             if self.throttle('bad_state'):
                 self.get_logger().warning(f'ignored /joint_states: {e}')
             return None
-        return stamp_to_ns(msg.header.stamp), q, qdot
 
     @guarded
     def _on_joint_state(self, raw: bytes):

@@ -255,16 +255,24 @@ class JointStateCodec:
             parts += (head, v.tobytes())
         return b''.join(parts)
 
-    def parse_command(self, raw: bytes):
-        """(stamp_ns, effort (n,)) of a command laid out as ``effort_message`` writes it (the
-        names in this order, position and velocity empty, n efforts); None for any other
-        layout, which the caller reads the slow way. The values are not checked here."""
-        if len(raw) < 4 + self._command_len or raw[:4] != HEADER:  # rclpy may append bytes
+    def _body(self, raw: bytes, min_len: int):
+        """The message after the CDR header when it has at least ``min_len`` bytes (rclpy may
+        append some) and this codec's stamp-to-names prefix; else None."""
+        if len(raw) < 4 + min_len or raw[:4] != HEADER:
             return None
         body = memoryview(raw)[4:]
         for start, end, expected in self._names_segments:
             if body[start:end] != expected:
                 return None
+        return body
+
+    def parse_command(self, raw: bytes):
+        """(stamp_ns, effort (n,)) of a command laid out as ``effort_message`` writes it (the
+        names in this order, position and velocity empty, n efforts); None for any other
+        layout, which the caller reads the slow way. The values are not checked here."""
+        body = self._body(raw, self._command_len)
+        if body is None:
+            return None
         count = self._count.unpack_from
         at = self._effort_count_at
         if count(body, at - 8)[0] or count(body, at - 4)[0] or count(body, at)[0] != self._n:
@@ -275,12 +283,9 @@ class JointStateCodec:
 
     def parse(self, raw: bytes):
         """(stamp_ns, position (n,), velocity (n,)) or None (another layout)."""
-        if len(raw) < 4 + self._min_len or raw[:4] != HEADER:
+        body = self._body(raw, self._min_len)
+        if body is None:
             return None
-        body = memoryview(raw)[4:]
-        for start, end, expected in self._names_segments:
-            if body[start:end] != expected:
-                return None
         count = self._count.unpack_from
         if count(body, self._pos_count_at)[0] != self._n or \
                 count(body, self._pos_at + 8 * self._n)[0] != self._n:

@@ -1,10 +1,12 @@
 """sensor_msgs/msg/JointState <-> arrays, for /joint_states and /joint_torques."""
 
 import numpy as np
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.robot import JOINT_NAMES
+from puma_osc.core.stamps import stamp_to_ns
 
 
 def joint_state_msg(stamp, position=None, velocity=None, effort=None,
@@ -50,3 +52,15 @@ def read_joint_state(msg, names=JOINT_NAMES) -> tuple:
 def read_effort(msg, names=JOINT_NAMES) -> np.ndarray:
     """Efforts [N m] in the order of ``names``; raises InvalidInputError."""
     return _ordered(msg, 'effort', names)
+
+
+def read_sample(codec, raw: bytes) -> tuple:
+    """(stamp_ns, q, qdot) of a serialized JointState: the layout ``codec``
+    (``puma_osc.ros.cdr.JointStateCodec``) knows is parsed directly, any other one deserialized
+    and checked by ``read_joint_state``. Raises InvalidInputError when it is not a valid state."""
+    sample = codec.parse(raw)
+    if sample is not None:
+        return sample
+    msg = deserialize_message(raw, JointState)
+    q, qdot = read_joint_state(msg)
+    return stamp_to_ns(msg.header.stamp), q, qdot

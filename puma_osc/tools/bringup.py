@@ -100,7 +100,7 @@ import time
 import yaml
 
 from puma_osc.core.parameter_level import REALTIME_READER_NODE
-from puma_osc.nodes.common import matched_lines, parse_published_lines
+from puma_osc.nodes.common import last_counts, matched_lines, parse_published_lines
 from puma_osc.paths import (
     DDS_PROFILE_VARIABLES,
     ExecutableNotFound,
@@ -271,17 +271,7 @@ def ros_env(domain_id=None, open_discovery: bool = False, environ=None) -> dict:
 
 def matched_publishers(record_log: str) -> dict:
     """``{topic: publishers}`` from the recorder's last ``record: matched`` line per topic."""
-    out = {}
-    for line in record_log.splitlines():
-        at = line.find(MATCHED_PREFIX)
-        if at < 0:
-            continue
-        topic, _, rest = line[at + len(MATCHED_PREFIX):].partition(', publishers: ')
-        try:
-            out[topic] = int(rest.split()[0])
-        except (ValueError, IndexError):
-            continue
-    return out
+    return last_counts(record_log, MATCHED_PREFIX, 'publishers')
 
 
 def compare_counts(published: dict, recorded: dict) -> tuple:

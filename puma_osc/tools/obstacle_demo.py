@@ -124,9 +124,7 @@ def analyse_run(record: dict, experiment: str, exp: dict, servo_values: dict):
     series = loaded['series']
     until = record.get('recorded_until_ns')
     if until is not None:  # what every run of the same inputs records (lockstep: deterministic)
-        keep = series.stamp_ns <= int(until)
-        series = analysis.ServoSeries(series.stamp_ns[keep],
-                                      {k: v[keep] for k, v in series.fields.items()})
+        series = analysis.up_to(series, until)
     rho_0 = float(servo_values['obstacle_rho_0'])
     window = float(exp.get('analysis_window_s', 6.0))
     c_stamps = [int(c['stamp_ns']) for c in loaded['clearance']]
@@ -141,14 +139,7 @@ def analyse_run(record: dict, experiment: str, exp: dict, servo_values: dict):
     t0 = int(series.stamp_ns[k0])
     t1 = t0 + int(round(window * 1e9))
     metrics.update(analysis.stall_metrics(loaded['sim_stats'], t0, t1))
-    # holds while the run went on: up to its last tracking tick (a real-time servo holds once
-    # the sim has stopped at the end)
-    status = series.column('status')
-    tracking = np.flatnonzero(status == 0)
-    last = int(tracking[-1]) if tracking.size else -1
-    idx = np.arange(len(series))
-    in_run = (idx >= k0) & (idx <= last) & (series.stamp_ns <= t1)
-    metrics['hold_ticks'] = int(np.count_nonzero(status[in_run] != 0))
+    metrics['hold_ticks'] = analysis.holds_in_move(series, t1)
     metrics['bag'] = record['bag']
     metrics['run_status'] = record['status']
     metrics['messages_complete'] = record['messages_complete']

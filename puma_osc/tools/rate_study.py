@@ -20,16 +20,19 @@ ticks the servo held during the move, and the sim's overruns in the run (its log
 import argparse
 import json
 from pathlib import Path
-import random
 import sys
 
 import numpy as np
 import yaml
 
 from puma_osc.core import analysis
-from puma_osc.core.status import Status
 from puma_osc.ros import bag as rbag
-from puma_osc.tools.robustness import analyse_bag, experiment_window_s, run_bringup
+from puma_osc.tools.robustness import (
+    analyse_bag,
+    domain_id,
+    experiment_window_s,
+    run_bringup,
+)
 
 RATES = (50.0, 100.0, 250.0, 500.0, 1000.0)
 """[Hz] the servo rates run in lockstep."""
@@ -58,17 +61,6 @@ def realtime_figures(bag: Path, period_s: float) -> dict:
             'jitter_p99_ms': float(np.percentile(jitter_ms, 99)) if jitter_ms.size else None}
 
 
-def holds_in_move(series) -> int:
-    """The servo's hold ticks from the goal's first tick to its last tracking tick (a
-    real-time servo holds once the sim has stopped at the end: those are not the move's)."""
-    status = series.column('status')
-    k0 = analysis.goal_segment(series.column('goal_seq'))
-    tracking = np.flatnonzero(status == Status.TRACKING)
-    if not tracking.size:
-        return int(status.size - k0)
-    return int(np.count_nonzero(status[k0:tracking[-1] + 1] != Status.TRACKING))
-
-
 def run_case(rate: float, mode: str, out: Path, domain_id: int, reuse: bool,
              param_rate: float = None) -> list:
     if param_rate is None:
@@ -95,7 +87,7 @@ def run_case(rate: float, mode: str, out: Path, domain_id: int, reuse: bool,
         m['s_over_phi_after_reaching'] = m.get('s_over_phi_after_reaching')
         if mode == 'realtime':
             m.update(realtime_figures(bag, 1.0 / rate))
-            m['holds_in_move'] = holds_in_move(series)
+            m['holds_in_move'] = analysis.holds_in_move(series)
         rows.append(m)
     return rows
 
@@ -190,8 +182,7 @@ def main(argv=None) -> int:
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    domain = ns.domain_id if ns.domain_id is not None else \
-        random.SystemRandom().randrange(1, 101)
+    domain = domain_id(ns.domain_id)
     lock, real = [], []
     for rate in RATES:
         print(f'rate_study: lockstep, servo at {rate:g} Hz', flush=True)

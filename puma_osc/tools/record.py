@@ -69,6 +69,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from puma_osc.core.gaps import GapTracker
+from puma_osc.nodes.common import take_waiting
 from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.bag import jazzy_typestore, register_from_share
@@ -301,13 +302,8 @@ class Recorder(Node):
 
     def _take(self, topic: str):
         """Write what the topic's reader holds, at most TAKE_BATCH messages."""
-        sub = self._subs[topic][0]
-        for _ in range(TAKE_BATCH):
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is None:
-                return
-            self._on_message(topic, *taken)
+        for data, info in take_waiting(self._subs[topic][0], TAKE_BATCH):
+            self._on_message(topic, data, info)
 
     def _on_message(self, topic: str, data: bytes, info=None):
         received = info.get('received_timestamp') if (self.dds_log_time and info) else None

@@ -71,6 +71,11 @@ def experiment_window_s(experiment: str = EXPERIMENT):
     return None if window is None else float(window)
 
 
+def domain_id(requested=None) -> int:
+    """The ROS_DOMAIN_ID of a study's runs: the one asked for, else a random one in 1..100."""
+    return int(requested) if requested is not None else random.SystemRandom().randrange(1, 101)
+
+
 def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep',
                 window_s: float = None, until_ns: int = None):
     """(metrics, series) of one bag: ``analysis.run_metrics`` as ``analyze`` computes it, over
@@ -78,15 +83,12 @@ def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep',
     real-time run's servo goes on with hold records after the sim stopped), and up to the stamp
     ``until_ns`` when given (the run record's ``recorded_until_ns``: what every lockstep run of
     the same inputs records, whatever its stop's timing)."""
-    from puma_osc.core.analysis import ServoSeries
     from puma_osc.tools.analyze import LoadedBag
     loaded = LoadedBag(bag)
     if window_s is not None:
         loaded.series = analysis.window(loaded.series, window_s)
     if until_ns is not None:
-        s = loaded.series
-        keep = s.stamp_ns <= int(until_ns)
-        loaded.series = ServoSeries(s.stamp_ns[keep], {k: v[keep] for k, v in s.fields.items()})
+        loaded.series = analysis.up_to(loaded.series, until_ns)
     end = int(loaded.series.stamp_ns[-1])
     dynamics = loaded.dynamics_stamps_ns[loaded.dynamics_stamps_ns <= end]
     metrics = analysis.run_metrics(
@@ -234,8 +236,7 @@ def main(argv=None) -> int:
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    domain = ns.domain_id if ns.domain_id is not None else \
-        random.SystemRandom().randrange(1, 101)
+    domain = domain_id(ns.domain_id)
     workspace = B.Workspace()
     print(f'robustness: {len(ns.scenarios)} scenarios x {len(ns.controllers)} controllers, '
           f'lockstep, ROS_DOMAIN_ID={domain}, output {out}')

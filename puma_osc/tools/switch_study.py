@@ -22,14 +22,18 @@ settling time.
 import argparse
 import json
 from pathlib import Path
-import random
 import sys
 
 import numpy as np
 import yaml
 
 from puma_osc.core import analysis
-from puma_osc.tools.robustness import analyse_bag, experiment_window_s, run_bringup
+from puma_osc.tools.robustness import (
+    analyse_bag,
+    domain_id,
+    experiment_window_s,
+    run_bringup,
+)
 
 VARIANTS = {
     'paper_filter_sigma': {'switch_band': 0.0, 'filter_on': 'sigma'},
@@ -140,8 +144,7 @@ def main(argv=None) -> int:
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    domain = ns.domain_id if ns.domain_id is not None else \
-        random.SystemRandom().randrange(1, 101)
+    domain = domain_id(ns.domain_id)
     runs = [(v, 'lockstep') for v in VARIANTS]
     if ns.realtime:
         runs += [(v, 'realtime') for v in REALTIME]
