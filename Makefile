@@ -37,27 +37,27 @@ demo-spatial: install
 	$(VENV)/bin/bringup --experiment spatial --mode lockstep --out results/spatial
 
 demo-rates: install
-	$(PY) -m puma_osc.tools.rate_study --out results/rates
+	$(PY) -m puma_osc.studies.rates --out results/rates
 
 demo-switch: install
-	$(PY) -m puma_osc.tools.switch_study --realtime --out results/switch
+	$(PY) -m puma_osc.studies.switch --realtime --out results/switch
 
 # ESPRIT and DAPROC on emulated hosts (network namespaces, root): the paper experiment in three
 # layouts and both modes, cut links, a capture of the machine's interfaces (results/two-hosts/)
 demo-two-hosts: install
-	$(PY) -m puma_osc.tools.two_hosts --out results/two-hosts
+	$(PY) -m puma_osc.studies.two_hosts.run --out results/two-hosts
 
 # obstacle avoidance (issue 11): four experiments x (sliding, velocity PD lockstep; sliding real
 # time), metrics from the sim's ground-truth clearance, figures, the stall study
 demo-obstacle: install
-	$(PY) -m puma_osc.tools.obstacle_demo --out results/obstacle
+	$(PY) -m puma_osc.studies.obstacles.demo --out results/obstacle
 
 robustness: install
-	$(PY) -m puma_osc.tools.robustness --out results/robustness
+	$(PY) -m puma_osc.studies.robustness.run --out results/robustness
 
 bench: install
 	$(PY) -m puma_osc.bench.model
-	$(PY) -m sim_bridge.bench
+	$(PY) -m puma_osc.bench.sim
 	$(PY) -m puma_osc.bench.control
 	$(PY) -m puma_osc.bench.graph
 	$(PY) -m puma_osc.bench.loop

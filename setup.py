@@ -3,7 +3,7 @@
 from glob import glob
 import os
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = 'puma_osc'
 
@@ -16,8 +16,7 @@ def share(subdir: str, pattern: str):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=['puma_osc', 'puma_osc.core', 'puma_osc.control', 'puma_osc.ros', 'puma_osc.nodes',
-              'puma_osc.tools', 'puma_osc.bench', 'sim_bridge', 'sim_bridge.core'],
+    packages=find_packages(include=['puma_osc', 'puma_osc.*', 'sim_bridge', 'sim_bridge.*']),
     package_data={'puma_osc': ['urdf/*.urdf']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -42,11 +41,11 @@ setup(
             'parameter = puma_osc.nodes.parameter:main',
             'servo = puma_osc.nodes.servo:main',
             'goal = puma_osc.nodes.goal:main',
-            'record = puma_osc.tools.record:main',
-            'analyze = puma_osc.tools.analyze:main',
-            'model = puma_osc.tools.model_cli:main',
-            'bringup = puma_osc.tools.bringup:main',
-            'bounds = puma_osc.tools.bounds:main',
+            'record = puma_osc.nodes.record:main',
+            'analyze = puma_osc.analysis.analyze:main',
+            'model = puma_osc.experiment.model_cli:main',
+            'bringup = puma_osc.experiment.bringup:main',
+            'bounds = puma_osc.studies.robustness.bounds_cli:main',
         ],
     },
 )

@@ -48,7 +48,7 @@ Safety: the brakes hold every joint at start, after ``~/reset`` and when no vali
 for ``command_timeout_s`` (wall time in realtime, sim time in lockstep); the next valid command
 releases them. Invalid commands are rejected, counted and logged (throttled per reason).
 
-Command authority (``puma_osc.nodes.authority``): commands count only while the node named by
+Command authority (``puma_osc.ros.guard``): commands count only while the node named by
 ``commander`` (fully qualified, default ``/servo``) is the one publisher of ``/joint_torques``
 that the graph reports. While any other publisher is on the topic (another name, or a second
 node with the commander's name) the sim refuses every command and holds the brakes, logs each
@@ -79,11 +79,11 @@ from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.obstacle_set import ObstacleSet
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import stamp_to_ns
-from puma_osc.nodes.authority import TopicGuard
-from puma_osc.nodes.common import counted_publisher, run
 from puma_osc.ros import qos
 from puma_osc.ros.cdr import JointStateCodec, clock_message
+from puma_osc.ros.guard import TopicGuard
 from puma_osc.ros.markers import markers_from_msg
+from puma_osc.ros.node import counted_publisher, run
 from puma_osc.ros.osc_msgs import encode_clearance
 from puma_osc.ros.records import encode_record, ns_to_stamp_fields
 from sim_bridge.core.commands import (
@@ -638,7 +638,7 @@ class SimNode(Node):
             self._gate_timer = None
             self._thread.start()
 
-    on_start = start  # hooks of puma_osc.nodes.common.run
+    on_start = start  # hooks of puma_osc.ros.node.run
 
     def stop(self):
         """Stop the physics thread and log the summary."""

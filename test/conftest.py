@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from puma_osc.paths import with_dds_profile
+from puma_osc.ros.paths import with_dds_profile
 
 # In-process rclpy (tests that create nodes themselves) uses this session's domain.
 _BASE = random.SystemRandom().randrange(0, 100)

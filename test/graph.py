@@ -9,12 +9,11 @@ import time
 
 import numpy as np
 
-from puma_osc import paths
-from puma_osc.ros import bag
+from puma_osc.ros import bag, paths
 
 
 def command(name: str) -> list:
-    """The argv that runs an executable of this package (``puma_osc.paths.executable``: the
+    """The argv that runs an executable of this package (``puma_osc.ros.paths.executable``: the
     venv's console script after ``make install``, else the checkout's module)."""
     return paths.executable(name)
 

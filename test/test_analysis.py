@@ -1,4 +1,4 @@
-"""puma_osc.core.analysis: each metric on hand-made arrays with a known answer."""
+"""puma_osc.analysis.metrics: each metric on hand-made arrays with a known answer."""
 
 import subprocess
 import sys
@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from puma_osc.core import analysis as A
+from puma_osc.analysis import metrics as A
 
 DT = 0.01  # [s]
 
@@ -207,8 +207,9 @@ def test_infer_controller_from_the_signals():
 
 
 def test_analysis_imports_neither_ros_nor_matplotlib():
-    """puma_osc.core.analysis is pure: importing it loads no rclpy, ROS messages or matplotlib."""
-    code = ('import sys, puma_osc.core.analysis\n'
+    """puma_osc.analysis.metrics is pure: importing it loads no rclpy, ROS message or
+    matplotlib."""
+    code = ('import sys, puma_osc.analysis.metrics\n'
             "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'std_msgs', "
             "'sensor_msgs', 'rosbags', 'matplotlib')]\n"
             'print(bad); sys.exit(1 if bad else 0)\n')

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from puma_osc.core import analysis
+from puma_osc.analysis import metrics as analysis
 from puma_osc.ros.bag import jazzy_typestore
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, encode_dynamics, encode_state
 
 TS = jazzy_typestore()
-ANALYZE = [sys.executable, '-m', 'puma_osc.tools.analyze']
+ANALYZE = [sys.executable, '-m', 'puma_osc.analysis.analyze']
 M = 3  # planar
 T0 = 5_000_000_000  # [ns] stamp of the first servo tick
 TICK = 10_000_000  # [ns] servo period
@@ -224,7 +224,7 @@ def test_figures_are_written_as_png(sliding_run):
     """Every figure of plots.FIGURES but the spatial one is a non-empty PNG in --out."""
     r, out, _ = sliding_run
     assert r.returncode == 0, r.stderr
-    from puma_osc.plots import FIGURES
+    from puma_osc.analysis.plots import FIGURES
     for name in FIGURES:
         if name == 'trajectory_planes.png':  # spatial runs only
             assert not (out / name).exists()
@@ -262,7 +262,7 @@ def test_run_file_beside_the_bag_as_bringup_writes_it(tmp_path):
     (bags / 'pd.run.json').write_text(json.dumps({'controller': 'pd', 'mode': 'lockstep',
                                                   'vmax_mps': 0.3, 'arrived': True,
                                                   'bag': str(bag)}))
-    from puma_osc.tools import analyze
+    from puma_osc.analysis import analyze
     out = tmp_path / 'out'
     assert analyze.main([str(bag), '--out', str(out), '--no-figures']) == 0
     m = json.loads((out / 'metrics.json').read_text())['runs'][0]

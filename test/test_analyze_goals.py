@@ -12,13 +12,13 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from test_analyze_cli import GOAL, START, V_MAX, to_rosbags, write_run_bag
 import yaml
 
-from puma_osc.core import analysis
+from puma_osc.analysis import metrics as analysis
 from puma_osc.ros import bag as rbag
 from puma_osc.ros.bag import jazzy_typestore
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, encode_state
 
 TS = jazzy_typestore()
-ANALYZE = [sys.executable, '-m', 'puma_osc.tools.analyze']
+ANALYZE = [sys.executable, '-m', 'puma_osc.analysis.analyze']
 F64 = 'std_msgs/msg/Float64MultiArray'
 TICK = 10_000_000  # [ns]
 M = 3

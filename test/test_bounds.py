@@ -1,4 +1,4 @@
-"""The bounds of eqs. (24)-(26) (puma_osc.core.bounds) and the ``bounds`` tool, without ROS."""
+"""The bounds of eqs. (24)-(26) (puma_osc.control.bounds) and the ``bounds`` tool, without ROS."""
 
 import itertools
 import json
@@ -6,13 +6,13 @@ import json
 import numpy as np
 import pytest
 
+from puma_osc.control import bounds as B
 from puma_osc.control import gains as G
-from puma_osc.core import bounds as B
 from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.model import ModelOptions, build_model
 from puma_osc.core.opspace import OperationalSpaceModel
-from puma_osc.tools import bounds as tool
+from puma_osc.studies.robustness import bounds_cli as tool
 
 SMALL = B.Workspace(nx=3, nz=3)
 """A 3 x 3 grid over the same region: enough for the identities, fast."""

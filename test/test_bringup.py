@@ -175,9 +175,9 @@ def test_a_lockstep_goal_times_out_on_sim_time(tmp_path):
 
     import yaml
 
-    from puma_osc.paths import config_path
     from puma_osc.ros import bag as rbag
     from puma_osc.ros.osc_msgs import decode_state
+    from puma_osc.ros.paths import config_path
     exp = yaml.safe_load(config_path('experiments', 'paper.yaml').read_text())
     exp.update(controllers=['sliding'], tolerance_m=1e-16, goal_timeout_s=1.0, settle_s=0.5,
                analysis_window_s=1.0)

@@ -92,10 +92,10 @@ def test_the_servo_state_record_is_the_message_encode_output_builds():
     for a tracking tick and a hold with NaNs."""
     from rclpy.serialization import deserialize_message as load
 
-    from puma_osc.control.rule import Dynamics, RuleConfig, ServoRule
+    from puma_osc.control.rule import RuleConfig, ServoRule
     from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
     from puma_osc.core.model import build_model
-    from puma_osc.core.opspace import OperationalSpaceModel
+    from puma_osc.core.opspace import Dynamics, OperationalSpaceModel
     from puma_osc.core.status import Status
     from puma_osc.ros.osc_msgs import StateWriter, decode_state, encode_output
     osm = OperationalSpaceModel(build_model(), 'planar')

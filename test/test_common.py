@@ -1,8 +1,8 @@
-"""puma_osc.nodes.common: the start-up of every node."""
+"""puma_osc.ros.node: the start-up of every node."""
 
 import gc
 
-from puma_osc.nodes import common
+from puma_osc.ros import node as common
 
 
 def test_freeze_garbage_collector_moves_the_startup_objects_out_of_reach():

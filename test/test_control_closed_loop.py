@@ -19,10 +19,10 @@ import pinocchio as pin
 import pytest
 
 from puma_osc.control import PDGains, SlidingGains
-from puma_osc.control.rule import Dynamics, RuleConfig, ServoRule
+from puma_osc.control.rule import RuleConfig, ServoRule
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.core.opspace import Dynamics, OperationalSpaceModel
 from puma_osc.core.status import Status
 
 PLANT_DT = 1e-3  # [s]
@@ -167,7 +167,7 @@ def test_filtering_nu_dot_itself_slows_the_cruise():
 # -- the velocity-saturation switch (issue 13) ---------------------------------------------------
 
 def _switch_figures(run: Run) -> dict:
-    from puma_osc.core.analysis import layer_ratio_after_reaching
+    from puma_osc.analysis.metrics import layer_ratio_after_reaching
     s = np.array([o.s for o in run.outputs])
     phi = np.array([o.phi for o in run.outputs])
     u_hat = np.array([o.u_hat for o in run.outputs])

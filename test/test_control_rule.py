@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from puma_osc.control import gains as G
-from puma_osc.control.rule import Dynamics, RuleConfig, ServoRule
+from puma_osc.control.rule import RuleConfig, ServoRule
 from puma_osc.control.servo_config import CONTROLLERS
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
+from puma_osc.core.opspace import Dynamics, OperationalSpaceModel, velocity_products
 from puma_osc.core.status import Status
 
 MS = 1_000_000

@@ -10,8 +10,8 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
-from puma_osc.paths import DDS_PROFILE_VARIABLES, config_path, with_dds_profile
-from puma_osc.tools.bringup import ros_env
+from puma_osc.experiment.bringup import ros_env
+from puma_osc.ros.paths import DDS_PROFILE_VARIABLES, config_path, with_dds_profile
 
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 

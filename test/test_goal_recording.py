@@ -21,8 +21,8 @@ import yaml
 
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.nodes import goal as goal_tool
-from puma_osc.paths import config_path
 from puma_osc.ros import bag, qos
+from puma_osc.ros.paths import config_path
 
 PAPER = yaml.safe_load(config_path('experiments', 'paper.yaml').read_text())
 DOWN = PAPER['goals'][0]

@@ -20,7 +20,7 @@ import sys
 
 import pytest
 
-from puma_osc.paths import EXECUTABLES
+from puma_osc.ros.paths import EXECUTABLES
 
 ROOT = Path(__file__).resolve().parents[1]
 COPY_IGNORE = shutil.ignore_patterns('.venv', 'build', 'install', 'log', 'results', '.git',
@@ -92,7 +92,7 @@ def test_the_install_space_imports_and_resolves_its_own_copy(install):
     """From the install space, puma_osc is imported from it, its share dir is the install's and
     its siblings are <prefix>/lib/puma_osc/NAME."""
     prefix, env, work = install
-    code = ('import json, puma_osc.paths as p, sim_bridge; print(json.dumps([p.__file__, '
+    code = ('import json, puma_osc.ros.paths as p, sim_bridge; print(json.dumps([p.__file__, '
             'sim_bridge.__file__, str(p.share_dir()), p.executable("sim")]))')
     r = subprocess.run([sys.executable, '-c', code], cwd=work, env=env, capture_output=True,
                        text=True, timeout=60)

@@ -2,8 +2,9 @@
 
 import numpy as np
 
-from puma_osc.core import fidelity, link_metrics
+from puma_osc.analysis import fidelity
 from puma_osc.core.status import Status
+from puma_osc.studies.two_hosts import link_metrics
 
 MS = 1_000_000
 

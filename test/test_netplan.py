@@ -5,9 +5,9 @@ import struct
 
 import pytest
 
-from puma_osc.core import netplan
-from puma_osc.core.netplan import NetPlan, PlanError, discovery_env, placement
-from puma_osc.core.packets import Tally, classify
+from puma_osc.studies.two_hosts import netplan
+from puma_osc.studies.two_hosts.netplan import NetPlan, PlanError, discovery_env, placement
+from puma_osc.studies.two_hosts.packets import Tally, classify
 
 
 def test_each_layout_places_every_node_once_and_the_paper_split_is_the_papers():

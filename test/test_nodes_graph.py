@@ -27,9 +27,9 @@ from puma_osc.core import goals, robot
 from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.status import Status
+from puma_osc.nodes.record import reader_qos
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
-from puma_osc.tools.record import reader_qos
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PAPER = yaml.safe_load((CONFIG / 'experiments' / 'paper.yaml').read_text())

@@ -1,4 +1,4 @@
-"""Closed loop without ROS (puma_osc.tools.obstacle_study.simulate): the production ServoRule on
+"""Closed loop without ROS (puma_osc.studies.obstacles.stall.simulate): the production ServoRule on
 the PyBullet plant with obstacles as collision bodies; the clearance is PyBullet's (the
 ground truth), not the controller's."""
 
@@ -10,7 +10,7 @@ from puma_osc.control.servo_config import make_servo_config, rule_config
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
-from puma_osc.tools.obstacle_study import servo_values, simulate, sphere
+from puma_osc.studies.obstacles.stall import servo_values, simulate, sphere
 
 RHO_0 = servo_values()['obstacle_rho_0']
 X_LINE, PLANE_Y, Z_MID = 0.6709662599, -0.15005, 0.7290197058

@@ -1,10 +1,10 @@
-"""Metrics of a motion among obstacles (puma_osc.core.obstacle_metrics), on scripted records."""
+"""Metrics of a motion among obstacles (puma_osc.studies.obstacles.metrics), scripted."""
 
 import numpy as np
 import pytest
 
-from puma_osc.core.analysis import ServoSeries
-from puma_osc.core.obstacle_metrics import OBSTACLE_METRIC_KEYS, obstacle_metrics
+from puma_osc.analysis.metrics import ServoSeries
+from puma_osc.studies.obstacles.metrics import OBSTACLE_METRIC_KEYS, obstacle_metrics
 
 MS = 1_000_000
 

@@ -13,10 +13,10 @@ from test_nodes_graph import GOAL_DOWN, PLANE_Y, TICK_NS, Graph
 from visualization_msgs.msg import MarkerArray
 
 from puma_osc.core.obstacle_set import ADD, CUBE, SPHERE, MarkerData
+from puma_osc.nodes.record import reader_qos
 from puma_osc.ros import qos
 from puma_osc.ros.markers import marker_array
 from puma_osc.ros.osc_msgs import decode_clearance
-from puma_osc.tools.record import reader_qos
 
 RHO_0 = 0.05  # [m] config/servo.yaml
 X_LINE = GOAL_DOWN['xyz'][0]

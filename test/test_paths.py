@@ -1,4 +1,4 @@
-"""puma_osc.paths finds the executables and the shared files in every layout.
+"""puma_osc.ros.paths finds the executables and the shared files in every layout.
 
 Fake trees for each layout (colcon install, pip/venv, ament index, source checkout) check the
 order of the look-up; the real venv and the real checkout run ``model``. The real colcon install
@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from puma_osc import paths
+from puma_osc.ros import paths
 
 ROOT = Path(__file__).resolve().parents[1]
 Q = ['0', '1.0472', '-2.9671', '0', '0.3491', '0']
@@ -29,7 +29,7 @@ def _exe(path: Path) -> Path:
 
 def _module(prefix: Path) -> Path:
     """Where paths.py sits in an install prefix."""
-    return prefix / 'lib' / 'python3.11' / 'site-packages' / 'puma_osc' / 'paths.py'
+    return prefix / 'lib' / 'python3.11' / 'site-packages' / 'puma_osc' / 'ros' / 'paths.py'
 
 
 def _register(prefix: Path):
@@ -68,7 +68,7 @@ def test_venv_runs_the_console_scripts_in_its_bin(tmp_path):
 def test_ament_index_then_interpreter_then_path_when_not_installed_here(tmp_path):
     """Modules outside any prefix or checkout: the ament index (ros2 run's look-up), then the
     interpreter's directory, then PATH, in this order."""
-    module = tmp_path / 'loose' / 'puma_osc' / 'paths.py'
+    module = tmp_path / 'loose' / 'puma_osc' / 'ros' / 'paths.py'
     ament = tmp_path / 'ws' / 'install' / 'puma_osc'
     _register(ament)
     in_index = _exe(ament / 'lib' / 'puma_osc' / 'goal')
@@ -91,15 +91,15 @@ def test_checkout_with_nothing_installed_runs_the_modules_from_the_checkout(tmp_
     (root / 'puma_osc').mkdir(parents=True)
     (root / 'setup.py').write_text('')
     (root / 'package.xml').write_text('')
-    argv = paths.resolve_executable('record', module_file=root / 'puma_osc' / 'paths.py',
+    argv = paths.resolve_executable('record', module_file=root / 'puma_osc' / 'ros' / 'paths.py',
                                     python='/x/python', environ={'PATH': ''})
     assert argv[:2] == ['/x/python', '-c']
-    assert repr(str(root)) in argv[2] and 'from puma_osc.tools.record import main' in argv[2]
+    assert repr(str(root)) in argv[2] and 'from puma_osc.nodes.record import main' in argv[2]
 
 
 def test_nothing_anywhere_is_an_error_that_says_where_it_looked(tmp_path):
     """No layout holds it: ExecutableNotFound with the places looked at; unknown names too."""
-    module = tmp_path / 'loose' / 'puma_osc' / 'paths.py'
+    module = tmp_path / 'loose' / 'puma_osc' / 'ros' / 'paths.py'
     with pytest.raises(paths.ExecutableNotFound, match='looked at: .*loose'):
         paths.resolve_executable('servo', module_file=module, python=str(tmp_path / 'python'),
                                  environ={'PATH': ''})
@@ -115,8 +115,8 @@ def test_share_dir_follows_the_copy_that_runs(tmp_path):
     _register(other)
     env = {'AMENT_PREFIX_PATH': str(other)}
     assert paths.share_dir(_module(prefix), env) == prefix / 'share' / 'puma_osc'
-    assert paths.share_dir(ROOT / 'puma_osc' / 'paths.py', env) == ROOT
-    assert paths.share_dir(tmp_path / 'loose' / 'puma_osc' / 'paths.py', env) == \
+    assert paths.share_dir(ROOT / 'puma_osc' / 'ros' / 'paths.py', env) == ROOT
+    assert paths.share_dir(tmp_path / 'loose' / 'puma_osc' / 'ros' / 'paths.py', env) == \
         other / 'share' / 'puma_osc'
     assert paths.share_dir(_module(prefix), {'PUMA_OSC_SHARE': '/elsewhere'}) == \
         Path('/elsewhere')
@@ -155,7 +155,7 @@ def test_the_real_checkout_runs_model_from_anywhere(tmp_path):
 def test_the_real_venv_runs_its_console_script(tmp_path):
     """The venv of make install: its copy of paths resolves `model` to <venv>/bin/model."""
     venv = Path(sys.prefix)
-    installed = sorted(venv.glob('lib/python3*/site-packages/puma_osc/paths.py'))
+    installed = sorted(venv.glob('lib/python3*/site-packages/puma_osc/ros/paths.py'))
     assert installed, f'puma_osc is not installed in {venv} (make install)'
     argv = paths.resolve_executable('model', module_file=installed[0], python=sys.executable,
                                     environ={'PATH': ''})

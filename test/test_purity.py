@@ -1,9 +1,10 @@
 """Purity by folder: every module under a pure folder imports no ROS and no plotting.
 
-The pure folders are ``puma_osc/core`` (robot, model, operational space, goals, bounds,
-metrics), ``puma_osc/control`` (the laws, the servo rule, the schedulers) and
+The pure folders are ``puma_osc/core`` (robot, model, operational space, goals, obstacles),
+``puma_osc/control`` (the laws, bounds, the servo rule, the schedulers) and
 ``sim_bridge/core`` (the plant and the command checks). The test walks them: a module added
-there is checked without editing a list.
+there is checked without editing a list. Which pure folder may import which is
+test/test_layering.py's.
 """
 
 import ast
@@ -46,8 +47,8 @@ def imported_modules(path: Path) -> set:
 def test_the_pure_folders_hold_the_math():
     """The folders exist and hold the modules the design names pure."""
     names = {name for _, name, _ in pure_modules()}
-    for expected in ('puma_osc.core.opspace', 'puma_osc.core.goals', 'puma_osc.core.bounds',
-                     'puma_osc.core.analysis', 'puma_osc.control.sliding',
+    for expected in ('puma_osc.core.opspace', 'puma_osc.core.goals', 'puma_osc.control.bounds',
+                     'puma_osc.control.rule', 'puma_osc.control.sliding',
                      'sim_bridge.core.plant', 'sim_bridge.core.commands'):
         assert expected in names
 

@@ -272,7 +272,7 @@ def test_real_time_logs_the_dds_receive_time_and_sim_time_the_clock(ros_env):
     """Real time (no --use-sim-time): the log time is the sample's DDS receive time, not when
     the recorder's pass came round to it (PASS_S); with sim time it is the ROS clock (0 here:
     no /clock yet), whatever the receive time says."""
-    from puma_osc.tools.record import Recorder
+    from puma_osc.nodes.record import Recorder
 
     class Writer:
         def __init__(self):

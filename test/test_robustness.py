@@ -7,7 +7,7 @@ from conftest import next_domain_id
 from graph import executable
 import pytest
 
-from puma_osc.tools import robustness as R
+from puma_osc.studies.robustness import run as R
 
 SCENARIOS = {'nominal': ['sliding', 'pd', 'sliding_sgn'], 'payload_2kg': ['sliding', 'pd']}
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from puma_osc.paths import config_path
 from puma_osc.ros import bag
+from puma_osc.ros.paths import config_path
 
 V_MAX = 0.381  # [m/s] config/servo.yaml
 

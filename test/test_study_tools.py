@@ -5,11 +5,11 @@ of the machine (obstacle_demo), the analysis window of the studies' bags
 
 import numpy as np
 
-from puma_osc.core import analysis
-from puma_osc.core.analysis import ServoSeries
+from puma_osc.analysis import metrics as analysis
+from puma_osc.analysis.metrics import ServoSeries
 from puma_osc.core.status import Status
-from puma_osc.tools import obstacle_demo
-from puma_osc.tools.robustness import experiment_window_s
+from puma_osc.experiment.runs import experiment_window_s
+from puma_osc.studies.obstacles import demo as obstacle_demo
 
 
 def _series(status, goal_seq):

@@ -1,6 +1,6 @@
 """ESPRIT and DAPROC on separate emulated hosts (network namespaces, root only).
 
-Each test runs ``python -m puma_osc.tools.two_hosts`` (which makes the hosts, runs bringup
+Each test runs ``python -m puma_osc.studies.two_hosts.run`` (which makes the hosts, runs bringup
 across them, and tears everything down) and reads its OUT/metrics.json and bags. Where
 namespaces cannot be made (not root, no iproute2) the tests skip and say why.
 """
@@ -15,10 +15,10 @@ import time
 
 import pytest
 
-from puma_osc.core.netplan import NetPlan
 from puma_osc.core.status import Status
 from puma_osc.ros import bag
-from puma_osc.tools import netns
+from puma_osc.studies.two_hosts import netns
+from puma_osc.studies.two_hosts.netplan import NetPlan
 
 ROOT = Path(__file__).resolve().parents[1]
 WHY = netns.unavailable()
@@ -27,7 +27,7 @@ pytestmark = pytest.mark.skipif(WHY is not None, reason=f'cannot make network na
 
 
 def _two_hosts(out: Path, *args, timeout=600) -> tuple:
-    r = subprocess.run([sys.executable, '-m', 'puma_osc.tools.two_hosts', '--out', str(out),
+    r = subprocess.run([sys.executable, '-m', 'puma_osc.studies.two_hosts.run', '--out', str(out),
                         *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
     doc = json.loads((out / 'metrics.json').read_text()) if (out / 'metrics.json').exists() \
         else None
@@ -142,7 +142,7 @@ def test_hosts_are_torn_down_after_a_failure_and_stale_ones_removed():
 def test_sigterm_to_the_tool_tears_the_hosts_down(tmp_path):
     """SIGTERM while a run is under way: the tool exits, its runs are stopped and no namespace
     of it is left."""
-    p = subprocess.Popen([sys.executable, '-m', 'puma_osc.tools.two_hosts', '--out',
+    p = subprocess.Popen([sys.executable, '-m', 'puma_osc.studies.two_hosts.run', '--out',
                           str(tmp_path), '--layouts', 'paper', '--modes', 'lockstep',
                           '--controllers', 'sliding', '--cuts'], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -1,1 +1,5 @@
-"""Benchmarks: commands that print medians, percentiles and ratios (never timed tests)."""
+"""Benchmarks: commands that print medians, percentiles and ratios beside their targets
+(never timed tests).
+
+May import: every floor but the studies.
+"""

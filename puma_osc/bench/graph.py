@@ -48,13 +48,13 @@ from std_msgs.msg import Float64MultiArray, String
 from puma_osc.core import goals, robot
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import stamp_to_ns
-from puma_osc.nodes.common import freeze_garbage_collector
-from puma_osc.paths import ExecutableNotFound, executable, with_dds_profile
+from puma_osc.experiment.bringup import Process
 from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
+from puma_osc.ros.node import freeze_garbage_collector
 from puma_osc.ros.osc_msgs import DynamicsReader, decode_state, encode_output
+from puma_osc.ros.paths import ExecutableNotFound, executable, with_dds_profile
 from puma_osc.ros.records import decode_record
-from puma_osc.tools.bringup import Process
 
 SERVO_PERIOD_NS = 10_000_000
 _STAMP = struct.Struct('<iI')
@@ -416,7 +416,7 @@ def _node_command(node: str, executor: str) -> list:
     (cmod, cname), (emod, ename) = (s.rsplit('.', 1) for s in (NODE_CLASSES[node],
                                                                  EXECUTORS[executor]))
     code = (f'import sys; from {cmod} import {cname}; from {emod} import {ename}; '
-            f'from puma_osc.nodes.common import run; '
+            f'from puma_osc.ros.node import run; '
             f'sys.exit(run({cname}, sys.argv, executor_class={ename}))')
     return [sys.executable, '-c', code]
 

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from puma_osc.tools import bringup
+from puma_osc.experiment import bringup
 
 TARGET_TICKS_PER_S = 500.0
 SAMPLE_S = 0.02

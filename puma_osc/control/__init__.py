@@ -1,4 +1,8 @@
-"""Control laws of the servo level, pure numpy (no rclpy): sliding (eqs. 14-35) and PD laws.
+"""The laws of the servo level and their design rules, pure: sliding (eqs. 14-35), PD,
+bounds (eqs. 24-26), obstacles, the servo rule, its schedules and configuration.
+
+May import: the standard library, numpy, Pinocchio and puma_osc.core (test/test_purity.py,
+test/test_layering.py).
 
     gains.py    SlidingGains, PDGains, VelocityPDGains, AxisLayout (Table 1 in SI)
     filters.py  second-order low-pass, exact zero-order-hold discretisation

@@ -45,7 +45,7 @@ from puma_osc.control import pd as pd_laws
 from puma_osc.control import sliding
 from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
-from puma_osc.core.opspace import OperationalSpaceModel, velocity_products
+from puma_osc.core.opspace import Dynamics, OperationalSpaceModel, velocity_products
 from puma_osc.core.status import Status
 
 SIGNAL_NAMES = ('nu', 'nu_dot', 'nu_dot_used', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u')
@@ -54,21 +54,6 @@ MAX_GAP_PERIODS = 5
 """The longest interval between two tracking ticks that the law integrates, in periods (50 ms at
 100 Hz, the watchdog's time-out): beyond it the arm was braked, and the extra time is not
 integrated."""
-
-
-@dataclass(frozen=True)
-class Dynamics:
-    """One evaluation of the parameter level: the estimated model at the joint state of
-    ``stamp_ns`` [ns]: q (6,) [rad], x (m,), Lambda (m, m), Pi (m, m(m+1)/2), p (m,),
-    cond = cond(J) [-] (units of eqs. 1-6)."""
-
-    stamp_ns: int
-    q: np.ndarray
-    x: np.ndarray
-    Lambda: np.ndarray
-    Pi: np.ndarray
-    p: np.ndarray
-    cond: float
 
 
 class LawSignals(NamedTuple):

@@ -1,6 +1,6 @@
-"""The pure core of puma_osc: the PUMA 560, its operational-space model, goals, bounds, metrics.
+"""What a running node needs, pure: the PUMA 560, its model, the operational space, goals,
+obstacles and distances, the command authority's decision, parameter tables, errors, stamps.
 
-Every module in this folder imports the standard library, numpy, Pinocchio (eigenpy) and other
-pure modules only: no rclpy, no ROS message package, no matplotlib (test/test_purity.py walks
-the folder).
+May import: the standard library, numpy, Pinocchio (eigenpy); nothing else of the package
+(test/test_purity.py, test/test_layering.py).
 """

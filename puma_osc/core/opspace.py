@@ -516,3 +516,19 @@ class OperationalSpaceModel:
     def orientation_axes(self) -> np.ndarray:
         """Indices of the orientation coordinates of x."""
         return np.arange(2, 3) if self.coords == 'planar' else np.arange(3, 6)
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """One evaluation of the parameter level (what /osc/dynamics carries): the estimated
+    model at the joint state of
+    ``stamp_ns`` [ns]: q (6,) [rad], x (m,), Lambda (m, m), Pi (m, m(m+1)/2), p (m,),
+    cond = cond(J) [-] (units of eqs. 1-6)."""
+
+    stamp_ns: int
+    q: np.ndarray
+    x: np.ndarray
+    Lambda: np.ndarray
+    Pi: np.ndarray
+    p: np.ndarray
+    cond: float

@@ -2,7 +2,7 @@
 
 A node's table is a tuple of ``Param``: name, default, description (with the unit and the paper
 symbol), bounds or choices, and whether it may change while the node runs. The node declares
-the table (``puma_osc.nodes.common.declare_table``) and builds a frozen configuration from the
+the table (``puma_osc.ros.node.declare_table``) and builds a frozen configuration from the
 checked values; test_node_params.py compares every table with its YAML in config/.
 
 Conventions (one spelling per idea): times end in ``_s`` [s], rates in ``_hz`` [Hz], angles

@@ -58,10 +58,10 @@ from puma_osc.core import goals
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
-from puma_osc.nodes.common import counted_publisher, take_waiting
-from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
+from puma_osc.ros.node import counted_publisher, take_waiting
 from puma_osc.ros.osc_msgs import StateReader
+from puma_osc.ros.paths import with_dds_profile
 
 EXIT_ARRIVED, EXIT_TIMEOUT, EXIT_BAD_INPUT, EXIT_NO_SERVO, EXIT_REJECTED = 0, 1, 2, 3, 4
 ORIENTATION_TOLERANCE = 0.01  # [rad] for arrival

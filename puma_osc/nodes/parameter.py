@@ -39,7 +39,10 @@ from puma_osc.core.parameter_level import (
     make_parameter_config,
 )
 from puma_osc.core.stamps import ns_to_stamp_fields
-from puma_osc.nodes.common import (
+from puma_osc.ros import qos
+from puma_osc.ros.cdr import JointStateCodec, RecordWriter
+from puma_osc.ros.joints import read_sample
+from puma_osc.ros.node import (
     Throttle,
     counted_publisher,
     declare_table,
@@ -47,9 +50,6 @@ from puma_osc.nodes.common import (
     run,
     take_waiting,
 )
-from puma_osc.ros import qos
-from puma_osc.ros.cdr import JointStateCodec, RecordWriter
-from puma_osc.ros.joints import read_sample
 from puma_osc.ros.osc_msgs import encode_dynamics
 
 

@@ -18,7 +18,7 @@ Without a goal the servo holds the pose it found at its first tick. When it hold
 no torque (the simulator's watchdog engages the brakes), says why once and resumes, with the
 law's memory reset, when fresh data comes.
 
-Command authority (``puma_osc.nodes.authority``): /osc/dynamics counts only while the node
+Command authority (``puma_osc.ros.guard``): /osc/dynamics counts only while the node
 named by ``dynamics_source`` (default ``/parameter``) is its one publisher. While another is on
 the topic every evaluation is refused and each tick holds (``Status.HOLD_UNAUTHORISED``).
 Goals stay open to any node.
@@ -49,18 +49,12 @@ from puma_osc.core.obstacle_set import ObstacleSet
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.stamps import stamp_to_ns
 from puma_osc.core.status import Status
-from puma_osc.nodes.authority import TopicGuard
-from puma_osc.nodes.common import (
-    Throttle,
-    counted_publisher,
-    declare_table,
-    guarded,
-    run,
-)
 from puma_osc.ros import qos
 from puma_osc.ros.cdr import JointStateCodec
+from puma_osc.ros.guard import TopicGuard
 from puma_osc.ros.joints import read_sample
 from puma_osc.ros.markers import markers_from_msg
+from puma_osc.ros.node import Throttle, counted_publisher, declare_table, guarded, run
 from puma_osc.ros.osc_msgs import DynamicsReader, StateWriter
 
 

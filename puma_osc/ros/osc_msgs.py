@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from puma_osc.control.rule import Dynamics
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.obstacle_set import MAX_OBSTACLES
+from puma_osc.core.opspace import Dynamics
 from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros.cdr import RecordReader, RecordWriter
 from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields

@@ -1,5 +1,6 @@
-"""The pure part of the simulator: the PyBullet plant and the checks of torque commands.
+"""The pure part of the simulator: the PyBullet plant, the checks of torque commands, the
+obstacles' bodies, the parameter table, the lockstep protocol and the watchdog.
 
-No rclpy, no ROS message package, no matplotlib here (test/test_purity.py walks the folder);
-``sim_bridge.sim_node`` is the thin ROS node around it.
+May import: the standard library, numpy, Pinocchio, pybullet and puma_osc.core; no rclpy, no
+ROS message package, no matplotlib (test/test_purity.py walks the folder).
 """

@@ -1,6 +1,6 @@
-"""``python -m puma_osc.tools.switch_study``: the velocity-saturation switch, variant by variant.
+"""``python -m puma_osc.studies.switch``: the velocity-saturation switch, variant by variant.
 
-    python -m puma_osc.tools.switch_study [--out results/switch] [--realtime] [--reuse]
+    python -m puma_osc.studies.switch [--out results/switch] [--realtime] [--reuse]
 
 The paper's velocity scaling nu = min(1, V_max / (lambda |x~|)) (eq. 15) has a kink where
 lambda |x~| = V_max: nudot steps there (from lambda to 0 on a straight approach), and so does
@@ -12,7 +12,7 @@ with --realtime, the paper's filtered switch and the default in real time, and w
 OUT/switch.md (the comparison table), OUT/switch.json and OUT/switch.png (s_Z / phi_Z and
 uhat_Z around the switch).
 
-Columns (every value measured on the run; definitions in ``puma_osc.core.analysis`` and here):
+Columns (every value measured on the run; definitions in ``puma_osc.analysis.metrics`` and here):
 s/phi after reaching (``s_over_phi_after_reaching``: the layer's margin once the reaching
 transient is over), cruise / V_max, overshoot, peak |uhat| on the position axes, the largest step
 of u between two ticks on the position axes, the torque total variation per second and the
@@ -27,8 +27,8 @@ import sys
 import numpy as np
 import yaml
 
-from puma_osc.core import analysis
-from puma_osc.tools.robustness import (
+from puma_osc.analysis import metrics as analysis
+from puma_osc.experiment.runs import (
     analyse_bag,
     domain_id,
     experiment_window_s,
@@ -160,7 +160,7 @@ def main(argv=None) -> int:
               f'{_fmt(1e3 * m["overshoot_m"], ".3f")} mm', flush=True)
     fig = figure(curves, out / 'switch.png')
     lines = ['# The velocity-saturation switch', '',
-             'Written by `make demo-switch` (`python -m puma_osc.tools.switch_study`): the paper '
+             'Written by `make demo-switch` (`python -m puma_osc.studies.switch`): the paper '
              'experiment with sliding, one run per variant (servo overrides in switch.json). '
              f'Target: s/phi after reaching <= {MARGIN_TARGET:g}. Columns: puma_osc/tools/'
              'switch_study.py.', ''] + table(rows) + ['', f'![switch]({fig.name})', '']

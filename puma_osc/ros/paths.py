@@ -32,11 +32,11 @@ EXECUTABLES = {
     'parameter': 'puma_osc.nodes.parameter',
     'servo': 'puma_osc.nodes.servo',
     'goal': 'puma_osc.nodes.goal',
-    'record': 'puma_osc.tools.record',
-    'analyze': 'puma_osc.tools.analyze',
-    'model': 'puma_osc.tools.model_cli',
-    'bringup': 'puma_osc.tools.bringup',
-    'bounds': 'puma_osc.tools.bounds',
+    'record': 'puma_osc.nodes.record',
+    'analyze': 'puma_osc.analysis.analyze',
+    'model': 'puma_osc.experiment.model_cli',
+    'bringup': 'puma_osc.experiment.bringup',
+    'bounds': 'puma_osc.studies.robustness.bounds_cli',
 }
 """Executable name -> module whose ``main()`` it runs (setup.py's console_scripts; a test
 checks that the two agree)."""
@@ -51,19 +51,19 @@ class ExecutableNotFound(FileNotFoundError):
 def install_prefix(module_file: Path = _THIS) -> Optional[Path]:
     """The install prefix of this package's modules, or None when they are not installed.
 
-    ``<prefix>/lib/pythonX.Y/site-packages/puma_osc/paths.py`` -> ``<prefix>``
+    ``<prefix>/lib/pythonX.Y/site-packages/puma_osc/ros/paths.py`` -> ``<prefix>``
     (``dist-packages`` too); a source checkout gives None.
     """
     p = Path(module_file)
-    site = p.parents[1]
-    if site.name not in ('site-packages', 'dist-packages') or len(p.parents) < 5:
+    site = p.parents[2]
+    if site.name not in ('site-packages', 'dist-packages') or len(p.parents) < 6:
         return None
-    return p.parents[4]
+    return p.parents[5]
 
 
 def source_root(module_file: Path = _THIS) -> Optional[Path]:
     """The checkout this module is in (it holds setup.py and package.xml), else None."""
-    root = Path(module_file).parents[1]
+    root = Path(module_file).parents[2]
     if (root / 'setup.py').is_file() and (root / 'package.xml').is_file():
         return root
     return None

@@ -1,9 +1,9 @@
 """``capture``: count the frames on this network namespace's interfaces, and the DDS among them.
 
-    python -m puma_osc.tools.capture --out FILE.json [--skip lo] [--duration S]
+    python -m puma_osc.studies.two_hosts.capture --out FILE.json [--skip lo] [--duration S]
 
 Opens one raw AF_PACKET socket (root) that receives every frame of every interface of the
-namespace it runs in, both directions, and classifies each (``puma_osc.core.packets``: RTPS,
+namespace it runs in, both directions, and classifies each (``packets``: RTPS,
 from or to 198.51.100.0/24). Until SIGINT / SIGTERM (or ``--duration`` wall seconds) it
 counts; then it writes FILE.json: the interfaces seen, the counts, the first examples of RTPS
 or documentation-range frames, and the kernel's own counters for the socket (frames it saw and
@@ -26,7 +26,7 @@ import struct
 import sys
 import time
 
-from puma_osc.core.packets import Tally, classify
+from puma_osc.studies.two_hosts.packets import Tally, classify
 
 ETH_P_ALL = 0x0003
 SOL_PACKET = 263

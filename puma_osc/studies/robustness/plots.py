@@ -1,5 +1,5 @@
 """Figures of the robustness study (matplotlib, Agg backend): ``python -m
-puma_osc.tools.robustness`` draws them from the runs' metrics and servo records.
+puma_osc.studies.robustness.run`` draws them from the runs' metrics and servo records.
 
 Every function takes plain data (dicts of arrays, numbers) and writes one PNG (DPI below); times
 in s from the goal's first tick, SI units with mm for small lengths. Colours are fixed per

@@ -1,6 +1,6 @@
-"""``python -m puma_osc.tools.rate_study``: the paper move at servo rates from 50 Hz to 1 kHz.
+"""``python -m puma_osc.studies.rates``: the paper move at servo rates from 50 Hz to 1 kHz.
 
-    python -m puma_osc.tools.rate_study [--out results/rates] [--no-realtime] [--reuse]
+    python -m puma_osc.studies.rates [--out results/rates] [--no-realtime] [--reuse]
 
 The paper ran its servo at 100 Hz and the parameter level at 50 Hz. This runs the paper
 experiment in lockstep with the servo at each rate of ``RATES`` (the lockstep control period
@@ -25,14 +25,14 @@ import sys
 import numpy as np
 import yaml
 
-from puma_osc.core import analysis
-from puma_osc.ros import bag as rbag
-from puma_osc.tools.robustness import (
+from puma_osc.analysis import metrics as analysis
+from puma_osc.experiment.runs import (
     analyse_bag,
     domain_id,
     experiment_window_s,
     run_bringup,
 )
+from puma_osc.ros import bag as rbag
 
 RATES = (50.0, 100.0, 250.0, 500.0, 1000.0)
 """[Hz] the servo rates run in lockstep."""
@@ -196,7 +196,7 @@ def main(argv=None) -> int:
             real += run_case(rate, 'realtime', out, domain, ns.reuse)
     fig = figure(lock, out / 'rates.png')
     lines = ['# Servo rates from 50 Hz to 1 kHz', '',
-             'Written by `make demo-rates` (`python -m puma_osc.tools.rate_study`): the paper '
+             'Written by `make demo-rates` (`python -m puma_osc.studies.rates`): the paper '
              'experiment, one bringup per rate. Definitions: puma_osc/tools/rate_study.py and '
              'puma_osc/core/analysis.py.', '', '## Lockstep', ''] + lockstep_table(lock)
     if real:

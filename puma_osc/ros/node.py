@@ -22,7 +22,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from puma_osc.core.errors import ConfigError, PumaOscError
 from puma_osc.core.params import Param, closest_name, table_names
-from puma_osc.paths import with_dds_profile
+from puma_osc.ros.paths import with_dds_profile
 
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 """Parameters every rclpy node declares itself (also qos_overrides.*)."""

@@ -14,7 +14,7 @@ What is analysed: the run's metrics are those of the motion after the LAST goal 
 accepted, i.e. the ticks from the first /osc/state record whose ``goal_seq`` equals its final
 value to the end of the bag. Time t = 0 at that tick ("the goal's first tick"), from the message
 stamps (the stamp of the joint state each tick used). Definitions of every metric:
-``puma_osc.core.analysis``.
+``puma_osc.analysis.metrics``.
 
 Goals, from the bag: every goal on ``/osc/goal`` (one entry per stamp: a goal re-sent with the
 same stamp counts once) and every answer on ``/osc/goal_status``, matched by stamp. Each run's
@@ -84,7 +84,7 @@ from typing import List, Optional
 import numpy as np
 import yaml
 
-from puma_osc.core import analysis
+from puma_osc.analysis import metrics as analysis
 from puma_osc.core.errors import PumaOscError
 from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros import bag as rbag
@@ -401,7 +401,7 @@ def default_t_max(runs: List[dict]) -> float:
 
 def curves_for(series: analysis.ServoSeries, metrics: dict):
     """The plots.RunCurves of one run."""
-    from puma_osc import plots
+    from puma_osc.analysis import plots
     k0 = analysis.goal_segment(series.column('goal_seq'))
     t = analysis.relative_time(series.stamp_ns, series.stamp_ns[k0])
     return plots.RunCurves(label=metrics['label'], controller=metrics['controller'], t=t,
@@ -416,7 +416,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog='analyze', description=__doc__.split('\n')[0].split(': ', 1)[1].capitalize(),
         epilog='Formats of metrics.json, the CSV and run.json: python -m pydoc '
-               'puma_osc.tools.analyze', formatter_class=argparse.RawDescriptionHelpFormatter)
+               'puma_osc.analysis.analyze', formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('bags', nargs='+', metavar='BAG', help='rosbag2 directory or .mcap/.db3 file')
     p.add_argument('--out', default='.', metavar='DIR',
                    help='where metrics.json and the figures go (default: current directory)')
@@ -503,7 +503,7 @@ def analyze(opts) -> int:
             print(f'analyze: wrote {path} ({rows} ticks)')
 
     if not opts.no_figures:
-        from puma_osc import plots
+        from puma_osc.analysis import plots
         from puma_osc.core import robot
         if len({b.series.m for b in loaded}) > 1:
             raise AnalyzeError('planar and spatial runs cannot share the figures: analyse them '

@@ -17,7 +17,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 
-from puma_osc.core import analysis  # noqa: E402
+from puma_osc.analysis import metrics as analysis
 
 FIGSIZE = (7.0, 4.5)  # [in]
 DPI = 120

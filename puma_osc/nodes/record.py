@@ -69,10 +69,10 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from puma_osc.core.gaps import GapTracker
-from puma_osc.nodes.common import take_waiting
-from puma_osc.paths import with_dds_profile
 from puma_osc.ros import qos
 from puma_osc.ros.bag import jazzy_typestore, register_from_share
+from puma_osc.ros.node import take_waiting
+from puma_osc.ros.paths import with_dds_profile
 
 # Topics of the system (docs/design.md): type and the QoS its publisher offers.
 SYSTEM_TOPICS = {

@@ -1,7 +1,7 @@
 """Obstacle avoidance without ROS: the production servo rule on the PyBullet plant with
 obstacles, and the study of which placements stall.
 
-    python -m puma_osc.tools.obstacle_study [--out results/obstacle] [--quick]
+    python -m puma_osc.studies.obstacles.stall [--out results/obstacle] [--quick]
 
 ``simulate`` is one closed loop in this process, timed as the lockstep graph is: the PyBullet
 plant (``sim_bridge.core.plant``, 1 kHz, obstacles as static bodies of
@@ -30,13 +30,13 @@ import time
 import numpy as np
 
 from puma_osc.control import obstacles as avoidance
-from puma_osc.control.rule import Dynamics, RuleConfig, ServoRule
+from puma_osc.control.rule import RuleConfig, ServoRule
 from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
 from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.model import build_model
 from puma_osc.core.obstacle_set import ADD, SPHERE, MarkerData, ObstacleSet
-from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.core.opspace import Dynamics, OperationalSpaceModel
 from puma_osc.core.params import defaults
 from puma_osc.core.status import Status
 

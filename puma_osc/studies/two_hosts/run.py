@@ -1,13 +1,14 @@
 """``two_hosts``: the paper's experiment with ESPRIT and DAPROC on separate (emulated) hosts.
 
-    python -m puma_osc.tools.two_hosts [--out results/two-hosts] [--layouts single paper model]
+    python -m puma_osc.studies.two_hosts.run [--out results/two-hosts]
+        [--layouts single paper model]
         [--modes realtime lockstep] [--controllers sliding pd] [--cuts 0.5 5 | --no-cuts]
         [--discovery subnet|static] [--experiment paper] [--domain-id N]
 
-Root only (network namespaces). For each layout of ``puma_osc.core.netplan`` (``single``: all
+Root only (network namespaces). For each layout of ``netplan`` (``single``: all
 on one host, for comparison under the same settings; ``paper``: sim, parameter and servo on
 ``daproc``, goals, recorder and analysis on ``esprit``; ``model``: the parameter level alone on
-``model`` beside ``daproc``) it makes the hosts (``puma_osc.tools.netns``), runs ``bringup``
+``model`` beside ``daproc``) it makes the hosts (``netns``), runs ``bringup``
 on the host of the goals with ``--prefix NODE='ip netns exec HOST'`` for the nodes placed
 elsewhere, in each mode, and tears the hosts down. DDS discovery crosses the links only
 (``netplan.discovery_env``), UDPv4 only, with 4 MiB socket buffers (config/fastdds.xml).
@@ -19,7 +20,7 @@ ARP as on a plain LAN, once with them pinned (``--cut-neighbours``). bringup tak
 recorder's gaps as the account of what the bag misses (``--accept-recorded-gaps``).
 
 The machine's own interfaces (every interface of the initial namespace but lo) are captured the
-whole time (``puma_osc.tools.capture``): no DDS frame and no frame of 198.51.100.0/24 may show
+whole time (``capture``): no DDS frame and no frame of 198.51.100.0/24 may show
 up there. The same capture on the switch, for the first ``CONTROL_CAPTURE_S`` seconds of the
 first two-host run, shows that it does see the DDS traffic where it flows.
 
@@ -28,7 +29,7 @@ OUT/cut-<host>-<seconds>s-<arp|pinned>/, OUT/capture-*.json, and OUT/metrics.jso
 (every run with the keys of results/paper/metrics.json, plus its layout, mode, hosts, the
 dynamics age at the servo, the goal round trip, the DDS delivery times at the recorder, the
 completeness of its bag and, in real time, the sim's RTF, overruns and largest lag),
-``targets`` (the fidelity targets per layout and mode, ``puma_osc.core.fidelity``), ``cuts``
+``targets`` (the fidelity targets per layout and mode, ``puma_osc.analysis.fidelity``), ``cuts``
 and ``capture``. Exit 0
 when every run arrived with a complete bag and met its targets, every cut was survived and the
 capture is clean; 1 otherwise; 2 when namespaces cannot be made here.
@@ -47,9 +48,10 @@ import time
 
 import yaml
 
-from puma_osc.core import fidelity, link_metrics, netplan
-from puma_osc.core.netplan import NetPlan, placement
+from puma_osc.analysis import fidelity
 from puma_osc.core.status import Status
+from puma_osc.studies.two_hosts import link_metrics, netplan
+from puma_osc.studies.two_hosts.netplan import NetPlan, placement
 
 CUT_AT = 0.5  # [-] fraction of the move done when the link goes down
 CONTROL_CAPTURE_S = 8.0  # [s] wall, the capture on the switch (it sees the DDS traffic)
@@ -82,7 +84,7 @@ class Cutter:
             self.thread.start()
 
     def _cut(self):
-        from puma_osc.tools.netns import ip
+        from puma_osc.studies.two_hosts.netns import ip
         try:
             # the link goes down somewhere inside the ip command (a process start: tens of ms
             # on a busy machine): the cut lies between these two stamps
@@ -103,7 +105,7 @@ class Cutter:
 
 def inner(ns) -> int:
     """Run bringup on this host (the one of the goals) with the nodes placed on theirs."""
-    from puma_osc.tools import bringup
+    from puma_osc.experiment import bringup
     plan = NetPlan.for_layout(ns.layout, ns.prefix)
     where = placement(ns.layout)
     here = where['bringup']
@@ -134,7 +136,7 @@ participants' announcements and 4 MiB socket buffers, the writers' heartbeat (se
 
 
 def _env(discovery: str, hosts, domain_id: int) -> dict:
-    from puma_osc.paths import config_path
+    from puma_osc.ros.paths import config_path
     env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(domain_id),
                FASTRTPS_DEFAULT_PROFILES_FILE=str(config_path(FASTDDS_PROFILE)))
     for key, value in netplan.discovery_env(discovery, hosts).items():
@@ -146,7 +148,7 @@ def _env(discovery: str, hosts, domain_id: int) -> dict:
 
 
 def _start_capture(out: Path, prefix=(), duration=None) -> subprocess.Popen:
-    argv = [*prefix, sys.executable, '-m', 'puma_osc.tools.capture', '--out', str(out),
+    argv = [*prefix, sys.executable, '-m', 'puma_osc.studies.two_hosts.capture', '--out', str(out),
             '--skip', 'lo'] + ([] if duration is None else ['--duration', str(duration)])
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     line = p.stdout.readline()
@@ -171,7 +173,8 @@ def run_layout(plan: NetPlan, layout: str, mode: str, out: Path, controllers, en
                experiment: str, domain_id: int, cut=None, say=print) -> int:
     """One bringup of ``layout`` in ``mode`` on the hosts of ``plan`` (made already)."""
     here = placement(layout)['bringup']
-    argv = [*plan.exec_prefix(here), sys.executable, '-m', 'puma_osc.tools.two_hosts', 'inner',
+    argv = [*plan.exec_prefix(here), sys.executable, '-m',
+            'puma_osc.studies.two_hosts.run', 'inner',
             '--layout', layout, '--prefix', plan.prefix, '--mode', mode, '--out', str(out),
             '--experiment', experiment, '--domain-id', str(domain_id),
             '--controllers', *controllers]
@@ -339,7 +342,7 @@ def main(args=None) -> int:
 
 
 def outer(ns, say=print) -> int:
-    from puma_osc.tools import netns
+    from puma_osc.studies.two_hosts import netns
     why = netns.unavailable()
     if why:
         print(f'two_hosts: error: cannot make network namespaces here: {why}', file=sys.stderr)
@@ -409,7 +412,7 @@ def _cut_run(plan, layout, host, seconds, neighbours, run_dir, env, ns, domain, 
 
 def _cut_experiment(name: str, seconds: float, run_dir: Path) -> Path:
     """The experiment with its goal time-out and analysis window stretched by the cut."""
-    from puma_osc.tools.bringup import _load_yaml, resolve
+    from puma_osc.experiment.bringup import _load_yaml, resolve
     exp = _load_yaml(resolve('experiment', name))
     exp['goal_timeout_s'] = float(exp.get('goal_timeout_s', 8.0)) + seconds
     exp['analysis_window_s'] = float(exp.get('analysis_window_s', 3.0)) + seconds
@@ -421,7 +424,7 @@ def _cut_experiment(name: str, seconds: float, run_dir: Path) -> Path:
 
 def _udp_counters(namespace: str) -> dict:
     """The Udp counters of a namespace's /proc/net/snmp (datagrams, buffer errors)."""
-    from puma_osc.tools.netns import ip
+    from puma_osc.studies.two_hosts.netns import ip
     lines = [line.split() for line in ip(['ip', 'netns', 'exec', namespace, 'cat',
                                           '/proc/net/snmp']).stdout.splitlines()
              if line.startswith('Udp:')]
@@ -435,7 +438,7 @@ def _udp_counters(namespace: str) -> dict:
 def report(out: Path, runs, cuts, capture, controls, started_ns, say=print,
            udp=None) -> int:
     """OUT/metrics.json and the summary lines; the exit code."""
-    from puma_osc.core.analysis import json_ready
+    from puma_osc.analysis.metrics import json_ready
     targets = []
     for layout_mode in dict.fromkeys((r['layout'], r['mode']) for r in runs):
         by = {r['controller']: r for r in runs if (r['layout'], r['mode']) == layout_mode
@@ -488,7 +491,7 @@ def _f(value, scale=1.0, fmt='.2f') -> str:
 def markdown(doc: dict) -> str:
     """OUT/report.md: the tables of metrics.json (every figure from it)."""
     lines = ['# Two hosts: the paper experiment across emulated hosts', '',
-             'Made by `make demo-two-hosts` (`puma_osc.tools.two_hosts`); every figure is '
+             'Made by `make demo-two-hosts` (`puma_osc.studies.two_hosts.run`); every figure is '
              'from `metrics.json` beside this file.', '', '## Runs', '',
              '| layout, mode | controller | path deviation [mm] | cruise / V_max | layer '
              'entered [s] | settled [s] | saturation | dynamics age at the servo p50 / p99 / '

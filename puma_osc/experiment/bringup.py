@@ -5,7 +5,7 @@
             [--prefix NODE=COMMAND ...] [--accept-recorded-gaps]
 
 For each controller of the experiment it starts ``record``, ``parameter``, ``servo`` and
-``sim`` as separate processes (the executables of this package's layout, ``puma_osc.paths``)
+``sim`` as separate processes (the executables of this package's layout, ``puma_osc.ros.paths``)
 with the YAMLs of config/ (merged with the experiment's and the scenario's overrides, written
 to OUT/params/), sends the experiment's goals one after the other with a progress bar, keeps
 recording ``settle_s`` of sim time after arrival, stops every process with SIGINT, checks that
@@ -39,7 +39,7 @@ DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and ROS_DOMA
 keeps the environment's discovery settings. ``--prefix NODE=COMMAND`` puts COMMAND before a
 node's command line (NODE one of record, sim, parameter, servo), as ros2 launch's
 ``prefix``: e.g. ``ip netns exec daproc`` runs it on another (emulated) host
-(``puma_osc.tools.two_hosts``). ``--accept-recorded-gaps``: a bag short of what was published
+(``puma_osc.studies.two_hosts.run``). ``--accept-recorded-gaps``: a bag short of what was published
 is accepted (status ok, ``messages_complete`` false, the ``gaps`` in the run record) when the
 recorder's own gaps (``record``: sequence numbers it never got) account for every missing
 message; for runs that cut a link on purpose. A node that dies is reported with its last log
@@ -100,8 +100,8 @@ import time
 import yaml
 
 from puma_osc.core.parameter_level import REALTIME_READER_NODE
-from puma_osc.nodes.common import last_counts, matched_lines, parse_published_lines
-from puma_osc.paths import (
+from puma_osc.ros.node import last_counts, matched_lines, parse_published_lines
+from puma_osc.ros.paths import (
     DDS_PROFILE_VARIABLES,
     ExecutableNotFound,
     config_path,
@@ -383,8 +383,8 @@ class _Client:
         self.probe_messages = 0
         from visualization_msgs.msg import MarkerArray
 
-        from puma_osc.nodes.common import counted_publisher
         from puma_osc.ros import qos
+        from puma_osc.ros.node import counted_publisher
         self.obstacle_pub = counted_publisher(self.node, MarkerArray, '/osc/obstacles',
                                               qos.OBSTACLES)
         self.obstacle_count = None
@@ -766,7 +766,7 @@ def main(args=None, on_progress=None) -> int:
     """The command line (module docstring); ``on_progress`` as in ``run_one``."""
     ap = argparse.ArgumentParser(
         prog='bringup', description=__doc__.split('\n')[0],
-        epilog='Run records and exit codes: python -m pydoc puma_osc.tools.bringup')
+        epilog='Run records and exit codes: python -m pydoc puma_osc.experiment.bringup')
     ap.add_argument('--experiment', default='paper', help='name in config/experiments or a file')
     ap.add_argument('--scenario', help='name in config/scenarios or a file (optional)')
     ap.add_argument('--mode', choices=('realtime', 'lockstep'), default='realtime')
@@ -825,7 +825,7 @@ def main(args=None, on_progress=None) -> int:
     if ns.no_analyze:
         return EXIT_OK if arrived else EXIT_FAILED
     print('bringup: analysing the bags')
-    from puma_osc.tools import analyze
+    from puma_osc.analysis import analyze
     window = ['--window', str(float(exp['analysis_window_s']))] \
         if exp.get('analysis_window_s') else []
     code = analyze.main([*(r['bag'] for r in summary['runs']), '--out', str(out),

@@ -1,13 +1,14 @@
-"""Metrics of the robustness study, beyond ``puma_osc.core.analysis.run_metrics`` (pure).
+"""Metrics of the robustness study, beyond ``puma_osc.analysis.metrics.run_metrics`` (pure).
 
 ``robustness_metrics`` reads one run's /osc/state series (the goal segment, t = 0 at its first
 tick) and returns what the study's table, targets and findings need. Every threshold is a named
-constant here; the report (``puma_osc.tools.robustness_report``) prints nothing else.
+constant here; the report (``puma_osc.studies.robustness.report``) prints nothing else.
 """
 
 import numpy as np
 
-from puma_osc.core import analysis, robot
+from puma_osc.analysis import metrics as analysis
+from puma_osc.core import robot
 from puma_osc.core.status import Status
 
 CONTROLLERS = ('sliding', 'velocity_pd', 'pd', 'sliding_sgn')

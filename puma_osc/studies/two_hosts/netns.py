@@ -1,4 +1,4 @@
-"""Make the hosts of a ``puma_osc.core.netplan.NetPlan`` with iproute2, and take them down.
+"""Make the hosts of a ``netplan.NetPlan`` with iproute2, and take them down.
 
     with Hosts(NetPlan.for_layout('paper', f'osc{os.getpid()}')) as hosts:
         subprocess.run(hosts.plan.exec_prefix('daproc') + ['sim'])
@@ -19,7 +19,7 @@ import signal
 import subprocess
 import time
 
-from puma_osc.core.netplan import NAME_PREFIX, NetPlan, stale_namespaces
+from puma_osc.studies.two_hosts.netplan import NAME_PREFIX, NetPlan, stale_namespaces
 
 IP_TIMEOUT_S = 10.0  # [s] longest an ip command may take
 

@@ -1,6 +1,6 @@
 """``make demo-obstacle``: the obstacle experiments over ROS 2, their metrics and figures.
 
-    python -m puma_osc.tools.obstacle_demo [--out results/obstacle] [--analyse-only]
+    python -m puma_osc.studies.obstacles.demo [--out results/obstacle] [--analyse-only]
                                            [--no-study] [--only EXPERIMENT ...]
 
 Runs (``RUNS``), each through ``bringup`` (its own graph of processes, complete bags):
@@ -11,7 +11,7 @@ Runs (``RUNS``), each through ``bringup`` (its own graph of processes, complete 
 * obstacle_crossing: the sphere crossing the path at 0.1 m/s, moved over /osc/obstacles at 50 Hz;
 
 each with the sliding law and velocity PD in lockstep, and the sliding law in real time.
-Then, from the bags (``puma_osc.core.obstacle_metrics``: the clearance is the sim's
+Then, from the bags (``puma_osc.studies.obstacles.metrics``: the clearance is the sim's
 /sim/clearance, PyBullet's closest points), OUT/metrics.json (``{"runs": [...]}``, the keys of
 ``OBSTACLE_METRIC_KEYS``), OUT/table.md (the README's table), one figure per experiment
 (``obstacle_plots.experiment_figure``: OUT/<experiment>.png) and, unless --no-study, the
@@ -29,14 +29,15 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from puma_osc.analysis import metrics as analysis
 from puma_osc.control import obstacles as avoidance
 from puma_osc.control.servo_config import SERVO_PARAMETERS
-from puma_osc.core import analysis, robot
+from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.core.obstacle_metrics import obstacle_metrics
 from puma_osc.core.obstacle_set import ObstacleSet
 from puma_osc.core.params import defaults
-from puma_osc.paths import config_path, executable
+from puma_osc.ros.paths import config_path, executable
+from puma_osc.studies.obstacles.metrics import obstacle_metrics
 
 EXPERIMENTS = ('obstacle_offset', 'obstacle_forearm', 'obstacle_spatial', 'obstacle_crossing')
 RUNS = tuple((e, mode, ctrl) for e in EXPERIMENTS
@@ -77,10 +78,10 @@ def run_experiments(out: Path, runs, say=print) -> list:
 
 
 def _load(bag_path: str) -> dict:
+    from puma_osc.analysis.analyze import sim_stats_from_messages
     from puma_osc.ros import bag as rbag
     from puma_osc.ros.markers import markers_from_msg
     from puma_osc.ros.osc_msgs import decode_clearance, decode_state
-    from puma_osc.tools.analyze import sim_stats_from_messages
     counts = rbag.topic_counts(bag_path)
     topics = rbag.read_topics(bag_path, [t for t in TOPICS if counts.get(t)])
     series = analysis.series_from_records([decode_state(m.msg) for m in topics['/osc/state']])
@@ -119,7 +120,7 @@ def _capsules_at(q) -> list:
 
 def analyse_run(record: dict, experiment: str, exp: dict, servo_values: dict):
     """(metrics, ObstacleRun, drawn obstacles) of one bringup run record."""
-    from puma_osc.obstacle_plots import DrawnObstacle, ObstacleRun
+    from puma_osc.studies.obstacles.plots import DrawnObstacle, ObstacleRun
     loaded = _load(record['bag'])
     series = loaded['series']
     until = record.get('recorded_until_ns')
@@ -226,7 +227,7 @@ def table(rows: list) -> str:
 
 
 def analyse(out: Path, runs, say=print) -> list:
-    from puma_osc.obstacle_plots import experiment_figure
+    from puma_osc.studies.obstacles.plots import experiment_figure
     values = defaults(SERVO_PARAMETERS)
     rows = []
     by_experiment = {}
@@ -273,8 +274,8 @@ def analyse(out: Path, runs, say=print) -> list:
 
 
 def study(out: Path, quick: bool, say=print, run: bool = True):
-    from puma_osc.obstacle_plots import stall_map_figure
-    from puma_osc.tools import obstacle_study
+    from puma_osc.studies.obstacles import stall as obstacle_study
+    from puma_osc.studies.obstacles.plots import stall_map_figure
     result = obstacle_study.run_study(out, quick, say) if run else \
         json.loads((out / 'stall_map.json').read_text())
     middle = result['line_middle_m']

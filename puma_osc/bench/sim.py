@@ -1,4 +1,4 @@
-"""Benchmark of the simulator: ``python -m sim_bridge.bench [--seconds S]``.
+"""Benchmark of the simulator: ``python -m puma_osc.bench.sim [--seconds S]``.
 
 1. physics steps per second of the plant alone (free arm, planar brakes, all brakes);
 2. realtime mode with 1 kHz physics and publishing: the ``sim`` node in its own process, a
@@ -24,8 +24,8 @@ import pinocchio as pin
 
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.paths import executable
-from puma_osc.tools.bringup import Process
+from puma_osc.experiment.bringup import Process
+from puma_osc.ros.paths import executable
 from sim_bridge.core.plant import Plant, PlantOptions
 
 

@@ -26,7 +26,7 @@ from typing import Optional
 
 import numpy as np
 
-from puma_osc.core import analysis
+from puma_osc.analysis import metrics as analysis
 from puma_osc.core.robot import TAU_MAX
 
 OBSTACLE_METRIC_KEYS = (

@@ -1,6 +1,6 @@
-"""``python -m puma_osc.tools.robustness``: the robustness study of issue 6, end to end.
+"""``python -m puma_osc.studies.robustness.run``: the robustness study of issue 6, end to end.
 
-    python -m puma_osc.tools.robustness [--out results/robustness] [--scenarios NAME ...]
+    python -m puma_osc.studies.robustness.run [--out results/robustness] [--scenarios NAME ...]
         [--controllers C ...] [--domain-id N] [--reuse] [--no-defaults] [--safety F]
 
 For every scenario of config/scenarios (``SCENARIOS``: the exact model, unknown payloads of
@@ -8,7 +8,7 @@ For every scenario of config/scenarios (``SCENARIOS``: the exact model, unknown 
 dynamics at 10, 25, 50 (= the exact-model run) and 100 Hz, and all errors at once):
 
 1. computes the bounds of eqs. (24)-(26) and the sliding gains they ask for
-   (``puma_osc.tools.bounds.evaluate``) and writes the scenario, with those gains as the
+   (``bounds_cli.evaluate``) and writes the scenario, with those gains as the
    ``servo_by_controller`` overrides of sliding and sliding_sgn, to OUT/bags/NAME/scenario.yaml
    (the scenario file's own generated block must hold the same gains: a stale one is reported);
 2. runs ``bringup --experiment paper --mode lockstep --controllers sliding velocity_pd pd
@@ -17,13 +17,13 @@ dynamics at 10, 25, 50 (= the exact-model run) and 100 Hz, and all errors at onc
 3. runs sliding once more with the servo's default gains (``DEFAULTS_VARIANT``, label
    sliding_defaults: Table 1 with alpha_1 = 0.2 /in; skipped with --no-defaults): the same law
    inside the bounds where those values exceed the model error, outside them where they do not;
-4. analyses each bag (``puma_osc.core.analysis.run_metrics``) and adds the robustness metrics of
+4. analyses each bag (``puma_osc.analysis.metrics.run_metrics``) and adds the robustness metrics of
    ``robustness_metrics``.
 
-Then it writes (``puma_osc.tools.robustness_report``) OUT/robustness.md (the table: a row per
+Then it writes (``puma_osc.studies.robustness.report``) OUT/robustness.md (the table: a row per
 scenario and controller, and the issue's targets checked one by one), OUT/robustness.json
 (every metric, the bounds and gains of each scenario) and the figures
-(``puma_osc.robustness_plots``). ``--reuse`` skips the runs whose bags exist already (to
+(``puma_osc.studies.robustness.plots``). ``--reuse`` skips the runs whose bags exist already (to
 redraw). DDS stays on loopback; --domain-id (default: random in 1..100) is passed to every
 bringup. Lockstep: each run starts at t = 0 on its goal, so its numbers are a deterministic
 function of the inputs (per machine); the wall time is not deterministic. bringup reports each
@@ -34,18 +34,24 @@ bag that misses messages) or left no bag is run once more.
 
 import argparse
 import json
-import os
 from pathlib import Path
-import random
-import subprocess
 import sys
 import time
 
 import yaml
 
-from puma_osc.core import analysis
-from puma_osc.core import bounds as B
-from puma_osc.core.robustness import (
+from puma_osc.analysis import metrics as analysis
+from puma_osc.control import bounds as B
+from puma_osc.experiment.runs import (
+    EXPERIMENT,
+    analyse_bag,
+    domain_id,
+    run_bringup,
+)
+from puma_osc.ros.paths import config_path
+from puma_osc.studies.robustness import bounds_cli as bounds_tool
+from puma_osc.studies.robustness import report
+from puma_osc.studies.robustness.metrics import (
     CONTROLLERS,
     DEFAULTS_VARIANT,
     SURFACE_PANELS,
@@ -53,53 +59,11 @@ from puma_osc.core.robustness import (
     nominal_start,
     robustness_metrics,
 )
-from puma_osc.paths import config_path, executable
-from puma_osc.tools import bounds as bounds_tool
-from puma_osc.tools import robustness_report as report
 
 SCENARIOS = ('nominal', 'payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_2.5kg',
              'mass_low', 'mass_high', 'no_rotor_inertia', 'friction', 'rate_10hz',
              'rate_25hz', 'rate_100hz', 'all_errors')
-EXPERIMENT = 'paper'
 LAMBDA = 35.0  # [1/s] the servo's lambda (config/servo.yaml); read from the params when there
-
-
-def experiment_window_s(experiment: str = EXPERIMENT):
-    """The experiment's analysis_window_s [s] (config/experiments/<experiment>.yaml), or None."""
-    doc = yaml.safe_load(config_path('experiments', f'{experiment}.yaml').read_text()) or {}
-    window = doc.get('analysis_window_s')
-    return None if window is None else float(window)
-
-
-def domain_id(requested=None) -> int:
-    """The ROS_DOMAIN_ID of a study's runs: the one asked for, else a random one in 1..100."""
-    return int(requested) if requested is not None else random.SystemRandom().randrange(1, 101)
-
-
-def analyse_bag(bag: Path, controller: str, vmax: float, mode: str = 'lockstep',
-                window_s: float = None, until_ns: int = None):
-    """(metrics, series) of one bag: ``analysis.run_metrics`` as ``analyze`` computes it, over
-    the goal's first ``window_s`` seconds when given (as bringup's ``analyze --window``: a
-    real-time run's servo goes on with hold records after the sim stopped), and up to the stamp
-    ``until_ns`` when given (the run record's ``recorded_until_ns``: what every lockstep run of
-    the same inputs records, whatever its stop's timing)."""
-    from puma_osc.tools.analyze import LoadedBag
-    loaded = LoadedBag(bag)
-    if window_s is not None:
-        loaded.series = analysis.window(loaded.series, window_s)
-    if until_ns is not None:
-        loaded.series = analysis.up_to(loaded.series, until_ns)
-    end = int(loaded.series.stamp_ns[-1])
-    dynamics = loaded.dynamics_stamps_ns[loaded.dynamics_stamps_ns <= end]
-    metrics = analysis.run_metrics(
-        loaded.series, controller=controller, mode=mode, vmax_mps=vmax,
-        dynamics_stamps_ns=dynamics, latencies_ms=loaded.latencies_ms,
-        latency_clock=loaded.log_clock, label=controller, bag=str(bag),
-        sim_stats=loaded.sim_stats)
-    if mode == 'lockstep' or loaded.log_clock == 'sim':
-        # as analyze: the sim clock stands still while the graph computes, no latency to measure
-        metrics['latency_p50_ms'] = metrics['latency_p99_ms'] = None
-    return metrics, loaded.series
 
 
 # -- running --------------------------------------------------------------------------------
@@ -110,35 +74,6 @@ def scenario_document(name: str, gains: dict) -> dict:
     doc = dict(doc)
     doc['servo_by_controller'] = {c: dict(gains) for c in bounds_tool.SLIDING_CONTROLLERS}
     return doc
-
-
-def run_bringup(scenario_file: Path, out: Path, controllers, domain_id: int, log: Path,
-                say=print, mode: str = 'lockstep', experiment: str = EXPERIMENT) -> tuple:
-    """Run bringup (a subprocess, its output in ``log``) and read what it reports in its run
-    records (OUT/runs.json, schema in puma_osc.tools.bringup).
-
-    Returns (exit code, the controllers whose run is not ``status: ok`` or has no record)."""
-    argv = [*executable('bringup'), '--experiment', experiment,
-            '--scenario', str(scenario_file), '--mode', mode, '--controllers',
-            *controllers, '--out', str(out), '--domain-id', str(domain_id), '--no-analyze']
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
-    env.pop('ROS_STATIC_PEERS', None)
-    summary = out / 'runs.json'
-    summary.unlink(missing_ok=True)
-    with open(log, 'w') as f:
-        code = subprocess.run(argv, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
-    records = {}
-    if summary.exists():
-        records = {r['controller']: r for r in json.loads(summary.read_text()).get('runs', [])}
-    failed = [c for c in controllers if (records.get(c) or {}).get('status') != 'ok']
-    for c in controllers:
-        r = records.get(c)
-        if r is None:
-            say(f'      {c}: no run record (bringup exit code {code}; see {log})')
-        else:
-            say(f'      {c}: {r["status"]}, arrived {r.get("arrived")}, messages complete '
-                f'{r.get("messages_complete")}' + (f', {r["error"]}' if r.get('error') else ''))
-    return code, failed
 
 
 def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
@@ -155,7 +90,7 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
     sdir.mkdir(parents=True, exist_ok=True)
     scen_file = sdir / 'scenario.yaml'
     with open(scen_file, 'w') as f:
-        f.write(f'# written by puma_osc.tools.robustness for scenario {name}: the scenario file '
+        f.write(f'# written by the robustness study for scenario {name}: the scenario file '
                 'with the gains of the bounds tool\n')
         yaml.safe_dump(scenario_document(name, info['gains']), f, sort_keys=False)
     servo = bounds_tool.node_params('servo', [doc.get('servo')])
@@ -180,7 +115,7 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
         tdir.mkdir(parents=True, exist_ok=True)
         defaults_file = tdir / 'scenario.yaml'
         with open(defaults_file, 'w') as f:
-            f.write(f'# written by puma_osc.tools.robustness for scenario {name}: the scenario '
+            f.write(f'# written by the robustness study for scenario {name}: the scenario '
                     "with the servo's default gains\n")
             yaml.safe_dump({k: v for k, v in doc.items() if k != 'servo_by_controller'}, f,
                            sort_keys=False)
@@ -271,7 +206,7 @@ def main(argv=None) -> int:
     wall = time.monotonic() - t_start
     targets = report.check_targets(ok)
     figs = report.draw(out, ok, kept)
-    doc = {'generated_by': 'python -m puma_osc.tools.robustness', 'experiment': EXPERIMENT,
+    doc = {'generated_by': 'python -m puma_osc.studies.robustness.run', 'experiment': EXPERIMENT,
            'mode': 'lockstep', 'wall_time_s': wall, 'controllers': ns.controllers,
            'tv_window_s': TV_WINDOW_S, 'targets': targets,
            'scenarios': [{k: v for k, v in r.items()} for r in results]}

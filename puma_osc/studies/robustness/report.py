@@ -1,8 +1,8 @@
 """The report of the robustness study: the table, the targets, the findings, the figures.
 
 Every number it prints comes from the results it reports (``run_scenario`` of
-``puma_osc.tools.robustness``: the bounds, the gains and each run's metrics) or from a named
-constant of the package (``puma_osc.core.robustness``, the servo's parameter table, the robot's
+``puma_osc.studies.robustness.run``: the bounds, the gains and each run's metrics) or from a named
+constant of the package (``metrics``, the servo's parameter table, the robot's
 limits). The findings are prose templates whose statements are chosen by the data.
 """
 
@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_osc.core import analysis, robot
-from puma_osc.core.robustness import (
+from puma_osc.analysis import metrics as analysis
+from puma_osc.core import robot
+from puma_osc.core.status import Status
+from puma_osc.studies.robustness.metrics import (
     CONTROLLERS,
     DEFAULTS_VARIANT,
     SURFACE_PANELS,
@@ -25,7 +27,6 @@ from puma_osc.core.robustness import (
     TV_WINDOW_S,
     VACUOUS_BOUND_M,
 )
-from puma_osc.core.status import Status
 
 CLOSE_FRACTION = 0.1
 """Two path deviations within this fraction of each other count as equal."""
@@ -435,7 +436,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
     runs_wall = sum(r.get('runs_wall_s') or 0.0 for r in results)
     L = d['v_max'] / d['omega_max']
     lines = ['# Robustness of the sliding controller: the matrix of issue 6', '',
-             'Written by `make robustness` (`python -m puma_osc.tools.robustness`) on '
+             'Written by `make robustness` (`python -m puma_osc.studies.robustness.run`) on '
              f'{datetime.date.today().isoformat()}: the paper experiment (straight down at '
              f'V_max = {G.V_MAX:g} m/s, planar, joints '
              f'{", ".join(str(j + 1) for j in robot.PLANAR_ACTIVE)}), lockstep, every scenario of '
@@ -471,7 +472,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
               'rad/s^2] and ||(Lambda^-1 Pi~ T)_i|| [1/m, rad/m^2] (T: the products of eq. 6 in '
               'length units); friction d = worst-case |(Lambda^-1 '
               'J^-T tau_f)_i| at V_max (a disturbance, not part of eps). alpha_0 set = model + '
-              "friction + the discrete-time switch's share (puma_osc.core.bounds).", ''] \
+              "friction + the discrete-time switch's share (puma_osc.control.bounds).", ''] \
         + bounds_rows(results)
     lines += ['', '## Figures', '']
     for p in figures:
@@ -483,7 +484,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
 
 def draw(out: Path, results, kept) -> list:
     """The figures of the study (module docstring); kept: scenario -> controller -> series."""
-    from puma_osc import robustness_plots as P
+    from puma_osc.studies.robustness import plots as P
     figs = []
     ctrls = [c for c in (*CONTROLLERS, DEFAULTS_VARIANT) if any(c in r['runs'] for r in results)]
     by_name = {r['name']: r for r in results}

@@ -26,7 +26,7 @@ and names the hosts' addresses as unicast peers (LOCALHOST with ROS_STATIC_PEERS
 UDPv4 only (FASTDDS_BUILTIN_TRANSPORTS=UDPv4): Fast DDS's shared-memory transport goes through
 /dev/shm, which network namespaces do not separate, so nothing but the links may carry a sample.
 
-The functions below return ``ip`` command lines (iproute2) as argv lists; ``puma_osc.tools.netns``
+The functions below return ``ip`` command lines (iproute2) as argv lists; ``netns``
 runs them.
 """
 
