@@ -110,8 +110,10 @@ def _newton(osm: OperationalSpaceModel, x_target: np.ndarray, q_seed: np.ndarray
         if step > max_step:
             dq *= max_step / step
         q[a] += dq
+    pos, rot = err[osm.position_axes], err[osm.orientation_axes]
     raise InvalidInputError(f'goal: no inverse-kinematics solution near the current '
-                            f'configuration (residual {np.linalg.norm(err):.3g})')
+                            f'configuration (residual {np.linalg.norm(pos) * 1e3:.3g} mm, '
+                            f'{math.degrees(np.linalg.norm(rot)):.3g} deg)')
 
 
 def solve_ik(osm: OperationalSpaceModel, x_target: np.ndarray, q_seed: np.ndarray,

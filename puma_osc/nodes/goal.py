@@ -5,8 +5,10 @@
 
 Positions [m] of the tool frame in base_link; --pitch A [rad] is the planar tool angle (a
 rotation about the base y axis); --rpy R P Y [rad] a full orientation (R = Rz(Y) Ry(P) Rx(R));
-with neither the tool keeps its current orientation. By default it waits for arrival (position
-error <= --tolerance), printing progress and the final error.
+with neither the tool keeps its current orientation. By default it waits for arrival: the
+position error within --tolerance, the orientation error within ORIENTATION_TOLERANCE, and the
+tool settled there (speed at most --settle-speed); it prints progress (or what the servo holds
+for) and the settled error (``puma_osc.core.arrival``).
 
 A sequence file lists waypoints sent one after the other (each waits for arrival):
 
@@ -20,7 +22,11 @@ A tolerance or timeout must be a finite number > 0 (0 is refused, not replaced b
 A waypoint that the servo rejects, or that does not arrive in time, ends the sequence: the
 waypoints after it are not sent, and the arm holds the last goal it accepted.
 
-Delivery: before its first publication the tool waits (up to --match-timeout) until its
+Discovery: --match-timeout bounds the whole wait for the servo (a subscription of /osc/goal,
+and its /osc/state when the goal keeps the current orientation) and for every subscription of
+/osc/goal to match; past it the tool says no servo was found (exit 3).
+
+Delivery: before its first publication the tool waits (within --match-timeout) until its
 publisher has matched every subscription of /osc/goal that the graph shows (the servo, and a
 recorder such as ``record`` if one runs) and the graph has shown no new one for
 GRAPH_SETTLE_S (discovery of the other processes' endpoints comes in over a few
@@ -33,8 +39,9 @@ match can complete before the reader's, and a volatile reader drops what came be
 the writer (seen here about once in four runs on a loaded machine).
 
 Exit codes: 0 arrived (or accepted, with --no-wait), 1 timed out, 2 usage error or bad input
-(the command line or the sequence file), 3 no servo found (or no answer from it), 4 rejected by
-the servo (the reason is printed).
+(the command line or the sequence file), 3 no servo found, no answer from it, or the servo lost
+during the move (silent for --silence-timeout, or holding for longer than --hold-timeout of its
+own time; its reason is printed), 4 rejected by the servo (the reason is printed).
 """
 
 import argparse
@@ -54,7 +61,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, String
 import yaml
 
-from puma_osc.core import goals
+from puma_osc.core import arrival, goals
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
@@ -73,6 +80,8 @@ LATE_SUBSCRIBER_PERIOD_S = 0.05  # [s] how often a goal client looks for late su
 REPEATS = 3  # the last goal is published this many more times after it was first sent
 REPEAT_PERIOD_S = 0.3  # [s] between those repetitions
 ACK_TIMEOUT_S = 5.0  # [s] longest wait at exit for them to acknowledge the goals
+ANSWER_TIMEOUT_S = 5.0  # [s] longest wait for the servo's answer to a goal
+PROGRESS_PERIOD_S = 0.25  # [s] between progress lines
 STATE_KEPT = 2000  # /osc/state records the reader keeps between looks (2 s at 1 kHz)
 
 
@@ -96,14 +105,20 @@ def rpy_to_quaternion(r: float, p: float, y: float) -> tuple:
             cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
-def _finite(name, values, n):
+def _finite(name, values, n, unit):
+    what = f'a finite number [{unit}]' if n == 1 else f'{n} finite numbers [{unit}]'
     try:
         v = [float(x) for x in values]
     except (TypeError, ValueError):
-        raise InvalidInputError(f'{name}: expected {n} numbers, got {values!r}') from None
+        raise InvalidInputError(f'{name}: expected {what}, got {_shown(values, n)}') from None
     if len(v) != n or not all(math.isfinite(x) for x in v):
-        raise InvalidInputError(f'{name}: expected {n} finite numbers, got {values!r}')
+        raise InvalidInputError(f'{name}: expected {what}, got {_shown(values, n)}')
     return tuple(v)
+
+
+def _shown(values, n):
+    return repr(values[0]) if n == 1 and isinstance(values, list) and len(values) == 1 \
+        else repr(values)
 
 
 def positive(name: str, value, unit: str):
@@ -133,10 +148,10 @@ def parse_waypoint(entry: dict) -> Waypoint:
                                 'pitch or rpy, tolerance, timeout)')
     if 'pitch' in entry and 'rpy' in entry:
         raise InvalidInputError('waypoint: give pitch or rpy, not both')
-    return Waypoint(xyz=_finite('xyz', entry['xyz'], 3),
+    return Waypoint(xyz=_finite('xyz', entry['xyz'], 3, 'm'),
                     pitch=None if 'pitch' not in entry else _finite('pitch', [entry['pitch']],
-                                                                    1)[0],
-                    rpy=None if 'rpy' not in entry else _finite('rpy', entry['rpy'], 3),
+                                                                    1, 'rad')[0],
+                    rpy=None if 'rpy' not in entry else _finite('rpy', entry['rpy'], 3, 'rad'),
                     tolerance=positive('waypoint tolerance', entry.get('tolerance'), 'm'),
                     timeout=positive('waypoint timeout', entry.get('timeout'), 's'))
 
@@ -329,51 +344,78 @@ class GoalClient(Node):
     def errors(self, s=None):
         """(position error [m], orientation error [rad], speed [m/s]) of a record (default:
         the newest state)."""
-        s = self.state if s is None else s
-        m = s['x'].size
-        pos = slice(0, 2) if m == 3 else slice(0, 3)
-        rot = slice(2, 3) if m == 3 else slice(3, 6)
-        return (float(np.linalg.norm(s['x_tilde'][pos])), float(np.linalg.norm(
-            s['x_tilde'][rot])), float(np.linalg.norm(s['xdot'][pos])))
+        return arrival.record_errors(self.state if s is None else s)[:3]
 
 
-def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool, timeout: float,
-                  tolerance: float, out=print) -> int:
+@dataclass(frozen=True)
+class WaitLimits:
+    """How long ``send_and_wait`` waits [s], and what counts as settled [m/s]."""
+
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    tolerance_m: float = DEFAULT_TOLERANCE_M
+    settle_speed_mps: float = arrival.SETTLE_SPEED_MPS
+    hold_limit_s: float = arrival.HOLD_LIMIT_S
+    silence_limit_s: float = arrival.SILENCE_LIMIT_S
+
+
+def _reason(text: str) -> str:
+    """The servo's reason without the 'goal: ' its messages start with."""
+    return text.removeprefix('goal: ')
+
+
+def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool,
+                  limits: WaitLimits = WaitLimits(), out=print) -> int:
     """Send one goal; wait for acceptance and, if ``wait``, arrival. Returns an exit code."""
-    status = client.send(executor, client.make_goal(wp), timeout=5.0)
+    status = client.send(executor, client.make_goal(wp), timeout=ANSWER_TIMEOUT_S)
     if status is None:
-        out('goal: no answer from the servo on /osc/goal_status within 5 s')
+        out(f'goal: no answer from the servo on /osc/goal_status within {ANSWER_TIMEOUT_S:g} s')
         return EXIT_NO_SERVO
     if not status['accepted']:
-        out(f'goal rejected: {status["reason"]}')
+        out(f'goal rejected: {_reason(status["reason"])}')
         return EXIT_REJECTED
     seq = status['goal_seq']
     out(f'goal {seq} accepted: x = {np.round(status["goal"], 4).tolist()}')
     if not wait:
         return EXIT_ARRIVED
-    deadline = time.monotonic() + timeout
+    watch = arrival.MoveWatch(seq, limits.tolerance_m, time.monotonic(),
+                              orientation_tolerance_rad=ORIENTATION_TOLERANCE,
+                              settle_speed_mps=limits.settle_speed_mps,
+                              hold_limit_s=limits.hold_limit_s,
+                              silence_limit_s=limits.silence_limit_s)
+    deadline = time.monotonic() + limits.timeout_s
     last_print = 0.0
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.02)
-        last = None
+        event = None
         for s in client.new_states():  # every tick since the last look
-            if int(s['goal_seq'][0]) != seq:
-                continue
-            pos_err, rot_err, speed = last = client.errors(s)
-            if pos_err <= tolerance and rot_err <= ORIENTATION_TOLERANCE:
-                out(f'arrived: position error {pos_err * 1e3:.3f} mm, orientation error '
-                    f'{math.degrees(rot_err):.3f} deg')
-                return EXIT_ARRIVED
-        if last is None:
+            event = watch.record(s, time.monotonic()) or event
+            if event is not None and event.kind in ('arrived', 'lost'):
+                break
+        event = event or watch.silent(time.monotonic())
+        if event is None:
             continue
-        pos_err, rot_err, speed = last
-        if time.monotonic() - last_print > 0.25:
+        if event.kind == 'arrived':
+            out(f'arrived: position error {event.position_error_m * 1e3:.3g} mm, orientation '
+                f'error {math.degrees(event.orientation_error_rad):.3g} deg (settled: speed '
+                f'{event.speed_mps * 1e3:.2g} mm/s)')
+            return EXIT_ARRIVED
+        if event.kind == 'lost':
+            out(f'goal: servo lost during the move: {event.reason}')
+            return EXIT_NO_SERVO
+        if time.monotonic() - last_print > PROGRESS_PERIOD_S:
             last_print = time.monotonic()
-            out(f'  distance {pos_err:.4f} m, speed {speed:.3f} m/s')
-    if client.state is not None:
-        pos_err, rot_err, _ = client.errors()
-        out(f'timed out after {timeout:g} s: position error {pos_err * 1e3:.3f} mm, '
-            f'orientation error {math.degrees(rot_err):.3f} deg')
+            out(f'  holding: {event.reason}' if event.kind == 'holding' else
+                f'  distance {event.position_error_m:.4f} m, speed {event.speed_mps:.3f} m/s')
+    last = watch.last
+    if last is not None and last.kind == 'progress':
+        out(f'timed out after {limits.timeout_s:g} s: position error '
+            f'{last.position_error_m * 1e3:.3g} mm, orientation error '
+            f'{math.degrees(last.orientation_error_rad):.3g} deg, speed '
+            f'{last.speed_mps:.3f} m/s')
+    elif last is not None:
+        out(f'timed out after {limits.timeout_s:g} s: holding ({last.reason})')
+    else:
+        out(f'timed out after {limits.timeout_s:g} s: no /osc/state of goal {seq}')
     return EXIT_TIMEOUT
 
 
@@ -381,7 +423,9 @@ def _parser():
     p = argparse.ArgumentParser(
         prog='goal', description=__doc__.split('\n')[0],
         epilog='Exit codes: 0 arrived (or accepted, with --no-wait), 1 timed out, 2 usage error '
-               'or bad input, 3 no servo found, 4 rejected by the servo. A rejected or timed-out '
+               'or bad input, 3 no servo found or the servo lost during the move (silent, or '
+               'holding too long: the reason is printed), 4 rejected by the servo (the reason is '
+               'printed). A rejected or timed-out '
                'waypoint ends a --sequence (the rest is not sent; the arm holds the last goal it '
                'accepted). Sequence files: python -m pydoc puma_osc.nodes.goal')
     g = p.add_mutually_exclusive_group(required=True)
@@ -395,9 +439,19 @@ def _parser():
                    help=f'[s] per goal, > 0 (default {DEFAULT_TIMEOUT_S:g})')
     p.add_argument('--tolerance', type=float, default=DEFAULT_TOLERANCE_M,
                    help=f'arrival: position error [m], > 0 (default {DEFAULT_TOLERANCE_M:g})')
+    p.add_argument('--settle-speed', type=float, default=arrival.SETTLE_SPEED_MPS,
+                   help='arrival: the tool speed [m/s] below which it counts as settled, > 0 '
+                        f'(default {arrival.SETTLE_SPEED_MPS:g})')
     p.add_argument('--match-timeout', type=float, default=MATCH_TIMEOUT_S,
-                   help='[s] longest wait for every subscription of /osc/goal the graph shows '
-                        f'to match before the first goal (default {MATCH_TIMEOUT_S:g})')
+                   help='[s] longest wait for the servo to be found and for every subscription '
+                        f'of /osc/goal to match before the first goal (default '
+                        f'{MATCH_TIMEOUT_S:g}); past it: exit 3')
+    p.add_argument('--hold-timeout', type=float, default=arrival.HOLD_LIMIT_S,
+                   help='[s] of the time of the servo it may hold during a move before the tool '
+                        f'gives up with exit 3 (default {arrival.HOLD_LIMIT_S:g})')
+    p.add_argument('--silence-timeout', type=float, default=arrival.SILENCE_LIMIT_S,
+                   help='[s] without /osc/state during a move before the servo counts as lost '
+                        f'(exit 3; default {arrival.SILENCE_LIMIT_S:g})')
     return p
 
 
@@ -406,7 +460,11 @@ def main(args=None) -> int:
     try:
         tolerance = positive('--tolerance', ns.tolerance, 'm')
         timeout = positive('--timeout', ns.timeout, 's')
-        positive('--match-timeout', ns.match_timeout, 's')
+        for flag, value, unit in (('--match-timeout', ns.match_timeout, 's'),
+                                  ('--settle-speed', ns.settle_speed, 'm/s'),
+                                  ('--hold-timeout', ns.hold_timeout, 's'),
+                                  ('--silence-timeout', ns.silence_timeout, 's')):
+            positive(flag, value, unit)
         if ns.sequence:
             seq = load_sequence(ns.sequence)
             waypoints = seq['waypoints']
@@ -433,17 +491,19 @@ def main(args=None) -> int:
         # The servo's /osc/state is needed first only to keep the current orientation: a
         # lockstep servo publishes nothing until a goal has started its loop.
         needs_state = waypoints[0].pitch is None and waypoints[0].rpy is None
+        found_by = time.monotonic() + ns.match_timeout
         if not client.spin_until(executor, lambda: client.pub.get_subscription_count() > 0
-                                 and (client.state is not None or not needs_state), 10.0):
+                                 and (client.state is not None or not needs_state),
+                                 ns.match_timeout):
             if client.pub.get_subscription_count() > 0:
                 print('goal: no /osc/state from the servo to keep the current orientation: '
                       'give --pitch or --rpy (a lockstep servo publishes its state only once '
                       'a goal has started the loop)', file=sys.stderr)
                 return EXIT_BAD_INPUT
-            print('goal: no servo found (nobody subscribes /osc/goal or publishes /osc/state)',
-                  file=sys.stderr)
+            print(f'goal: no servo found within --match-timeout {ns.match_timeout:g} s (nobody '
+                  'subscribes /osc/goal or publishes /osc/state)', file=sys.stderr)
             return EXIT_NO_SERVO
-        if not client.wait_all_matched(executor, ns.match_timeout):
+        if not client.wait_all_matched(executor, max(0.0, found_by - time.monotonic())):
             known, matched = client.goal_subscriptions()
             print(f'goal: warning: {known} subscriptions of /osc/goal on the graph, {matched} '
                   f'matched after {ns.match_timeout:g} s (incompatible QoS?); sending anyway',
@@ -451,8 +511,9 @@ def main(args=None) -> int:
         for i, wp in enumerate(waypoints):
             if len(waypoints) > 1:
                 print(f'waypoint {i + 1}/{len(waypoints)}: xyz = {list(wp.xyz)}')
-            code = send_and_wait(client, executor, wp, not ns.no_wait,
-                                 wp.timeout or timeout, wp.tolerance or tolerance)
+            limits = WaitLimits(wp.timeout or timeout, wp.tolerance or tolerance,
+                                ns.settle_speed, ns.hold_timeout, ns.silence_timeout)
+            code = send_and_wait(client, executor, wp, not ns.no_wait, limits)
             if code != EXIT_ARRIVED:
                 if i + 1 < len(waypoints):
                     print(f'goal: sequence stopped at waypoint {i + 1}: waypoints {i + 2}..'
