@@ -64,3 +64,16 @@ def test_extra_checks_can_refuse_a_goal():
 
     answer, _ = desk(checks=[no_goals_below]).receive(1, '', DOWN, HORIZONTAL, Q0, PLANE_Y)
     assert not answer.accepted and answer.reason == 'goal: below the table'
+
+
+def test_a_precondition_refuses_before_anything_else_and_without_a_joint_state():
+    """A precondition (the servo cannot execute any goal now) refuses with its reason even
+    when no usable joint state came (q unknown), and the goal in force stays."""
+    def unusable():
+        raise InvalidInputError('goal: the servo ignores the joint states: q4 off 0')
+
+    d = desk(preconditions=[unusable])
+    answer, new = d.receive(1, '', DOWN, HORIZONTAL, None, PLANE_Y)
+    assert new and not answer.accepted
+    assert answer.reason == 'goal: the servo ignores the joint states: q4 off 0'
+    assert d.x_goal is None and d.goal_seq == 0

@@ -7,8 +7,9 @@ in base_link (or an empty frame), on the plane of motion (planar) and reachable 
 straight line the law will follow: every sample of the line has an inverse-kinematics solution
 continuous with the present configuration, inside the joint limits and with cond(J) below
 ``cond_limit`` (``puma_osc.core.goals.check_straight_path``). Extra checks (callables that
-raise InvalidInputError with the reason) can be added. A rejected goal never moves the robot:
-the goal in force stays.
+raise InvalidInputError with the reason) can be added: ``preconditions()`` before any other
+(the servo cannot execute a goal now, whatever it is), ``checks(x_goal, q_now)`` after. A
+rejected goal never moves the robot: the goal in force stays.
 """
 
 from dataclasses import dataclass
@@ -46,8 +47,9 @@ class GoalDesk:
     """Accepts or rejects goals; holds the goal in force (``x_goal``) and ``goal_seq``."""
 
     def __init__(self, osm: OperationalSpaceModel, cond_limit: float, path_samples: int,
-                 checks=()):
+                 checks=(), preconditions=()):
         self.osm = osm
+        self.preconditions = list(preconditions)
         self.cond_limit = float(cond_limit)
         self.path_samples = int(path_samples)
         self.checks = list(checks)
@@ -66,6 +68,8 @@ class GoalDesk:
         if stamp_ns in self.answers:
             return self.answers[stamp_ns], False
         try:
+            for precondition in self.preconditions:
+                precondition()
             if frame_id not in FRAMES:
                 raise InvalidInputError(f'goal: frame_id must be base_link (or empty), got '
                                         f'{frame_id!r}')

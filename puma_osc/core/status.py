@@ -22,6 +22,9 @@ class Status(IntEnum):
     HOLD_UNAUTHORISED = 4
     """/osc/dynamics is not from the parameter node alone (command authority): every
     evaluation is refused, no torque."""
+    HOLD_BAD_STATE = 5
+    """The joint state is unusable for the coordinates (planar: the held joints 1 and 4 off
+    0 rad): no torque, and goals are refused until a usable one comes."""
 
     @property
     def label(self) -> str:
@@ -35,4 +38,5 @@ _LABELS = {
     Status.HOLD_SINGULAR: 'hold: singular',
     Status.WAITING: 'waiting for dynamics',
     Status.HOLD_UNAUTHORISED: 'hold: dynamics from an unauthorised publisher',
+    Status.HOLD_BAD_STATE: 'hold: joint states unusable',
 }

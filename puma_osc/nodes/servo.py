@@ -44,6 +44,8 @@ from puma_osc.control.schedule import DynamicsBuffer, LockstepSchedule, Realtime
 from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
 from puma_osc.core import model as pm
 from puma_osc.core import robot
+from puma_osc.core.changes import PERIOD_S as CHANGE_PERIOD_S
+from puma_osc.core.changes import ChangeLog
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.obstacle_set import ObstacleSet
 from puma_osc.core.opspace import OperationalSpaceModel
@@ -64,12 +66,14 @@ class ServoNode(Node):
     def __init__(self):
         super().__init__('servo')
         self.throttle = Throttle()
+        self.changes = ChangeLog()
         self.cfg = cfg = make_servo_config(
             declare_table(self, SERVO_PARAMETERS, self._on_parameters))
         self.osm = OperationalSpaceModel(pm.build_model(), cfg.coords)
         self.rule = ServoRule(self.osm, rule_config(cfg))
         self.desk = GoalDesk(self.osm, cfg.cond_slow, cfg.goal_path_samples,
-                             checks=[self._goal_clear_of_obstacles])
+                             checks=[self._goal_clear_of_obstacles],
+                             preconditions=[self._goal_needs_usable_inputs])
         self.obstacle_set = ObstacleSet()
         self.goal_answer = None  # the answer to the goal in force (stall events quote it)
         self.dynamics = DynamicsBuffer()
@@ -78,6 +82,7 @@ class ServoNode(Node):
         self.grid = (RealtimeGrid(cfg.period_ns)
                      if not cfg.lockstep and cfg.realtime_trigger == 'joint_state' else None)
         self.latest_state = None  # (msg, wall time received)
+        self.state_problem = None  # why the last joint state was ignored, until one is used
         self.last_q = None
         self.plane_y = None
         self.last_stamp = None
@@ -102,6 +107,7 @@ class ServoNode(Node):
         self.create_subscription(PoseStamped, '/osc/goal', self._on_goal, qos.GOAL)
         self.create_subscription(MarkerArray, '/osc/obstacles', self._on_obstacles,
                                  qos.OBSTACLES_READER)
+        self.create_timer(CHANGE_PERIOD_S, self._flush_changes)
         if cfg.lockstep:
             self.create_timer(min(1.0, cfg.lockstep_state_timeout_s / 2), self._on_lockstep_watch)
         else:
@@ -149,6 +155,7 @@ class ServoNode(Node):
         try:
             return read_sample(self.codec, raw)
         except InvalidInputError as e:
+            self.state_problem = str(e)
             if self.throttle('bad_state'):
                 self.get_logger().warning(f'ignored /joint_states: {e}')
             return None
@@ -261,6 +268,30 @@ class ServoNode(Node):
             self.get_logger().info(f'obstacles: {len(self.obstacle_set)} in force '
                                    f'({", ".join(o.label for o in self.obstacle_set.ordered())})')
 
+    def _goal_needs_usable_inputs(self):
+        """GoalDesk check: refuse a goal the servo could not execute now, because it ignores
+        the joint states (a joint missing, planar held joints not held), or (real time) its
+        newest dynamics are older than dynamics_timeout_s on the joint states' clock, or they
+        come from an unauthorised publisher."""
+        if self.state_problem is not None:
+            raise InvalidInputError(f'goal: the servo ignores the joint states: '
+                                    f'{self.state_problem}')
+        if self.dynamics_guard.authority.intruded:
+            raise InvalidInputError('goal: the servo refuses /osc/dynamics (not from '
+                                    f'{self.cfg.values["dynamics_source"]} alone)')
+        if self.lockstep is not None or self.latest_state is None:
+            return  # lockstep: the schedule waits for the dynamics of each tick
+        dyn, stamp = self.dynamics.latest, self.latest_state[0][0]
+        limit = self.cfg.dynamics_timeout_s
+        if dyn is None:
+            raise InvalidInputError('goal: no /osc/dynamics received yet (is the parameter '
+                                    'node running?)')
+        age = (stamp - dyn.stamp_ns) * 1e-9
+        if age > limit:
+            raise InvalidInputError(f'goal: the newest /osc/dynamics is {age * 1e3:.0f} ms '
+                                    f'older than the joint state (dynamics_timeout_s '
+                                    f'{limit * 1e3:g} ms): is the parameter node running?')
+
     def _goal_clear_of_obstacles(self, x_goal, q_now):
         """GoalDesk check (``obstacles.check_goal``): refuse a goal in or near an obstacle."""
         if self.rule.field is not None and len(self.obstacle_set):
@@ -289,9 +320,13 @@ class ServoNode(Node):
         try:
             out = self.rule.update(q, qdot, stamp, dyn, self.desk.x_goal)
         except InvalidInputError as e:
-            if self.throttle('bad_state'):
-                self.get_logger().warning(f'ignored /joint_states: {e}')
+            # q does not fit the coordinates (planar: held joints off 0): hold, say why once
+            self.state_problem = str(e)
+            self.last_stamp = stamp
+            self._publish(self.rule.hold_without_state(Status.HOLD_BAD_STATE, str(e), stamp,
+                                                       self.desk.x_goal))
             return
+        self.state_problem = None
         if not math.isnan(out.cond):
             self._remember(q)
         torque = None
@@ -321,8 +356,18 @@ class ServoNode(Node):
         self._publish(out)
 
     def _log(self, out):
-        if out.event is not None:  # (rclpy wants one severity per call site)
-            level, text = out.event
+        """The rule's state changes (hold, resume), once per change, throttled when they
+        flap (``ChangeLog``: a line per second at most, with the count of the others)."""
+        if out.event is not None:
+            self._say(self.changes.offer('state', *out.event, time.monotonic()))
+
+    def _flush_changes(self):
+        for line in self.changes.flush(time.monotonic()):
+            self._say(line)
+
+    def _say(self, line):
+        if line is not None:  # (rclpy wants one severity per call site)
+            level, text = line
             if level == 'info':
                 self.get_logger().info(text)
             else:
