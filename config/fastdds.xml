@@ -10,13 +10,18 @@
     one created after another's five initial announcements found it only at the next periodic
     one, so bringup's start gate opened 2.5-3 s after the last node was up in most runs here,
     and in 0.03-0.13 s with this profile.
+  * A participant's lease of 1.5 s (Fast DDS: 20 s), renewed by the announcements every 0.5 s:
+    a node killed with SIGKILL says no goodbye, and its endpoints stayed matched for up to 20 s,
+    so a restarted servo (or parameter node) counted as a second publisher for that long and
+    the command authority refused both. Now the dead one is dropped within 1.5 s. The wire
+    carries no more than before (the announcements were every 0.5 s already).
   * Socket buffers of 4 MiB (the kernel caps them at net.core.rmem_max / wmem_max; the OS
-    default is 208 KiB). Between emulated hosts (tools/two_hosts, UDPv4 only) a starved
+    default is 208 KiB). Between emulated hosts (the two-host study, UDPv4 only) a starved
     recorder's socket overflowed (37 UDP RcvbufErrors in one lockstep run) and samples were
     lost; with 4 MiB there were none. On one host the samples go through shared memory.
   * The default writer's heartbeat every 50 ms (Fast DDS: 3 s). A reliable reader acknowledges
     on a heartbeat, so a node that waits at its shutdown until every subscription acknowledged
-    what it published (nodes/common.wait_for_acks, at most 2 s) often waited the whole 2 s for
+    what it published (puma_osc.ros.node.wait_for_acks, at most 2 s) often waited the whole 2 s for
     the sim's last /clock samples; now tens of milliseconds. A sample lost on the way is
     repaired within 50 ms.
 
@@ -39,6 +44,10 @@
                 <nanosec>100000000</nanosec>
               </period>
             </initialAnnouncements>
+            <leaseDuration>
+              <sec>1</sec>
+              <nanosec>500000000</nanosec>
+            </leaseDuration>
             <leaseAnnouncement>
               <sec>0</sec>
               <nanosec>500000000</nanosec>

@@ -1,0 +1,124 @@
+"""A node killed with SIGKILL and started again: the graph takes it back at once, over DDS.
+
+A killed participant sends no goodbye; its endpoints stay matched until its lease runs out
+(config/fastdds.xml: 1.5 s; Fast DDS's default is 20 s, when a restarted servo counted as a
+second publisher of /joint_torques and the sim kept its brakes on for about 15 s). Each test
+kills one node of a real-time graph during a slow move (the kill waits for the goal's
+'accepted' line), starts it again, sends a goal with `goal` and checks that it arrives, that
+the arm did not jump over the restart, and (servo) that a second live servo is still refused.
+"""
+
+from pathlib import Path
+import signal
+import time
+
+from graph import ContextNode
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from test_goal_cli import GOAL_ARGS, SLOW, GoalRun, graph_env, logs, start
+
+from puma_osc.core import robot
+from puma_osc.core.model import build_model
+from puma_osc.core.opspace import OperationalSpaceModel
+from puma_osc.ros import qos
+
+pytestmark = pytest.mark.dds
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+OSM = OperationalSpaceModel(build_model(), 'planar')
+X_START = OSM.forward(robot.Q_PAPER_START)
+PLANE_Y = -0.15005
+BACK_UP = ['--xyz', str(X_START[0]), str(PLANE_Y), str(X_START[1]),
+           '--pitch', str(float(X_START[2]))]
+MID_MOVE_M = 0.03
+"""[m] the tool has moved this far down when the node is killed (of 0.3 m)."""
+ARRIVAL_BOUND_S = 10.0
+"""[s] from the goal's acceptance to its arrival after a restart: generous (the move takes
+about 1 s; the lease 1.5 s); with Fast DDS's default lease it took over 15 s."""
+
+
+class JointWatch(ContextNode):
+    """The test's reader of /joint_states: the tool position of every sample."""
+
+    def __init__(self, env):
+        super().__init__(env, 'restart_watch')
+        self.samples = []  # (wall time [s], tool x-z [m])
+        self.node.create_subscription(JointState, '/joint_states', self._on_state,
+                                      qos.JOINT_STATES)
+
+    def _on_state(self, msg):
+        x = OSM.forward(np.array(msg.position, dtype=float))
+        self.samples.append((time.monotonic(), x[:2].copy()))
+
+    def spin_for(self, seconds: float):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return bool(predicate())
+
+
+@pytest.mark.parametrize('victim', ['servo', 'parameter', 'sim'])
+def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env, tmp_path,
+                                                                       victim):
+    """SIGKILL of ``victim`` mid-move, then the same executable again: the next goal is
+    accepted and arrives within ARRIVAL_BOUND_S of its acceptance; after the servo's and the
+    parameter node's restarts the arm is where it was (brakes, then the new servo holds the
+    pose it finds: no jump); after the servo's, a second live servo is still refused."""
+    env = graph_env(ros_env)
+    params = {'sim': {'held_joints': '[1,4,6]'}, 'parameter': {}, 'servo': dict(SLOW)}
+    procs = {n: start(n, env, tmp_path, **p) for n, p in params.items()}
+    watch = JointWatch(env)
+    later = tmp_path / 'restarted'
+    later.mkdir()
+    try:
+        first = GoalRun(env, *GOAL_ARGS, '--timeout', '600', '--hold-timeout', '600',
+                        '--silence-timeout', '600')
+        assert first.wait_line('accepted'), first.output + logs(*procs.values())
+        assert watch.spin_until(lambda: len(watch.samples) > 10, 60.0)
+        start_x = watch.samples[0][1]
+        moved = lambda: np.linalg.norm(watch.samples[-1][1] - start_x) > MID_MOVE_M  # noqa
+        assert watch.spin_until(moved, 120.0), logs(*procs.values())  # mid-move: an event
+        procs[victim].stop(signal.SIGKILL)
+        first.popen.kill()
+        first.finish(60.0)
+        killed_at = time.monotonic()
+        watch.spin_for(0.5)
+        procs[victim] = start(victim, env, later, **{**params[victim], 'v_max': 0.381}
+                              if victim == 'servo' else params[victim])
+        run = GoalRun(env, *BACK_UP, '--timeout', '60')
+        code = run.finish(180.0)
+        assert code == 0, run.output + logs(*procs.values())
+        took = run.time_of('arrived') - run.time_of('accepted')
+        print(f'{victim} restarted: the next goal arrived {took:.2f} s after its acceptance')
+        assert took < ARRIVAL_BOUND_S, run.output + logs(*procs.values())
+        if victim != 'sim':
+            watch.spin_for(0.1)
+            accepted = run.time_of('accepted')
+            before = [x for t, x in watch.samples if t <= killed_at]
+            between = [x for t, x in watch.samples if killed_at < t < accepted]
+            assert before and between
+            jump = max(float(np.linalg.norm(x - before[-1])) for x in between)
+            assert jump < 2e-3, f'the tool moved {jump * 1e3:.2f} mm over the restart'
+        if victim == 'servo':
+            sim = procs['sim']
+            seen = len(sim.log())
+            rogue = start('servo', env, tmp_path)
+            rogue.name = 'second_servo'
+            try:
+                assert watch.spin_until(
+                    lambda: 'publishers named /servo' in sim.log()[seen:], 60.0), \
+                    sim.log()[seen:]
+            finally:
+                rogue.stop(signal.SIGINT)
+    finally:
+        watch.close()
+        for p in procs.values():
+            p.stop(signal.SIGINT)
