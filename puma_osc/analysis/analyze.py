@@ -1,14 +1,20 @@
 """``analyze``: metrics, CSV exports and the paper's figures from the bags of one or more runs.
 
     analyze BAG [BAG ...] [--out DIR] [--csv FILE] [--label NAME ...] [--controller C ...]
-            [--mode M ...] [--vmax V ...] [--t-max S] [--no-figures]
+            [--mode M ...] [--vmax V ...] [--t-max S] [--no-figures] [--check]
 
 BAG is a rosbag2 directory (as ``record`` or ``ros2 bag record`` write it, in either storage:
 MCAP or sqlite3, the default of ``ros2 bag record``) or a bare .mcap/.db3 file. Only
 ``/osc/state`` is required; ``/osc/dynamics`` gives the parameter rate, ``/joint_torques`` the
 latency, ``/clock`` says the run was in lockstep, ``/osc/goal`` and ``/osc/goal_status`` the
 goals. Put the options after the bags (or end a list option with ``--``). Exit codes: 0 ok,
-1 a bag cannot be analysed, 2 bad command line.
+1 a bag cannot be analysed, 2 bad command line, 3 (with --check) a sliding run missed a
+fidelity target.
+
+Verdicts: after the table, each sliding run's fidelity targets of the paper experiment
+(``puma_osc.analysis.fidelity``: PASS, MISS or MISSING per target, with a PD run of eq. (13)
+among the bags for the coordination targets), and a warning for a real-time run that the
+machine disturbed (sim overruns, dropped time, watchdog trips in /sim/stats).
 
 What is analysed: the run's metrics are those of the motion after the LAST goal the servo
 accepted, i.e. the ticks from the first /osc/state record whose ``goal_seq`` equals its final
@@ -84,6 +90,7 @@ from typing import List, Optional
 import numpy as np
 import yaml
 
+from puma_osc.analysis import fidelity
 from puma_osc.analysis import metrics as analysis
 from puma_osc.core.errors import PumaOscError
 from puma_osc.core.stamps import stamp_fields_to_ns
@@ -92,6 +99,7 @@ from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, decode_state
 from puma_osc.ros.records import decode_record
 
 EXIT_ERROR = 1
+EXIT_MISSED = 3  # with --check: a sliding run missed a fidelity target
 STATE_TOPIC = '/osc/state'
 DYNAMICS_TOPIC = '/osc/dynamics'
 TORQUE_TOPIC = '/joint_torques'
@@ -434,6 +442,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--t-max', type=float, metavar='S', help='end of the time axis of the '
                    'figures [s after the goal]')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    p.add_argument('--check', action='store_true',
+                   help=f'exit {EXIT_MISSED} when a sliding run misses a fidelity target '
+                        '(without it the verdicts are printed and the exit code is 0)')
     return p
 
 
@@ -492,6 +503,9 @@ def analyze(opts) -> int:
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     print(metrics_table(runs))
+    verdicts, met = fidelity.run_report(runs)
+    for line in verdicts:
+        print(line)
     metrics_file = out / 'metrics.json'
     metrics_file.write_text(json.dumps({'runs': runs}, indent=2) + '\n')
     print(f'analyze: wrote {metrics_file}')
@@ -515,7 +529,7 @@ def analyze(opts) -> int:
               f'{" ".join(p.name for p in written)}')
         for name, why in skipped.items():
             print(f'analyze: skipped {name}: {why}')
-    return 0
+    return EXIT_MISSED if opts.check and not met else 0
 
 
 def main(argv=None) -> int:

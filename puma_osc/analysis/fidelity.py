@@ -60,3 +60,54 @@ def check(sliding: dict, pd: 'dict | None' = None) -> list:
 def all_met(targets) -> bool:
     """True when every target is met (a missing metric is not met)."""
     return all(t['met'] is True for t in targets)
+
+
+def report_lines(targets) -> list:
+    """One line per target: PASS, MISS (or MISSING when the metric is absent), the target,
+    its value and its limit."""
+    out = []
+    for t in targets:
+        verdict = {True: 'PASS', False: 'MISS', None: 'MISSING'}[t['met']]
+        value = t['value']
+        shown = f'{value:.4g}' if isinstance(value, float) else str(value)
+        out.append(f'  {verdict:7} {t["target"]}: {shown} (target {t["limit"]})')
+    return out
+
+
+DISTURBANCE_KEYS = ('sim_overruns', 'sim_dropped_s', 'watchdog_trips')
+"""Metrics of /sim/stats that say a real-time run was disturbed by its machine."""
+
+
+def disturbance_warning(metrics: dict) -> 'str | None':
+    """A warning for a real-time run the machine disturbed (the sim fell behind and dropped
+    time, or its watchdog braked), else None. Lockstep runs are never disturbed."""
+    if metrics.get('mode') != 'realtime':
+        return None
+    overruns = metrics.get('sim_overruns') or 0
+    dropped = metrics.get('sim_dropped_s') or 0.0
+    trips = metrics.get('watchdog_trips') or 0
+    if not (overruns or dropped or trips):
+        return None
+    return (f'WARNING: the machine disturbed this real-time run ({metrics.get("label")}): '
+            f'{overruns} sim overrun(s), {dropped:.3g} s of dropped time, {trips} watchdog '
+            'trip(s); its figures say more of the machine than of the controller. Run it in '
+            'lockstep (--mode lockstep) for figures that do not depend on the machine.')
+
+
+def run_report(runs) -> 'tuple[list, bool]':
+    """(lines, all met) for the runs of one analysis: the targets of each sliding run (with
+    the first PD run of eq. (13) beside it, if any), then the disturbance warnings."""
+    lines, met = [], True
+    pd = next((r for r in runs if r.get('controller') == 'pd'), None)
+    for r in runs:
+        if r.get('controller') not in ('sliding', 'sliding_sgn'):
+            continue
+        targets = check(r, pd)
+        lines.append(f'fidelity targets of the paper experiment, {r.get("label")}:')
+        lines += report_lines(targets)
+        met = met and all_met(targets)
+    for r in runs:
+        warning = disturbance_warning(r)
+        if warning:
+            lines.append(warning)
+    return lines, met
