@@ -48,22 +48,13 @@ FIGURE = re.compile(
 """A number (or a range or pair of numbers) with a unit of ``UNITS``."""
 
 ALLOWED = {
-    '100 Hz': 'the servo rate the paper sets (and the servo default)',
-    '50 Hz': 'the parameter-level rate the paper sets (and its default)',
-    '1 kHz': "the sim's physics and joint-state rate (sim default)",
-    '10 Hz': 'the rate of /sim/stats (sim default), a parameter-level rate of a scenario',
-    '25 Hz': 'a parameter-level rate of a robustness scenario',
-    '50, 100, 250, 500 and 1000 Hz': 'the servo rates the rate study sets',
+    '100 Hz': 'the servo rate the paper sets (the servo default)',
+    '50 Hz': 'the parameter-level rate the paper sets (its default)',
+    '1 kHz': "the sim's physics and joint-state rate (sim default), a rate the rate study sets",
     '500 Hz': 'a servo rate the rate study sets',
     '0.381 m/s': 'V_max of Table 1 (15 in/s)',
-    '50 ms': "the sim's command_timeout_s default",
-    '60 ms': "the servo's dynamics_timeout_s default",
-    '0.1 m/s': 'the crossing obstacle speed of its experiment file',
-    '0.5 ms': "the servo's realtime trigger slack (half a joint-state sample)",
-    '5 ms': "the recorder's pass period (PASS_S)",
-    '2 m/s^2': 'the escape acceleration default',
+    '0.5 ms': "the servo's real-time trigger slack, half a joint-state sample",
     '4 MiB': 'the socket buffers config/fastdds.xml asks for',
-    '50 us': 'the obstacle-term target of bench.obstacles (TARGET_US)',
 }
 """Specifications that may stand in prose: parameters, rates and targets, not measurements."""
 
@@ -199,7 +190,14 @@ def paper_summary(root: Path) -> str:
     for i in keep:
         name, f = _PAPER_ROWS[i]
         rows.append([name] + ['-' if _sliding_only(lab, name) else f(r) for lab, r in runs])
-    return table([''] + [lab for lab, _ in runs], rows)
+    verdict = []
+    for mode, (_, sliding), (_, pd) in (('lockstep', runs[0], runs[2]),
+                                         ('real time', runs[1], runs[3])):
+        checks = fidelity.check(sliding, pd)
+        n = sum(1 for t in checks if t['met'] is True)
+        verdict.append(f'{n} of {len(checks)} in {mode}')
+    return table([''] + [lab for lab, _ in runs], rows) + (
+        f"\nFidelity targets (`puma_osc/analysis/fidelity.py`) met: {', '.join(verdict)}.\n")
 
 
 def paper_table(root: Path) -> str:
@@ -435,7 +433,19 @@ def rates_realtime(root: Path) -> str:
     head = ['servo / parameter [Hz]', 'achieved rate [Hz]', 'jitter p50 / p99 [ms]',
             'latency p50 / p99 [ms]', 'holds in the move', 'sim overruns / largest lag [ms]',
             'path dev. [mm]', 'max abs(s) / phi']
-    return table(head, rows)
+    targets = constant('puma_osc/bench/graph.py', 'TARGETS', root)
+    verdicts = []
+    for r in runs:
+        rate = r['servo_rate_set_hz']
+        checks = (r['servo_rate_hz'] >= targets['rate_fraction'] * rate,
+                  r['latency_p50_ms'] <= targets['latency_p50_ms'], r['holds_in_move'] == 0)
+        verdicts.append(f'{rate:g} Hz: rate {met(checks[0])}, latency {met(checks[1])}, '
+                        f'holds {met(checks[2])}')
+    return table(head, rows) + (
+        f"\nTargets (`TARGETS` of `puma_osc/bench/graph.py`): an achieved rate of at least "
+        f"{100 * targets['rate_fraction']:g} % of the set rate, latency p50 <= "
+        f"{targets['latency_p50_ms']:g} ms, no hold during the move. "
+        + '; '.join(verdicts) + '.\n')
 
 
 # -- two hosts --------------------------------------------------------------------------------
@@ -683,34 +693,48 @@ def pages(root: Path = ROOT) -> list:
     return [root / 'README.md'] + sorted((root / 'docs').glob('*.md'))
 
 
+FENCE = re.compile(r'^```.*?^```[^\n]*$', re.S | re.M)
+"""A fenced code block (an example of a block's markers inside one is not a block)."""
+
+
+def blocks(text: str) -> list:
+    """The generated blocks of a page (regex matches), those inside fenced code left out."""
+    fences = [m.span() for m in FENCE.finditer(text)]
+    return [m for m in BLOCK.finditer(text)
+            if not any(a <= m.start() < b for a, b in fences)]
+
+
+def block_text(name: str, root: Path = ROOT, cache: 'dict | None' = None) -> str:
+    """What the block ``name`` holds when made from the results under ``root``."""
+    cache = {} if cache is None else cache
+    if name not in BLOCKS:
+        raise PagesError(f'unknown generated block {name!r} (known: {sorted(BLOCKS)})')
+    if name not in cache:
+        cache[name] = BLOCKS[name](root)
+    return cache[name]
+
+
 def render(text: str, root: Path = ROOT, cache: 'dict | None' = None) -> str:
     """The page with every generated block made anew from the results under ``root``."""
-    cache = {} if cache is None else cache
-
-    def fill(m):
-        name = m.group(2)
-        if name not in BLOCKS:
-            raise PagesError(f'unknown generated block {name!r} (known: {sorted(BLOCKS)})')
-        if name not in cache:
-            cache[name] = BLOCKS[name](root)
-        return m.group(1) + cache[name] + m.group(4)
-    return BLOCK.sub(fill, text)
+    out, pos = [], 0
+    for m in blocks(text):
+        out += [text[pos:m.start()], m.group(1), block_text(m.group(2), root, cache), m.group(4)]
+        pos = m.end()
+    return ''.join(out) + text[pos:]
 
 
 def stale_blocks(text: str, root: Path = ROOT, cache: 'dict | None' = None) -> list:
     """Names of the blocks of a page whose text differs from what the results make."""
-    fresh = {m.start(): m.group(3) for m in BLOCK.finditer(render(text, root, cache))}
-    old = list(BLOCK.finditer(text))
-    new = [fresh[k] for k in sorted(fresh)]
-    return [m.group(2) for m, n in zip(old, new, strict=True) if m.group(3) != n]
+    return [m.group(2) for m in blocks(text)
+            if m.group(3) != block_text(m.group(2), root, cache)]
 
 
 def _masked(text: str) -> str:
     """The page with generated blocks, fenced code and inline code blanked (newlines kept)."""
     def blank(m):
         return re.sub(r'[^\n]', ' ', m.group(0))
+    text = FENCE.sub(blank, text)
     text = BLOCK.sub(blank, text)
-    text = re.sub(r'^```.*?^```', blank, text, flags=re.S | re.M)
     text = re.sub(r'`[^`\n]*`', blank, text)
     return re.sub(r'<!--.*?-->', blank, text, flags=re.S)
 
