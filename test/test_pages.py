@@ -153,3 +153,31 @@ def test_fidelity_targets_come_from_the_named_constants():
     text = pages.fidelity_targets(ROOT)
     assert f'<= {pages.fidelity.PATH_DEVIATION_M:g}' in text
     assert f'>= {pages.fidelity.PD_RATIO:g}' in text
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation dropped, spaces to hyphens."""
+    text = re.sub(r'[^\w\- ]', '', heading.strip().lower())
+    return text.replace(' ', '-')
+
+
+def _anchors(path: Path) -> set:
+    text = pages.FENCE.sub('', path.read_text())
+    return {_slug(m.group(1)) for m in re.finditer(r'^#+ (.+)$', text, re.M)}
+
+
+@pytest.mark.parametrize('page', _pages(), ids=_ids())
+def test_links_resolve(page):
+    """Every relative link of the page names a file of the repository (and a heading in it)."""
+    text = pages.FENCE.sub('', page.read_text())
+    bad = []
+    for target in re.findall(r'\]\(([^)\s]+)\)', text):
+        if re.match(r'[a-z]+:', target):
+            continue
+        rel, _, anchor = target.partition('#')
+        path = (page.parent / rel).resolve() if rel else page
+        if not path.exists():
+            bad.append(target)
+        elif anchor and path.suffix == '.md' and anchor not in _anchors(path):
+            bad.append(target)
+    assert not bad, f'{page.name}: broken links {bad}'
