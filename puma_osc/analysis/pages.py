@@ -541,7 +541,8 @@ def headlines(root: Path) -> str:
         f"- **Spatial** (all six joints, position and orientation): path deviation "
         f"{mm(sp['path_deviation_max_m'])} mm, cruise {num(sp['cruise_speed_ratio'], 4)} V_max; "
         '[docs/spatial.md](docs/spatial.md).',
-        f"- **Robustness** ({len(rob['scenarios'])} model-error scenarios x 5 controllers): "
+        f"- **Robustness** ({len(rob['scenarios'])} model-error scenarios x "
+        f"{len(rob['scenarios'][0]['runs'])} controllers): "
         f"{n_met} of {len(rob['targets'])} target checks met; "
         '[docs/robustness.md](docs/robustness.md).',
         f"- **Obstacles** (Khatib's potential field, {len(obs)} runs): {contacts} contacts, "
