@@ -197,17 +197,22 @@ def goals_from_messages(goal_messages, status_messages) -> List[dict]:
 
 
 def goals_with_metrics(goals: List[dict], per_goal: List[dict]) -> List[dict]:
-    """The bag's goals with each accepted goal's metrics (matched by goal_seq); a goal_seq of
-    the records that no recorded answer names is listed with stamp_ns null."""
-    by_seq = {m['goal_seq']: m for m in per_goal}
+    """The bag's goals (identified by their stamps) with each accepted goal's metrics: the
+    segments are taken in order, each by the first accepted goal of its goal_seq not yet
+    matched (a restarted servo counts from 1 again, so a goal_seq can name two goals); a
+    segment that no recorded answer names is listed with stamp_ns null."""
+    left = list(per_goal)
     out = []
     for g in goals:
-        metrics = by_seq.pop(g['goal_seq'], None) if g['accepted'] else None
+        metrics = None
+        if g['accepted']:
+            k = next((i for i, m in enumerate(left) if m['goal_seq'] == g['goal_seq']), None)
+            metrics = None if k is None else left.pop(k)
         out.append({**g, 'metrics': metrics})
-    for seq, metrics in sorted(by_seq.items()):
+    for metrics in left:
         out.append({'stamp_ns': None, 'recorded': False, 'answered': False, 'accepted': True,
-                    'reason': None, 'goal_seq': seq, 'position': None, 'orientation': None,
-                    'x_goal': metrics['goal_m'], 'metrics': metrics})
+                    'reason': None, 'goal_seq': metrics['goal_seq'], 'position': None,
+                    'orientation': None, 'x_goal': metrics['goal_m'], 'metrics': metrics})
     return out
 
 

@@ -172,15 +172,19 @@ def holds_in_move(series: ServoSeries, until_ns: 'int | None' = None) -> int:
 
 
 def goal_segment(goal_seq) -> int:
-    """Index of the goal's first tick: the first tick whose goal_seq equals its final value.
+    """Index of the goal's first tick: the first tick of the last run of ticks whose goal_seq
+    equals its final value.
 
-    goal_seq counts the goals the servo accepted so far, so it never decreases; the analysed
-    motion is this tick and every later one. With no goal accepted (all 0) it is the first tick.
+    goal_seq counts the goals the servo accepted so far; it starts again at 0 when the servo
+    is restarted, so a bag across a restart can hold a value twice, and the analysed motion
+    is the last run's: this tick and every later one. With no goal accepted (all 0) it is the
+    first tick.
     """
     goal_seq = np.asarray(goal_seq)
     if goal_seq.size == 0:
         raise AnalysisError('goal_seq is empty')
-    return int(np.flatnonzero(goal_seq == goal_seq[-1])[0])
+    other = np.flatnonzero(goal_seq != goal_seq[-1])
+    return 0 if other.size == 0 else int(other[-1]) + 1
 
 
 def relative_time(stamp_ns, origin_ns: int) -> np.ndarray:
@@ -653,15 +657,16 @@ def segment_metrics(series: ServoSeries, k0: int, k1: int, *,
 
 
 def goal_segments(goal_seq) -> list:
-    """``[(goal_seq, first tick, end tick (exclusive)), ...]`` of every accepted goal that has
-    ticks in the series (goal_seq > 0), in order. goal_seq never decreases, so each goal's
-    ticks are one run."""
+    """``[(goal_seq, first tick, end tick (exclusive)), ...]`` of every run of ticks of one
+    accepted goal (goal_seq > 0), in order. A value comes back after a servo restart (its count
+    starts again): each run is a goal of its own."""
     goal_seq = np.asarray(goal_seq)
-    out = []
-    for value in np.unique(goal_seq[goal_seq > 0]):
-        ticks = np.flatnonzero(goal_seq == value)
-        out.append((int(round(float(value))), int(ticks[0]), int(ticks[-1]) + 1))
-    return out
+    if goal_seq.size == 0:
+        return []
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(goal_seq) != 0) + 1])
+    ends = np.concatenate([starts[1:], [goal_seq.size]])
+    return [(int(round(float(goal_seq[k0]))), int(k0), int(k1))
+            for k0, k1 in zip(starts, ends, strict=True) if goal_seq[k0] > 0]
 
 
 def goal_metrics(series: ServoSeries, *, controller: Optional[str] = None,

@@ -1,4 +1,8 @@
-"""sensor_msgs/msg/JointState <-> arrays, for /joint_states and /joint_torques."""
+"""sensor_msgs/msg/JointState <-> arrays, for /joint_states and /joint_torques.
+
+Joints are matched by name, as a ros2_control ``joint_state_broadcaster`` publishes them: any
+order, and joints the package does not know (another robot's, a gripper's) are ignored.
+"""
 
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -35,9 +39,14 @@ def _ordered(msg, field: str, names) -> np.ndarray:
             f'JointState.{field}: expected one value per name ({len(msg.name)}), '
             f'got {len(values)}')
     index = {n: i for i, n in enumerate(msg.name)}
-    if len(index) != len(msg.name) or set(index) != set(names):
+    if len(index) != len(msg.name):
+        raise InvalidInputError(f'JointState.name: expected distinct names, got '
+                                f'{list(msg.name)}')
+    missing = [n for n in names if n not in index]
+    if missing:  # joints of other robots (joint_state_broadcaster) are ignored
         raise InvalidInputError(
-            f'JointState.name: expected the joints {list(names)}, got {list(msg.name)}')
+            f'JointState.name: expected the joints {list(names)} (others are ignored), '
+            f'missing {missing}')
     arr = np.array([values[index[n]] for n in names], dtype=float)
     if not np.all(np.isfinite(arr)):
         raise InvalidInputError(f'JointState.{field}: expected finite numbers, got {arr.tolist()}')
