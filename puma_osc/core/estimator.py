@@ -199,7 +199,7 @@ def project_payload(pi, mass_max: float, com_radius_max: float) -> np.ndarray:
     m = pi[0]
     if m > mass_max:
         pi *= mass_max / m
-        m = mass_max
+        pi[0] = m = mass_max
     h = pi[1:4]
     if m <= 1e-12:
         if np.any(h != 0.0):
