@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from puma_osc.core import robot
-from puma_osc.core.errors import ConfigError
+from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.model import ModelOptions, build_model, mass_matrix
 from sim_bridge.core.commands import (
     CommandRejected,
@@ -245,6 +245,147 @@ def test_unknown_payload_makes_the_arm_sag_and_its_own_gravity_holds_it():
     plant.set_command(gravity(Q0, payload))
     np.testing.assert_allclose(plant.step(500).q, Q0, rtol=0, atol=1e-9)
     plant.close()
+
+
+def payload_inertia(mass, com, inertia):
+    """The payload as Pinocchio's inertia, for the reference models."""
+    return pin.Inertia(mass, np.asarray(com, float), np.asarray(inertia, float))
+
+
+def model_with_payload(mass, com, inertia):
+    """The nominal model with a payload at the tool frame (the reference, built here)."""
+    model = build_model()
+    frame = model.frames[model.getFrameId(robot.TOOL_FRAME)]
+    model.inertias[frame.parentJoint] += frame.placement.act(payload_inertia(mass, com, inertia))
+    return model
+
+
+def weight_torque(q, mass, com):
+    """J_c(q)^T m g: the joint torques that hold a point mass at ``com`` (tool frame) [N m],
+    from the tool frame's Jacobian (no rnea)."""
+    model = build_model()
+    data = model.createData()
+    fid = model.getFrameId(robot.TOOL_FRAME)
+    J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+    r = data.oMf[fid].rotation @ np.asarray(com, float)
+    skew = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    J_com = J[:3] - skew @ J[3:]  # v_c = v_tool + w x r
+    return J_com.T @ np.array([0.0, 0.0, mass * 9.81])
+
+
+def test_payload_attached_during_a_run_changes_gravity_by_rneas_amount():
+    """Attached while braked, a payload changes the holding torque by what rnea predicts for it
+    (and by J_c^T m g); its gravity then holds the free arm still; released, nominal again."""
+    mass, com, inertia = 2.0, (0.01, -0.02, 0.05), np.diag([0.01, 0.02, 0.015])
+    plant = Plant(PlantOptions())
+    np.testing.assert_allclose(plant.step(10).effort, gravity(Q0), rtol=0, atol=1e-9)
+    plant.attach_payload(mass, com, inertia)
+    assert plant.payload[0] == mass
+    expected = gravity(Q0, ModelOptions(payload_mass=mass, payload_com=com))
+    effort = plant.step(10).effort
+    np.testing.assert_allclose(effort, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(effort - gravity(Q0), weight_torque(Q0, mass, com), rtol=0,
+                               atol=1e-9)
+    assert np.abs(effort - gravity(Q0)).max() > 1.0  # the payload really weighs
+    plant.set_command(expected)
+    plant.release_brakes()
+    held = plant.step(500)
+    np.testing.assert_allclose(held.q, Q0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(held.qdot, 0.0, rtol=0, atol=1e-9)
+    plant.release_payload()
+    assert plant.payload is None
+    plant.set_command(gravity(Q0))
+    np.testing.assert_allclose(plant.step(500).q, Q0, rtol=0, atol=1e-9)
+    plant.engage_brakes()
+    np.testing.assert_allclose(plant.step(10).effort, gravity(Q0), rtol=0, atol=1e-9)
+    plant.close()
+
+
+def test_attached_payload_moves_as_a_loaded_one_and_as_pinocchio():
+    """A point mass attached at run time falls as the same payload loaded into PyBullet from the
+    URDF; with an inertia, as Pinocchio's forward dynamics of the model with that payload."""
+    com = (0.0, 0.03, 0.05)
+    loaded = Plant(PlantOptions(payload_mass=2.0, payload_com=com))
+    attached = Plant(PlantOptions())
+    attached.attach_payload(2.0, com)
+    for p in (loaded, attached):
+        p.release_brakes()
+        p.set_command(gravity(Q0))
+    a, b = loaded.step(300), attached.step(300)
+    assert np.max(np.abs(a.q - Q0)) > 1e-3  # the payload makes the arm sag
+    np.testing.assert_allclose(b.q, a.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.qdot, a.qdot, rtol=0, atol=1e-8)
+    inertia = np.diag([0.02, 0.05, 0.03])
+    attached.reset()
+    attached.release_brakes()
+    attached.attach_payload(3.0, com, inertia)
+    state = attached.step(300)
+    q_ref, qdot_ref = integrate(model_with_payload(3.0, com, inertia), Q0, np.zeros(6),
+                                lambda q, v: np.zeros(6), 300)
+    np.testing.assert_allclose(state.q, q_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(state.qdot, qdot_ref, rtol=0, atol=1e-8)
+    for p in (loaded, attached):
+        p.close()
+
+
+@pytest.mark.parametrize('args', [(0.0,), (-1.0,), (float('nan'),), (1.0, (0, 0)),
+                                  (1.0, (0, 0, 0), np.diag([-1.0, 1.0, 1.0])),
+                                  (1.0, (0, 0, 0), [[0, 1, 0], [0, 0, 0], [0, 0, 0]])])
+def test_attach_payload_refuses_bad_input(free_plant, args):
+    """A mass not > 0, a centre of mass not 3 numbers, an inertia not symmetric PSD: refused."""
+    with pytest.raises(InvalidInputError, match='attach_payload'):
+        free_plant.attach_payload(*args)
+    assert free_plant.payload is None
+
+
+def test_measurement_noise_is_absent_by_default_and_reproducible_with_a_seed():
+    """No noise by default (published = true state); with stds, a seed gives the same noise
+    every time, another seed other noise, the stds are the ones asked for, and the dynamics
+    are those of the noise-free plant, bit for bit."""
+    quiet = Plant(PlantOptions())
+    quiet.release_brakes()
+    quiet.step(5)
+    measured, true = quiet.state(), quiet.true_state()
+    for name in ('q', 'qdot', 'effort'):
+        assert getattr(measured, name).tobytes() == getattr(true, name).tobytes()
+    stds = dict(position_noise_std=1e-4, velocity_noise_std=1e-3, effort_noise_std=0.5)
+    runs = {}
+    for seed in (1, 1, 2):
+        plant = Plant(PlantOptions(noise_seed=seed, **stds))
+        plant.release_brakes()
+        out = []
+        for _ in range(1000):
+            plant.set_command(gravity(Q0))
+            s, t = plant.step(), plant.true_state()
+            out.append(np.concatenate([s.q - t.q, s.qdot - t.qdot, s.effort - t.effort]))
+        runs.setdefault(seed, []).append((np.array(out), t))
+        plant.close()
+    quiet.reset()
+    quiet.release_brakes()
+    for _ in range(1000):
+        quiet.set_command(gravity(Q0))
+        reference = quiet.step()
+    (n1, t1), (n1b, t1b) = runs[1]
+    n2, _ = runs[2][0]
+    np.testing.assert_array_equal(n1, n1b)
+    assert not np.array_equal(n1, n2)
+    for block, std in zip(range(3), stds.values(), strict=True):
+        measured = n1[:, 6 * block:6 * block + 6].std()
+        assert measured == pytest.approx(std, rel=0.05)
+    for t in (t1, t1b):
+        assert t.q.tobytes() == reference.q.tobytes()
+        assert t.qdot.tobytes() == reference.qdot.tobytes()
+    np.testing.assert_array_equal(reference.q, quiet.true_state().q)
+    quiet.close()
+
+
+@pytest.mark.parametrize('options', [dict(position_noise_std=-1.0),
+                                     dict(effort_noise_std=float('nan')), dict(noise_seed=-1),
+                                     dict(noise_seed=1.5)])
+def test_invalid_noise_options_are_rejected(options):
+    """Negative or non-finite noise stds and bad seeds raise ConfigError."""
+    with pytest.raises(ConfigError):
+        PlantOptions(**options)
 
 
 def test_same_inputs_give_bit_identical_states():

@@ -34,6 +34,18 @@ Equation of motion of the true robot, joint side [N m]:
   stop, PyBullet's constraint impulse is not seen by the correction: the rotor inertia of
   that joint and its coupling to the others are then approximate (exact everywhere else).
 
+* a payload attached during a run (``attach_payload``: mass, centre of mass in the tool frame,
+  optional inertia; ``release_payload``): PyBullet cannot move a link's centre of mass after
+  loading (``changeDynamics`` sets mass and principal inertia only) and reloading the arm
+  would change the body id the obstacles hold, so the payload lives in the Pinocchio model
+  (link 6, at the tool frame) and PyBullet gets the torque its own model needs for the true
+  ``qdd``: ``tau_pb = rnea_pb(q, qdot, qdd)`` (the arm as loaded, no armature), exact in the
+  same way as the rotor inertia. The payload given in the options is loaded into PyBullet.
+* measurement noise, option: the published q, qdot and effort carry white Gaussian noise of
+  std ``position_noise_std``, ``velocity_noise_std``, ``effort_noise_std``, drawn once per
+  physics step (and at reset) from a generator seeded with ``noise_seed``; the dynamics use
+  the true state. All stds zero (default): no generator, the plant is what it was.
+
 Integration: PyBullet's semi-implicit Euler at ``dt`` (qdot += dt qdd, then q += dt qdot).
 Commands are held between calls (zero-order hold, as a DAC) and clipped to ``robot.TAU_MAX``.
 
@@ -74,6 +86,10 @@ class PlantOptions:
         brake_time_constant_s: T_b, decay time of the position drift of a held joint [s].
         gravity: magnitude of gravity along -z of the base [m/s^2].
         gui: open the PyBullet GUI instead of the headless DIRECT server [bool].
+        position_noise_std: std of the noise on the published q [rad] (0: none).
+        velocity_noise_std: std of the noise on the published qdot [rad/s] (0: none).
+        effort_noise_std: std of the noise on the published effort [N m] (0: none).
+        noise_seed: seed of the noise generator [-].
     """
 
     dt: float = 1e-3
@@ -87,6 +103,10 @@ class PlantOptions:
     brake_time_constant_s: float = 0.02
     gravity: float = 9.81
     gui: bool = False
+    position_noise_std: float = 0.0
+    velocity_noise_std: float = 0.0
+    effort_noise_std: float = 0.0
+    noise_seed: int = 0
 
     def __post_init__(self):
         if not (np.isfinite(self.dt) and 0.0 < self.dt <= 0.01):
@@ -110,8 +130,22 @@ class PlantOptions:
         if not (np.isfinite(self.brake_time_constant_s) and self.brake_time_constant_s >= self.dt):
             raise ConfigError(f'brake_time_constant_s: expected a time >= dt = {self.dt} [s], '
                               f'got {self.brake_time_constant_s}')
+        for name in ('position_noise_std', 'velocity_noise_std', 'effort_noise_std'):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    np.isfinite(v) and v >= 0.0):
+                raise ConfigError(f'{name}: expected a finite std >= 0, got {v!r}')
+        seed = self.noise_seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f'noise_seed: expected an integer >= 0, got {self.noise_seed!r}')
         # payload_mass, payload_com and gravity are validated by ModelOptions.
         self.model_options()
+
+    @property
+    def noisy(self) -> bool:
+        """True when any measurement noise std is above zero."""
+        return (self.position_noise_std > 0.0 or self.velocity_noise_std > 0.0
+                or self.effort_noise_std > 0.0)
 
     def model_options(self) -> ModelOptions:
         """The Pinocchio model of this plant: the true robot (armature, payload)."""
@@ -176,6 +210,12 @@ class Plant:
         self._coulomb_k2 = (robot.JOINT_COULOMB_POS + robot.JOINT_COULOMB_NEG) / 2.0
         self._permanent = np.zeros(NJ, bool)
         self._permanent[list(options.held_joints)] = True
+        self._payload = None  # the payload attached during the run (pin.Inertia, tool frame)
+        self._pb_model = None  # the arm as PyBullet has it (no armature), while one is attached
+        self._rng = np.random.default_rng(options.noise_seed) if options.noisy else None
+        self._noise_std = np.array([options.position_noise_std, options.velocity_noise_std,
+                                    options.effort_noise_std])[:, None]
+        self._noise = None
 
         if options.gui and not os.environ.get('DISPLAY'):
             # PyBullet's GUI would end the whole process when it finds no X server.
@@ -277,9 +317,22 @@ class Plant:
         return self._tau.copy()
 
     def state(self) -> PlantState:
-        """The current sample (copies)."""
+        """The current sample as measured (copies; with the step's noise when noise is on)."""
+        if self._noise is None:
+            return PlantState(self._step, self._q.copy(), self._qdot.copy(),
+                              self._effort.copy(), self._held.copy())
+        n = self._noise
+        return PlantState(self._step, self._q + n[0], self._qdot + n[1], self._effort + n[2],
+                          self._held.copy())
+
+    def true_state(self) -> PlantState:
+        """The current sample without measurement noise (copies)."""
         return PlantState(self._step, self._q.copy(), self._qdot.copy(), self._effort.copy(),
                           self._held.copy())
+
+    def _draw_noise(self):
+        if self._rng is not None:
+            self._noise = self._rng.standard_normal((3, NJ)) * self._noise_std
 
     def _read(self):
         states = pybullet.getJointStates(self._body, self._joints, physicsClientId=self._client)
@@ -302,6 +355,56 @@ class Plant:
         self._q_hold = self._q.copy()
         self._set_held(np.ones(NJ, bool))
         self._effort = self._solve(self._q, self._qdot)[1]
+        self._draw_noise()
+
+    # -- payload ----------------------------------------------------------------------------
+
+    @property
+    def payload(self) -> 'tuple | None':
+        """The payload attached during the run: (mass [kg], centre of mass in the tool frame
+        [m], inertia about it [kg m^2]), or None."""
+        if self._payload is None:
+            return None
+        p = self._payload
+        return float(p.mass), np.array(p.lever), np.array(p.inertia)
+
+    def attach_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=None):
+        """From the next step on, the tool carries ``mass`` [kg] with its centre of mass at
+        ``com`` in the tool frame [m] and rotational inertia ``inertia`` about it, tool axes
+        [kg m^2] (3x3 symmetric positive semidefinite, default 0: a point mass). Replaces a
+        payload attached before; the state (q, qdot) is kept. Raises InvalidInputError."""
+        if isinstance(mass, bool) or not isinstance(mass, (int, float, np.floating)) or not (
+                np.isfinite(mass) and mass > 0.0):
+            raise InvalidInputError(f'attach_payload: mass expected a finite number > 0 [kg], '
+                                    f'got {mass!r}')
+        com = check_vector('attach_payload: com', com, 3, 'm')
+        I_c = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
+        if I_c.shape != (3, 3) or not np.isfinite(I_c).all() or not np.allclose(
+                I_c, I_c.T, rtol=0.0, atol=1e-12) or np.linalg.eigvalsh(I_c)[0] < -1e-12:
+            raise InvalidInputError('attach_payload: inertia expected a finite symmetric positive '
+                                    f'semidefinite 3x3 matrix [kg m^2], got {I_c.tolist()}')
+        self._payload = pin.Inertia(float(mass), com, 0.5 * (I_c + I_c.T))
+        self._rebuild_model()
+
+    def release_payload(self):
+        """From the next step on, the tool carries no payload of the run (the options' stays)."""
+        self._payload = None
+        self._rebuild_model()
+
+    def _rebuild_model(self):
+        o = self.options
+        model = build_model(o.model_options())
+        if self._payload is None:
+            self._pb_model = None
+        else:
+            frame = model.frames[model.getFrameId(robot.TOOL_FRAME)]
+            model.inertias[frame.parentJoint] += frame.placement.act(self._payload)
+            self._pb_model = build_model(ModelOptions(
+                rotor_inertia=False, payload_mass=o.payload_mass,
+                payload_com=tuple(o.payload_com), gravity=o.gravity))
+            self._pb_data = self._pb_model.createData()
+        self.model = model
+        self.data = model.createData()
 
     # -- commands and brakes ----------------------------------------------------------------
 
@@ -375,11 +478,15 @@ class Plant:
         c = self._client
         for _ in range(int(n)):
             qdd, applied, tau_total = self._solve(self._q, self._qdot)
-            tau_pb = tau_total - self.armature * qdd
+            if self._pb_model is None:
+                tau_pb = tau_total - self.armature * qdd
+            else:  # the payload of the run is not in PyBullet: its own model's torque for qdd
+                tau_pb = pin.rnea(self._pb_model, self._pb_data, self._q, self._qdot, qdd)
             pybullet.setJointMotorControlArray(self._body, self._joints, pybullet.TORQUE_CONTROL,
                                                forces=tau_pb.tolist(), physicsClientId=c)
             pybullet.stepSimulation(physicsClientId=c)
             self._step += 1
             self._effort = applied
             self._read()
+            self._draw_noise()
         return self.state()
