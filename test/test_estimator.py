@@ -286,7 +286,7 @@ def test_estimate_stays_inside_its_bounds_under_adversarial_data(estimator):
                            [h[None, :], np.array([[m]])]])
         assert np.linalg.eigvalsh(pseudo)[0] >= -1e-9 * max(1.0, np.abs(pseudo).max())
     P = estimator.state.P
-    np.testing.assert_array_equal(P, P.T)
+    np.testing.assert_allclose(P, P.T, rtol=0, atol=1e-12 * np.abs(P).max())
     assert np.linalg.eigvalsh(P)[0] >= -1e-9 * np.abs(P).max()
     assert np.all(np.isfinite(estimator.state.theta))
 

@@ -111,6 +111,8 @@ _COULOMB_PUBLISHED = np.maximum(robot.JOINT_COULOMB_POS, -robot.JOINT_COULOMB_NE
 _SUPPORT = np.triu(np.ones((NJ, NJ)))  # [k, b] = 1 where joint k moves body b (k <= b)
 _EYE6 = np.eye(NJ)
 _DIAG = np.arange(NJ)
+SYMMETRIZE_EVERY = 100
+"""P is made exactly symmetric again every this many updates (rounding makes it drift)."""
 
 
 # -- inertial parameters --------------------------------------------------------------------
@@ -530,7 +532,7 @@ class DynamicsEstimator:
                        oMi[5].toDualActionMatrix(), oMi[6].toDualActionMatrix()])
         OI = Xd @ self._I_local @ Xd.transpose(0, 2, 1)  # world spatial inertias (6, 6, 6)
         ov = np.cumsum(J * qdot, axis=1)  # column b: world velocity of body b
-        H = np.einsum('bij,jb->ib', OI, ov)  # column b: world momentum of body b (nominal)
+        H = (OI @ ov.T[:, :, None])[:, :, 0].T  # column b: world momentum of body b (nominal)
         G = OI @ self._a0  # row b: body b's weight wrench (nominal), world
         Jt, dJt = J.T, dJ.T
         Phi_p = np.zeros((NJ, N_PARAMETERS))
@@ -653,9 +655,10 @@ class DynamicsEstimator:
         Sd = Wm @ Gd
         Sd += self._R
         P += Gd @ np.linalg.solve(Sd, Gd.T)
-        P += P.T
-        P *= 0.5
         st.updates += 1
+        if st.updates % SYMMETRIZE_EVERY == 0:
+            P += P.T
+            P *= 0.5
 
     def project(self, theta) -> np.ndarray:
         """The nearest physically meaningful parameters (module docstring), a new array."""
