@@ -10,7 +10,8 @@ config), as `bringup` does, for use on a ROS 2 Jazzy install:
 Arguments: clock_mode (realtime | lockstep; sets the sim's mode and both controllers' clock_mode),
 controller (sliding | sliding_sgn | pd | velocity_pd), coords (planar | spatial), held_joints
 (1-based, '[1,4,6]' for planar), start_on_goal (lockstep: the servo answers no tick before the
-first goal). Launch substitutions are read as YAML, so '[1,4,6]' becomes a list of integers
+first goal), respawn (true: a node that dies is started again after respawn_delay seconds;
+the graph takes it back at once, see docs/clock-and-safety.md). Launch substitutions are read as YAML, so '[1,4,6]' becomes a list of integers
 and 'true' a bool. The nodes keep the wall clock (no use_sim_time): their lockstep waits are
 wall-clock timeouts, and their ticks follow the stamps of the joint states. Goals then come
 from `ros2 run puma_osc goal ...` and a recording from `ros2 bag record -a -s mcap` or
@@ -26,7 +27,7 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 PACKAGE = 'puma_osc'
@@ -49,17 +50,23 @@ def generate_launch_description():
                               description='joints the brakes hold, 1-based ([] for spatial)'),
         DeclareLaunchArgument('start_on_goal', default_value='false',
                               description='lockstep: no servo tick before the first goal'),
+        DeclareLaunchArgument('respawn', default_value='true', choices=['true', 'false'],
+                              description='start a node again when it dies'),
+        DeclareLaunchArgument('respawn_delay', default_value='1.0',
+                              description='[s] before a dead node is started again'),
     ]
+    respawn = {'respawn': PythonExpression(["'", LaunchConfiguration('respawn'), "' == 'true'"]),
+               'respawn_delay': LaunchConfiguration('respawn_delay')}
     sim = Node(
-        package=PACKAGE, executable='sim', name='sim', output='screen',
+        package=PACKAGE, executable='sim', name='sim', output='screen', **respawn,
         parameters=[os.path.join(config, 'sim.yaml'),
                     {'clock_mode': mode, 'held_joints': LaunchConfiguration('held_joints')}])
     parameter = Node(
-        package=PACKAGE, executable='parameter', name='parameter', output='screen',
+        package=PACKAGE, executable='parameter', name='parameter', output='screen', **respawn,
         parameters=[os.path.join(config, 'parameter.yaml'),
                     {'clock_mode': mode, 'coords': coords}])
     servo = Node(
-        package=PACKAGE, executable='servo', name='servo', output='screen',
+        package=PACKAGE, executable='servo', name='servo', output='screen', **respawn,
         parameters=[os.path.join(config, 'servo.yaml'), {
             'clock_mode': mode, 'coords': coords,
             'controller': LaunchConfiguration('controller'),
