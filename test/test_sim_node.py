@@ -20,10 +20,12 @@ import yaml
 from puma_osc.core import robot
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.model import build_model
+from puma_osc.core.params import defaults
 from puma_osc.ros import qos
 from puma_osc.ros.cdr import JointStateCodec
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
-from sim_bridge.sim_node import PARAMETERS, make_config
+from sim_bridge.core.config import SIM_PARAMETERS
+from sim_bridge.core.config import make_sim_config as make_config
 
 Q0 = robot.Q_PAPER_START
 NS = 1_000_000_000
@@ -127,7 +129,7 @@ class Stream:
 
 
 def _defaults() -> dict:
-    return {name: default for name, (default, _) in PARAMETERS.items()}
+    return defaults(SIM_PARAMETERS)
 
 
 def test_config_yaml_lists_every_parameter_with_the_code_default():

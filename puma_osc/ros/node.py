@@ -18,6 +18,7 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from puma_osc.core.errors import ConfigError, PumaOscError
@@ -50,6 +51,20 @@ def _descriptor(p: Param) -> ParameterDescriptor:
     return desc
 
 
+_LIST_TYPES = {'int_list': Parameter.Type.INTEGER_ARRAY,
+               'float_list': Parameter.Type.DOUBLE_ARRAY}
+
+
+def _declared_default(p: Param):
+    """What rclpy declares: the default, or for a list without one (``None``: rclpy cannot
+    declare an empty list) its type, so that unset stays None and [1, 4, 6] is accepted."""
+    if p.default is not None:
+        return p.default
+    if p.kind not in _LIST_TYPES:
+        raise ConfigError(f'{p.name}: only a list parameter may be declared without a default')
+    return _LIST_TYPES[p.kind]
+
+
 def declare_table(node, table, on_change=None) -> dict:
     """Declare every Param of ``table`` on ``node``; return ``{name: checked value}``.
 
@@ -64,10 +79,11 @@ def declare_table(node, table, on_change=None) -> dict:
     values = {}
     for p in table:
         try:
-            param = node.declare_parameter(p.name, p.default, _descriptor(p))
+            param = node.declare_parameter(p.name, _declared_default(p), _descriptor(p))
         except Exception as err:  # noqa: BLE001 - rclpy's type errors, reported plainly
             raise ConfigError(f'{p.name}: {err}') from err
-        values[p.name] = p.check(param.value)
+        values[p.name] = None if p.default is None and param.value is None else \
+            p.check(param.value)
     names = table_names(table)
     # rclpy keeps the overrides it was given (--ros-args -p, params files) in this dict; one
     # that no declared parameter consumed would otherwise be ignored without a word.

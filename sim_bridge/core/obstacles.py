@@ -18,9 +18,12 @@ distance functions of ``puma_osc.core.distance``).
 
 from dataclasses import dataclass
 import math
+import threading
 
 import numpy as np
 import pybullet
+
+from puma_osc.core.obstacle_set import ObstacleSet
 
 CLEARANCE_RANGE = 3.0
 """[m] distances are looked for up to this far (the arm reaches less than 1.5 m from its base;
@@ -120,3 +123,64 @@ class ObstacleBodies:
     def remove_all(self):
         """Remove every obstacle body."""
         self.sync(())
+
+
+class ObstacleWorld:
+    """The obstacles of the plant fed from two threads: the executor receives the messages
+    (``receive``), the thread that steps the physics makes the bodies follow the set
+    (``sync``) and measures the clearance (``clearance``). One lock guards the set.
+
+    Attributes:
+        ids: the marker ids of the bodies, in the order of ``clearance`` (floats, as
+            /sim/clearance carries them).
+        in_contact: the last clearance was a contact.
+    """
+
+    def __init__(self, client: int, robot: int):
+        self._lock = threading.Lock()
+        self._set = ObstacleSet()
+        self._bodies = ObstacleBodies(client, robot)
+        self._version = self._set.version
+        self.ids = []
+        self.in_contact = False
+
+    def __len__(self) -> int:
+        """Bodies in the world (what ``clearance`` measures)."""
+        return len(self._bodies)
+
+    def in_force(self) -> int:
+        """Obstacles in force in the set (received, not yet expired) [-]."""
+        return len(self._set)
+
+    def receive(self, markers, now_ns: int):
+        """One /osc/obstacles message at sim time ``now_ns``; InvalidInputError if refused
+        (the set unchanged)."""
+        with self._lock:
+            self._set.receive(markers, now_ns)
+
+    def may_change(self) -> bool:
+        """Something for ``sync`` to do, or bodies to measure (cheap; every real-time step)."""
+        return self._set.version != self._version or bool(self._set.pending) or \
+            bool(len(self._bodies))
+
+    def sync(self, now_ns: int) -> 'list | None':
+        """Make the bodies follow the set at sim time ``now_ns``; the obstacles now in the
+        world when their number changed (to say so), else None."""
+        with self._lock:
+            if self._set.due(now_ns):
+                self._set.advance(now_ns)
+            if self._set.version == self._version:
+                return None
+            self._version = self._set.version
+            obstacles = self._set.ordered()
+        count = len(self._bodies)
+        self._bodies.sync(obstacles)
+        self.ids = [float(o.key[1]) for o in obstacles]
+        return obstacles if len(obstacles) != count else None
+
+    def clearance(self) -> 'tuple[Clearance, bool]':
+        """The clearance now, and whether a contact began with it."""
+        c = self._bodies.clearance()
+        began = c.contact and not self.in_contact
+        self.in_contact = c.contact
+        return c, began
