@@ -1,10 +1,15 @@
 """What a link costs and what a cut does, on scripted records (no ROS); the fidelity targets."""
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from puma_osc.analysis import fidelity
+from puma_osc.analysis.analyze import sim_stats_from_messages
 from puma_osc.core.status import Status
+from puma_osc.ros.records import encode_record, ns_to_stamp_fields
 from puma_osc.studies.two_hosts import link_metrics
+from sim_bridge.core.report import SimFigures
 
 MS = 1_000_000
 
@@ -60,19 +65,34 @@ def test_progress_dynamics_age_and_lockstep_ticks():
     assert not link_metrics.lockstep_ticks_complete([10 * MS, 20 * MS])
 
 
-def test_log_lines_and_the_sims_summary_are_read():
-    """Lines of rclpy's format between two times; the last real-time summary's figures."""
+def test_log_lines_are_read_between_two_times():
+    """Lines of rclpy's format that contain a text, between two times."""
     text = ('[WARN] [1.000000000] [sim]: brakes on: no valid command\n'
             '[INFO] [2.500000000] [sim]: realtime: RTF 1.0, ..., brakes on\n'
-            '[WARN] [3.000000000] [sim]: brakes on: no valid command\n'
-            '[INFO] [9.0] [sim]: realtime summary: RTF 0.9182 (sim 3.399 s / wall 3.702 s), '
-            'overruns 13 (dropped 0.301 s), late steps 1009, max lag 39.0 ms, joint states 3399,'
-            ' commands accepted 351, watchdog trips 2, brakes off\n')
+            '[WARN] [3.000000000] [sim]: brakes on: no valid command\n')
     ev = link_metrics.log_events(text, 'brakes on:', 2 * 10**9, 4 * 10**9)
     assert ev == [(3 * 10**9, 'brakes on: no valid command')]
-    assert link_metrics.realtime_summary(text) == {'rtf': 0.9182, 'overruns': 13,
-                                                   'max_lag_ms': 39.0, 'watchdog_trips': 2}
-    assert link_metrics.realtime_summary('nothing') is None
+
+
+def _stats_messages(figures):
+    """The /sim/stats messages the sim would publish with these figures, 100 ms apart."""
+    return [SimpleNamespace(msg=encode_record({'stamp': ns_to_stamp_fields(k * 100 * MS),
+                                               **f.record_fields()}))
+            for k, f in enumerate(figures)]
+
+
+def test_the_sims_run_figures_are_read_from_its_stats_records():
+    """RTF = sim time / wall time of the last record (sent at shutdown), the counters of the
+    last record, the largest lag of any record; None without records."""
+    records = [SimFigures(sim_time_s=0.1, wall_s=0.1, max_lag_s=0.002),
+               SimFigures(overruns=13, sim_time_s=2.0, wall_s=2.1, max_lag_s=0.039,
+                          watchdog_trips=1),
+               SimFigures(overruns=13, sim_time_s=3.399, wall_s=3.702, max_lag_s=0.004,
+                          watchdog_trips=2)]
+    stats = sim_stats_from_messages(_stats_messages(records))
+    assert link_metrics.realtime_summary(stats) == {'rtf': 0.9182, 'overruns': 13,
+                                                    'max_lag_ms': 39.0, 'watchdog_trips': 2}
+    assert link_metrics.realtime_summary(sim_stats_from_messages([])) is None
 
 
 def test_fidelity_targets_are_met_or_missed_by_their_figures():

@@ -55,6 +55,7 @@ from puma_osc.ros.node import freeze_garbage_collector
 from puma_osc.ros.osc_msgs import DynamicsReader, decode_state, encode_output
 from puma_osc.ros.paths import ExecutableNotFound, executable, with_dds_profile
 from puma_osc.ros.records import decode_record
+from sim_bridge.core.report import rtf
 
 SERVO_PERIOD_NS = 10_000_000
 _STAMP = struct.Struct('<iI')
@@ -318,6 +319,7 @@ class Recorder:
         self.goals_sent = []  # system time [ns]
         self.goal_answers = {}  # goal stamp [ns] -> receive time of its /osc/goal_status
         self.sim_lags = []  # (receive time [ns], largest physics lag since the last [s])
+        self.sim_last = None  # the newest /sim/stats record (decoded)
         self._last_state = None  # serialized
         self._stamp_at = {}  # (topic, message length) -> offset of the record's stamp
         self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
@@ -362,8 +364,8 @@ class Recorder:
             self.dynamics.append((self._record_stamp('/osc/dynamics', raw), time.time_ns()))
 
     def _on_sim_stats(self, msg):
+        r = self.sim_last = decode_record(msg)
         if self.recording:
-            r = decode_record(msg)
             self.sim_lags.append((time.time_ns(), float(r['max_lag_s'][0])))
 
     def _on_status(self, msg):
@@ -563,9 +565,11 @@ def bench_graph(seconds: float, executor: str = 'installed', rate_hz: float = 10
     if m:
         print(f'  as the servo logs it at exit (whole run): {m.group(1)} ticks, '
               f'compute per tick median {m.group(2)} us, p99 {m.group(3)} us')
-    m = re.search(r'realtime summary: RTF ([\d.]+).*?overruns (\d+)', logs['sim'])
-    if m:
-        print(f'  sim: real-time factor {m.group(1)}, overruns {m.group(2)}')
+    last = rec.sim_last
+    if last is not None and 'wall_s' in last:
+        print(f'  sim (its last /sim/stats record): real-time factor '
+              f'{rtf(last["sim_time_s"][0], last["wall_s"][0]):.4f}, overruns '
+              f'{int(last["overruns"][0])}')
     for name, text in logs.items():
         if 'Traceback' in text:
             print(f'  {name} log has a Traceback: see {logdir / (name + ".log")}')

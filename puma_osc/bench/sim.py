@@ -2,8 +2,8 @@
 
 1. physics steps per second of the plant alone (free arm, planar brakes, all brakes);
 2. realtime mode with 1 kHz physics and publishing: the ``sim`` node in its own process, a
-   100 Hz gravity-torque client here; the node's own real-time factor reports (1 s windows) and
-   the inter-arrival times of /joint_states seen here;
+   100 Hz gravity-torque client here; the node's real-time factor over 1 s windows (its
+   /sim/stats records at 1 Hz) and the inter-arrival times of /joint_states seen here;
 3. lockstep mode against a trivial responder here that answers every joint state at once with
    the gravity torques of the nominal model: control ticks per second.
 
@@ -15,9 +15,9 @@ import argparse
 import os
 from pathlib import Path
 import random
-import re
 import tempfile
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -27,6 +27,7 @@ from puma_osc.core.model import build_model
 from puma_osc.experiment.bringup import Process
 from puma_osc.ros.paths import executable
 from sim_bridge.core.plant import Plant, PlantOptions
+from sim_bridge.core.report import run_figures
 
 
 def _pct(values, unit='', scale=1.0, fmt='.3f') -> str:
@@ -79,6 +80,18 @@ class _Graph:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.stats = []  # the sim's /sim/stats messages, as a bag's reader gives them
+        from std_msgs.msg import Float64MultiArray
+
+        from puma_osc.ros import qos
+        self.node.create_subscription(Float64MultiArray, '/sim/stats',
+                                      lambda m: self.stats.append(SimpleNamespace(msg=m)),
+                                      qos.SIM_STATS)
+
+    def sim_stats(self) -> 'dict | None':
+        """The /sim/stats records received, {field: (N,) array} (analyze's form)."""
+        from puma_osc.analysis.analyze import sim_stats_from_messages
+        return sim_stats_from_messages(self.stats)
 
     def spin_for(self, seconds: float, until=None):
         deadline = time.monotonic() + seconds
@@ -89,6 +102,29 @@ class _Graph:
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.context)
+
+
+def _window_rates(stats, per_second: float) -> list:
+    """Sim time per wall time between consecutive /sim/stats records (1 s apart at
+    stats_rate_hz 1), times ``per_second``; the last record (sent at shutdown) closes no
+    window."""
+    if stats is None or len(stats['wall_s']) < 3:
+        return []
+    sim, wall = np.diff(stats['sim_time_s'][:-1]), np.diff(stats['wall_s'][:-1])
+    return [float(a / b * per_second) for a, b in zip(sim, wall, strict=True) if b > 0]
+
+
+def _summary(stats) -> str:
+    """The run's figures from the sim's last /sim/stats record (sent at shutdown)."""
+    f = run_figures(stats)
+    if f is None:
+        return 'missing (no /sim/stats record)'
+    return (f'RTF {f["rtf"]:.4f} (sim {f["sim_time_s"]:.3f} s / wall {f["wall_s"]:.3f} s), '
+            f'overruns {f["overruns"]} (dropped {f["dropped_s"]:.3f} s), late steps '
+            f'{f["late_steps"]}, max lag {f["max_lag_ms"]:.1f} ms, joint states '
+            f'{f["joint_states"]}, commands accepted {f["commands_accepted"]}, rejected '
+            f'{f["commands_rejected"]}, lockstep timeouts {f["lockstep_timeouts"]}, watchdog '
+            f'trips {f["watchdog_trips"]}')
 
 
 def _start_sim(args, env, log_path: Path) -> Process:
@@ -105,7 +141,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
 
     print(f'== realtime mode, 1 kHz physics and /joint_states, ~{seconds:g} s')
     log_path = tmp / 'sim_realtime.log'
-    proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'report_period_s:=1.0',
+    proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'stats_rate_hz:=1.0',
                        '-p', 'commander:=/bench_realtime_client'], env, log_path)
     graph = _Graph(domain_id, 'bench_realtime_client')
     model = build_model()
@@ -131,17 +167,17 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
     start = len(arrivals)
     graph.spin_for(seconds)
     code = proc.stop(15.0)
+    graph.spin_for(2.0)  # the last /sim/stats, sent at shutdown, waits in the reader
+    stats = graph.sim_stats()
     graph.close()
-    text = log_path.read_text()
-    rtf = [float(x) for x in re.findall(r'realtime: RTF ([0-9.]+)', text)]
+    rtf = _window_rates(stats, 1.0)
     steady = rtf[1:] if len(rtf) > 2 else rtf
-    summary = re.findall(r'realtime summary: (.*)', text)
     gaps = np.diff(arrivals[start:])
     print(f'  node RTF per 1 s window (first dropped): {_pct(steady, "", 1.0, ".4f")}')
     if steady:
         print(f'  worst window RTF {min(steady):.4f} vs target 0.99: '
               f'{"met" if min(steady) >= 0.99 else "NOT met"}')
-    print(f'  node summary: {summary[-1] if summary else "missing"} (exit code {code})')
+    print(f'  node (/sim/stats): {_summary(stats)} (exit code {code})')
     if gaps.size:
         print(f'  /joint_states received here: {gaps.size + 1} in {gaps.sum():.2f} s = '
               f'{gaps.size / gaps.sum():.1f} Hz; inter-arrival {_pct(gaps, "ms", 1e3, ".3f")}')
@@ -157,7 +193,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
 
     print(f'== lockstep mode, {label} (control period 10 ms = 10 physics steps), ~{seconds:g} s')
     log_path = tmp / f'sim_lockstep_{len(params)}.log'
-    args = ['-p', 'clock_mode:=lockstep', '-p', 'report_period_s:=1.0',
+    args = ['-p', 'clock_mode:=lockstep', '-p', 'stats_rate_hz:=1.0',
             '-p', 'commander:=/bench_lockstep_responder']
     for p in params:
         args += ['-p', p]
@@ -179,11 +215,11 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     start = len(arrivals)
     graph.spin_for(seconds)
     code = proc.stop(15.0)
+    graph.spin_for(2.0)  # the last /sim/stats, sent at shutdown, waits in the reader
+    stats = graph.sim_stats()
     graph.close()
-    text = log_path.read_text()
-    rates = [float(x) for x in re.findall(r'lockstep: tick \d+ .*?, ([0-9.]+) ticks/s', text)]
-    steady = rates[1:-1] if len(rates) > 3 else rates
-    summary = re.findall(r'lockstep summary: (.*)', text)
+    rates = _window_rates(stats, 1.0 / 0.01)  # control period 10 ms
+    steady = rates[1:] if len(rates) > 2 else rates
     t = np.asarray(arrivals[start:])
     windows = [np.sum((t >= a) & (t < a + 1.0)) for a in np.arange(t[0], t[-1] - 1.0, 1.0)] \
         if t.size > 1 else []
@@ -194,7 +230,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
         gaps = np.diff(t)
         print(f'  overall {rate:.0f} ticks/s = {rate / 100:.1f}x real time for a 100 Hz servo; '
               f'vs target 500: {rate / 500:.2f}; round trip {_pct(gaps, "ms", 1e3, ".3f")}')
-    print(f'  node summary: {summary[-1] if summary else "missing"} (exit code {code})')
+    print(f'  node (/sim/stats): {_summary(stats)} (exit code {code})')
 
 
 def main(argv=None):

@@ -1,5 +1,8 @@
 """What a link costs and what a cut link does, from a run's bag and logs (no ROS here).
 
+The sim's figures come from its /sim/stats records (``realtime_summary``); the logs give only
+the times of events (``log_events``).
+
 Inputs are plain arrays taken from the bag: the servo's /osc/state records (stamp [ns], status,
 dynamics_age [s], goal_seq), the sim's /joint_states (stamp [ns], q [rad], qdot [rad/s]), and
 the times a link went down and up (time.time_ns() of the process that cut it, the clock the
@@ -11,6 +14,7 @@ import re
 import numpy as np
 
 from puma_osc.core.status import Status
+from sim_bridge.core.report import run_figures
 
 NS = 1_000_000_000
 
@@ -136,15 +140,13 @@ def log_events(text: str, contains: str, start_ns: int, end_ns: int) -> list:
     return out
 
 
-_SUMMARY = re.compile(r'realtime summary: RTF ([0-9.]+).*?overruns (\d+).*?max lag ([0-9.]+) ms'
-                      r'.*?watchdog trips (\d+)')
-
-
-def realtime_summary(sim_log: str) -> 'dict | None':
-    """RTF, overruns, max lag [ms] and watchdog trips of the sim's last real-time summary."""
-    found = _SUMMARY.findall(sim_log)
-    if not found:
+def realtime_summary(sim_stats) -> 'dict | None':
+    """RTF, overruns, max lag [ms] and watchdog trips of a run, from the sim's /sim/stats
+    records in its bag (``{field: (N,) array}`` as ``analyze.sim_stats_from_messages`` gives
+    them; the last record is sent at shutdown); None without records."""
+    figures = run_figures(sim_stats)
+    if figures is None:
         return None
-    rtf, overruns, lag, trips = found[-1]
-    return {'rtf': float(rtf), 'overruns': int(overruns), 'max_lag_ms': float(lag),
-            'watchdog_trips': int(trips)}
+    return {'rtf': round(figures['rtf'], 4), 'overruns': figures['overruns'],
+            'max_lag_ms': round(figures['max_lag_ms'], 1),
+            'watchdog_trips': figures['watchdog_trips']}

@@ -192,9 +192,10 @@ def run_layout(plan: NetPlan, layout: str, mode: str, out: Path, controllers, en
 
 
 def _bag_arrays(bag: str) -> dict:
+    from puma_osc.analysis.analyze import sim_stats_from_messages
     from puma_osc.ros import bag as rbag
     from puma_osc.ros.osc_msgs import decode_state
-    topics = rbag.read_topics(bag, ['/osc/state', '/joint_states'])
+    topics = rbag.read_topics(bag, ['/osc/state', '/joint_states', '/sim/stats'])
     states = [decode_state(m.msg) for m in topics.get('/osc/state', [])]
     states.sort(key=lambda r: r['stamp_ns'])
     js = sorted(((m.stamp_ns, list(m.msg.position), list(m.msg.velocity))
@@ -207,6 +208,7 @@ def _bag_arrays(bag: str) -> dict:
         'x': [list(r['x'][:2]) for r in states],
         'js_stamp': [s for s, _, _ in js], 'q': [q for _, q, _ in js],
         'qdot': [v for _, _, v in js],
+        'sim_stats': sim_stats_from_messages(topics.get('/sim/stats', [])),
         'custom': rbag.custom_data(bag)}
 
 
@@ -239,9 +241,8 @@ def collect(layout: str, mode: str, run_dir: Path, discovery: str) -> list:
         entry['delivery_ms'] = json.loads(a['custom'].get('delivery_ms', '{}'))
         entry['bag_complete'] = bool(r['messages_complete'] and (
             mode != 'lockstep' or link_metrics.lockstep_ticks_complete(a['js_stamp'])))
-        sim_log = run_dir / 'logs' / c / 'sim.log'
-        entry['sim_realtime'] = (link_metrics.realtime_summary(sim_log.read_text())
-                                 if sim_log.exists() else None)
+        entry['sim_realtime'] = (link_metrics.realtime_summary(a['sim_stats'])
+                                 if mode == 'realtime' else None)
         entry['_arrays'] = a
         out.append(entry)
     return out
