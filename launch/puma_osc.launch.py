@@ -1,4 +1,4 @@
-"""ros2 launch puma_osc puma_osc.launch.py [clock_mode:=realtime|lockstep] [controller:=sliding] ...
+"""ros2 launch puma_osc puma_osc.launch.py [clock_mode:=realtime|lockstep] [controller:=...] ...
 
 Starts the three nodes of the control graph with the package's YAML files (share/puma_osc/
 config), as `bringup` does, for use on a ROS 2 Jazzy install:
@@ -10,9 +10,9 @@ config), as `bringup` does, for use on a ROS 2 Jazzy install:
 Arguments: clock_mode (realtime | lockstep; sets the sim's mode and both controllers' clock_mode),
 controller (sliding | sliding_sgn | pd | velocity_pd), coords (planar | spatial), held_joints
 (1-based, '[1,4,6]' for planar), start_on_goal (lockstep: the servo answers no tick before the
-first goal), respawn (true: a node that dies is started again after respawn_delay seconds;
-the graph takes it back at once, see docs/clock-and-safety.md). Launch substitutions are read as YAML, so '[1,4,6]' becomes a list of integers
-and 'true' a bool. The nodes keep the wall clock (no use_sim_time): their lockstep waits are
+first goal), respawn (true: a node that dies is started again after RESPAWN_DELAY_S; the
+graph takes it back at once, docs/clock-and-safety.md). Launch substitutions are read as
+YAML, so '[1,4,6]' becomes a list of integers and 'true' a bool. The nodes keep the wall clock (no use_sim_time): their lockstep waits are
 wall-clock timeouts, and their ticks follow the stamps of the joint states. Goals then come
 from `ros2 run puma_osc goal ...` and a recording from `ros2 bag record -a -s mcap` or
 `ros2 run puma_osc record`.
@@ -27,10 +27,11 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 PACKAGE = 'puma_osc'
+RESPAWN_DELAY_S = 1.0  # [s] before a node that died is started again
 
 
 def generate_launch_description():
@@ -52,11 +53,9 @@ def generate_launch_description():
                               description='lockstep: no servo tick before the first goal'),
         DeclareLaunchArgument('respawn', default_value='true', choices=['true', 'false'],
                               description='start a node again when it dies'),
-        DeclareLaunchArgument('respawn_delay', default_value='1.0',
-                              description='[s] before a dead node is started again'),
     ]
-    respawn = {'respawn': PythonExpression(["'", LaunchConfiguration('respawn'), "' == 'true'"]),
-               'respawn_delay': LaunchConfiguration('respawn_delay')}
+    # launch (Jazzy) takes respawn as a substitution of type bool, respawn_delay as a float only
+    respawn = {'respawn': LaunchConfiguration('respawn'), 'respawn_delay': RESPAWN_DELAY_S}
     sim = Node(
         package=PACKAGE, executable='sim', name='sim', output='screen', **respawn,
         parameters=[os.path.join(config, 'sim.yaml'),
