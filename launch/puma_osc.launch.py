@@ -12,7 +12,8 @@ controller (sliding | sliding_sgn | pd | velocity_pd), coords (planar | spatial)
 (1-based, '[1,4,6]' for planar), start_on_goal (lockstep: the servo answers no tick before the
 first goal), respawn (true: a node that dies is started again after RESPAWN_DELAY_S; the
 graph takes it back at once, docs/clock-and-safety.md). Launch substitutions are read as
-YAML, so '[1,4,6]' becomes a list of integers and 'true' a bool. The nodes keep the wall clock (no use_sim_time): their lockstep waits are
+YAML, so '[1,4,6]' becomes a list of integers and 'true' a bool. The nodes keep the wall
+clock (no use_sim_time): their lockstep waits are
 wall-clock timeouts, and their ticks follow the stamps of the joint states. Goals then come
 from `ros2 run puma_osc goal ...` and a recording from `ros2 bag record -a -s mcap` or
 `ros2 run puma_osc record`.
