@@ -14,6 +14,7 @@ import ast
 from pathlib import Path
 
 import pytest
+from test_purity import imported_modules
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = (
@@ -60,21 +61,17 @@ def modules():
     return out
 
 
+def is_package_module(name: str) -> bool:
+    """True when the dotted name is a module or package of the checkout."""
+    path = ROOT / name.replace('.', '/')
+    return path.with_suffix('.py').is_file() or (path / '__init__.py').is_file()
+
+
 def package_imports(path: Path):
     """Dotted names this file imports from the two packages (lazy imports too), with the
     imported names of ``from X import Y`` resolved to modules where they are modules."""
-    names = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module)
-            for a in node.names:
-                candidate = f'{node.module}.{a.name}'
-                if (ROOT / (candidate.replace('.', '/') + '.py')).is_file() or \
-                        (ROOT / candidate.replace('.', '/') / '__init__.py').is_file():
-                    names.add(candidate)
-    return {n for n in names if n.split('.')[0] in ('puma_osc', 'sim_bridge')}
+    return {n for n in imported_modules(path, is_package_module)
+            if n.split('.')[0] in ('puma_osc', 'sim_bridge')}
 
 
 def violations(module: str, imports) -> list:

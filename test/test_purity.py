@@ -33,14 +33,18 @@ def pure_modules():
     return out
 
 
-def imported_modules(path: Path) -> set:
-    """Names of every module the file imports, also inside functions (absolute imports)."""
+def imported_modules(path: Path, is_module=None) -> set:
+    """Names of every module the file imports, also inside functions (absolute imports);
+    with ``is_module``, also ``X.Y`` of each ``from X import Y`` for which it says True."""
     names = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             names.add(node.module)
+            if is_module is not None:
+                names.update(f'{node.module}.{a.name}' for a in node.names
+                             if is_module(f'{node.module}.{a.name}'))
     return names
 
 
