@@ -568,10 +568,6 @@ def headlines(root: Path) -> str:
 
 def _param_rows(params) -> str:
     rows = []
-    if isinstance(params, dict):  # the sim's table: name -> (default, description)
-        rows = [[f'`{name}`', f'`{json.dumps(default)}`', text.replace('|', '\\|')]
-                for name, (default, text) in params.items()]
-        return table(['name', 'default', 'description'], rows)
     for p in params:
         if p.choices:
             bounds = ' \\| '.join(str(c) for c in p.choices)
@@ -598,8 +594,8 @@ def parameters_parameter(root: Path) -> str:
 
 
 def parameters_sim(root: Path) -> str:
-    from sim_bridge.sim_node import PARAMETERS
-    return _param_rows(PARAMETERS)
+    from sim_bridge.core.config import SIM_PARAMETERS
+    return _param_rows(SIM_PARAMETERS)
 
 
 INCH = 0.0254  # [m]
