@@ -3,15 +3,16 @@
     python -m puma_osc.bench.restart [--tries 5] [--victim servo|parameter|sim]
 
 A real-time graph (sim, parameter, servo: each in its own process, on loopback and a domain
-of its own) runs the paper's move down with V_max lowered to a tenth, so that the kill lands
-during the move. Each try: send the goal down with ``goal``; when the tool has moved
-``MID_MOVE_M`` (read from /joint_states: an event), SIGKILL the victim; start it again; send
-the goal back up to the start pose with ``goal`` and time it: from the start of the ``goal``
-process to its 'accepted' line, and from there to its 'arrived' line (the tool settled within
-1 mm). The target (a goal arrives within ``TARGET_S`` of being sent) is checked on the
-median of accepted -> arrived plus the goal tool's own start-up is shown beside it. The
-figures depend on the machine: no asserts. Fast DDS drops a killed participant when its lease
-runs out (config/fastdds.xml); with its default lease of 20 s this took about 15 s.
+of its own) runs the paper's move down with V_max lowered to a tenth (the servo's live
+parameter), so that the kill lands during the move. Each try: send the goal down with
+``goal``; when the tool has moved ``MID_MOVE_M`` (read from /joint_states: an event), SIGKILL
+the victim; start it again; send the goal back up to the start pose (the restarted servo at
+Table 1's V_max) and time it: from the start of the ``goal`` process to its 'accepted' line,
+and from there to its 'arrived' line (the tool settled within 1 mm). The target (a goal
+arrives within ``TARGET_S`` of being sent) is checked on the median of accepted -> arrived;
+the goal tool's own start-up is shown beside it. The figures depend on the machine: no
+asserts. Fast DDS drops a killed participant when its lease runs out (config/fastdds.xml);
+with its default lease of 20 s this took about 15 s.
 """
 
 import argparse
@@ -110,6 +111,17 @@ class _Tool:
                 return True
         return False
 
+    def set_vmax(self, value: float, timeout: float = 60.0) -> bool:
+        """Set the servo's live v_max [m/s] (its parameter service)."""
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+        client = AsyncParameterClient(self.node, 'servo')
+        if not client.wait_for_services(timeout_sec=timeout):
+            return False
+        future = client.set_parameters([Parameter('v_max', value=float(value))])
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        return future.done() and all(r.successful for r in future.result().results)
+
     def close(self):
         import rclpy
         self.executor.shutdown()
@@ -119,6 +131,8 @@ class _Tool:
 
 def one_try(env: dict, procs: dict, victim: str, log_dir: Path, k: int, tool: _Tool) -> dict:
     """One kill and restart; the figures of the goal that follows."""
+    if not tool.set_vmax(SLOW_VMAX):
+        return {'error': 'could not slow the servo down (v_max)'}
     first = _Goal(env, '--xyz', *GOAL_DOWN, '--timeout', '600', '--hold-timeout', '600',
                   '--silence-timeout', '600')
     if not first.wait('accepted', 120.0) or not tool.wait_moved(MID_MOVE_M, 120.0):
@@ -128,8 +142,7 @@ def one_try(env: dict, procs: dict, victim: str, log_dir: Path, k: int, tool: _T
     procs[victim].stop()
     first.popen.kill()
     first.popen.wait()
-    params = {'held_joints': '[1,4,6]'} if victim == 'sim' else \
-        ({'v_max': SLOW_VMAX} if victim == 'servo' else {})
+    params = {'held_joints': '[1,4,6]'} if victim == 'sim' else {}
     procs[victim] = _start(victim, env, log_dir, f'restart{k}', **params)
     osm = OperationalSpaceModel(build_model(), 'planar')
     x0 = osm.forward(robot.Q_PAPER_START)
@@ -154,7 +167,7 @@ def main(argv=None) -> int:
     log_dir = Path(tempfile.mkdtemp(prefix='bench-restart-'))
     procs = {'sim': _start('sim', env, log_dir, '0', held_joints='[1,4,6]'),
              'parameter': _start('parameter', env, log_dir, '0'),
-             'servo': _start('servo', env, log_dir, '0', v_max=SLOW_VMAX)}
+             'servo': _start('servo', env, log_dir, '0')}
     tool = _Tool(env)
     rows = []
     try:
