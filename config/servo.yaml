@@ -3,6 +3,9 @@
 # the paper. One principle (puma_osc/control/gains.py): the orientation block is the position
 # block through the length scale L = V_max / omega_max = 0.381 m/rad, so each orientation gain
 # is the position one divided by L (x 2.625), and eq. (23) takes orientation rates times L.
+# The orientation values below are those of the Table 1 constants (puma_osc.control.gains);
+# set one to -1 to derive it instead from the position value given here, v_max and omega_max
+# (a live change of any of them then carries over); a value >= 0 is taken as given.
 servo:
   ros__parameters:
     rate_hz: 100.0                 # [Hz] servo rate (paper: 100 Hz)
@@ -38,6 +41,7 @@ servo:
     eta_position: 0.1              # eta [m/s^2]                       not in Table 1 (ours)
     eta_orientation: 0.26246719160104987     # [rad/s^2]              (0.1 x 2.625)
     omega_c: 20.0                  # omega_c [rad/s], -3 dB cutoff     Table 1: 20.0 rad/sec
+                                   #   (unused while filter_on is none)
     zeta_c: 1.0                    # [-] the filter's damping ratio    not given (ours: critical)
     filter_on: none                # none | sigma | nu_dot: what the switch filter smooths (ours:
                                    #   none, the C^1 profile below removes the step at its source)

@@ -147,8 +147,29 @@ def test_the_laws_filter_has_its_minus_3_db_point_at_table_1s_omega_c():
     from puma_osc.control.gains import SlidingGains
     g = SlidingGains.from_table1(3, [0, 1], [2])
     c = sliding._step_constants(g, DT)
-    Ad = np.array([[c.a00, c.a01], [c.a10, c.a11]])
-    bd = np.array([c.b0, c.b1])
+    Ad = np.array(c.filter_entries).reshape(2, 2)
+    bd = np.array([1.0 - Ad[0, 0], -Ad[1, 0]])
     z = np.exp(1j * g.omega_c * DT)
     gain = abs(z * np.linalg.solve(z * np.eye(2) - Ad, bd)[0])  # y_k = z_{k+1}[0]
     assert gain == pytest.approx(2 ** -0.5, rel=0.01)
+
+
+@pytest.mark.parametrize('zeta', (0.5, 1.0, 2.0))
+def test_the_update_is_the_matrix_form_and_runs_backwards(zeta):
+    """lowpass_advance over t equals Ad z + bd u of the series matrix exponential, for random
+    states and inputs; over -t it undoes that step; lowpass_step is the same update."""
+    rng = np.random.default_rng(31)
+    A = np.array([[0.0, 1.0], [-W * W, -2.0 * zeta * W]])
+    for t in (DT, 0.037):
+        Ad = _expm_series(A * t)
+        bd = (np.eye(2) - Ad)[:, :1]
+        z, u = rng.normal(size=(2, 4)) * [[1.0], [30.0]], rng.normal(size=4)
+        y, ydot = filters.lowpass_advance(filters.transition_entries(W, zeta, t),
+                                          z[0].tolist(), z[1].tolist(), u.tolist())
+        np.testing.assert_allclose([y, ydot], Ad @ z + bd * u, rtol=1e-12, atol=1e-12)
+        back = filters.lowpass_advance(filters.transition_entries(W, zeta, -t), y, ydot,
+                                       u.tolist())
+        np.testing.assert_allclose(back, z, rtol=1e-10, atol=1e-10)
+        state = LowPassState(z.copy())
+        lowpass_step(design_lowpass(W, zeta, t), state, u)
+        np.testing.assert_array_equal(state.z, [y, ydot])

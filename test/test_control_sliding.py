@@ -1,10 +1,12 @@
-"""The sliding law of section 3 (eqs. 15-35), checked on hand-worked cases."""
+"""The sliding law of section 3 (eqs. 15-35): hand-worked cases, properties, and the
+production step against the per-equation oracle test/sliding_reference.py."""
 
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+import sliding_reference as ref
 
 from puma_osc.control import filters
 from puma_osc.control import sliding as sl
@@ -15,8 +17,10 @@ from puma_osc.control.gains import (
     V_MAX,
     SlidingGains,
     axis_layout,
+    length_scale,
 )
 from puma_osc.control.sliding import (
+    SlidingOutput,
     SlidingState,
     desired_velocity,
     sliding_catch_up,
@@ -44,6 +48,12 @@ def _step(gains, state, x_tilde, xdot, layout=PLANAR, dt=DT):
     _, pos, ori = layout
     return sliding_step(gains, state, np.asarray(x_tilde, float), np.asarray(xdot, float), dt,
                         pos, ori)
+
+
+def _nu(gains, x_tilde, xdot, layout=SPATIAL):
+    """(nu, analytic nudot) of sliding_step at (x~, xdot), per axis."""
+    out = _step(gains, SlidingState.create(layout[0]), x_tilde, xdot, layout)
+    return out.nu, out.nu_dot_raw
 
 
 # -- gains ------------------------------------------------------------------------------------
@@ -147,16 +157,15 @@ def test_surface_is_zero_on_the_desired_behaviour(layout):
 
 def test_nu_dot_is_the_time_derivative_of_nu():
     """nudot (analytic) matches a central difference of nu along x~(t) = x~0 + xdot t."""
-    m, pos, ori = SPATIAL
+    m = SPATIAL[0]
     g = _gains(SPATIAL)
-    layout = axis_layout(m, pos, ori)
     rng = np.random.default_rng(3)
     for _ in range(10):
         x0, xdot = rng.normal(size=m), rng.normal(size=m)
-        nu, nu_dot = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0, xdot)
+        nu, nu_dot = _nu(g, x0, xdot)
         h = 1e-6
-        nu_p, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 + h * xdot, xdot)
-        nu_m, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 - h * xdot, xdot)
+        nu_p, _ = _nu(g, x0 + h * xdot, xdot)
+        nu_m, _ = _nu(g, x0 - h * xdot, xdot)
         assert np.all(nu < 1.0)
         np.testing.assert_allclose(nu_dot, (nu_p - nu_m) / (2 * h), rtol=1e-6, atol=1e-9)
 
@@ -169,7 +178,7 @@ def test_velocity_products_norm_matches_eq6():
     for m in (3, 6):
         for _ in range(10):
             xdot = rng.normal(size=m)
-            assert sl.velocity_products_norm(xdot) == pytest.approx(
+            assert sl.velocity_products_norm(xdot.tolist()) == pytest.approx(
                 np.linalg.norm(velocity_products(xdot)), rel=1e-13)
 
 
@@ -280,8 +289,8 @@ def test_boundary_layer_advance_matches_the_ode():
     """One exact step of eq. (28) agrees with a fine RK4 integration of either branch."""
     lam, b0, k_d, dt = 35.0, 1.2, np.array([3.0, 3.0]), DT
     phi0 = np.array([0.3, 0.02])  # above and below phi* = 0.1029
-    below, above = sl.boundary_layer_decays(lam, b0, dt)
-    exact = sl.boundary_layer_advance(phi0, b0 * k_d / lam, below, above)
+    below, above = sl.boundary_layer_decays(np.full(2, lam), b0, dt)
+    exact = sl.boundary_layer_advance(phi0.tolist(), (b0 * k_d / lam).tolist(), below, above)
 
     def f(phi):
         return np.where(lam * phi >= b0 * k_d, -lam * phi / b0**2 + k_d / b0,
@@ -325,104 +334,114 @@ def test_starts_outside_the_layer_with_table1_but_inside_with_printed_alpha_1():
 # -- u_r, u_L, u ------------------------------------------------------------------------------
 
 
+def _u_L(gains, phi, s):
+    """u_L_Z of sliding_step at the goal (x~ = 0, so s = xdot) with the layer phi_Z = phi."""
+    state = SlidingState.create(3)
+    _step(gains, state, np.zeros(3), np.zeros(3))
+    state.phi = np.full(3, phi)
+    return _step(gains, state, np.zeros(3), np.array([0.0, s, 0.0])).u_L[1]
+
+
 def test_reaching_term_zero_inside_continuous_and_sloped_at_the_edge():
     """u_L = 0 for |s| <= phi, is continuous at |s| = phi with slope -k_L / alpha_L there,
     odd in s, and tends to -k_L sgn(s) far outside (eqs. 33-34)."""
+    g = _gains()
     phi, k_L, a_L = 0.15, 7.62, 0.07366
-    s = np.linspace(-phi, phi, 101)
-    np.testing.assert_array_equal(sl.reaching_term(s, np.abs(s), phi, k_L, a_L), 0.0)
+    for s in np.linspace(-phi, phi, 21):
+        assert _u_L(g, phi, s) == 0.0
     for edge in (phi, -phi):
         h = 1e-7
-        outside = np.array([edge + math.copysign(h, edge)])
-        u_out = sl.reaching_term(outside, np.abs(outside), phi, k_L, a_L)[0]
+        outside = edge + math.copysign(h, edge)
+        u_out = _u_L(g, phi, outside)
         assert abs(u_out) < 2 * k_L / a_L * h  # continuous: ~ slope * h
-        assert u_out / (outside[0] - edge) == pytest.approx(-k_L / a_L, rel=1e-5)
-    s = np.array([0.4, -0.4, 1e6, -1e6])
-    u = sl.reaching_term(s, np.abs(s), phi, k_L, a_L)
-    assert u[0] == pytest.approx(-(0.4 - phi) * k_L / (a_L + (0.4 - phi)))  # printed s >= phi
-    assert u[1] == pytest.approx(-(-0.4 + phi) * k_L / (a_L - (-0.4 + phi)))  # s <= -phi
-    assert u[2] == pytest.approx(-k_L, rel=1e-6) and u[3] == pytest.approx(k_L, rel=1e-6)
+        assert u_out / (outside - edge) == pytest.approx(-k_L / a_L, rel=1e-5)
+    assert _u_L(g, phi, 0.4) == pytest.approx(-(0.4 - phi) * k_L / (a_L + (0.4 - phi)))
+    assert _u_L(g, phi, -0.4) == pytest.approx(-(-0.4 + phi) * k_L / (a_L - (-0.4 + phi)))
+    assert _u_L(g, phi, 1e6) == pytest.approx(-k_L, rel=1e-6)
+    assert _u_L(g, phi, -1e6) == pytest.approx(k_L, rel=1e-6)
 
 
-def test_step_equals_the_composition_of_the_equation_functions():
-    """sliding_step (fused) equals eqs. 15-35 composed from the per-equation functions."""
-    m, pos, ori = SPATIAL
-    rng = np.random.default_rng(5)
-    for switching in ('boundary_layer', 'sgn'):
-        g = _gains(SPATIAL, switching=switching, filter_on='none')
-        layout = axis_layout(m, pos, ori)
-        for _ in range(30):
-            x_tilde, xdot = rng.normal(size=m) * 0.3, rng.normal(size=m) * 0.3
-            state = SlidingState.create(m)
-            _step(g, state, x_tilde, xdot, SPATIAL)
-            phi = state.phi = np.abs(rng.normal(size=m)) * 0.3  # both branches, in and out
-            out = _step(g, state, x_tilde, xdot, SPATIAL)
+# -- against the oracle (test/sliding_reference.py) ---------------------------------------------
 
-            lam, b0 = g.lam, g.beta_0
-            nu, nu_dot = sl.velocity_scaling(lam, g.v_max, g.omega_max, layout, x_tilde, xdot)
-            xdot_d = sl.desired_velocity_of(lam, nu, x_tilde)
-            s = sl.sliding_surface(xdot, xdot_d)
-            u_hat = sl.equivalent_control(lam, nu, nu_dot, x_tilde, xdot)
-            L = sl.length_scale(g)
-            eps = sl.uncertainty_bound(g.alpha_0, g.alpha_1, sl.velocity_products_norm(
-                sl.length_scaled_rates(xdot, layout, L)))
-            eps_d = sl.uncertainty_bound(g.alpha_0, g.alpha_1, sl.velocity_products_norm(
-                sl.length_scaled_rates(xdot_d, layout, L)))
-            k = sl.switching_gain(b0, np.abs(u_hat), eps, g.eta)
-            k_d = sl.switching_gain(b0, np.abs(u_hat), eps_d, g.eta)
-            if switching == 'boundary_layer':
-                k_bar = sl.interpolation_gain(k, k_d, phi, lam, b0)
-                u_r = sl.robust_term(k_bar, s, np.abs(s), phi)
-                u_L = sl.reaching_term(s, np.abs(s), phi, g.k_L, g.alpha_L)
-                below, above = sl.boundary_layer_decays(lam, b0, DT)
-                phi_next = sl.boundary_layer_advance(
-                    phi, sl.boundary_layer_equilibrium(lam, b0, k_d), below, above)
-                np.testing.assert_allclose(state.phi, phi_next, rtol=1e-13)
-                np.testing.assert_allclose(out.phi, phi, rtol=0)
-            else:
-                u_r = sl.switching_term(k, s)
-                u_L = sl.reaching_term(s, np.abs(s), 0.0, g.k_L, g.alpha_L)
-                np.testing.assert_array_equal(out.phi, 0.0)
-            u = sl.command(u_hat, u_r, u_L, g.g_0)
-            for name, ref in dict(nu=nu, nu_dot=nu_dot, xdot_d=xdot_d, s=s, u_hat=u_hat, k=k,
-                                  k_d=k_d, u_r=u_r, u_L=u_L, u=u).items():
-                np.testing.assert_allclose(getattr(out, name), ref, rtol=1e-12, atol=1e-14,
-                                           err_msg=name)
+FIELDS = SlidingOutput._fields
+VARIANTS = [dict(switching=sw, filter_on=f, switch_band=b)
+            for sw in ('boundary_layer', 'sgn') for f in ('none', 'sigma', 'nu_dot')
+            for b in (0.0, 0.5)]
 
 
-@pytest.mark.parametrize('filter_on', ['sigma', 'nu_dot'])
-@pytest.mark.parametrize('layout', [PLANAR, SPATIAL], ids=['planar', 'spatial'])
-def test_step_filter_equals_lowpass_step_over_a_run(layout, filter_on):
-    """Over 40 ticks the fused switch filter equals filters.lowpass_step on block_scaling's
-    sigma (or nu^2 sigma), with per-axis lambda: nu_dot, nu_dot_raw and u_hat agree."""
+def _random_case(rng, layout):
+    """Gains with per-axis lambda, and x~, xdot spread over the linear, blended and saturated
+    parts of the speed profile."""
     m, pos, ori = layout
-    lam = np.linspace(8.0, 12.0, m)  # per axis: the position block's |lambda x~| mixes them
-    g = _gains(layout, filter_on=filter_on, lam=lam)
+    lam = rng.uniform(10.0, 40.0, size=m)
+    scale = 10.0 ** rng.uniform(-3.0, 0.0)
+    return lam, rng.normal(size=m) * scale, rng.normal(size=m) * 0.3
+
+
+def _assert_same(out, expected, context):
+    for name in FIELDS:
+        got, want = getattr(out, name), expected[name]
+        atol = 1e-12 * max(1.0, float(np.abs(want).max()))
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=atol,
+                                   err_msg=f'{name} ({context})')
+
+
+def _random_state(rng, m, initialized=True):
+    """A state that has stepped, with a random layer and filter (both states alike)."""
+    state, mirror = SlidingState.create(m), ref.fresh_state(m)
+    if initialized:
+        phi = np.abs(rng.normal(size=m)) * 0.3
+        z = rng.normal(size=(2, 2)) * np.array([[30.0], [300.0]])
+        state.phi, state.nu_filter.z, state.initialized = phi.copy(), z.copy(), True
+        mirror.update(phi=phi.copy(), z=z.copy(), initialized=True)
+    return state, mirror
+
+
+@pytest.mark.parametrize('variant', VARIANTS, ids=lambda v: '-'.join(map(str, v.values())))
+@pytest.mark.parametrize('layout', [PLANAR, SPATIAL], ids=['planar', 'spatial'])
+def test_step_equals_the_per_equation_oracle(layout, variant):
+    """From random states (phi, filter) and random x~, xdot, lambda and speed scale (fixed
+    seed), sliding_step gives every signal of eqs. 15-35 and the next phi and filter state of
+    the oracle's per-equation numpy functions, to 1e-12."""
+    m, pos, ori = layout
     lay = axis_layout(m, pos, ori)
-    design = filters.design_lowpass(filters.natural_frequency(g.omega_c, g.zeta_c), g.zeta_c,
-                                    DT)
-    rng = np.random.default_rng(11)
-    state = SlidingState.create(m)
-    ref = None
+    rng = np.random.default_rng(21)
+    for trial in range(40):
+        lam, x_tilde, xdot = _random_case(rng, layout)
+        g = SlidingGains.from_table1(m, pos, ori, lam=lam, **variant)
+        scale = 1.0 if trial % 2 else rng.uniform(0.2, 1.0)
+        state, mirror = _random_state(rng, m, initialized=trial % 5 != 0)
+        out = sliding_step(g, state, x_tilde, xdot, DT, lay, speed_scale=scale)
+        expected = ref.step(g, mirror, x_tilde, xdot, DT, lay, scale)
+        _assert_same(out, expected, f'trial {trial}')
+        if g.switching == 'boundary_layer':
+            np.testing.assert_allclose(state.phi, mirror['phi'], rtol=1e-12, atol=1e-15)
+        if g.filter_on != 'none':
+            np.testing.assert_allclose(state.nu_filter.z, mirror['z'], rtol=1e-12,
+                                       atol=1e-12 * np.abs(mirror['z']).max())
+
+
+@pytest.mark.parametrize('filter_on', ['sigma', 'nu_dot', 'none'])
+@pytest.mark.parametrize('layout', [PLANAR, SPATIAL], ids=['planar', 'spatial'])
+def test_a_run_with_catch_ups_equals_the_oracle(layout, filter_on):
+    """Over 60 ticks with random inputs and now and then an irregular interval
+    (sliding_catch_up), the state and every signal stay those of the oracle, to 1e-12."""
+    m, pos, ori = layout
+    lay = axis_layout(m, pos, ori)
+    rng = np.random.default_rng(23)
+    g = SlidingGains.from_table1(m, pos, ori, lam=np.linspace(8.0, 12.0, m),
+                                 filter_on=filter_on, switch_band=0.0)
+    state, mirror = SlidingState.create(m), ref.fresh_state(m)
     x_tilde = rng.normal(size=m) * 0.2
-    for tick in range(40):
+    for tick in range(60):
         xdot = rng.normal(size=m) * 0.3
-        out = _step(g, state, x_tilde, xdot, layout)
-        nu_b, sigma_b = sl.block_scaling(g.lam, g.v_max, g.omega_max, lay, x_tilde, xdot)
-        raw_b = nu_b * nu_b * sigma_b
-        u = sigma_b if filter_on == 'sigma' else raw_b
-        if ref is None:
-            ref = filters.LowPassState.at_rest(u)
-        y = filters.lowpass_step(design, ref, u).copy()
-        nu_dot_b = nu_b * nu_b * y if filter_on == 'sigma' else y
-        idx = lay.block_index
-        np.testing.assert_allclose(out.nu, nu_b[idx], rtol=1e-14, err_msg=f'tick {tick}')
-        np.testing.assert_allclose(out.nu_dot_raw, raw_b[idx], rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(out.nu_dot, nu_dot_b[idx], rtol=1e-12, atol=1e-14,
-                                   err_msg=f'tick {tick}')
-        np.testing.assert_allclose(state.nu_filter.z, ref.z, rtol=1e-12, atol=1e-14)
-        u_hat = sl.equivalent_control(g.lam, nu_b[idx], nu_dot_b[idx], x_tilde, xdot)
-        np.testing.assert_allclose(out.u_hat, u_hat, rtol=1e-12, atol=1e-14)
+        out = sliding_step(g, state, x_tilde, xdot, DT, lay)
+        _assert_same(out, ref.step(g, mirror, x_tilde, xdot, DT, lay), f'tick {tick}')
+        if tick % 7 == 3:
+            delta = rng.uniform(-0.5, 3.0) * DT
+            sliding_catch_up(g, state, delta)
+            ref.catch_up(g, mirror, delta)
+        np.testing.assert_allclose(state.phi, mirror['phi'], rtol=1e-12, atol=1e-15)
         x_tilde = x_tilde + DT * xdot
 
 
@@ -582,7 +601,7 @@ def test_an_orientation_move_is_the_position_move_it_stands_for():
     d / L rad behaves exactly as a move of d m: nu, s, phi, k and u of the turning axis are
     those of the moving axis over L, and the axes at rest mirror each other too."""
     g = SlidingGains.from_table1(6, [0, 1, 2], [3, 4, 5])
-    L = sl.length_scale(g)
+    L = length_scale(g.v_max, g.omega_max)
     assert L == pytest.approx(0.381)
     move = _unit_mass_run(g, [0.30, 0, 0, 0, 0, 0])
     turn = _unit_mass_run(g, [0, 0, 0, 0.30 / L, 0, 0])
@@ -635,31 +654,32 @@ def test_nu_dot_is_the_derivative_of_nu_in_the_blend():
     included: central differences along x~(t) = x~0 + xdot t, points around the switch."""
     m, pos, ori = SPATIAL
     g = SlidingGains.from_table1(m, pos, ori, switch_band=0.5, filter_on='none')
-    layout = axis_layout(m, pos, ori)
     rng = np.random.default_rng(7)
     for _ in range(40):
         x0 = rng.normal(size=m)
         x0[pos] *= rng.uniform(0.4, 1.6) * g.v_max / 35.0 / np.linalg.norm(x0[pos])
         x0[ori] *= rng.uniform(0.4, 1.6) * g.omega_max / 35.0 / np.linalg.norm(x0[ori])
         xdot = rng.normal(size=m) * 0.1
-        nu, nu_dot = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0, xdot, 0.5)
+        nu, nu_dot = _nu(g, x0, xdot)
         h = 1e-7
-        nu_p, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 + h * xdot,
-                                      xdot, 0.5)
-        nu_m, _ = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x0 - h * xdot,
-                                      xdot, 0.5)
+        nu_p, _ = _nu(g, x0 + h * xdot, xdot)
+        nu_m, _ = _nu(g, x0 - h * xdot, xdot)
         np.testing.assert_allclose(nu_dot, (nu_p - nu_m) / (2 * h), rtol=1e-5, atol=1e-8)
 
 
-def test_the_fused_step_uses_the_profile_of_its_gains():
-    """sliding_step's nu and nudot equal velocity_scaling's with the gains' switch_band."""
+def test_the_step_uses_the_profile_of_its_gains():
+    """sliding_step's nu and nudot follow the C^1 profile of the gains' switch_band (the
+    oracle's), in the linear part, the blend and the saturation."""
     m, pos, ori = PLANAR
     g = SlidingGains.from_table1(m, pos, ori, switch_band=0.5, filter_on='none')
     layout = axis_layout(m, pos, ori)
+    nus = []
     for scale in (0.004, 0.011, 0.016, 0.3):  # linear, blend, blend, saturated on Z
         x_tilde, xdot = np.array([0.0, scale, 0.0]), np.array([0.0, -0.3, 0.0])
         out = _step(g, SlidingState.create(m), x_tilde, xdot)
-        nu, nu_dot = sl.velocity_scaling(g.lam, g.v_max, g.omega_max, layout, x_tilde, xdot,
-                                         0.5)
-        np.testing.assert_allclose(out.nu, nu, rtol=1e-14)
-        np.testing.assert_allclose(out.nu_dot, nu_dot, rtol=1e-12, atol=1e-15)
+        nu, nu_dot = ref.velocity_scaling(g, layout, x_tilde, xdot)
+        np.testing.assert_allclose(out.nu, nu[layout.block_index], rtol=1e-14)
+        np.testing.assert_allclose(out.nu_dot, nu_dot[layout.block_index], rtol=1e-12,
+                                   atol=1e-15)
+        nus.append(out.nu[1])
+    assert nus[0] == 1.0 and 1.0 > nus[1] > nus[2] > nus[3]

@@ -24,10 +24,16 @@ bd = (I - Ad) [1, 0]^T. e^{A dt} in closed form (s = zeta w):
                wd = w sqrt(1 - zeta^2)
     zeta > 1:  the same with cosh and sinh, wd = w sqrt(zeta^2 - 1).
 
-Output convention: ``lowpass_step`` applies the input of this tick over the coming hold
-interval and returns y at its end, y(t_k + dt) (a filter with a direct term, so it adds no
-extra period of delay). The output of a step input is continuous: its first sample after the
-step is 1 - e^{-w dt}(1 + w dt) of the step (0.0175 at w = 20 rad/s, dt = 10 ms).
+The update, written once (``lowpass_advance``, in Python floats: the servo runs it every tick
+for two filters, where numpy calls would cost more than the arithmetic): with u held,
+z(t + dt) = (u, 0) + Ad (z - (u, 0)), the same as Ad z + bd u; it needs only the four entries
+of e^{A dt}, so it also serves a negative dt (``transition_entries``). ``lowpass_step`` is that
+update on a LowPassState, the sliding law (puma_osc.control.sliding) calls it directly.
+
+Output convention: an update applies the input of this tick over the coming hold interval and
+returns y at its end, y(t_k + dt) (a filter with a direct term, so it adds no extra period of
+delay). The output of a step input is continuous: its first sample after the step is
+1 - e^{-w dt}(1 + w dt) of the step (0.0175 at w = 20 rad/s, dt = 10 ms).
 """
 
 from dataclasses import dataclass
@@ -49,6 +55,8 @@ class LowPassDesign:
         dt: sampling period [s].
         Ad: (2, 2) transition matrix e^{A dt}.
         bd: (2, 1) input column (I - Ad)[:, :1].
+        entries: the entries (a00, a01, a10, a11) of Ad as Python floats
+            (``lowpass_advance``).
     """
 
     omega_c: float
@@ -56,6 +64,7 @@ class LowPassDesign:
     dt: float
     Ad: np.ndarray
     bd: np.ndarray
+    entries: tuple
 
 
 def transition_matrix(omega_c: float, zeta: float, t: float) -> np.ndarray:
@@ -111,7 +120,8 @@ def design_lowpass(omega_c: float, zeta: float, dt: float) -> LowPassDesign:
     bd = np.array([[1.0 - Ad[0, 0]], [-Ad[1, 0]]])
     Ad.setflags(write=False)
     bd.setflags(write=False)
-    return LowPassDesign(float(omega_c), float(zeta), float(dt), Ad, bd)
+    return LowPassDesign(float(omega_c), float(zeta), float(dt), Ad, bd,
+                         tuple(Ad.ravel().tolist()))
 
 
 @dataclass
@@ -143,10 +153,29 @@ class LowPassState:
         return LowPassState(self.z.copy())
 
 
-def lowpass_step(design: LowPassDesign, state: LowPassState, u: np.ndarray) -> np.ndarray:
-    """Hold u over one step dt, advance ``state`` in place, return y(t + dt) (n,).
+def lowpass_advance(entries: tuple, y: list, ydot: list, u: list) -> tuple:
+    """The filter's update (the one the package has): n filters with outputs y, rates ydot and
+    inputs u (lists of n floats) held over the interval t of ``entries`` = (a00, a01, a10,
+    a11) of e^{A t} (``transition_entries``, any t): z <- (u, 0) + e^{A t} (z - (u, 0)).
 
-    No checks (this runs every servo tick): u must be a finite (n,) array matching the state.
+    Returns the new (y, ydot), lists of n floats. No checks (this runs every servo tick).
     """
-    state.z = design.Ad @ state.z + design.bd * u
+    a00, a01, a10, a11 = entries
+    y_next, ydot_next = [], []
+    for y_i, yd_i, u_i in zip(y, ydot, u, strict=True):
+        e = y_i - u_i
+        y_next.append(u_i + a00 * e + a01 * yd_i)
+        ydot_next.append(a10 * e + a11 * yd_i)
+    return y_next, ydot_next
+
+
+def lowpass_step(design: LowPassDesign, state: LowPassState, u: np.ndarray) -> np.ndarray:
+    """Hold u over one step dt, advance ``state`` in place, return y(t + dt) (n,)
+    (``lowpass_advance`` on the state's arrays).
+
+    No checks: u must be finite, a scalar or (n,) like the state.
+    """
+    y, ydot = state.z.tolist()
+    u = np.broadcast_to(np.asarray(u, dtype=float), (len(y),)).tolist()
+    state.z = np.array(lowpass_advance(design.entries, y, ydot, u))
     return state.z[0]

@@ -29,8 +29,9 @@ Orientation axes (not in the paper's Table 1, which is for the position x2), one
 the orientation block is the position block measured through the length scale
 L = V_max / omega_max [m/rad] (0.381 m/rad for omega_max = 1 rad/s): an angle theta stands for
 the length L theta. So every orientation gain is the position one divided by L (alpha_0, eta,
-k_L [rad/s^2], alpha_L [rad/s], alpha_1 [rad/m^2]), and eq. (23)'s |v(xdot)| takes the rates
-in length units, (xdot_position, L omega) (puma_osc.control.sliding). Then a turn of d / L rad
+k_L [rad/s^2], alpha_L [rad/s], alpha_1 [rad/m^2]; ``orientation_gain``, the one place this
+is computed), and eq. (23)'s |v(xdot)| takes the rates in length units, (xdot_position,
+L omega) (``length_scale``, puma_osc.control.sliding). Then a turn of d / L rad
 runs exactly like a move of d m: the same nu, reaching time and layer width relative to its
 speed limit (test_control_sliding.py checks it), and a turn at omega_max widens the position
 block's layer as much as a second position axis at V_max would, not 2.6 times more as its
@@ -75,8 +76,25 @@ SWITCH_BAND = 0.5  # [-], our choice: the C^1 speed profile's blend, lambda |x~|
 FILTER_ON_DEFAULT = 'none'  # the C^1 profile needs no filter (puma_osc.control.sliding)
 
 SWITCHING = ('boundary_layer', 'sgn')
-# What the second-order filter acts on: sigma = nudot / nu^2 (default), nudot, or nothing.
+# What the second-order filter acts on: sigma = nudot / nu^2, nudot, or nothing (the default,
+# FILTER_ON_DEFAULT: the C^1 speed profile's nudot has no step to smooth).
 FILTER_ON = ('sigma', 'nu_dot', 'none')
+
+
+# -- the orientation block through the length scale ------------------------------------------
+
+
+def length_scale(v_max: float, omega_max: float) -> float:
+    """L = V_max / omega_max [m/rad]: the length one radian of the orientation block stands
+    for (the module docstring)."""
+    return float(v_max) / float(omega_max)
+
+
+def orientation_gain(position_value, v_max: float, omega_max: float):
+    """The orientation gain of a position gain: the position value / L, L = V_max / omega_max
+    (computed as the position value times omega_max / V_max; the unit's length becomes a
+    radian: m/s^2 -> rad/s^2, m/s -> rad/s, 1/m -> rad/m^2). Scalar or array in, alike out."""
+    return position_value * (float(omega_max) / float(v_max))
 
 
 # -- axes ---------------------------------------------------------------------------------
@@ -295,27 +313,29 @@ class SlidingGains:
 
     @classmethod
     def from_table1(cls, m: int, position_axes, orientation_axes, **overrides) -> 'SlidingGains':
-        """Table 1 in SI, alpha_1 = 0.2 /in, orientation axes scaled by omega_max / V_max.
+        """Table 1 in SI, alpha_1 = 0.2 /in, orientation axes by ``orientation_gain``.
 
         Args:
             m: number of operational coordinates (3 planar, 6 spatial).
             position_axes, orientation_axes: indices of the two blocks of x.
-            overrides: any field of SlidingGains (omega_max also rescales the orientation
-                values derived from it; the other overrides are taken as given).
+            overrides: any field of SlidingGains (v_max and omega_max also rescale the
+                orientation values derived from them; the other overrides are taken as given,
+                on every axis).
         """
         layout = axis_layout(m, position_axes, orientation_axes)
         unknown = set(overrides) - {f for f in cls.__dataclass_fields__ if f != 'm'}
         if unknown:
             raise ConfigError(f'from_table1: unknown gain(s) {sorted(unknown)}')
+        v_max = _scalar('v_max', overrides.get('v_max', V_MAX), 'm/s', 0.0)
         omega_max = _scalar('omega_max', overrides.get('omega_max', OMEGA_MAX), 'rad/s', 0.0)
-        rot_scale = omega_max / V_MAX  # [rad/m]
 
         def per_axis(position_value):
-            return np.where(layout.position_mask, position_value, position_value * rot_scale)
+            return np.where(layout.position_mask, position_value,
+                            orientation_gain(position_value, v_max, omega_max))
 
         values = dict(
             lam=np.full(m, TABLE1_LAMBDA),
-            v_max=V_MAX,
+            v_max=v_max,
             omega_max=omega_max,
             alpha_0=per_axis(ALPHA_0),
             alpha_1=per_axis(ALPHA_1),

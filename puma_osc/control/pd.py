@@ -18,13 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_osc.control.gains import PDGains, VelocityPDGains
-from puma_osc.control.sliding import (
-    check_error_and_rate,
-    check_inputs,
-    desired_velocity_of,
-    sliding_surface,
-    velocity_scaling,
-)
+from puma_osc.control.sliding import block_profile, check_error_and_rate, check_inputs
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +74,12 @@ def velocity_pd_law(gains: VelocityPDGains, x_tilde, xdot, position_axes,
     v_max, omega_max = gains.v_max, gains.omega_max
     if speed_scale != 1.0:
         v_max, omega_max = v_max * speed_scale, omega_max * speed_scale
-    nu, _ = velocity_scaling(gains.lam, v_max, omega_max, layout, x_tilde, xdot)
-    s = sliding_surface(xdot, desired_velocity_of(gains.lam, nu, x_tilde))
+    # nu (15) per block (puma_osc.control.sliding.block_profile; no C^1 blend, no filter)
+    lam_x = gains.lam * x_tilde
+    nu = np.ones(x_tilde.shape[0])
+    for axes, limit in ((layout.position_axes, v_max), (layout.orientation_axes, omega_max)):
+        if axes.shape[0]:
+            w = lam_x[axes]
+            nu[axes] = block_profile(float(w.dot(w)), 0.0, limit, 0.0)[0]
+    s = xdot + (gains.lam * nu) * x_tilde  # xdot - nu xdot_d, xdot_d = -lambda x~
     return VelocityPDOutput(nu, s, -gains.kv * s)
-

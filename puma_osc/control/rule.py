@@ -3,7 +3,8 @@ test and the benchmark all call ``ServoRule.update``, so the equations below exi
 
 Each tick: the joint state -> x, xdot, J and cond(J) (the servo's own kinematics) -> the checks
 that make it hold -> the law chosen by ``controller`` on x~ = x - x_goal (16) ->
-F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8) with the parameter level's newest evaluation ->
+F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8) with the parameter level's newest evaluation
+(``operational_force``, the package's one copy of eq. 8) ->
 Gamma = J^T F (7), clipped to the peak torques.
 
 It holds (no torque: the simulator's watchdog then brakes the arm) when:
@@ -137,6 +138,13 @@ class RuleConfig:
                                     f'{self.cond_hold:g}, {self.cond_slow:g}')
 
 
+def operational_force(dynamics: Dynamics, u: np.ndarray, xdot: np.ndarray) -> np.ndarray:
+    """F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8) [N | N m]: the force that makes the
+    modelled end-effector the unit mass xddot = u of eq. (9), with the parameter level's
+    evaluation ``dynamics`` and the rates xdot (m,) [m/s | rad/s]; u (m,) [m/s^2 | rad/s^2]."""
+    return dynamics.Lambda @ u + dynamics.Pi @ velocity_products(xdot) + dynamics.p
+
+
 class ServoRule:
     """The servo tick on arrays (see the module docstring)."""
 
@@ -260,11 +268,9 @@ class ServoRule:
                     self.obstacles, self.avoid_state, stamp_ns, qdot)
                 scale = min(scale, obstacle.scale)
             sig = self.law(x_tilde, kin.xdot, scale)
-            # F = Lambda-hat u + Pi-hat v(xdot) + p-hat (8); Gamma = J^T F (7)
             u = sig.u if obstacle is None else sig.u + obstacle.u_escape
-            F = dynamics.Lambda @ u + dynamics.Pi @ velocity_products(kin.xdot) + \
-                dynamics.p
-            tau = self.osm.joint_torques(kin.J, F)
+            F = operational_force(dynamics, u, kin.xdot)  # (8)
+            tau = self.osm.joint_torques(kin.J, F)  # Gamma = J^T F (7)
             if obstacle is not None:
                 tau = tau + obstacle.tau  # Gamma_O = sum_p J_p^T F_p ([K86] eq. 20)
         except Exception as e:  # noqa: BLE001 - a law that fails must not kill the servo: hold

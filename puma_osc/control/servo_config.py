@@ -23,7 +23,22 @@ CONTROLLERS = ('sliding', 'sliding_sgn', 'pd', 'velocity_pd')
 CLOCK_MODES = ('realtime', 'lockstep')
 REALTIME_TRIGGERS = ('joint_state', 'timer')
 
-_ROT = G.OMEGA_MAX / G.V_MAX  # [rad/m] Table 1 values carried to the orientation axes
+DERIVED = -1.0
+"""The value of a ``*_orientation`` gain that asks for it to be derived from the position gain
+and L = V_max / omega_max (``gains.orientation_gain``), anew at every (live) change of either;
+any value >= 0 is taken as given."""
+
+
+def _orientation(name: str, unit: str, paper: str, table1_position: float) -> Param:
+    """The orientation twin of a position gain. Its default is the Table 1 constant through
+    the principle, ``orientation_gain(table1_position, V_MAX, OMEGA_MAX)``: the number the
+    YAML gives (to the last bit), not a derivation from the YAML's position value, which
+    prints the constant in decimal and may differ from it in the last bit."""
+    default = G.orientation_gain(table1_position, G.V_MAX, G.OMEGA_MAX)
+    return Param(f'{name}_orientation', default, f'{paper} on the orientation axes [{unit}] '
+                 f'(the Table 1 position value / L, L = V_max / omega_max); -1: derived from '
+                 f'{name}_position, v_max and omega_max', lo=DERIVED, live=True)
+
 
 SERVO_PARAMETERS = (
     Param('rate_hz', 100.0, 'servo rate [Hz] (paper: 100 Hz)', lo=1.0, hi=2000.0),
@@ -69,22 +84,19 @@ SERVO_PARAMETERS = (
           'paper)', lo=0.0, live=True),
     Param('alpha_0_position', G.ALPHA_0, 'alpha_0 of eq. (23) on the position axes [m/s^2] '
           '(Table 1: 100 in/s^2)', live=True),
-    Param('alpha_0_orientation', G.ALPHA_0 * _ROT, 'alpha_0 of eq. (23) on the orientation '
-          'axes [rad/s^2] (the position value / L, L = V_max / omega_max)', live=True),
+    _orientation('alpha_0', 'rad/s^2', 'alpha_0 of eq. (23)', G.ALPHA_0),
     Param('alpha_1_position', G.ALPHA_1, 'alpha_1 of eq. (23) on the position axes [1/m] '
           '(Table 1: 2.0 /in; used 0.2 /in)', live=True),
-    Param('alpha_1_orientation', G.ALPHA_1 * _ROT, 'alpha_1 of eq. (23) on the orientation '
-          'axes [rad/m^2] (the position value / L)', live=True),
+    _orientation('alpha_1', 'rad/m^2', 'alpha_1 of eq. (23)', G.ALPHA_1),
     Param('beta_0', G.TABLE1_BETA_0, 'beta_0, gain margin [-] (Table 1: 1.2)', lo=1.0,
           live=True),
     Param('g_0', G.TABLE1_G_0, 'g_0, gain estimate [-] (Table 1: 1.0)', lo=0.0, live=True),
     Param('eta_position', G.ETA, 'eta of eq. (21) on the position axes [m/s^2] (not in '
           'Table 1)', live=True),
-    Param('eta_orientation', G.ETA * _ROT, 'eta of eq. (21) on the orientation axes [rad/s^2] '
-          '(the position value / L)', live=True),
+    _orientation('eta', 'rad/s^2', 'eta of eq. (21)', G.ETA),
     Param('omega_c', G.TABLE1_OMEGA_C, 'omega_c, the -3 dB cutoff of the second-order filter '
           'that smooths the velocity-saturation switch [rad/s] (Table 1: 20; natural frequency '
-          '1.554 omega_c at zeta_c = 1; it acts on sigma = nudot / nu^2, our placement)', lo=0.0,
+          '1.554 omega_c at zeta_c = 1; unused with the default filter_on: none)', lo=0.0,
           live=True),
     Param('zeta_c', G.ZETA_C, 'damping ratio of the switch filter [-] (not in the paper; '
           'ours: critical)', lo=0.0, live=True),
@@ -96,12 +108,10 @@ SERVO_PARAMETERS = (
           'nu = min(1, V_max / (lambda |x~|)))', lo=0.0, hi=0.95, live=True),
     Param('k_L_position', G.K_L, 'k_L of eq. (34) on the position axes [m/s^2] (Table 1: '
           '300 in/s^2)', live=True),
-    Param('k_L_orientation', G.K_L * _ROT, 'k_L of eq. (34) on the orientation axes [rad/s^2] '
-          '(the position value / L)', live=True),
+    _orientation('k_L', 'rad/s^2', 'k_L of eq. (34)', G.K_L),
     Param('alpha_L_position', G.ALPHA_L, 'alpha_L of eq. (34) on the position axes [m/s] '
           '(Table 1: 2.9 in/s)', live=True),
-    Param('alpha_L_orientation', G.ALPHA_L * _ROT, 'alpha_L of eq. (34) on the orientation '
-          'axes [rad/s] (the position value / L)', live=True),
+    _orientation('alpha_L', 'rad/s', 'alpha_L of eq. (34)', G.ALPHA_L),
     # --- PD baselines ---
     Param('kv', 35.0, 'k_v of eqs. (13), (14) [1/s] (equal bandwidth: lambda)', lo=0.0,
           live=True),
@@ -205,7 +215,10 @@ def make_gains(v: dict, layout: G.AxisLayout):
     pos = layout.position_mask
 
     def pair(name):
-        return np.where(pos, v[f'{name}_position'], v[f'{name}_orientation'])
+        position, orientation = v[f'{name}_position'], v[f'{name}_orientation']
+        if orientation == DERIVED:
+            orientation = G.orientation_gain(position, v['v_max'], v['omega_max'])
+        return np.where(pos, position, orientation)
 
     controller = v['controller']
     if controller in ('sliding', 'sliding_sgn'):

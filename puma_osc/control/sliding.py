@@ -1,13 +1,20 @@
 """Sliding control of the goal-positioned behaviour, section 3 of the paper (eqs. 15-35).
 
 The law acts on the decoupled end-effector of eq. (9); the caller turns its u into
-F = Lambda u + Pi v(xdot) + p (8) and Gamma = J^T F (7). The goal is fixed, so x~dot = xdot.
+F = Lambda u + Pi v(xdot) + p (8) and Gamma = J^T F (7) (``puma_osc.control.rule``). The goal
+is fixed, so x~dot = xdot.
+
+Each equation is written once, in ``sliding_step`` and the few functions it calls (one loop
+over the axes in Python floats, which for m = 3 or 6 is several times faster than numpy calls
+on vectors of that size: ``python -m puma_osc.bench.control``). test/sliding_reference.py
+writes eqs. (15)-(35) again, one numpy function per equation, as the oracle that
+test_control_sliding.py checks ``sliding_step`` against.
 
 Paper symbol -> code name (per axis i unless said otherwise):
     x~ = x - x_d        x_tilde      position error [m | rad]                        (16)
     xdot                xdot         rate [m/s | rad/s]
     nu                  nu           velocity scaling, one value per block           (15)
-    nudot               nu_dot       its derivative, nu^2 sigma_f (sigma filtered) [1/s]
+    nudot               nu_dot       its derivative, nu^2 sigma [1/s] (filtered: see below)
     -lambda nu x~       xdot_d       desired velocity (the goal-positioned behaviour) (15), (31)
     s                   s            sliding surface s = xdot + lambda nu x~ [m/s]   (17)
     uhat                u_hat        control that keeps sdot = 0 on the model [m/s^2] (19)
@@ -26,23 +33,29 @@ Readings of the garbled transcription (docs/paper-notes.md):
   Euclidean norm of the block (= lambda |x~_p| when lambda is the same on every axis), so the
   desired velocity keeps its direction towards the goal and the path stays straight; a
   separate scalar with omega_max for the orientation block. |x~| = 0 gives nu = 1.
-* nudot is analytic: while saturated nudot = -nu (w . wdot) / |w|^2 with w = lambda x~, else
-  0. It steps at the switch lambda |x~| = V_max (from lambda to 0 on a straight approach), which
-  would make uhat step (13 m/s^2 at V_max = 0.381 m/s). The paper's second-order filter
-  (omega_c, zeta_c) removes that step. Where it sits decides what it costs:
-    - on nu itself: s would use a lagging nu; the reference simulation cruised ~20 % slow;
-    - on nudot: nudot = V^2 / (lambda |x~|^2) grows like 1/|x~|^2 during the cruise, the
-      filtered value lags it, uhat then brakes early and the arm cruises ~4 % below V_max in
-      test_control_closed_loop.py (median 0.367 m/s for 0.381);
-    - used here: nudot = nu^2 sigma with sigma = -(w . wdot) / (V_max |w|) [1/s], the
-      approach speed in units of V_max / lambda. It is constant (= lambda) during the cruise
-      at V_max and steps to 0 at the switch. The filter acts on sigma only; nu, nu^2 and s
-      stay exact. The filter then has nothing to lag during the cruise (closed loop: median
-      cruise 0.3812 m/s) and still smooths the switch (uhat_Z peaks at 5.5 m/s^2 instead of
-      13.3 unfiltered). Its price: the deceleration starts ~1/omega_c late, and the 0.30 m
-      move overshoots by 0.66 mm (none with the filter on nudot, which brakes early instead).
-  SlidingOutput.nu_dot is nu^2 sigma_f (what uhat uses), nu_dot_raw is nu^2 sigma.
-  ``SlidingGains.filter_on`` = 'nu_dot' or 'none' selects the other placements (for comparison).
+* The switch. With the paper's min (``switch_band`` = 0), nudot is analytic: while saturated
+  nudot = -nu (w . wdot) / |w|^2 with w = lambda x~, else 0. It steps at the switch
+  lambda |x~| = V_max (from lambda to 0 on a straight approach), which would make uhat step
+  (13 m/s^2 at V_max = 0.381 m/s).
+  - Default (``switch_band`` = 0.5, ``filter_on`` = 'none', config/servo.yaml): the desired
+    speed follows the C^1 profile ``smooth_saturation`` around the switch instead of the min,
+    so nudot is continuous and exact, and no filter runs (omega_c and zeta_c are then unused).
+  - The paper's way (``switch_band`` = 0 with a filter): its second-order filter (omega_c,
+    zeta_c; puma_osc.control.filters) removes the step. Where it sits decides what it costs:
+    * on nu itself: s would use a lagging nu; the reference simulation cruised ~20 % slow
+      (not offered);
+    * on nudot (``filter_on`` = 'nu_dot'): nudot = V^2 / (lambda |x~|^2) grows like 1/|x~|^2
+      during the cruise, the filtered value lags it, uhat then brakes early and the arm
+      cruises ~4 % below V_max (test_control_closed_loop.py: median 0.367 m/s for 0.381);
+    * on sigma (``filter_on`` = 'sigma'): nudot = nu^2 sigma with
+      sigma = -(w . wdot) / (V_max |w|) [1/s], the approach speed in units of V_max / lambda.
+      It is constant (= lambda) during the cruise at V_max and steps to 0 at the switch. The
+      filter acts on sigma only; nu, nu^2 and s stay exact, so it has nothing to lag during
+      the cruise (closed loop: median cruise 0.3812 m/s) and still smooths the switch (uhat_Z
+      peaks at 5.5 m/s^2 instead of 13.3 unfiltered). Its price: the deceleration starts
+      ~1/omega_c late, and the 0.30 m move overshoots by 0.66 mm.
+  SlidingOutput.nu_dot is the nudot that uhat uses (filtered if a filter runs), nu_dot_raw
+  the analytic one; they are equal with ``filter_on`` = 'none'.
 * eps (23) = alpha_0 + alpha_1 |v(xdot_L)|, |v| the Euclidean norm of the velocity products of
   eq. (6), computed without forming v: |v|^2 = ((sum xdot_j^2)^2 + sum xdot_j^4) / 2. The rates
   are taken in length units, xdot_L = (xdot_position, L omega) with L = V_max / omega_max
@@ -68,11 +81,11 @@ import numpy as np
 
 from puma_osc.control.filters import (
     LowPassState,
-    design_lowpass,
+    lowpass_advance,
     natural_frequency,
     transition_entries,
 )
-from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout
+from puma_osc.control.gains import AxisLayout, SlidingGains, axis_layout, length_scale
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
 # -- state and output ------------------------------------------------------------------------
@@ -86,7 +99,8 @@ class SlidingState:
         phi: boundary-layer widths (m,) at the coming tick [m/s | rad/s] (eq. 28).
         nu_filter: the second-order filter, one per block (position, orientation), on
             sigma = nudot / nu^2 (``gains.filter_on`` = 'sigma') or on nudot ('nu_dot'):
-            z = (value, its rate), shape (2, 2) [1/s, 1/s^2].
+            z = (value, its rate), shape (2, 2) [1/s, 1/s^2]; unused with 'none' (the
+            default).
         initialized: False until the first step, which applies eq. (30) and puts the filter at
             rest on its first input.
         phi_eq, filter_input: the inputs the last step held over its interval (the equilibrium
@@ -146,7 +160,7 @@ class SlidingOutput(NamedTuple):
     u: np.ndarray
 
 
-# -- one function per equation block (no checks: sliding_step validates) ---------------------
+# -- eq. (15): the speed profile of a block ------------------------------------------------
 
 
 def smooth_saturation(r: float, band: float) -> tuple:
@@ -162,8 +176,13 @@ def smooth_saturation(r: float, band: float) -> tuple:
     return r - a * a / (4.0 * band), 1.0 - a / (2.0 * band)
 
 
-def _profile(n2: float, wdw: float, v_limit: float, band: float) -> tuple:
-    """(nu, sigma) of a block from |w|^2 = n2, w . wdot = wdw, the limit V and the band."""
+def block_profile(n2: float, wdw: float, v_limit: float, band: float) -> tuple:
+    """(nu, sigma) of a block (15) from |w|^2 = n2 and w . wdot = wdw (w = lambda x~ over the
+    block), its speed limit V and the band of the C^1 profile (0: the paper's min).
+
+    nu = g(r) / r with r = |w| / V (``smooth_saturation``; band 0: nu = min(1, V / |w|)), and
+    sigma = nudot / nu^2 [1/s] (unfiltered): band 0 and saturated, sigma = -(w . wdot) /
+    (V |w|); 0 where nu = 1 (|w| = 0 included)."""
     if band == 0.0:  # the paper's nu = min(1, V / |w|)
         if n2 <= v_limit * v_limit:  # unsaturated, including |x~| = 0
             return 1.0, 0.0
@@ -181,160 +200,60 @@ def _profile(n2: float, wdw: float, v_limit: float, band: float) -> tuple:
     return nu, (gp * r - g) / (r * r) * rdot / (nu * nu)  # sigma = nudot / nu^2
 
 
-def _block_scaling(w: np.ndarray, w_dot: np.ndarray, axes: np.ndarray, v_limit: float,
-                   band: float = 0.0):
-    """(nu, sigma) of one block (15): w = lambda x~ over the block, v_limit its speed limit,
-    band the width of the C^1 blend (0: the paper's min)."""
-    if axes.shape[0] == 0:
+def block_scaling(lam: list, xt: list, xd: list, axes: tuple, v_limit: float,
+                  band: float) -> tuple:
+    """(nu, sigma) of one block (15) in floats: lam, xt, xd the per-axis lambda [1/s], x~
+    [m | rad] and xdot [m/s | rad/s] as lists, axes the block's indices. An empty block has
+    nu = 1, sigma = 0."""
+    if not axes:
         return 1.0, 0.0
-    wb = w[axes]
-    return _profile(float(wb.dot(wb)), float(wb.dot(w_dot[axes])), v_limit, band)
+    n2 = 0.0
+    wdw = 0.0
+    for i in axes:
+        w = lam[i] * xt[i]
+        n2 += w * w
+        wdw += w * (lam[i] * xd[i])
+    return block_profile(n2, wdw, v_limit, band)
 
 
-def block_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
-                  x_tilde: np.ndarray, xdot: np.ndarray, band: float = 0.0):
-    """nu (15) and sigma = nudot / nu^2 [1/s] (unfiltered), one value per block.
-
-    With w = lambda x~ over the block and V = v_max (position block) or omega_max (orientation
-    block): nu = min(1, V / |w|) (|w| = 0 gives 1). While saturated (|w| > V),
-    nudot = -nu (w . wdot) / |w|^2 = nu^2 sigma with sigma = -(w . wdot) / (V |w|), and
-    sigma = 0 otherwise. On a straight approach sigma = lambda (approach speed) / V: it is
-    constant (lambda) during the cruise at V and steps to 0 at the switch lambda |x~| = V.
-    An empty block has nu = 1, sigma = 0.
-
-    With ``band`` > 0 the desired speed is the C^1 profile ``smooth_saturation``: nu =
-    g(r) / r with r = |w| / V, and nudot = nu'(r) rdot is continuous; sigma = nudot / nu^2.
-
-    Args:
-        lam: lambda [1/s], scalar or (m,).
-        v_max [m/s], omega_max [rad/s]: the speed limits of the two blocks.
-        layout: AxisLayout of x.
-        x_tilde, xdot: (m,) [m | rad], [m/s | rad/s].
-
-    Returns:
-        (nu, sigma), each an array (2,): (position block, orientation block).
-    """
-    w = lam * x_tilde
-    w_dot = lam * xdot
-    nu_p, sigma_p = _block_scaling(w, w_dot, layout.position_axes, v_max, band)
-    nu_o, sigma_o = _block_scaling(w, w_dot, layout.orientation_axes, omega_max, band)
-    return np.array((nu_p, nu_o)), np.array((sigma_p, sigma_o))
+def _desired_rates(lam: list, nu_p: float, nu_o: float, block: tuple, xt: list) -> list:
+    """lambda nu x~ = -xdot_d (15) per axis [m/s | rad/s], floats."""
+    return [lam[i] * (nu_o if block[i] else nu_p) * xt[i] for i in range(len(xt))]
 
 
-def velocity_scaling(lam, v_max: float, omega_max: float, layout: AxisLayout,
-                     x_tilde: np.ndarray, xdot: np.ndarray, band: float = 0.0):
-    """nu (15) and its analytic derivative nudot = nu^2 sigma [1/s] (unfiltered) per axis:
-    ``block_scaling`` spread over the axes of each block. Returns (nu, nu_dot), (m,) each."""
-    nu, sigma = block_scaling(lam, v_max, omega_max, layout, x_tilde, xdot, band)
-    index = layout.block_index
-    return nu[index], (nu * nu * sigma)[index]
+# -- eqs. (23), (28): what the step and the catch-up share -----------------------------------
 
 
-def desired_velocity_of(lam, nu: np.ndarray, x_tilde: np.ndarray) -> np.ndarray:
-    """xdot_d = -lambda nu x~ (15), the goal-positioned behaviour [m/s | rad/s]."""
-    return -(lam * nu) * x_tilde
+def velocity_products_norm(rates: list) -> float:
+    """|v(xdot)|, the Euclidean norm of the velocity products of eq. (6), of a list of rates:
+    sum_{j <= k} (xdot_j xdot_k)^2 = ((sum_j xdot_j^2)^2 + sum_j xdot_j^4) / 2."""
+    total = 0.0
+    fourth = 0.0
+    for vi in rates:
+        sq = vi * vi
+        total += sq
+        fourth += sq * sq
+    return math.sqrt(0.5 * (total * total + fourth))
 
 
-def sliding_surface(xdot: np.ndarray, xdot_d: np.ndarray) -> np.ndarray:
-    """s = xdot + lambda nu x~ = xdot - xdot_d (17) [m/s | rad/s]."""
-    return xdot - xdot_d
+def boundary_layer_decays(lam: np.ndarray, beta_0: float, t: float) -> tuple:
+    """(exp(-lambda t), exp(-lambda t / beta_0^2)) per axis, lists of floats: the factors by
+    which phi - phi* shrinks over an interval t below and above the equilibrium (eq. 28)."""
+    return np.exp(-lam * t).tolist(), np.exp(-lam * t / (beta_0 * beta_0)).tolist()
 
 
-def equivalent_control(lam, nu: np.ndarray, nu_dot: np.ndarray, x_tilde: np.ndarray,
-                       xdot: np.ndarray) -> np.ndarray:
-    """uhat = -lambda (nu x~dot + nudot x~) (19), x~dot = xdot for a fixed goal [m/s^2]."""
-    return -lam * (nu * xdot + nu_dot * x_tilde)
-
-
-def velocity_products_norm(xdot: np.ndarray) -> float:
-    """|v(xdot)|, the Euclidean norm of the velocity products of eq. (6).
-
-    sum_{j <= k} (xdot_j xdot_k)^2 = ((sum_j xdot_j^2)^2 + sum_j xdot_j^4) / 2.
-    """
-    sq = xdot * xdot
-    total = float(xdot.dot(xdot))
-    return math.sqrt(0.5 * (total * total + float(sq.dot(sq))))
-
-
-def length_scale(gains) -> float:
-    """L = V_max / omega_max [m/rad]: the length one radian of the orientation block stands
-    for (the principle of ``puma_osc.control.gains``)."""
-    return float(gains.v_max) / float(gains.omega_max)
-
-
-def length_scaled_rates(xdot: np.ndarray, layout: AxisLayout, scale: float) -> np.ndarray:
-    """xdot_L = (xdot on the position axes, L xdot on the orientation axes) [m/s]: the rates in
-    length units whose velocity products eq. (23) bounds."""
-    return np.where(layout.orientation_mask, xdot * scale, xdot)
-
-
-def uncertainty_bound(alpha_0, alpha_1, v_norm: float) -> np.ndarray:
-    """eps = alpha_0 + alpha_1 |v(xdot)| (23), per axis [m/s^2 | rad/s^2]."""
-    return alpha_0 + alpha_1 * v_norm
-
-
-def switching_gain(beta_0: float, abs_u_hat: np.ndarray, eps: np.ndarray, eta) -> np.ndarray:
-    """k = (beta_0 - 1) |uhat| + beta_0 (eps + eta) (22); with eps_d it is k_d (31)."""
-    return (beta_0 - 1.0) * abs_u_hat + beta_0 * (eps + eta)
-
-
-def boundary_layer_equilibrium(lam, beta_0: float, k_d: np.ndarray) -> np.ndarray:
-    """phi* = beta_0 k_d / lambda, the equilibrium of both branches of eq. (28) and the
-    initial width phi(0) of eq. (30) [m/s | rad/s]."""
-    return beta_0 * k_d / lam
-
-
-def boundary_layer_decays(lam, beta_0: float, dt: float):
-    """(exp(-lambda dt), exp(-lambda dt / beta_0^2)): the factors by which phi - phi* shrinks
-    over one step dt below and above the equilibrium (eq. 28)."""
-    lam = np.asarray(lam, dtype=float)
-    return np.exp(-lam * dt), np.exp(-lam * dt / (beta_0 * beta_0))
-
-
-def boundary_layer_advance(phi: np.ndarray, phi_eq: np.ndarray, decay_below,
-                           decay_above) -> np.ndarray:
-    """phi after one step of eq. (28), integrated exactly with k_d held [m/s | rad/s].
+def boundary_layer_advance(phi: list, phi_eq: list, decay_below: list,
+                           decay_above: list) -> list:
+    """phi after an interval of eq. (28), integrated exactly with k_d held [m/s | rad/s].
 
     lambda phi >= beta_0 k_d: phidot = -lambda phi / beta_0^2 + k_d / beta_0
     lambda phi <  beta_0 k_d: phidot = -lambda phi + beta_0 k_d
-    Both branches relax to phi* = beta_0 k_d / lambda, so phi(t + dt) = phi* + (phi - phi*) r
-    with r = exp(-lambda dt / beta_0^2) from above and exp(-lambda dt) from below
-    (``boundary_layer_decays``): phi never crosses phi* within a step.
+    Both branches relax to phi* = beta_0 k_d / lambda (``phi_eq``), so phi(t + dt) = phi* +
+    (phi - phi*) r with r the branch's factor of ``boundary_layer_decays``: phi never crosses
+    phi* within an interval.
     """
-    decay = np.where(phi >= phi_eq, decay_above, decay_below)
-    return phi_eq + (phi - phi_eq) * decay
-
-
-def interpolation_gain(k: np.ndarray, k_d: np.ndarray, phi: np.ndarray, lam,
-                       beta_0: float) -> np.ndarray:
-    """kbar = k - k_d + (lambda / beta_0) phi (29), clipped at 0 [m/s^2 | rad/s^2]."""
-    return np.maximum(k - k_d + (lam / beta_0) * phi, 0.0)
-
-
-def robust_term(k_bar: np.ndarray, s: np.ndarray, abs_s: np.ndarray,
-                phi: np.ndarray) -> np.ndarray:
-    """u_r = -kbar sat(s / phi) (27), sat(s / phi) = s / max(|s|, phi) [m/s^2 | rad/s^2]."""
-    return -k_bar * s / np.maximum(abs_s, phi)
-
-
-def switching_term(k: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """u_r = -k sgn(s) (20) [m/s^2 | rad/s^2]."""
-    return -k * np.sign(s)
-
-
-def reaching_term(s: np.ndarray, abs_s: np.ndarray, phi, k_L, alpha_L) -> np.ndarray:
-    """u_L (34): 0 for |s| <= phi, else -sgn(s) k_L d / (alpha_L + d), d = |s| - phi.
-
-    For s >= phi this is -(s - phi) k_L / (alpha_L + (s - phi)), for s <= -phi it is
-    -(s + phi) k_L / (alpha_L - (s + phi)), as printed [m/s^2 | rad/s^2].
-    """
-    d = np.maximum(abs_s - phi, 0.0)
-    return np.sign(s) * (-k_L * d / (alpha_L + d))
-
-
-def command(u_hat: np.ndarray, u_r: np.ndarray, u_L: np.ndarray, g_0: float) -> np.ndarray:
-    """u = (uhat + u_r + u_L) / g_0 (35) [m/s^2 | rad/s^2]."""
-    return (u_hat + u_r + u_L) / g_0
+    return [e + (p - e) * (above if p >= e else below)
+            for p, e, below, above in zip(phi, phi_eq, decay_below, decay_above, strict=True)]
 
 
 # -- checks ----------------------------------------------------------------------------------
@@ -403,33 +322,34 @@ def check_inputs(gains, x_tilde, xdot, dt, position_axes, orientation_axes=None)
 
 
 def desired_velocity(gains, x_tilde, position_axes, orientation_axes=None) -> np.ndarray:
-    """xdot_d = -lambda nu x~ (15), the velocity the sliding surface s = 0 asks for.
+    """xdot_d = -lambda nu x~ (15), the velocity the sliding surface s = 0 asks for (the
+    arithmetic of ``sliding_step``).
 
     Its position block has magnitude min(|lambda x~_p|, V_max) and points at the goal (for a
     lambda common to the position axes); the orientation block is limited to omega_max.
     Works with SlidingGains and VelocityPDGains; ``position_axes`` may be an AxisLayout.
     """
-    x_tilde, xdot, layout = check_inputs(gains, x_tilde, np.zeros(np.shape(x_tilde)), 1.0,
-                                         position_axes, orientation_axes)
-    nu, _ = velocity_scaling(gains.lam, gains.v_max, gains.omega_max, layout, x_tilde, xdot,
-                             getattr(gains, 'switch_band', 0.0))
-    return desired_velocity_of(gains.lam, nu, x_tilde)
+    x_tilde, _, layout = check_inputs(gains, x_tilde, np.zeros(np.shape(x_tilde)), 1.0,
+                                      position_axes, orientation_axes)
+    m = x_tilde.shape[0]
+    lam = np.broadcast_to(np.asarray(gains.lam, dtype=float), (m,)).tolist()
+    xt = x_tilde.tolist()
+    xd = [0.0] * m
+    band = float(getattr(gains, 'switch_band', 0.0))
+    nu_p, _ = block_scaling(lam, xt, xd, layout.position_tuple, float(gains.v_max), band)
+    nu_o, _ = block_scaling(lam, xt, xd, layout.orientation_tuple, float(gains.omega_max),
+                            band)
+    return -np.array(_desired_rates(lam, nu_p, nu_o, layout.block_tuple, xt))
 
 
 @dataclass(frozen=True, eq=False)
 class _StepConstants:
     """What sliding_step derives from (gains, dt) alone, computed once per pair, as Python
-    floats: for m = 3 or 6 a loop over the axes in floats is several times faster than numpy
-    calls on vectors of that size (``python -m puma_osc.bench.control``)."""
+    floats."""
 
     filter_on: str
     boundary_layer: bool
-    a00: float  # the filter's Ad and bd (filters.py)
-    a01: float
-    a10: float
-    a11: float
-    b0: float
-    b1: float
+    filter_entries: tuple  # e^{A dt} of the switch filter (filters.lowpass_advance)
     v_max: float
     omega_max: float
     length_scale: float  # L = V_max / omega_max [m/rad]                (23) reading
@@ -466,15 +386,14 @@ def _step_constants(gains: SlidingGains, dt: float) -> _StepConstants:
     if c is None:
         if len(_CONSTANTS) >= _CONSTANTS_MAX:
             _CONSTANTS.clear()
-        lp = design_lowpass(natural_frequency(gains.omega_c, gains.zeta_c), gains.zeta_c,
-                            float(dt))  # omega_c is the -3 dB cutoff (filters.py)
-        (a00, a01), (a10, a11) = lp.Ad.tolist()
+        # omega_c is the -3 dB cutoff (filters.py)
+        w = natural_frequency(float(gains.omega_c), float(gains.zeta_c))
         c = _CONSTANTS[key] = _StepConstants(
             filter_on=gains.filter_on, boundary_layer=gains.switching == 'boundary_layer',
-            a00=a00, a01=a01, a10=a10, a11=a11, b0=float(lp.bd[0, 0]), b1=float(lp.bd[1, 0]),
+            filter_entries=transition_entries(w, float(gains.zeta_c), float(dt)),
             v_max=float(gains.v_max), omega_max=float(gains.omega_max),
-            length_scale=length_scale(gains), switch_band=float(gains.switch_band),
-            margin=float(gains.beta_0) - 1.0,
+            length_scale=length_scale(gains.v_max, gains.omega_max),
+            switch_band=float(gains.switch_band), margin=float(gains.beta_0) - 1.0,
             inv_g0=1.0 / float(gains.g_0), per_m={})
     return c
 
@@ -495,34 +414,98 @@ def _axis_constants(c: _StepConstants, gains: SlidingGains, dt: float,
             gain_base=(b0 * (per_axis(gains.alpha_0) + per_axis(gains.eta))).tolist(),
             gain_slope=(b0 * per_axis(gains.alpha_1)).tolist(),
             b0_over_lam=(b0 / lam).tolist(), lam_over_b0=(lam / b0).tolist(),
-            decay_below=per_axis(below).tolist(), decay_above=per_axis(above).tolist(),
+            decay_below=below, decay_above=above,
             neg_k_L=(-per_axis(gains.k_L)).tolist(), alpha_L=per_axis(gains.alpha_L).tolist())
     return a
 
 
-def _block_scaling_floats(lam: list, xt: list, xd: list, axes: tuple, v_limit: float,
-                          band: float):
-    """``_block_scaling`` in floats: (nu, sigma) of one block (15)."""
-    if not axes:
-        return 1.0, 0.0
-    n2 = 0.0
-    wdw = 0.0
-    for i in axes:
-        w = lam[i] * xt[i]
-        n2 += w * w
-        wdw += w * (lam[i] * xd[i])
-    return _profile(n2, wdw, v_limit, band)
+def _scaling(c: _StepConstants, state: SlidingState, first: bool, lam: list, xt: list,
+             xd: list, layout: AxisLayout, speed_scale: float) -> tuple:
+    """nu (15) per block, the nudot that uhat uses and the analytic one, (position,
+    orientation) each: ((nu_p, nu_o), (nd_p, nd_o), (raw_p, raw_o)). nudot = nu^2 sigma; with
+    a filter (``gains.filter_on``) it acts on sigma (nu^2 stays exact) or on nudot, and
+    advances ``state.nu_filter`` (the module docstring)."""
+    v_max, omega_max = c.v_max, c.omega_max
+    if speed_scale != 1.0:
+        v_max, omega_max = v_max * speed_scale, omega_max * speed_scale
+    band = c.switch_band
+    nu_p, sig_p = block_scaling(lam, xt, xd, layout.position_tuple, v_max, band)
+    nu_o, sig_o = block_scaling(lam, xt, xd, layout.orientation_tuple, omega_max, band)
+    nu2_p, nu2_o = nu_p * nu_p, nu_o * nu_o
+    raw = (nu2_p * sig_p, nu2_o * sig_o)
+    filter_on = c.filter_on
+    if filter_on == 'none':
+        return (nu_p, nu_o), raw, raw
+    u = [sig_p, sig_o] if filter_on == 'sigma' else list(raw)
+    # at rest on its first input (ydot = 0), then held over the coming step
+    y, ydot = (u, [0.0, 0.0]) if first else state.nu_filter.z.tolist()
+    y, ydot = lowpass_advance(c.filter_entries, y, ydot, u)
+    state.nu_filter = LowPassState(np.array((y, ydot)))
+    state.filter_input = tuple(u)
+    used = (nu2_p * y[0], nu2_o * y[1]) if filter_on == 'sigma' else tuple(y)
+    return (nu_p, nu_o), used, raw
 
 
-def _products_norm_floats(v: list) -> float:
-    """``velocity_products_norm`` in floats."""
-    total = 0.0
-    fourth = 0.0
-    for vi in v:
-        sq = vi * vi
-        total += sq
-        fourth += sq * sq
-    return math.sqrt(0.5 * (total * total + fourth))
+def _axis_terms(c: _StepConstants, a: _AxisConstants, state: SlidingState, first: bool,
+                block: tuple, xt: list, xd: list, lnx: list, scaling: tuple) -> list:
+    """Eqs. (17)-(35) on each axis: the 13 rows of SlidingOutput as lists; advances
+    ``state.phi`` over the coming step (28)."""
+    m = len(xt)
+    (nu_p, nu_o), (nd_p, nd_o), (raw_p, raw_o) = scaling
+    # |v(xdot)| and |v(xdot_d)| = |v(lam nu x~)| for k (22)-(23) and k_d (31)-(32), the rates
+    # in length units (eq. 23 reading): orientation rates times L = V_max / omega_max
+    scale = c.length_scale
+    v_norm = velocity_products_norm([xd[i] * scale if block[i] else xd[i] for i in range(m)])
+    v_norm_d = velocity_products_norm([lnx[i] * scale if block[i] else lnx[i]
+                                       for i in range(m)])
+    dv = v_norm - v_norm_d
+    phi_prev = None if first else state.phi.tolist()
+    margin, inv_g0, boundary = c.margin, c.inv_g0, c.boundary_layer
+    rows = [[0.0] * m for _ in range(13)]
+    (r_nu, r_nd, r_ndr, r_xdd, r_s, r_phi, r_k, r_kd, r_kbar, r_uh, r_ur, r_uL, r_u) = rows
+    phi_eqs = [0.0] * m
+    for i in range(m):
+        if block[i]:
+            nu, nd, ndr = nu_o, nd_o, raw_o
+        else:
+            nu, nd, ndr = nu_p, nd_p, raw_p
+        x_i, v_i, l_i = xt[i], xd[i], lnx[i]
+        # surface (17), equivalent control (19)
+        s = v_i + l_i
+        abs_s = abs(s)
+        u_hat = a.neg_lam[i] * (nu * v_i + nd * x_i)
+        # k (22)-(23), k_d (31)-(32)
+        k_common = margin * abs(u_hat) + a.gain_base[i]
+        slope = a.gain_slope[i]
+        k = k_common + slope * v_norm
+        k_d = k_common + slope * v_norm_d
+        if boundary:
+            # phi(0) = phi* = beta_0 k_d / lambda (30); kbar (29), clipped at 0; u_r (27).
+            phi_eq = a.b0_over_lam[i] * k_d
+            phi_eqs[i] = phi_eq
+            phi = phi_eq if first else phi_prev[i]
+            k_bar = max(slope * dv + a.lam_over_b0[i] * phi, 0.0)
+            wide = abs_s if abs_s > phi else phi
+            sat = s / wide if wide > 0.0 else 0.0
+            u_r = -(k_bar * sat)
+            # u_L (34): sat = sgn(s) wherever d = |s| - phi > 0, and d = 0 inside the layer.
+            d = abs_s - phi if abs_s > phi else 0.0
+            u_L = sat * (a.neg_k_L[i] * d / (a.alpha_L[i] + d))
+        else:
+            # u_r = -k sgn(s) (20); u_L (34) with phi = 0; phi reported as 0.
+            phi = 0.0
+            k_bar = k
+            sgn = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+            u_r = -(k * sgn)
+            u_L = sgn * (a.neg_k_L[i] * abs_s / (a.alpha_L[i] + abs_s))
+        r_nu[i], r_nd[i], r_ndr[i], r_xdd[i], r_s[i], r_phi[i] = nu, nd, ndr, -l_i, s, phi
+        r_k[i], r_kd[i], r_kbar[i], r_uh[i], r_ur[i], r_uL[i] = k, k_d, k_bar, u_hat, u_r, u_L
+        r_u[i] = (u_hat + u_r + u_L) * inv_g0  # u (35)
+    if boundary:  # phi over the coming step (28)
+        state.phi = np.array(boundary_layer_advance(r_phi, phi_eqs, a.decay_below,
+                                                    a.decay_above))
+        state.phi_eq = phi_eqs
+    return rows
 
 
 def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: float,
@@ -530,9 +513,9 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
                  ) -> SlidingOutput:
     """One servo tick of the sliding law (eqs. 15-35); advances ``state`` by dt.
 
-    The arithmetic of the equation-block functions above, fused into one loop over the axes
-    in Python floats (constants per (gains, dt) cached, shared subexpressions reused) to keep
-    the tick short; test_control_sliding.py checks that it equals their composition.
+    One loop over the axes in Python floats (constants per (gains, dt) cached, shared
+    subexpressions reused) to keep the tick short; test_control_sliding.py checks it against
+    the per-equation oracle test/sliding_reference.py.
 
     Args:
         gains: SlidingGains.
@@ -568,98 +551,12 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     first = not state.initialized
     xt = x_tilde.tolist()
     xd = xdot.tolist()
-    lam = a.lam
-
-    # nu (15) and its analytic derivative per block (position, orientation);
-    # nudot = nu^2 sigma; by default the filter acts on sigma and nu^2 stays exact (module
-    # docstring); gains.filter_on selects the alternatives.
-    v_max, omega_max = c.v_max, c.omega_max
-    if speed_scale != 1.0:
-        v_max, omega_max = v_max * speed_scale, omega_max * speed_scale
-    band = c.switch_band
-    nu_p, sig_p = _block_scaling_floats(lam, xt, xd, layout.position_tuple, v_max, band)
-    nu_o, sig_o = _block_scaling_floats(lam, xt, xd, layout.orientation_tuple, omega_max, band)
-    nu2_p, nu2_o = nu_p * nu_p, nu_o * nu_o
-    raw_p, raw_o = nu2_p * sig_p, nu2_o * sig_o
-    filter_on = c.filter_on
-    if filter_on == 'none':
-        nd_p, nd_o = raw_p, raw_o
-    else:
-        u_p, u_o = (sig_p, sig_o) if filter_on == 'sigma' else (raw_p, raw_o)
-        if first:
-            y_p, y_o, yd_p, yd_o = u_p, u_o, 0.0, 0.0
-        else:
-            (y_p, y_o), (yd_p, yd_o) = state.nu_filter.z.tolist()
-        # z <- Ad z + bd u (filters.lowpass_step), both blocks
-        y_p, yd_p = (c.a00 * y_p + c.a01 * yd_p + c.b0 * u_p,
-                     c.a10 * y_p + c.a11 * yd_p + c.b1 * u_p)
-        y_o, yd_o = (c.a00 * y_o + c.a01 * yd_o + c.b0 * u_o,
-                     c.a10 * y_o + c.a11 * yd_o + c.b1 * u_o)
-        state.nu_filter = LowPassState(np.array(((y_p, y_o), (yd_p, yd_o))))
-        state.filter_input = (u_p, u_o)
-        nd_p, nd_o = (nu2_p * y_p, nu2_o * y_o) if filter_on == 'sigma' else (y_p, y_o)
-
-    # |v(xdot)| and |v(xdot_d)| = |v(lam nu x~)| for k (22)-(23) and k_d (31)-(32).
-    block = layout.block_tuple
-    lnx = [lam[i] * (nu_o if block[i] else nu_p) * xt[i] for i in range(m)]
-    # the rates in length units (eq. 23 reading): orientation rates times L = V_max / omega_max
-    scale = c.length_scale
-    v_norm = _products_norm_floats([xd[i] * scale if block[i] else xd[i] for i in range(m)])
-    v_norm_d = _products_norm_floats([lnx[i] * scale if block[i] else lnx[i]
-                                      for i in range(m)])
-    dv = v_norm - v_norm_d
-    phi_prev = None if first else state.phi.tolist()
-    margin, inv_g0, boundary = c.margin, c.inv_g0, c.boundary_layer
-    rows = [[0.0] * m for _ in range(13)]
-    (r_nu, r_nd, r_ndr, r_xdd, r_s, r_phi, r_k, r_kd, r_kbar, r_uh, r_ur, r_uL, r_u) = rows
-    phi_next = [0.0] * m
-    phi_eqs = [0.0] * m
-    for i in range(m):
-        if block[i]:
-            nu, nd, ndr = nu_o, nd_o, raw_o
-        else:
-            nu, nd, ndr = nu_p, nd_p, raw_p
-        x_i, v_i, l_i = xt[i], xd[i], lnx[i]
-        # desired velocity (15), surface (17), equivalent control (19)
-        s = v_i + l_i
-        abs_s = abs(s)
-        u_hat = a.neg_lam[i] * (nu * v_i + nd * x_i)
-        # k (22)-(23), k_d (31)-(32)
-        k_common = margin * abs(u_hat) + a.gain_base[i]
-        slope = a.gain_slope[i]
-        k = k_common + slope * v_norm
-        k_d = k_common + slope * v_norm_d
-        if boundary:
-            # phi(0) = phi* = beta_0 k_d / lambda (30); kbar (29), clipped at 0; u_r (27).
-            phi_eq = a.b0_over_lam[i] * k_d
-            phi_eqs[i] = phi_eq
-            phi = phi_eq if first else phi_prev[i]
-            k_bar = max(slope * dv + a.lam_over_b0[i] * phi, 0.0)
-            wide = abs_s if abs_s > phi else phi
-            sat = s / wide if wide > 0.0 else 0.0
-            u_r = -(k_bar * sat)
-            # u_L (34): sat = sgn(s) wherever d = |s| - phi > 0, and d = 0 inside the layer.
-            d = abs_s - phi if abs_s > phi else 0.0
-            u_L = sat * (a.neg_k_L[i] * d / (a.alpha_L[i] + d))
-            # phi over the coming step (28).
-            decay = a.decay_above[i] if phi >= phi_eq else a.decay_below[i]
-            phi_next[i] = phi_eq + (phi - phi_eq) * decay
-        else:
-            # u_r = -k sgn(s) (20); u_L (34) with phi = 0; phi reported as 0.
-            phi = 0.0
-            k_bar = k
-            sgn = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
-            u_r = -(k * sgn)
-            u_L = sgn * (a.neg_k_L[i] * abs_s / (a.alpha_L[i] + abs_s))
-        r_nu[i], r_nd[i], r_ndr[i], r_xdd[i], r_s[i], r_phi[i] = nu, nd, ndr, -l_i, s, phi
-        r_k[i], r_kd[i], r_kbar[i], r_uh[i], r_ur[i], r_uL[i] = k, k_d, k_bar, u_hat, u_r, u_L
-        r_u[i] = (u_hat + u_r + u_L) * inv_g0  # u (35)
-    if boundary:
-        state.phi = np.array(phi_next)
-        state.phi_eq = phi_eqs
+    scaling = _scaling(c, state, first, a.lam, xt, xd, layout, speed_scale)
+    (nu_p, nu_o), _, _ = scaling
+    lnx = _desired_rates(a.lam, nu_p, nu_o, layout.block_tuple, xt)  # -xdot_d (15)
+    rows = _axis_terms(c, a, state, first, layout.block_tuple, xt, xd, lnx, scaling)
     state.initialized = True
-    out = np.array(rows)  # one conversion; the fields are its rows
-    return SlidingOutput(*out)
+    return SlidingOutput(*np.array(rows))  # one conversion; the fields are its rows
 
 
 def sliding_catch_up(gains: SlidingGains, state: SlidingState, delta: float):
@@ -667,7 +564,8 @@ def sliding_catch_up(gains: SlidingGains, state: SlidingState, delta: float):
     ``delta`` [s], holding that step's inputs: the boundary layer phi (28) and the filter move
     on exactly as if the step's dt had been dt + delta (the exponentials compose:
     e^{-r dt} e^{-r delta} = e^{-r (dt + delta)}; the filter's zero-order-hold transition
-    likewise).
+    likewise). The same updates as ``sliding_step``'s (``boundary_layer_advance``,
+    ``filters.lowpass_advance``) over delta.
 
     The servo calls it when the stamps of two consecutive ticks are not one period apart: a tick
     that came late (missed ticks, a stall) then integrates the time that passed instead of
@@ -678,19 +576,13 @@ def sliding_catch_up(gains: SlidingGains, state: SlidingState, delta: float):
         return
     delta = float(delta)
     if gains.switching == 'boundary_layer' and state.phi_eq:
-        b0 = float(gains.beta_0)
         lam = np.broadcast_to(np.asarray(gains.lam, dtype=float), state.phi.shape)
-        phi = state.phi.tolist()
-        for i, (p, p_eq) in enumerate(zip(phi, state.phi_eq, strict=True)):
-            rate = lam[i] / (b0 * b0) if p >= p_eq else lam[i]  # the branch of eq. (28)
-            phi[i] = p_eq + (p - p_eq) * math.exp(-rate * delta)
-        state.phi = np.array(phi)
+        below, above = boundary_layer_decays(lam, float(gains.beta_0), delta)
+        state.phi = np.array(boundary_layer_advance(state.phi.tolist(), state.phi_eq, below,
+                                                    above))
     if gains.filter_on != 'none':
         w = natural_frequency(float(gains.omega_c), float(gains.zeta_c))
-        a00, a01, a10, a11 = transition_entries(w, float(gains.zeta_c), delta)
-        (y_p, y_o), (yd_p, yd_o) = state.nu_filter.z.tolist()
-        u_p, u_o = state.filter_input
-        # z <- Ad(delta) z + (I - Ad(delta)) [1, 0]^T u: the equilibrium of input u is (u, 0)
-        y_p, yd_p = (u_p + a00 * (y_p - u_p) + a01 * yd_p, a10 * (y_p - u_p) + a11 * yd_p)
-        y_o, yd_o = (u_o + a00 * (y_o - u_o) + a01 * yd_o, a10 * (y_o - u_o) + a11 * yd_o)
-        state.nu_filter = LowPassState(np.array(((y_p, y_o), (yd_p, yd_o))))
+        y, ydot = state.nu_filter.z.tolist()
+        y, ydot = lowpass_advance(transition_entries(w, float(gains.zeta_c), delta), y, ydot,
+                                  list(state.filter_input))
+        state.nu_filter = LowPassState(np.array((y, ydot)))
