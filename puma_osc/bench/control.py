@@ -5,7 +5,8 @@
 Prints the median and p99 time per call of ``sliding_step`` (planar m = 3 and spatial m = 6,
 boundary layer and sgn), ``pd_law`` and ``velocity_pd_law``, on inputs that change every call
 (a straight approach to the goal, through the saturation switch). The servo target is
-p99 <= 100 us for the law. No asserts: the figures depend on the machine and its load.
+p99 <= 100 us for the law (``P99_TARGET_US``; met/MISSED beside each row). No asserts: the
+figures depend on the machine and its load.
 """
 
 import argparse
@@ -26,6 +27,7 @@ from puma_osc.control import (
 )
 
 DT = 0.01  # servo period [s]
+P99_TARGET_US = 100.0  # [us] the law's share of a servo tick, 99th percentile
 LAYOUTS = {
     'planar': (3, np.array([0, 1]), np.array([2])),
     'spatial': (6, np.array([0, 1, 2]), np.array([3, 4, 5])),
@@ -68,10 +70,12 @@ def main(args=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--n', type=int, default=20000, help='calls per measurement')
     ns = ap.parse_args(args)
-    print(f'{"law":40} {"median [us]":>12} {"p99 [us]":>10}')
+    print(f'{"law":40} {"median [us]":>12} {"p99 [us]":>10}  p99 <= {P99_TARGET_US:g} us')
 
     def report(label, t):
-        print(f'{label:40} {np.median(t):12.1f} {np.percentile(t, 99):10.1f}')
+        p99 = np.percentile(t, 99)
+        verdict = 'met' if p99 <= P99_TARGET_US else 'MISSED'
+        print(f'{label:40} {np.median(t):12.1f} {p99:10.1f}  {verdict}')
 
     for name, (m, pos, ori) in LAYOUTS.items():
         x_tilde, xdot = _inputs(m, ns.n)

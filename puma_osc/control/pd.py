@@ -10,7 +10,10 @@ Paper symbol -> code name:
 Both return the u of the decoupled unit mass, to be used in F = Lambda u + Pi v(xdot) + p (8).
 eq. (14)-(15) as read in docs/paper-notes.md: u = -k_v (xdot - nu xdot_d), xdot_d = -lambda x~,
 nu = min(1, V_max / |lambda x~|), with nu shared by the position block (and a separate one with
-omega_max for the orientation block), exactly as in the sliding law, without any filter.
+omega_max for the orientation block), exactly as in the sliding law (its eq. 15,
+``sliding.block_profile``), without the C^1 blend or any filter. The block's |lambda x~|^2 is
+summed by numpy here and in Python floats by ``sliding_step``; the two sums can differ in the
+last bit, and the velocity PD keeps numpy's so that its runs stay what they were.
 """
 
 from dataclasses import dataclass

@@ -140,9 +140,10 @@ class SlidingState:
 class SlidingOutput(NamedTuple):
     """Every signal of one tick of the sliding law, (m,) each (units: see the module docstring).
 
-    phi is the width used at this tick (0 in 'sgn' mode); nu_dot is the filtered derivative
-    that uhat uses, nu_dot_raw the analytic one. (An immutable record; a NamedTuple because a
-    frozen dataclass of 13 fields costs ~10 us to build, a noticeable part of a servo tick.)
+    phi is the width used at this tick (0 in 'sgn' mode); nu_dot is the nudot that uhat uses
+    (filtered if a filter runs), nu_dot_raw the analytic one. (An immutable record; a
+    NamedTuple because a frozen dataclass of 13 fields costs ~10 us to build, a noticeable part
+    of a servo tick. The fields are the columns of one (m, 13) array, so not contiguous.)
     """
 
     nu: np.ndarray
@@ -252,8 +253,11 @@ def boundary_layer_advance(phi: list, phi_eq: list, decay_below: list,
     (phi - phi*) r with r the branch's factor of ``boundary_layer_decays``: phi never crosses
     phi* within an interval.
     """
-    return [e + (p - e) * (above if p >= e else below)
-            for p, e, below, above in zip(phi, phi_eq, decay_below, decay_above, strict=True)]
+    out = []
+    for i in range(len(phi)):
+        p, e = phi[i], phi_eq[i]
+        out.append(e + (p - e) * (decay_above[i] if p >= e else decay_below[i]))
+    return out
 
 
 # -- checks ----------------------------------------------------------------------------------
@@ -448,8 +452,8 @@ def _scaling(c: _StepConstants, state: SlidingState, first: bool, lam: list, xt:
 
 def _axis_terms(c: _StepConstants, a: _AxisConstants, state: SlidingState, first: bool,
                 block: tuple, xt: list, xd: list, lnx: list, scaling: tuple) -> list:
-    """Eqs. (17)-(35) on each axis: the 13 rows of SlidingOutput as lists; advances
-    ``state.phi`` over the coming step (28)."""
+    """Eqs. (17)-(35) on each axis: per axis the 13 fields of SlidingOutput, a list of m
+    tuples; advances ``state.phi`` over the coming step (28)."""
     m = len(xt)
     (nu_p, nu_o), (nd_p, nd_o), (raw_p, raw_o) = scaling
     # |v(xdot)| and |v(xdot_d)| = |v(lam nu x~)| for k (22)-(23) and k_d (31)-(32), the rates
@@ -461,8 +465,8 @@ def _axis_terms(c: _StepConstants, a: _AxisConstants, state: SlidingState, first
     dv = v_norm - v_norm_d
     phi_prev = None if first else state.phi.tolist()
     margin, inv_g0, boundary = c.margin, c.inv_g0, c.boundary_layer
-    rows = [[0.0] * m for _ in range(13)]
-    (r_nu, r_nd, r_ndr, r_xdd, r_s, r_phi, r_k, r_kd, r_kbar, r_uh, r_ur, r_uL, r_u) = rows
+    columns = []  # per axis, the fields of SlidingOutput
+    phis = [0.0] * m
     phi_eqs = [0.0] * m
     for i in range(m):
         if block[i]:
@@ -498,14 +502,14 @@ def _axis_terms(c: _StepConstants, a: _AxisConstants, state: SlidingState, first
             sgn = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
             u_r = -(k * sgn)
             u_L = sgn * (a.neg_k_L[i] * abs_s / (a.alpha_L[i] + abs_s))
-        r_nu[i], r_nd[i], r_ndr[i], r_xdd[i], r_s[i], r_phi[i] = nu, nd, ndr, -l_i, s, phi
-        r_k[i], r_kd[i], r_kbar[i], r_uh[i], r_ur[i], r_uL[i] = k, k_d, k_bar, u_hat, u_r, u_L
-        r_u[i] = (u_hat + u_r + u_L) * inv_g0  # u (35)
+        phis[i] = phi
+        columns.append((nu, nd, ndr, -l_i, s, phi, k, k_d, k_bar, u_hat, u_r, u_L,
+                        (u_hat + u_r + u_L) * inv_g0))  # u (35)
     if boundary:  # phi over the coming step (28)
-        state.phi = np.array(boundary_layer_advance(r_phi, phi_eqs, a.decay_below,
+        state.phi = np.array(boundary_layer_advance(phis, phi_eqs, a.decay_below,
                                                     a.decay_above))
         state.phi_eq = phi_eqs
-    return rows
+    return columns
 
 
 def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: float,
@@ -554,9 +558,9 @@ def sliding_step(gains: SlidingGains, state: SlidingState, x_tilde, xdot, dt: fl
     scaling = _scaling(c, state, first, a.lam, xt, xd, layout, speed_scale)
     (nu_p, nu_o), _, _ = scaling
     lnx = _desired_rates(a.lam, nu_p, nu_o, layout.block_tuple, xt)  # -xdot_d (15)
-    rows = _axis_terms(c, a, state, first, layout.block_tuple, xt, xd, lnx, scaling)
+    columns = _axis_terms(c, a, state, first, layout.block_tuple, xt, xd, lnx, scaling)
     state.initialized = True
-    return SlidingOutput(*np.array(rows))  # one conversion; the fields are its rows
+    return SlidingOutput(*np.array(columns).T)  # one conversion; the fields are its rows
 
 
 def sliding_catch_up(gains: SlidingGains, state: SlidingState, delta: float):
