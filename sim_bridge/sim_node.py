@@ -386,7 +386,8 @@ class SimNode(Node):
 def main(args=None):
     # EventsExecutor.spin() would not return on a signal in rclpy 7.1; run() spins once at a
     # time under its own signal handlers, so the summary is logged while the context is valid.
-    return run(SimNode, args, executor_class=EventsExecutor)
+    return run(SimNode, args, executor_class=EventsExecutor, table=SIM_PARAMETERS,
+               summary=__doc__.split('\n\n')[0])
 
 
 if __name__ == '__main__':

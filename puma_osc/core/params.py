@@ -136,3 +136,41 @@ def closest_name(name: str, names) -> 'str | None':
         if s > score:
             best, score = candidate, s
     return best
+
+
+def _shown(value) -> str:
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def describe(p: Param) -> str:
+    """One parameter for a reader: name, kind, default, bounds or choices, read-only or live,
+    and its description (unit in brackets, the paper's symbol if any)."""
+    limits = ''
+    if p.choices:
+        limits = f', one of {list(p.choices)}'
+    elif p.lo is not None or p.hi is not None:
+        limits = f', {p._range().strip()}'
+    size = f', {p.size} values' if p.size is not None else ''
+    mode = 'live' if p.live else 'read-only'
+    return f'  {p.name} ({p.kind}{size}, default {_shown(p.default)}{limits}; {mode})\n' \
+           f'      {p.description}'
+
+
+def help_text(node: str, summary: str, table) -> str:
+    """What ``<node> --help`` prints: usage, what the node is, and every parameter."""
+    lines = [f'usage: {node} [--ros-args [-p NAME:=VALUE ...] [--params-file FILE]]', '',
+             summary.strip(), '', f'parameters ({len(table)}; read-only ones are set at '
+             'start, live ones also with `ros2 param set`):']
+    lines += [describe(p) for p in table]
+    return '\n'.join(lines) + '\n'
+
+
+def values_line(values: dict) -> str:
+    """``name=value, ...`` of a node's effective parameters, in table order (one log line)."""
+    return ', '.join(f'{k}={_shown(v)}' for k, v in values.items())
+
+
+def changes_line(before: dict, after: dict) -> str:
+    """``name: old -> new, ...`` of the parameters whose value changed."""
+    return ', '.join(f'{k}: {_shown(before.get(k))} -> {_shown(v)}' for k, v in after.items()
+                     if before.get(k) != v)

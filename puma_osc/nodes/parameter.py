@@ -158,7 +158,9 @@ class ParameterNode(Node):
 
 
 def main(args=None):
-    sys.exit(run(ParameterNode, args, executor_class=EventsExecutor))
+    sys.exit(run(ParameterNode, args, executor_class=EventsExecutor,
+                 table=PARAMETER_NODE_PARAMETERS,
+                 summary=__doc__.split('\n\n')[0]))
 
 
 if __name__ == '__main__':

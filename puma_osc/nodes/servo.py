@@ -122,12 +122,9 @@ class ServoNode(Node):
         cfg = make_servo_config(values)
         if check_only:
             return
-        changed = sorted(k for k, v in values.items() if v != self.cfg.values[k])
-        self.cfg = cfg
+        self.cfg = cfg  # (declare_table logged the old and new values; from the next tick)
         self.rule.configure(rule_config(cfg))
         self.desk.cond_limit, self.desk.path_samples = cfg.cond_slow, cfg.goal_path_samples
-        self.get_logger().info(f'parameters changed: {", ".join(changed)}; in effect from '
-                               'the next tick')
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -394,7 +391,8 @@ class ServoNode(Node):
 
 
 def main(args=None):
-    sys.exit(run(ServoNode, args, executor_class=EventsExecutor))
+    sys.exit(run(ServoNode, args, executor_class=EventsExecutor, table=SERVO_PARAMETERS,
+               summary=__doc__.split('\n\n')[0]))
 
 
 if __name__ == '__main__':

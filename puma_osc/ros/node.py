@@ -5,6 +5,7 @@ import functools
 import gc
 import json
 import os
+from pathlib import Path
 import signal
 import sys
 import threading
@@ -22,7 +23,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from puma_osc.core.errors import ConfigError, PumaOscError
-from puma_osc.core.params import Param, closest_name, table_names
+from puma_osc.core.params import (
+    Param,
+    changes_line,
+    closest_name,
+    help_text,
+    table_names,
+    values_line,
+)
 from puma_osc.ros.paths import with_dds_profile
 
 RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
@@ -114,14 +122,19 @@ def declare_table(node, table, on_change=None) -> dict:
         return SetParametersResult(successful=True)
 
     def apply(params):
+        before = dict(current)
         for prm in params:
             if prm.name in by_name:
                 current[prm.name] = by_name[prm.name].check(prm.value)
+        changed = changes_line(before, current)
+        if changed:
+            node.get_logger().info(f'parameters changed: {changed}')
         if on_change is not None:
             on_change(dict(current))
 
     node.add_on_set_parameters_callback(check_request)
     node.add_post_set_parameters_callback(apply)
+    node.get_logger().info(f'parameters: {values_line(values)}')
     return values
 
 
@@ -313,8 +326,20 @@ def freeze_garbage_collector():
     gc.freeze()
 
 
-def run(node_class, args=None, executor_class=None) -> int:
+def wants_help(args=None) -> bool:
+    """True when the command line asks for help (``-h`` or ``--help`` before any ROS
+    arguments)."""
+    argv = list(sys.argv[1:] if args is None else args[1:])
+    if '--ros-args' in argv:
+        argv = argv[:argv.index('--ros-args')]
+    return '-h' in argv or '--help' in argv
+
+
+def run(node_class, args=None, executor_class=None, table=None, summary: str = '') -> int:
     """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0.
+
+    With ``-h`` or ``--help`` (and a ``table``) it prints the node's parameters
+    (``puma_osc.core.params.help_text``) and returns 0 without starting ROS.
 
     The node may define ``on_start()`` (called once it is in the executor) and
     ``on_shutdown()`` (called before it is destroyed, with the context still valid).
@@ -323,6 +348,10 @@ def run(node_class, args=None, executor_class=None) -> int:
     says its summary while the context is still valid (rclpy's default handler would
     invalidate the context under a running callback). Bad parameters exit 2 with a message.
     """
+    if table is not None and wants_help(args):
+        name = Path(sys.argv[0] if args is None else args[0]).name
+        print(help_text(name, summary, table), end='')
+        return 0
     with_dds_profile(os.environ)  # config/fastdds.xml unless a Fast DDS profile is named
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
