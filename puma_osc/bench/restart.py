@@ -156,6 +156,10 @@ def one_try(env: dict, procs: dict, victim: str, log_dir: Path, k: int, tool: _T
     return {'start_to_accepted_s': accepted - back.t0, 'accepted_to_arrived_s': arrived - accepted}
 
 
+def _interrupt(*_):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='bench.restart', description=__doc__.split('\n')[0])
     ap.add_argument('--tries', type=int, default=5)
@@ -164,6 +168,8 @@ def main(argv=None) -> int:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
                ROS_DOMAIN_ID=str(domain_id(None, 150, 200)))
     with_dds_profile(env)
+    # SIGTERM ends the benchmark as Ctrl-C does: the finally below stops the graph's nodes
+    signal.signal(signal.SIGTERM, _interrupt)
     log_dir = Path(tempfile.mkdtemp(prefix='bench-restart-'))
     procs = {'sim': _start('sim', env, log_dir, '0', held_joints='[1,4,6]'),
              'parameter': _start('parameter', env, log_dir, '0'),
