@@ -107,8 +107,12 @@ def test_goal_arrives_and_prints_the_settled_error(graph):
     assert run.finish(180.0) == 0, run.output + logs(*procs.values())
     line = [s for s in run.lines if s.startswith('arrived: position error')]
     assert line, run.output
-    assert float(line[0].split()[3]) < 0.05  # [mm], settled: the tolerance is 1 mm
-    assert 'settled: speed' in line[0] and 'nan' not in run.output
+    # settled: the speed printed is below the settle speed (default 1 mm/s), the error within
+    # the tolerance; the first tick inside 1 mm of this move runs at about V_max
+    assert float(line[0].split()[3]) <= 1.0  # [mm]
+    speed = float(line[0].split('settled: speed ')[1].split()[0])  # [mm/s]
+    assert speed <= 1.0, line[0]
+    assert 'nan' not in run.output
 
 
 def test_a_servo_killed_mid_move_is_reported_lost_with_exit_3(graph):

@@ -70,8 +70,9 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
                                                                        victim):
     """SIGKILL of ``victim`` mid-move, then the same executable again: the next goal is
     accepted and arrives within ARRIVAL_BOUND_S of its acceptance; after the servo's and the
-    parameter node's restarts the arm is where it was (brakes, then the new servo holds the
-    pose it finds: no jump); after the servo's, a second live servo is still refused."""
+    parameter node's restarts the arm stays where it stopped until the new goal (brakes, then
+    the new servo holds the pose it finds: no jump); after the servo's, a second live servo is
+    still refused."""
     env = graph_env(ros_env)
     params = {'sim': {'held_joints': '[1,4,6]'}, 'parameter': {}, 'servo': dict(SLOW)}
     procs = {n: start(n, env, tmp_path, **p) for n, p in params.items()}
@@ -89,8 +90,8 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
         procs[victim].stop(signal.SIGKILL)
         first.popen.kill()
         first.finish(60.0)
-        killed_at = time.monotonic()
-        watch.spin_for(0.5)
+        watch.spin_for(1.0)  # the arm stops: the servo holds, the sim's brakes engage
+        restarted_at = time.monotonic()
         procs[victim] = start(victim, env, later, **{**params[victim], 'v_max': 0.381}
                               if victim == 'servo' else params[victim])
         run = GoalRun(env, *BACK_UP, '--timeout', '60')
@@ -102,11 +103,11 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
         if victim != 'sim':
             watch.spin_for(0.1)
             accepted = run.time_of('accepted')
-            before = [x for t, x in watch.samples if t <= killed_at]
-            between = [x for t, x in watch.samples if killed_at < t < accepted]
+            before = [x for t, x in watch.samples if t <= restarted_at]
+            between = [x for t, x in watch.samples if restarted_at < t < accepted]
             assert before and between
             jump = max(float(np.linalg.norm(x - before[-1])) for x in between)
-            assert jump < 2e-3, f'the tool moved {jump * 1e3:.2f} mm over the restart'
+            assert jump < 1e-3, f'the tool moved {jump * 1e3:.2f} mm over the restart'
         if victim == 'servo':
             sim = procs['sim']
             seen = len(sim.log())

@@ -356,7 +356,7 @@ class ServoNode(Node):
         """The rule's state changes (hold, resume), once per change, throttled when they
         flap (``ChangeLog``: a line per second at most, with the count of the others)."""
         if out.event is not None:
-            self._say(self.changes.offer('state', *out.event, time.monotonic()))
+            self._say(self.changes.offer('state', out.status, *out.event, time.monotonic()))
 
     def _flush_changes(self):
         for line in self.changes.flush(time.monotonic()):
