@@ -25,6 +25,10 @@ FRAMES = ('', 'base_link')
 ANSWERS_KEPT = 64
 """Answers remembered for re-sent goals."""
 
+NO_STATE_YET = 'goal: no joint state received yet'
+"""The answer to a goal that came before the first joint state: a client may wait for the
+servo's state and send it again (with a new stamp)."""
+
 
 @dataclass(frozen=True)
 class GoalAnswer:
@@ -74,7 +78,7 @@ class GoalDesk:
                 raise InvalidInputError(f'goal: frame_id must be base_link (or empty), got '
                                         f'{frame_id!r}')
             if q_now is None:
-                raise InvalidInputError('goal: no joint state received yet')
+                raise InvalidInputError(NO_STATE_YET)
             x_goal = goals.pose_to_x(self.osm, position, quaternion, plane_y)
             goals.check_straight_path(self.osm, q_now, x_goal, self.cond_limit,
                                       samples=self.path_samples)

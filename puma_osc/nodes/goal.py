@@ -61,6 +61,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, String
 import yaml
 
+from puma_osc.control.goal_desk import NO_STATE_YET
 from puma_osc.core import arrival, goals
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
@@ -367,6 +368,12 @@ def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool,
                   limits: WaitLimits = WaitLimits(), out=print) -> int:
     """Send one goal; wait for acceptance and, if ``wait``, arrival. Returns an exit code."""
     status = client.send(executor, client.make_goal(wp), timeout=ANSWER_TIMEOUT_S)
+    if status is not None and not status['accepted'] and status['reason'] == NO_STATE_YET:
+        # the servo is up but has no joint state yet (the sim starts later): wait for its
+        # state, then send the goal again, with a new stamp
+        out('goal: the servo has no joint state yet; waiting for it')
+        if client.spin_until(executor, lambda: client.state is not None, limits.timeout_s):
+            status = client.send(executor, client.make_goal(wp), timeout=ANSWER_TIMEOUT_S)
     if status is None:
         out(f'goal: no answer from the servo on /osc/goal_status within {ANSWER_TIMEOUT_S:g} s')
         return EXIT_NO_SERVO
