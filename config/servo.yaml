@@ -72,3 +72,7 @@ servo:
     escape_accel: 2.0              # [m/s^2] size of the escape acceleration
     escape_time_s: 3.0             # [s] longest escape, then hold
     obstacle_damping: 40.0         # [1/s] k_d of the approach damper k_d (1 - f(rho)) max(0, -n.v)
+    # --- torque outputs (puma_osc.control.effort_command; docs/ros2-control.md) ---
+    publish_joint_torques: true    # /joint_torques (JointState, stamped): the sim; lockstep needs it
+    effort_command_topic: ''       # Float64MultiArray of a JointGroupEffortController; '' = off
+    effort_command_joints: joint_1,joint_2,joint_3,joint_4,joint_5,joint_6  # controller order

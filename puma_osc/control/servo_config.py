@@ -13,6 +13,7 @@ import numpy as np
 
 from puma_osc.control import gains as G
 from puma_osc.control import obstacles as avoidance
+from puma_osc.control.effort_command import DEFAULT_JOINTS
 from puma_osc.control.rule import RuleConfig
 from puma_osc.core.authority import check_node_name
 from puma_osc.core.errors import ConfigError
@@ -158,6 +159,17 @@ SERVO_PARAMETERS = (
     Param('obstacle_damping', 40.0, 'k_d of the approach damper: a point within rho_0 gets '
           'k_d (1 - f(rho)) max(0, -n . v) more acceleration away from the obstacle [1/s]',
           lo=0.0, live=True),
+    # --- torque outputs (puma_osc.control.effort_command; docs/ros2-control.md) ---
+    Param('publish_joint_torques', True, 'publish the torques on /joint_torques '
+          '(sensor_msgs/JointState stamped with the joint state they answer: what the sim '
+          'reads; lockstep needs it) [bool]', kind='bool'),
+    Param('effort_command_topic', '', 'also publish the torques Gamma as std_msgs/'
+          'Float64MultiArray on this topic, the command of a ros2_control effort_controllers/'
+          "JointGroupEffortController (e.g. '/effort_controller/commands'); '' = off [-]",
+          kind='str'),
+    Param('effort_command_joints', DEFAULT_JOINTS, "the controller's joints parameter in its "
+          'order, comma separated, a permutation of the six joints: data[i] is the torque of '
+          'the i-th [N m] [-]', kind='str'),
 )
 
 
