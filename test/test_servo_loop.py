@@ -9,7 +9,17 @@ import pytest
 
 from puma_osc.control.effort_command import EffortOutputs, check_command, joint_order
 from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config
-from puma_osc.control.servo_loop import Answer, Log, Record, ServoLoop, Tick, Torque, Wait
+from puma_osc.control.servo_loop import (
+    GOAL_DYNAMICS_AGE_S,
+    NO_DYNAMICS_YET,
+    Answer,
+    Log,
+    Record,
+    ServoLoop,
+    Tick,
+    Torque,
+    Wait,
+)
 from puma_osc.core import goals, robot
 from puma_osc.core.authority import Authority
 from puma_osc.core.errors import ConfigError, InvalidInputError
@@ -103,16 +113,18 @@ def test_realtime_ticks_on_the_grid_and_commands_only_with_dynamics():
 
 
 def test_a_goal_is_refused_until_dynamics_come_and_while_they_are_stale():
-    """Real time: no dynamics, or dynamics older than dynamics_timeout_s on the joint states'
-    clock, refuse the goal with the reason; fresh ones let it in."""
+    """Real time: no dynamics, or dynamics older than GOAL_DYNAMICS_AGE_S on the joint
+    states' clock (the parameter node is gone), refuse the goal with the reason; late ones (a
+    tick's hold, not a dead level) and fresh ones let it in."""
     loop = make_loop()
     state(loop, sample(T0), 0.0)
     answer = send_goal(loop, 1)
-    assert not answer['accepted'] and 'no /osc/dynamics' in answer['reason']
-    loop.on_dynamics(dynamics(T0 - 100 * MS))
+    assert not answer['accepted'] and answer['reason'] == NO_DYNAMICS_YET
+    old_ns = T0 - int(GOAL_DYNAMICS_AGE_S * 1e9) - MS
+    loop.on_dynamics(dynamics(old_ns))
     answer = send_goal(loop, 2)
     assert not answer['accepted'] and 'older than the joint state' in answer['reason']
-    loop.on_dynamics(dynamics(T0))
+    loop.on_dynamics(dynamics(T0 - 200 * MS))
     answer = send_goal(loop, 3)
     assert answer['accepted'] and answer['goal_seq'] == 1
     assert send_goal(loop, 3) == answer  # a re-sent goal: the same answer, not applied twice

@@ -68,6 +68,13 @@ class Answer(NamedTuple):
     json: str
 
 
+GOAL_DYNAMICS_AGE_S = 1.0
+"""[s] dynamics older than this (on the joint states' clock) refuse a goal in real time."""
+NO_DYNAMICS_YET = 'goal: no /osc/dynamics received yet (is the parameter node running?)'
+"""The answer to a goal that came before the first dynamics: a client may wait for the servo
+to track and send it again."""
+
+
 class Log(NamedTuple):
     level: str
     text: str
@@ -332,9 +339,10 @@ class ServoLoop:
 
     def _goal_needs_usable_inputs(self):
         """GoalDesk check: refuse a goal the servo could not execute now, because it ignores
-        the joint states (a joint missing, planar held joints not held), or (real time) its
-        newest dynamics are older than dynamics_timeout_s on the joint states' clock, or they
-        come from an unauthorised publisher."""
+        the joint states (a joint missing, planar held joints not held), or (real time) it has
+        no dynamics or its newest are older than GOAL_DYNAMICS_AGE_S on the joint states'
+        clock (the parameter node is gone: a late evaluation only holds a tick), or they come
+        from an unauthorised publisher."""
         if self.state_problem is not None:
             raise InvalidInputError(f'goal: the servo ignores the joint states: '
                                     f'{self.state_problem}')
@@ -344,15 +352,12 @@ class ServoLoop:
         if self.lockstep is not None or self.latest_state is None:
             return  # lockstep: the schedule waits for the dynamics of each tick
         dyn, stamp = self.dynamics.latest, self.latest_state[0][0]
-        limit = self.cfg.dynamics_timeout_s
         if dyn is None:
-            raise InvalidInputError('goal: no /osc/dynamics received yet (is the parameter '
-                                    'node running?)')
+            raise InvalidInputError(NO_DYNAMICS_YET)
         age = (stamp - dyn.stamp_ns) * 1e-9
-        if age > limit:
-            raise InvalidInputError(f'goal: the newest /osc/dynamics is {age * 1e3:.0f} ms '
-                                    f'older than the joint state (dynamics_timeout_s '
-                                    f'{limit * 1e3:g} ms): is the parameter node running?')
+        if age > GOAL_DYNAMICS_AGE_S:
+            raise InvalidInputError(f'goal: the newest /osc/dynamics is {age:.1f} s older '
+                                    'than the joint state: is the parameter node running?')
 
     def _goal_clear_of_obstacles(self, x_goal, q_now):
         """GoalDesk check (``obstacles.check_goal``): refuse a goal in or near an obstacle."""

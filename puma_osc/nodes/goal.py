@@ -62,6 +62,7 @@ from std_msgs.msg import Float64MultiArray, String
 import yaml
 
 from puma_osc.control.goal_desk import NO_STATE_YET
+from puma_osc.control.servo_loop import NO_DYNAMICS_YET
 from puma_osc.core import arrival, goals
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
@@ -84,6 +85,9 @@ ACK_TIMEOUT_S = 5.0  # [s] longest wait at exit for them to acknowledge the goal
 ANSWER_TIMEOUT_S = 5.0  # [s] longest wait for the servo's answer to a goal
 PROGRESS_PERIOD_S = 0.25  # [s] between progress lines
 STATE_KEPT = 2000  # /osc/state records the reader keeps between looks (2 s at 1 kHz)
+NOT_YET = {NO_STATE_YET: 'the servo has no joint state yet',
+           NO_DYNAMICS_YET: 'the servo has no dynamics yet'}
+"""Answers of a servo that is up before the sim or the parameter node: sent again."""
 
 
 @dataclass
@@ -259,6 +263,11 @@ class GoalClient(Node):
         self._pull()
         return self._state
 
+    def tracking(self) -> bool:
+        """The newest /osc/state says the servo tracks (or holds the pose: status 0)."""
+        s = self.state
+        return s is not None and int(s['status'][0]) == 0
+
     def new_states(self) -> list:
         """Every /osc/state record received since the last call, oldest first."""
         self._pull()
@@ -368,11 +377,11 @@ def send_and_wait(client: GoalClient, executor, wp: Waypoint, wait: bool,
                   limits: WaitLimits = WaitLimits(), out=print) -> int:
     """Send one goal; wait for acceptance and, if ``wait``, arrival. Returns an exit code."""
     status = client.send(executor, client.make_goal(wp), timeout=ANSWER_TIMEOUT_S)
-    if status is not None and not status['accepted'] and status['reason'] == NO_STATE_YET:
-        # the servo is up but has no joint state yet (the sim starts later): wait for its
-        # state, then send the goal again, with a new stamp
-        out('goal: the servo has no joint state yet; waiting for it')
-        if client.spin_until(executor, lambda: client.state is not None, limits.timeout_s):
+    if status is not None and not status['accepted'] and status['reason'] in NOT_YET:
+        # the servo is up but its joint states or dynamics are not (the sim or the parameter
+        # node starts later): wait until it tracks, then send the goal again, with a new stamp
+        out(f'goal: {NOT_YET[status["reason"]]}; waiting for it')
+        if client.spin_until(executor, client.tracking, limits.timeout_s):
             status = client.send(executor, client.make_goal(wp), timeout=ANSWER_TIMEOUT_S)
     if status is None:
         out(f'goal: no answer from the servo on /osc/goal_status within {ANSWER_TIMEOUT_S:g} s')
