@@ -1,11 +1,19 @@
-"""Distances between segments (and points) and solids (puma_osc.core.distance), checked against
-brute-force sampling: the solids' surfaces sampled densely, the segments sampled densely."""
+"""Distances between segments (and points) and solids: the oracle (test/distance_oracle.py)
+checked against brute-force sampling (the solids' surfaces sampled densely, the segments
+sampled densely), then coal's distances as the servo and the goal check compute them
+(``ObstacleField.pairs``, ``obstacle_set.signed_distance``) checked against the oracle."""
 
+import distance_oracle as dist
 import numpy as np
+import pinocchio as pin
 import pytest
 
-from puma_osc.core import distance as dist
+from puma_osc.control import obstacles as av
+from puma_osc.core import robot
 from puma_osc.core.goals import quaternion_to_matrix
+from puma_osc.core.model import build_model
+from puma_osc.core.obstacle_set import ADD, TYPE_OF_KIND, MarkerData, ObstacleSet, signed_distance
+from puma_osc.core.opspace import OperationalSpaceModel
 
 RNG = np.random.default_rng(11)
 
@@ -165,3 +173,67 @@ def test_many_segments_to_points_matches_the_single_function():
             one = dist.segment_to_sphere(A[s], B[s], C[k], 0.0)
             assert r[s, k] == pytest.approx(np.linalg.norm(one.p - C[k]), abs=1e-12)
             assert t[s, k] == pytest.approx(one.t, abs=1e-12)
+
+
+# -- coal's distances, as the package computes them, against the oracle -----------------------
+
+def _obstacle(kind, c, R):
+    """An Obstacle of SOLIDS[kind] at c with rotation R (through a marker, as the servo's)."""
+    size = SOLIDS[kind][0]
+    if kind == 'sphere':
+        scale = (2 * size,) * 3
+    elif kind == 'box':
+        scale = tuple(2 * h for h in size)
+    else:
+        scale = (2 * size[0], 2 * size[0], 2 * size[1])
+    quat = tuple(pin.Quaternion(R).coeffs())  # x, y, z, w
+    s = ObstacleSet()
+    s.receive([MarkerData('', 1, TYPE_OF_KIND[kind], ADD, position=tuple(c), orientation=quat,
+                          scale=scale)], 0)
+    return s.ordered()[0]
+
+
+@pytest.mark.parametrize('coords', ['planar', 'spatial'])
+def test_capsule_distances_from_coal_match_the_oracle(coords):
+    """ObstacleField.pairs (coal through Pinocchio) gives, for every capsule and a sphere, a
+    box and a cylinder placed at random near the arm in random configurations, the oracle's
+    rho = d(axis, solid) - radius (1e-7 m), its axis point P and its direction N (1e-5)
+    wherever they do not touch."""
+    osm = OperationalSpaceModel(build_model(), coords)
+    field = av.ObstacleField(osm, av.AvoidanceGains(rho_0=0.3, points=tuple(av.CAPSULES)))
+    compared = 0
+    for _ in range(8):
+        q = robot.Q_PAPER_START + RNG.uniform(-0.4, 0.4, 6) * (
+            [0, 1, 1, 0, 1, 0] if coords == 'planar' else 1.0)
+        pin.forwardKinematics(osm.model, osm.data, q)
+        tool = osm.data.oMi[6].translation
+        obstacles = [_obstacle(kind, tool + RNG.uniform(-0.25, 0.25, 3), _rotation())
+                     for kind in ('sphere', 'box', 'cylinder')]
+        arrays = av.ObstacleArrays(obstacles)
+        s, k, rho, P, N, _ = field.pairs(arrays)
+        for si, ki, r, p, n in zip(s, k, rho, P, N, strict=True):
+            cap = av.CAPSULES[field.gains.points[si]]
+            H = osm.data.oMi[cap.joint]
+            a, b = H.act(np.array(cap.a)), H.act(np.array(cap.b))
+            o = obstacles[ki]
+            ref = _closest(o.kind, a, b, o.center, o.R)
+            if ref.d <= cap.radius + 1e-4:
+                continue  # touching: coal's penetration depth is another measure
+            assert r == pytest.approx(ref.d - cap.radius, abs=1e-7)
+            np.testing.assert_allclose(n, ref.n, atol=1e-5)
+            np.testing.assert_allclose(p, ref.p, atol=1e-5)
+            compared += 1
+    assert compared >= 20
+
+
+@pytest.mark.parametrize('kind', sorted(SOLIDS))
+def test_signed_distance_of_a_point_from_coal_matches_the_oracle(kind):
+    """obstacle_set.signed_distance (coal) equals the oracle's distance outside and its depth
+    (minus the distance to the nearest face) inside, for random points and rotations."""
+    size = SOLIDS[kind][0]
+    for _ in range(30):
+        c, R = RNG.uniform(-0.1, 0.1, 3), _rotation()
+        p = c + RNG.normal(size=3) * 0.07
+        ref = dist.point_to_solid(p, c, R, kind, size)
+        got = signed_distance(_obstacle(kind, c, R), p)
+        assert got == pytest.approx(ref.d if ref.d > 0.0 else ref.depth, abs=1e-7)

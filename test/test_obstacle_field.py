@@ -108,8 +108,7 @@ def test_continuity_at_rho_0():
 def _potential(osm, field, q, arrays):
     """V(q) = sum over pairs of U(rho) [J per kg]: 1 kg per PSP (scaling 'unit')."""
     pin.forwardKinematics(osm.model, osm.data, q)
-    A, B = field.capsules(field.placements())
-    _, _, rho, _, _, _ = field.pairs(A, B, arrays)
+    _, _, rho, _, _, _ = field.pairs(arrays)
     g = field.gains
     return float(np.sum(av.firas_potential(rho, g.eta, g.rho_0, g.accel_max)))
 
@@ -117,9 +116,10 @@ def _potential(osm, field, q, arrays):
 @pytest.mark.parametrize('coords', ['planar', 'spatial'])
 def test_torque_is_minus_the_joint_gradient_of_the_potential(coords):
     """With scaling 'unit' (F = -grad U, 1 kg), Gamma_O = sum J_p^T F_p equals -dV/dq by
-    central differences (1e-7 rad) for a sphere, a box and a cylinder near the tool, the wrist
-    and the forearm at once (rotated generically: a segment parallel to a face has a kink in
-    its distance, where no derivative exists)."""
+    central differences (1e-5 rad: coal's GJK resolves a box's or a cylinder's distance to
+    about 1e-12 m, which a 1e-7 rad step would divide into the derivative) for a sphere, a box
+    and a cylinder near the tool, the wrist and the forearm at once (rotated generically: a
+    segment parallel to a face has a kink in its distance, where no derivative exists)."""
     osm, field = _field(coords, scaling='unit', points=tuple(av.CAPSULES))
     c = 2 ** -0.5
     arrays = _arrays(
@@ -134,9 +134,9 @@ def test_torque_is_minus_the_joint_gradient_of_the_potential(coords):
     assert out.within == 3
     for k in osm.active:
         e = np.zeros(6)
-        e[k] = 1e-7
+        e[k] = 1e-5
         dv = (_potential(osm, field, q + e, arrays) - _potential(osm, field, q - e, arrays)) \
-            / 2e-7
+            / 2e-5
         assert out.tau[k] == pytest.approx(-dv, rel=1e-5, abs=1e-6)
     held = np.setdiff1d(np.arange(6), osm.active)
     assert not out.tau[held].any()
@@ -149,17 +149,106 @@ def test_inertia_scaling_gives_the_point_the_potentials_acceleration():
     arrays = _arrays(_sphere(1, (0.40, PLANE_Y, 1.02)))
     q = Q0.copy()
     pin.forwardKinematics(osm.model, osm.data, q)
-    H = field.placements()
-    A, B = field.capsules(H)
-    s, k, rho, P, N, _ = field.pairs(A, B, arrays)
+    s, k, rho, P, N, _ = field.pairs(arrays)
     assert rho.size == 1
     out = _evaluate(osm, field, q, arrays)
     M = pin.crba(osm.model, osm.data, q)
     M = np.triu(M) + np.triu(M, 1).T
-    Jp = field.jacobians(H, s, P)[0]
+    Jp = field.jacobians(s, P)[0]
     accel = av.firas_accel(rho[0], field.gains.eta, field.gains.rho_0, field.gains.accel_max)
     np.testing.assert_allclose(Jp @ np.linalg.solve(M, out.tau), accel * N[0], rtol=1e-8,
                                atol=1e-10)
+
+
+def _three_spheres(osm):
+    """Spheres near the tool, the forearm and the shoulder (every capsule within 0.3 m)."""
+    pin.forwardKinematics(osm.model, osm.data, Q0)
+    shoulder = osm.data.oMi[2].translation + [0.25, 0.0, 0.0]
+    return _arrays(_sphere(1, TOOL + [0.05, 0.0, -0.15]), _sphere(2, (0.35, PLANE_Y, 1.05)),
+                   _sphere(3, shoulder))
+
+
+@pytest.mark.parametrize('coords', ['planar', 'spatial'])
+def test_point_jacobians_are_the_points_velocities(coords):
+    """J_p (one computeJointJacobians, shifted to the point) times a unit joint rate is the
+    velocity of the PSP fixed on its link, by central differences of its placement (1e-6 rad),
+    for a PSP on every capsule; zero for the joints downstream of its link."""
+    osm, field = _field(coords, rho_0=0.3, points=tuple(av.CAPSULES))
+    arrays = _three_spheres(osm)
+    q = Q0 + np.array([0.0, 0.1, -0.2, 0.0, 0.3, 0.0])
+    if coords == 'spatial':
+        q += [0.2, 0.0, 0.0, 0.4, 0.0, -0.3]
+    pin.forwardKinematics(osm.model, osm.data, q)
+    s, _, _, P, _, _ = field.pairs(arrays)
+    assert set(s.tolist()) == set(range(len(av.CAPSULES)))
+    Jp = field.jacobians(s, P)
+    joints = [av.CAPSULES[field.gains.points[i]].joint for i in s]
+    local = [osm.data.oMi[j].actInv(p) for j, p in zip(joints, P, strict=True)]
+    data = osm.model.createData()
+    for col, k in enumerate(osm.active):
+        e = np.zeros(6)
+        e[k] = 1e-6
+        moved = []
+        for dq in (e, -e):
+            pin.forwardKinematics(osm.model, data, q + dq)
+            moved.append([data.oMi[j].act(x) for j, x in zip(joints, local, strict=True)])
+        fd = (np.array(moved[0]) - np.array(moved[1])) / 2e-6
+        np.testing.assert_allclose(Jp[:, :, col], fd, atol=1e-8)
+
+
+@pytest.mark.parametrize('coords', ['planar', 'spatial'])
+def test_inertia_scaling_is_the_pseudo_inverse_of_each_point(coords):
+    """forces() equals, PSP by PSP, pinv(J_p M^-1 J_p^T) a n (eigenvalues below
+    RANK_TOLERANCE of the largest dropped) capped at mass_max a: every capsule, the upper arm
+    moved by one joint in the plane (rank 1), the shoulder on joint 2's axis (rank 0 in the
+    plane) and the others (rank 2, 3 in space): both the inverse and the pseudo-inverse."""
+    osm, field = _field(coords, rho_0=0.3, points=tuple(av.CAPSULES))
+    arrays = _three_spheres(osm)
+    q = Q0 + np.array([0.3, 0.1, -0.2, 0.4, 0.3, -0.3]) * (
+        [0, 1, 1, 0, 1, 0] if coords == 'planar' else 1.0)
+    pin.forwardKinematics(osm.model, osm.data, q)
+    s, _, rho, P, N, _ = field.pairs(arrays)
+    Jp = field.jacobians(s, P)
+    accel = np.linspace(1.0, 20.0, rho.size)
+    F = field.forces(q, Jp, N, accel)
+    a = osm.active
+    M = pin.crba(osm.model, osm.data, q)
+    M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(a, a)]
+    ranks = set()
+    for i in range(rho.size):
+        inv_lam = Jp[i] @ np.linalg.solve(M, Jp[i].T)
+        lam = np.linalg.pinv(inv_lam, rcond=av.RANK_TOLERANCE, hermitian=True)
+        ranks.add(int(np.linalg.matrix_rank(lam, rtol=av.RANK_TOLERANCE, hermitian=True)))
+        f = lam @ (accel[i] * N[i])
+        size = np.linalg.norm(f)
+        if size > field.gains.mass_max * accel[i]:
+            f *= field.gains.mass_max * accel[i] / size
+        np.testing.assert_allclose(F[i], f, rtol=1e-7, atol=1e-9)
+    d = 2 if coords == 'planar' else 3
+    assert d in ranks and min(ranks) < d, ranks
+
+
+def test_moved_obstacles_move_the_geometry_without_rebuilding_it():
+    """A new ObstacleArrays with the same shapes moves the obstacle objects in the same
+    GeometryModel, and the distances equal a fresh field's; other shapes rebuild it; the same
+    ObstacleArrays again changes nothing."""
+    osm, field = _field(rho_0=0.3)
+    pin.forwardKinematics(osm.model, osm.data, Q0)
+    first = _arrays(_sphere(1, TOOL + [0.05, 0.0, -0.15]))
+    field.pairs(first)
+    model = field.geometry_model
+    moved = _arrays(_sphere(1, TOOL + [0.0, 0.0, -0.12]))
+    got = field.pairs(moved)
+    assert field.geometry_model is model
+    assert field.pairs(moved)[2].tolist() == got[2].tolist()
+    fresh_osm, fresh = _field(rho_0=0.3)
+    pin.forwardKinematics(fresh_osm.model, fresh_osm.data, Q0)
+    want = fresh.pairs(moved)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+    assert not np.allclose(field.pairs(first)[2][:1], got[2][:1])
+    field.pairs(_arrays(_sphere(1, TOOL + [0.0, 0.0, -0.12], r=0.04)))
+    assert field.geometry_model is not model
 
 
 def test_planar_inertia_scaling_acts_in_the_plane_only():
@@ -170,13 +259,11 @@ def test_planar_inertia_scaling_acts_in_the_plane_only():
     q = Q0.copy()
     out = _evaluate(osm, field, q, arrays)
     pin.forwardKinematics(osm.model, osm.data, q)
-    H = field.placements()
-    A, B = field.capsules(H)
-    s, _, rho, P, N, _ = field.pairs(A, B, arrays)
+    s, _, rho, P, N, _ = field.pairs(arrays)
     a = osm.active
     M = pin.crba(osm.model, osm.data, q)
     M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(a, a)]
-    acc = field.jacobians(H, s, P)[0] @ np.linalg.solve(M, out.tau[a])
+    acc = field.jacobians(s, P)[0] @ np.linalg.solve(M, out.tau[a])
     expected = av.firas_accel(rho[0], field.gains.eta, field.gains.rho_0,
                               field.gains.accel_max) * N[0] * [1.0, 0.0, 1.0]
     np.testing.assert_allclose(acc, expected, rtol=1e-8, atol=1e-10)
@@ -247,15 +334,13 @@ def test_the_approach_damper_is_one_sided_and_vanishes_at_rho_0():
 def _stall_sequence(response, speeds, near=True, error=0.2, dt_ns=10_000_000, **kw):
     osm, field = _field(stall_response=response, **kw)
     st = av.AvoidanceState()
-    pinocchio_data = osm.data  # noqa: F841 - placements: any configuration will do
-    pin.forwardKinematics(osm.model, osm.data, Q0)
-    H = field.placements()
+    pin.forwardKinematics(osm.model, osm.data, Q0)  # the wrist's place for an escape
     out = []
     for i, v in enumerate(speeds):
         x_tilde = np.array([0.0, error, 0.0])
         xdot = np.array([0.0, -v, 0.0])
         u_field = np.array([0.0, 1.0, 0.0])
-        out.append(field._stall(st, i * dt_ns, x_tilde, xdot, near, True, u_field, H))
+        out.append(field._stall(st, i * dt_ns, x_tilde, xdot, near, True, u_field))
     return out, st
 
 
@@ -297,13 +382,12 @@ def test_a_stall_clears_with_progress():
     osm, field = _field(stall_time_s=0.1)
     st = av.AvoidanceState()
     pin.forwardKinematics(osm.model, osm.data, Q0)
-    H = field.placements()
     events = []
     for i in range(60):
         error = 0.2 if i < 30 else 0.2 - (i - 29) * 0.001
         o = field._stall(st, i * 10_000_000, np.array([0.0, error, 0.0]),
                          np.array([0.0, 0.0 if i < 30 else -0.1, 0.0]), True, True,
-                         np.zeros(3), H)
+                         np.zeros(3))
         if o[1] is not None:
             events.append((i, o[1][0]))
     assert events == [(10, 'stalled'), (39, 'stall_cleared')]

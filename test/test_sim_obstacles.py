@@ -1,11 +1,11 @@
 """Obstacles in the plant (sim_bridge.core.obstacles): PyBullet bodies that follow the obstacle
 set, the clearance that is the metrics' ground truth, and real contacts."""
 
+import distance_oracle as dist
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from puma_osc.core import distance as dist
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
 from puma_osc.core.obstacle_set import ADD, CUBE, CYLINDER, SPHERE, MarkerData, ObstacleSet

@@ -26,9 +26,44 @@ Symbol -> code name:
 The points subject to the potential are capsules: the segments of the arm's collision
 cylinders (``puma_osc.core.robot.LINK_SHAPES``, the shapes the simulator collides) with their
 radii, named in ``CAPSULES``. 'tool' is the flange cylinder, which ends at the task point, so
-the task point is one of its points. For each capsule and obstacle, the PSP is the capsule
-point closest to the obstacle (``puma_osc.core.distance``) and rho is that distance minus the
-capsule's radius: the distance between the capsule's surface and the solid.
+the task point is one of its points. For each capsule and obstacle, rho is the distance
+between the capsule's surface and the solid and the PSP the point of the capsule's axis
+closest to the obstacle.
+
+The distances come from coal (Pinocchio's collision library). The capsules are coal Capsules
+in a Pinocchio GeometryModel, each a GeometryObject on its joint (the placement that lays its
+axis on the segment); the obstacles are coal Spheres, Boxes and Cylinders on the universe
+joint, one collision pair per capsule and obstacle. The obstacles are made when the set of
+obstacles changes (``ObstacleArrays``, one per marker change): the same shapes are moved
+(their placements), other shapes rebuild the GeometryModel. Per tick, on the joint
+placements the servo's kinematics left in the model's data: updateGeometryPlacements, then
+computeDistances over every pair (capsule-sphere pairs in closed form, the others by GJK /
+EPA), which also names the closest pair. When that one is beyond rho_0 nothing more is read;
+else the pairs within rho_0 are read: rho = min_distance (negative: the penetration depth),
+coal's normal n_c (capsule -> solid) and nearest point p_1 on the capsule's surface, so
+n = -n_c and the PSP p = p_1 + r n (r the capsule's radius).
+
+The force mapping, for the n PSPs within rho_0 at once (``jacobians``, ``forces``):
+
+    J_p = (J_v + [p]_x^T J_w) D_s          J_v, J_w: the linear and angular rows of the
+                                           joint Jacobians in the world (one
+                                           computeJointJacobians per tick), the velocity of
+                                           the point at the origin and the axis of each
+                                           joint; D_s keeps the joints upstream of the link
+                                           ([p]_x^T w = w x p)
+    Lambda_p^-1 = J_p M^-1 J_p^T            one LU of M (CRBA, the active joints) for all
+                                           PSPs, over the rows the joints move a PSP along
+                                           (planar: x and z; spatial: x, y, z), d of them
+    Lambda_p a n                           where det > RANK_TOLERANCE tr^d (then every
+                                           eigenvalue clears RANK_TOLERANCE of the largest,
+                                           since lambda_min / lambda_max >= det / tr^d):
+                                           Cayley-Hamilton, A^-1 = (tr I - A) / det for
+                                           d = 2, (A^2 - tr A + c_2 I) / det for d = 3;
+                                           elsewhere (a link moved by fewer joints than d,
+                                           a singular pose) the pseudo-inverse by
+                                           eigenvalues, those below RANK_TOLERANCE of the
+                                           largest dropped
+    Gamma_O = sum_p J_p^T F_p,  n . v_p = (J_p^T n) . qdot
 
 How it enters the servo (``puma_osc.control.rule``):
 
@@ -96,11 +131,11 @@ import math
 import eigenpy
 import numpy as np
 import pinocchio as pin
+from pinocchio import coal
 
-from puma_osc.core import distance as dist
 from puma_osc.core import goals, robot
 from puma_osc.core.errors import ConfigError, InvalidInputError
-from puma_osc.core.obstacle_set import MAX_OBSTACLES, clear_of_obstacles
+from puma_osc.core.obstacle_set import MAX_OBSTACLES, clear_of_obstacles, coal_shape
 
 # -- the points subject to the potential ---------------------------------------------------
 
@@ -145,6 +180,16 @@ approaching it (the way to the goal is free)."""
 RANK_TOLERANCE = 1e-6
 """Eigenvalues of J_p M^-1 J_p^T below this fraction of the largest are directions the joints
 cannot move the PSP in (the pseudo-inverse ignores them)."""
+GJK_TOLERANCE = 1e-12
+"""[m] coal's GJK stops when its distance is this close to converged (coal's default 1e-6);
+capsule-sphere pairs are exact (closed form), boxes and cylinders go through GJK."""
+
+_CROSS = np.zeros((3, 3, 3))  # (w x p)_a = eps_abc w_b p_c = (p @ _CROSS)[3 a + b] w_b
+_CROSS[2, 0, 1] = _CROSS[0, 1, 2] = _CROSS[1, 2, 0] = 1.0
+_CROSS[1, 0, 2] = _CROSS[2, 1, 0] = _CROSS[0, 2, 1] = -1.0
+_CROSS = _CROSS.reshape(3, 9)
+_NO_PAIRS = (np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)),
+             np.zeros((0, 3)))
 
 
 # -- gains -----------------------------------------------------------------------------------
@@ -270,19 +315,32 @@ def approach_fraction(rho, rho_stop: float, rho_0: float):
 
 
 class ObstacleArrays:
-    """The obstacles in force (``ObstacleSet.ordered()``) as arrays for one tick's geometry:
-    centres C (K, 3) [m], bounding radii (K,) [m], the marker ids (K,), the Obstacles."""
+    """The obstacles in force (``ObstacleSet.ordered()``), made once per change of the set:
+    the Obstacles, their marker ids (K,), their coal shapes and placements in base_link. An
+    ``ObstacleField`` given a new one moves its obstacle objects to these placements (same
+    shapes) or replaces them (other shapes); given the same one again, it does nothing."""
 
     def __init__(self, obstacles):
         self.obstacles = list(obstacles)
-        k = len(self.obstacles)
-        self.C = np.array([o.center for o in self.obstacles], dtype=float).reshape(k, 3)
-        self.bound = np.array([o.bounding_radius for o in self.obstacles], dtype=float)
-        self.sphere = np.array([o.kind == 'sphere' for o in self.obstacles], dtype=bool)
         self.ids = np.array([o.key[1] for o in self.obstacles], dtype=float)
+        self.shapes = tuple((o.kind, tuple(float(v) for v in o.size)) for o in self.obstacles)
+        self.placements = [pin.SE3(np.asarray(o.R, dtype=float),
+                                   np.asarray(o.center, dtype=float)) for o in self.obstacles]
 
     def __len__(self) -> int:
         return len(self.obstacles)
+
+
+def capsule_placement(a, b) -> tuple:
+    """(placement in its joint's frame, length [m]) of coal's Capsule (axis: local z, centred
+    at the origin) whose axis is the segment [a, b] [m]."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    z = axis / length if length > _TINY else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return pin.SE3(np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b)), length
 
 
 # -- memory and output ---------------------------------------------------------------------
@@ -381,7 +439,8 @@ def desired_velocity_blocks(controller: str, gains, layout, x_tilde: np.ndarray)
 
 class ObstacleField:
     """The avoidance of one servo: capsules of ``gains.points`` on the model of ``osm`` (an
-    ``OperationalSpaceModel``); ``evaluate`` is one tick (module docstring)."""
+    ``OperationalSpaceModel``) in a Pinocchio GeometryModel with the obstacles; ``evaluate``
+    is one tick (module docstring)."""
 
     def __init__(self, osm, gains: AvoidanceGains):
         self.osm = osm
@@ -392,16 +451,10 @@ class ObstacleField:
         na = len(self.active)
         caps = [CAPSULES[p] for p in gains.points]
         self.cap_joint = np.array([c.joint for c in caps])
-        self.cap_a = np.array([c.a for c in caps], dtype=float)
-        self.cap_b = np.array([c.b for c in caps], dtype=float)
         self.cap_r = np.array([c.radius for c in caps], dtype=float)
-        S = len(caps)
-        self._cap_ends = np.ones((S, 4, 2))  # columns: a and b in homogeneous coordinates
-        self._cap_ends[:, :3, 0], self._cap_ends[:, :3, 1] = self.cap_a, self.cap_b
         # moves[s, k]: active joint k (0-based index a_k) moves capsule s (it is upstream)
         self.moves = np.array([[self.active[k] + 1 <= c.joint for k in range(na)]
                                for c in caps], dtype=float)
-        self.moves_list = [[bool(v) for v in row] for row in self.moves]
         a = self.active
         lo, hi = np.minimum.outer(a, a), np.maximum.outer(a, a)
         self._idx_M = lo * 6 + hi  # the moving block of M from CRBA's upper triangle
@@ -409,6 +462,16 @@ class ObstacleField:
         self.layout_pos = np.asarray(osm.position_axes)
         self.layout_ori = np.asarray(osm.orientation_axes)
         self.m = osm.m
+        # rows of J_p the active joints can move a PSP along: planar, x and z (the joints'
+        # axes are normal to the plane of motion: J_p's y row is zero); spatial, all three
+        self._rows = np.array([0, 2] if osm.coords == 'planar' else [0, 1, 2])
+        self._capsules = []
+        for c in caps:
+            placement, length = capsule_placement(c.a, c.b)
+            self._capsules.append(pin.GeometryObject(c.name, int(c.joint), 0, placement,
+                                                     coal.Capsule(c.radius, length)))
+        self._synced = None  # the ObstacleArrays the geometry shows
+        self._build(ObstacleArrays(()))
 
     def configure(self, gains: AvoidanceGains):
         if hasattr(self, 'gains') and tuple(gains.points) != tuple(self.gains.points):
@@ -418,71 +481,81 @@ class ObstacleField:
 
     # -- geometry ---------------------------------------------------------------------------
 
-    def placements(self) -> np.ndarray:
-        """(6, 4, 4) world placements of joints 1..6 (from the last forward kinematics: the
-        servo's kinematics just ran on this model's data)."""
-        oMi = self.data.oMi
-        return np.array([oMi[j].np for j in range(1, 7)])
+    def _build(self, obstacles: ObstacleArrays):
+        """A new GeometryModel: the capsules on their joints, the obstacles on the universe,
+        every (capsule, obstacle) pair in the order s * K + k."""
+        gm = pin.GeometryModel()
+        for capsule in self._capsules:
+            gm.addGeometryObject(capsule)
+        S, K = len(self._capsules), len(obstacles)
+        for k, (shape, placement) in enumerate(zip(obstacles.shapes, obstacles.placements,
+                                                   strict=True)):
+            gm.addGeometryObject(pin.GeometryObject(f'obstacle_{k}', 0, 0, placement,
+                                                    coal_shape(*shape)))
+        for s in range(S):
+            for k in range(K):
+                gm.addCollisionPair(pin.CollisionPair(s, S + k))
+        gd = pin.GeometryData(gm)
+        for request in gd.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
+        self.geometry_model, self.geometry_data = gm, gd
+        # live views of the C++ objects (no wrapper is made per tick)
+        self._results = list(gd.distanceResults)
+        self._obstacle_objects = [gm.geometryObjects[S + k] for k in range(K)]
+        self._shapes = obstacles.shapes
+        self._synced = obstacles
 
-    def capsules(self, H: np.ndarray):
-        """World end points A, B (S, 3) of the capsules for joint placements H (6, 4, 4)."""
-        ends = H[self.cap_joint - 1] @ self._cap_ends  # (S, 4, 2): homogeneous a and b
-        return ends[:, :3, 0], ends[:, :3, 1]
+    def sync(self, obstacles: ObstacleArrays):
+        """Show ``obstacles`` in the geometry: nothing if it is the set shown; the same shapes
+        in the same order are moved; else the GeometryModel is rebuilt."""
+        if obstacles is self._synced:
+            return
+        if obstacles.shapes != self._shapes:
+            self._build(obstacles)
+            return
+        for obj, placement in zip(self._obstacle_objects, obstacles.placements, strict=True):
+            obj.placement = placement
+        self._synced = obstacles
 
-    def pairs(self, A, B, obstacles: ObstacleArrays):
-        """Every (capsule s, obstacle k) pair with rho < rho_0: arrays s, k, rho [m], P (n, 3)
-        the PSPs, N (n, 3) the unit directions; and the smallest rho over all pairs [m] (inf
-        when every pair is culled: beyond rho_0 by its bounding sphere)."""
+    def _distances(self, obstacles: ObstacleArrays) -> int:
+        """coal's distance of every pair at the joint placements in ``data`` (the servo's
+        kinematics just ran on it); the index of the closest pair (-1: no obstacle)."""
+        self.sync(obstacles)
+        if not len(obstacles):
+            return -1
+        pin.updateGeometryPlacements(self.model, self.data, self.geometry_model,
+                                     self.geometry_data)
+        return pin.computeDistances(self.geometry_model, self.geometry_data)
+
+    def pairs(self, obstacles: ObstacleArrays):
+        """Every (capsule s, obstacle k) pair with rho < rho_0 at the joint placements in
+        ``data``: arrays s, k, rho [m], P (n, 3) the PSPs (on the capsules' axes), N (n, 3) the
+        unit directions away from the obstacles; and the smallest rho over every pair [m]
+        (inf: no obstacle)."""
+        closest = self._distances(obstacles)
         rho_0 = self.gains.rho_0
-        t, P, r = dist.segments_to_points(A, B, obstacles.C)
-        lower = r - obstacles.bound[None, :] - self.cap_r[:, None]
-        cand_s, cand_k = np.nonzero(lower < rho_0)
-        out_s, out_k, out_rho, out_p, out_n = [], [], [], [], []
-        min_rho = math.inf
-        for s, k in zip(cand_s.tolist(), cand_k.tolist(), strict=True):
-            o = obstacles.obstacles[k]
-            if o.kind == 'sphere':
-                rk = float(r[s, k])
-                p = P[s, k]
-                n = (p - obstacles.C[k]) / rk if rk > _TINY else np.array([1.0, 0.0, 0.0])
-                rho = rk - o.size[0] - self.cap_r[s]
-            else:
-                c = dist.segment_to_solid(A[s], B[s], o.center, o.R, o.kind, o.size)
-                p, n = c.p, c.n
-                rho = (c.d if c.d > 0.0 else c.depth) - self.cap_r[s]
-            min_rho = min(min_rho, rho)
-            if rho < rho_0:
-                out_s.append(s)
-                out_k.append(k)
-                out_rho.append(rho)
-                out_p.append(p)
-                out_n.append(n)
-        n_pairs = len(out_s)
-        return (np.array(out_s, dtype=int), np.array(out_k, dtype=int), np.array(out_rho),
-                np.array(out_p).reshape(n_pairs, 3), np.array(out_n).reshape(n_pairs, 3),
-                min_rho)
+        results = self._results
+        min_rho = results[closest].min_distance if closest >= 0 else math.inf
+        if min_rho >= rho_0:
+            return _NO_PAIRS + (min_rho,)
+        d = [r.min_distance for r in results]
+        near = [i for i in range(len(d)) if d[i] < rho_0]
+        s, k = np.divmod(np.array(near), len(obstacles))
+        rho = np.array([d[i] for i in near])
+        p1, normal = [], []  # on the capsule's surface; coal's normal: capsule -> solid
+        for i in near:
+            r = results[i]
+            p1.append(r.getNearestPoint1())
+            normal.append(r.normal)
+        N = -np.array(normal)
+        return s, k, rho, np.array(p1) + self.cap_r[s][:, None] * N, N, min_rho
 
-    def jacobians(self, H, s, P) -> np.ndarray:
-        """J_p (n, 3, na): the linear-velocity Jacobian of each PSP over the active joints,
-        column k = z_k x (p - o_k) for the joints upstream of the PSP's link, else 0 (z_k, o_k:
-        axis and origin of joint k in the world)."""
-        Ha = H[self.active]
-        Z, O = Ha[:, :3, 2].tolist(), Ha[:, :3, 3].tolist()
-        moves = self.moves_list
-        out = []
-        for si, (px, py, pz) in zip(s.tolist(), P.tolist(), strict=True):
-            rows = ([], [], [])
-            for k, ((zx, zy, zz), (ox, oy, oz)) in enumerate(zip(Z, O, strict=True)):
-                if moves[si][k]:
-                    dx, dy, dz = px - ox, py - oy, pz - oz
-                    c = (zy * dz - zz * dy, zz * dx - zx * dz, zx * dy - zy * dx)
-                else:
-                    c = (0.0, 0.0, 0.0)
-                rows[0].append(c[0])
-                rows[1].append(c[1])
-                rows[2].append(c[2])
-            out.append(rows)
-        return np.array(out).reshape(len(out), 3, len(Z))
+    def jacobians(self, s, P) -> np.ndarray:
+        """J_p (n, 3, na) of the PSPs P (n, 3) on capsules s over the active joints, from one
+        computeJointJacobians on the placements in ``data`` (module docstring)."""
+        J = pin.computeJointJacobians(self.model, self.data).take(self.active, axis=1)
+        X = (P @ _CROSS).reshape(-1, 3, 3)  # X_i w = w x p_i
+        return (J[:3] + X @ J[3:]) * self.moves[s][:, None, :]
 
     def forces(self, q, Jp, N, accel) -> np.ndarray:
         """F_p (n, 3) [N]: with scaling='inertia' Lambda_p (a n), Lambda_p = (J_p M^-1
@@ -490,48 +563,61 @@ class ObstacleField:
         included; the pseudo-inverse drops the directions the joints cannot move the PSP in,
         e.g. out of the plane), so that alone it would accelerate the PSP by a n (projected on
         what it can do); its size is capped at mass_max a. With scaling='unit': a n times 1 kg
-        (F = -grad U)."""
+        (F = -grad U). Every PSP at once (module docstring)."""
         g = self.gains
         aN = accel[:, None] * N
         if g.scaling == 'unit':
             return aN
-        n = Jp.shape[0]
-        Ma = pin.crba(self.model, self.data, q).take(self._idx_M)
-        # M^-1 J_p^T of every PSP at once (one LU), then Lambda_p^-1 = J_p M^-1 J_p^T each
-        X = np.reshape(eigenpy.PartialPivLU(Ma).solve(
-            np.transpose(Jp, (2, 0, 1)).reshape(-1, 3 * n)), (Ma.shape[0], 3 * n))
+        n, na = Jp.shape[0], Jp.shape[2]
+        Jd = Jp[:, self._rows]  # (n, d, na): the directions the active joints can move in
+        M = pin.crba(self.model, self.data, q).take(self._idx_M)
+        # M^-1 J_p^T of every PSP (one solve), then Lambda_p^-1 = J_p M^-1 J_p^T (n, d, d)
+        d = Jd.shape[1]
+        X = eigenpy.PartialPivLU(M).solve(np.transpose(Jd, (2, 0, 1)).reshape(na, d * n))
+        A = Jd @ np.transpose(X.reshape(na, n, d), (1, 0, 2))
+        v = aN[:, self._rows, None]
+        Av = A @ v
+        tr = np.trace(A, axis1=1, axis2=2)[:, None, None]
+        if d == 2:  # Cayley-Hamilton: A^-1 = (tr I - A) / det
+            det = (A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0])[:, None, None]
+            Fd = tr * v - Av
+        else:  # A^-1 = (A^2 - tr A + c_2 I) / det, c_2 = (tr^2 - tr A^2) / 2
+            A2v = A @ Av
+            c2 = 0.5 * (tr * tr - np.einsum('iab,iba->i', A, A)[:, None, None])
+            det = np.linalg.det(A)[:, None, None]
+            Fd = A2v - tr * Av + c2 * v
+        # lambda_min / lambda_max >= det / tr^d: where that clears RANK_TOLERANCE every
+        # eigenvalue is kept (the inverse); elsewhere the pseudo-inverse by eigenvalues
+        strong = det > RANK_TOLERANCE * tr ** d
+        Fd = np.divide(Fd, det, out=np.zeros_like(Fd), where=strong)
+        weak = np.flatnonzero(~strong[:, 0, 0])
+        if weak.size:
+            Aw = A[weak]
+            vals, vecs = np.linalg.eigh(0.5 * (Aw + np.transpose(Aw, (0, 2, 1))))
+            keep = vals > RANK_TOLERANCE * vals[:, -1:]  # ascending: the last is the largest
+            inv_vals = np.where(keep, 1.0 / np.where(keep, vals, 1.0), 0.0)
+            Fd[weak] = vecs @ (inv_vals[:, :, None] * (np.transpose(vecs, (0, 2, 1)) @ v[weak]))
         F = np.zeros((n, 3))
-        for i in range(n):
-            inv_lam = Jp[i] @ X[:, 3 * i:3 * i + 3]
-            es = eigenpy.SelfAdjointEigenSolver(0.5 * (inv_lam + inv_lam.T))
-            vals, vecs = es.eigenvalues(), es.eigenvectors()  # ascending
-            top = float(vals[-1])
-            inv_vals = np.array([1.0 / v if v > RANK_TOLERANCE * top else 0.0
-                                 for v in vals.tolist()])
-            f = vecs @ (inv_vals * (vecs.T @ aN[i]))  # Lambda_p (a n), the pseudo-inverse
-            size = math.sqrt(float(f @ f))
-            cap = g.mass_max * float(accel[i])
-            F[i] = f * (cap / size) if size > cap else f
+        F[:, self._rows] = Fd[:, :, 0]
+        size = np.sqrt((F * F).sum(axis=1))
+        cap = g.mass_max * accel
+        over = size > cap
+        if over.any():
+            F[over] *= (cap[over] / size[over])[:, None]
         return F
 
     def clearance_at(self, q, obstacles: ObstacleArrays) -> tuple:
         """(rho [m], point name, obstacle label) of the closest capsule-obstacle pair at the
-        configuration q [rad] (forward kinematics on this model's data); rho is inf when every
-        pair is beyond rho_0 by its bounding sphere."""
-        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        A, B = self.capsules(self.placements())
-        t, P, r = dist.segments_to_points(A, B, obstacles.C)
-        best = (math.inf, '', '')
-        for s in range(A.shape[0]):
-            for k, o in enumerate(obstacles.obstacles):
-                if o.kind == 'sphere':
-                    rho = float(r[s, k]) - o.size[0] - self.cap_r[s]
-                else:
-                    c = dist.segment_to_solid(A[s], B[s], o.center, o.R, o.kind, o.size)
-                    rho = (c.d if c.d > 0.0 else c.depth) - self.cap_r[s]
-                if rho < best[0]:
-                    best = (rho, self.gains.points[s], o.label)
-        return best
+        configuration q [rad] (forward kinematics on this model's data); rho is inf with no
+        obstacle."""
+        self.sync(obstacles)
+        if not len(obstacles):
+            return math.inf, '', ''
+        i = pin.computeDistances(self.model, self.data, self.geometry_model,
+                                 self.geometry_data, np.asarray(q, dtype=float))
+        s, k = divmod(i, len(obstacles))
+        return (self._results[i].min_distance, self.gains.points[s],
+                obstacles.obstacles[k].label)
 
     # -- one tick ---------------------------------------------------------------------------
 
@@ -545,9 +631,7 @@ class ObstacleField:
         qdot (6,) [rad/s] (None: J^-1 xdot on the active joints).
         """
         m = self.m
-        H = self.placements()
-        A, B = self.capsules(H)
-        s, k, rho, P, N, min_rho = self.pairs(A, B, obstacles)
+        s, k, rho, P, N, min_rho = self.pairs(obstacles)
         tau = np.zeros(6)
         scale = 1.0
         u_field = np.zeros(m)
@@ -555,17 +639,14 @@ class ObstacleField:
         force = np.zeros(n_pairs)
         approaching = False
         if n_pairs:
-            Jp = self.jacobians(H, s, P)
-            W = (np.transpose(Jp, (0, 2, 1)) @ N[:, :, None])[:, :, 0]  # J_p^T n per PSP
+            Jp = self.jacobians(s, P)
+            W = np.einsum('iak,ia->ik', Jp, N)  # J_p^T n per PSP
             qdot_a = eigenpy.PartialPivLU(J).solve(xdot) if qdot is None else \
                 np.asarray(qdot, dtype=float).take(self.active)
-            v_n = (W @ qdot_a).tolist()  # n . v_p: each PSP's speed away from its obstacle
-            rho_list = rho.tolist()
-            accel = np.array([self._accel(r, v) for r, v in zip(rho_list, v_n, strict=True)])
+            accel = self._accel(rho, W @ qdot_a)  # W qdot = n . v_p: speeds away
             F = self.forces(q, Jp, N, accel)
             force = np.sqrt((F * F).sum(axis=1))
-            # sum_p J_p^T F_p
-            tau_a = (np.transpose(Jp, (0, 2, 1)) @ F[:, :, None]).sum(axis=0)[:, 0]
+            tau_a = np.einsum('iak,ia->k', Jp, F)  # sum_p J_p^T F_p
             tau[self.active] = tau_a
             # u_O = Lambda^-1 J^-T Gamma_O: the field as an acceleration of the unit mass
             u_field = eigenpy.PartialPivLU(J.T @ Lambda).solve(tau_a)
@@ -574,21 +655,22 @@ class ObstacleField:
             scale, approaching = self._approach_scale(J, W, rho, desired)
         report = self._report(obstacles, s, k, rho, force)
         stall, event, u_esc = self._stall(state, stamp_ns, x_tilde, xdot, n_pairs > 0,
-                                          approaching, u_field, H)
+                                          approaching, u_field)
         return AvoidanceOutput(tau, scale, u_esc, u_field + u_esc, *report, min_rho, stall,
                                event)
 
-    def _accel(self, rho: float, v_n: float) -> float:
+    def _accel(self, rho, v_n):
         """a(rho) of the potential plus the approach damper k_d (1 - f(rho)) max(0, -v_n)
-        (v_n = n . v_p), capped at accel_max [m/s^2] (floats: one PSP)."""
+        (v_n = n . v_p), capped at accel_max [m/s^2], for PSPs within rho_0 (arrays (n,); a
+        contact, rho <= 0, gets accel_max)."""
         g = self.gains
-        if rho <= 0.0:
-            return g.accel_max
-        a = g.eta * (1.0 / rho - 1.0 / g.rho_0) / (rho * rho) if rho < g.rho_0 else 0.0
-        if v_n < 0.0 and g.damping > 0.0 and rho < g.rho_0:
-            f = min(max((rho - g.rho_stop) / (g.rho_0 - g.rho_stop), 0.0), 1.0)
-            a -= g.damping * (1.0 - f) * v_n
-        return a if a < g.accel_max else g.accel_max
+        inv = 1.0 / np.maximum(rho, _TINY)
+        a = g.eta * (inv - 1.0 / g.rho_0) * inv * inv
+        if g.damping > 0.0:
+            f = np.minimum(np.maximum(rho - g.rho_stop, 0.0) / (g.rho_0 - g.rho_stop), 1.0)
+            a -= g.damping * (1.0 - f) * np.minimum(v_n, 0.0)
+        a[rho <= 0.0] = g.accel_max
+        return np.minimum(a, g.accel_max)
 
     def _approach_scale(self, J, W, rho, desired) -> tuple:
         """(the largest speed scale in [scale_min, 1] that keeps every PSP's approach speed
@@ -599,7 +681,7 @@ class ObstacleField:
         approach the block's desired velocity causes at scale 1; at scale s it causes
         c_b min(1, s / sigma_b). The approach h(s) = sum_b max(c_b, 0) min(1, s / sigma_b)
         is piecewise linear and nondecreasing in s; the PSP's scale is the largest s with
-        h(s) <= v_lim (exactly, over the breakpoints sigma_b)."""
+        h(s) <= v_lim (exactly, over the breakpoints sigma_b, which every PSP shares)."""
         g = self.gains
         xdot_d, sigma = desired
         parts_rhs, sigmas = [], []
@@ -613,52 +695,49 @@ class ObstacleField:
             return 1.0, False
         # c_b = -w . J^-1 (xdot_d on block b): one solve for both blocks
         qdot_d = eigenpy.PartialPivLU(J).solve(np.stack(parts_rhs, axis=1))
-        cb_all = (-(W @ np.reshape(qdot_d, (J.shape[1], len(parts_rhs))))).tolist()
-        rho_list = rho.tolist()
-        approaching = False
+        cb = -(W @ np.reshape(qdot_d, (J.shape[1], len(parts_rhs))))  # (n, blocks)
+        c = cb.sum(axis=1)  # approach speed of each PSP at scale 1 [m/s]
+        f = np.minimum(np.maximum(rho - g.rho_stop, 0.0) / (g.rho_0 - g.rho_stop), 1.0)
+        limit = f * np.maximum(c, g.approach_speed)
+        cp = np.maximum(cb, 0.0)
+        # h at the breakpoints (sorted; the last is 1, where h = sum cp)
+        b = sorted({sb for sb in sigmas if sb < 1.0} | {1.0})
+        h = cp @ np.array([[min(1.0, bj / sb) for bj in b] for sb in sigmas])
+        over = np.flatnonzero(h[:, -1] > limit)
         scale = 1.0
-        rng = g.rho_0 - g.rho_stop
-        for i, row in enumerate(cb_all):
-            c = sum(row)  # approach speed of the PSP at scale 1 [m/s]
-            if c > APPROACH_SPEED_TOLERANCE:
-                approaching = True
-            f = min(max((rho_list[i] - g.rho_stop) / rng, 0.0), 1.0)
-            limit = f * max(c, g.approach_speed)
-            parts = [(cb if cb > 0.0 else 0.0, sb) for cb, sb in zip(row, sigmas, strict=True)]
-            if sum(cp for cp, _ in parts) <= limit:  # h(1) <= limit: no limit needed
-                continue
-            # h(s) = sum cp min(1, s / sb) is linear between the sorted breakpoints sb
+        for lim, row in zip(limit[over].tolist(), h[over].tolist(), strict=True):
             lo, h_lo = 0.0, 0.0
-            for b in sorted({sb for _, sb in parts if sb < 1.0} | {1.0}):
-                h_b = sum(cp * (1.0 if b >= sb else b / sb) for cp, sb in parts)
-                if h_b > limit:
-                    s_i = lo + (b - lo) * (limit - h_lo) / (h_b - h_lo) if h_b > h_lo else lo
+            for bj, h_b in zip(b, row, strict=True):
+                if h_b > lim:
+                    s_i = lo + (bj - lo) * (lim - h_lo) / (h_b - h_lo) if h_b > h_lo else lo
                     break
-                lo, h_lo = b, h_b
+                lo, h_lo = bj, h_b
             scale = min(scale, s_i)
-        return max(g.scale_min, min(1.0, scale)), approaching
+        return max(g.scale_min, min(1.0, scale)), bool(c.max() > APPROACH_SPEED_TOLERANCE)
 
     def _report(self, obstacles, s, k, rho, force):
+        """The report slots (``AvoidanceOutput``): per obstacle within rho_0 its nearest pair,
+        sorted by rho, and their count."""
         ids = _NAN_SLOTS.copy()
         point = _NAN_SLOTS.copy()
         rho_out = _NAN_SLOTS.copy()
         force_out = _NAN_SLOTS.copy()
-        best = {}
-        for i, (kk, r) in enumerate(zip(k.tolist(), rho.tolist(), strict=True)):
-            if kk not in best or r < rho[best[kk]]:
-                best[kk] = i
-        order = sorted(best.values(), key=lambda i: rho[i])
-        for slot, i in enumerate(order[:MAX_OBSTACLES]):
-            ids[slot] = obstacles.ids[k[i]]
-            point[slot] = s[i]
-            rho_out[slot] = rho[i]
-            force_out[slot] = force[i]
-        return ids, point, rho_out, force_out, len(order)
+        if not rho.size:
+            return ids, point, rho_out, force_out, 0
+        order = np.lexsort((rho, k))  # by obstacle, then rho: the first of each is its nearest
+        first = order[np.r_[True, k[order][1:] != k[order][:-1]]]
+        best = first[np.argsort(rho[first], kind='stable')][:MAX_OBSTACLES]
+        used = best.size
+        ids[:used] = obstacles.ids[k[best]]
+        point[:used] = s[best]
+        rho_out[:used] = rho[best]
+        force_out[:used] = force[best]
+        return ids, point, rho_out, force_out, first.size
 
     # -- local minima -----------------------------------------------------------------------
 
     def _stall(self, st: AvoidanceState, stamp_ns: int, x_tilde, xdot, near: bool,
-               approaching: bool, u_field, H):
+               approaching: bool, u_field):
         """(stall code, event, u_escape) for this tick; updates the memory. ``near``: some
         obstacle within rho_0; ``approaching``: the law's desired velocity leads some PSP
         towards its obstacle; u_field: u_O (m,)."""
@@ -697,7 +776,7 @@ class ObstacleField:
                           f'{(stamp_ns - st.slow_since_ns) * 1e-9:.2f} s, '
                           f'{error * 1e3:.1f} mm from the goal')
                 if g.stall_response == 'escape' and not st.escape_tried and g.escape_accel > 0:
-                    st.escape = self._escape_direction(x_tilde, u_field, H)
+                    st.escape = self._escape_direction(x_tilde, u_field)
                     st.escape_since_ns = stamp_ns
                     st.escape_tried = True
                     u_esc[pos] = g.escape_accel * st.escape
@@ -709,7 +788,7 @@ class ObstacleField:
                                                    else STALL_HOLD)
         return code, event, u_esc
 
-    def _escape_direction(self, x_tilde, u_field, H) -> np.ndarray:
+    def _escape_direction(self, x_tilde, u_field) -> np.ndarray:
         """The escape's unit direction in the position block, across the goal direction:
         spatial, around joint 1's axis, out of the arm's vertical plane (the sense the field
         pushes to, else counter-clockwise seen from above); planar, towards joint 1's axis (the
@@ -723,7 +802,7 @@ class ObstacleField:
             v = np.asarray(v, dtype=float)
             return v - (v @ goal_dir) * goal_dir
 
-        wrist = H[4, :3, 3]  # joint 5's origin: the wrist centre
+        wrist = self.data.oMi[5].translation  # joint 5's origin: the wrist centre
         radial = np.array([wrist[0], wrist[1], 0.0])
         radial /= max(float(np.linalg.norm(radial)), _TINY)
         if len(pos) == 3:

@@ -35,8 +35,9 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+import pinocchio as pin
+from pinocchio import coal
 
-from puma_osc.core.distance import point_to_solid
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.goals import quaternion_to_matrix
 
@@ -291,17 +292,39 @@ class ObstacleSet:
         self.version += 1
 
 
+def coal_shape(kind: str, size):
+    """The coal solid of an obstacle's ``kind`` and ``size`` (``Obstacle``): 'sphere'
+    (radius,), 'box' half extents (3,), 'cylinder' (radius, half height) [m]; coal's Box and
+    Cylinder take full lengths, a Cylinder's axis is its local z (as the marker's)."""
+    if kind == 'sphere':
+        return coal.Sphere(float(size[0]))
+    if kind == 'box':
+        return coal.Box(*(2.0 * float(h) for h in size))
+    if kind == 'cylinder':
+        return coal.Cylinder(float(size[0]), 2.0 * float(size[1]))
+    raise InvalidInputError(f"kind: expected 'sphere', 'box' or 'cylinder', got {kind!r}")
+
+
+def signed_distance(obstacle: Obstacle, point) -> float:
+    """[m] coal's signed distance from ``point`` (3,) [m] to the solid: > 0 outside, the
+    penetration depth (< 0) inside (a point is a sphere of radius 0)."""
+    result = coal.DistanceResult()
+    return coal.distance(coal.Sphere(0.0), coal.Transform3s(np.eye(3), np.asarray(point, float)),
+                         coal_shape(obstacle.kind, obstacle.size),
+                         coal.Transform3s(pin.SE3(obstacle.R, obstacle.center)),
+                         coal.DistanceRequest(), result)
+
+
 def clear_of_obstacles(obstacles, point, margin: float, what: str = 'the task point'):
     """InvalidInputError when ``point`` (3,) [m] lies inside an obstacle or closer than
     ``margin`` [m] to one (the influence distance rho_0 of the potential)."""
     for o in obstacles:
-        size = o.size[0] if o.kind == 'sphere' else o.size
-        c = point_to_solid(point, o.center, o.R, o.kind, size)
-        if c.depth <= 0.0:
+        d = signed_distance(o, point)
+        if d <= 0.0:
             raise InvalidInputError(f'goal: {what} would be inside obstacle {o.label} '
-                                    f'({o.kind}, {-c.depth * 1e3:.1f} mm deep)')
-        if c.d < margin:
-            raise InvalidInputError(f'goal: {what} would be {c.d * 1e3:.1f} mm from obstacle '
+                                    f'({o.kind}, {-d * 1e3:.1f} mm deep)')
+        if d < margin:
+            raise InvalidInputError(f'goal: {what} would be {d * 1e3:.1f} mm from obstacle '
                                     f'{o.label}, within its influence distance rho_0 = '
                                     f'{margin * 1e3:.0f} mm')
 

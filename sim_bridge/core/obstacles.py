@@ -12,8 +12,8 @@ does not see the joint stops, so the motion in contact is approximate).
 the smallest distance between the arm's collision shapes (every link of the URDF, the pedestal
 included: the cylinders of ``puma_osc.core.robot.LINK_SHAPES``) and the obstacle, from
 PyBullet's closest points (``getClosestPoints``, negative when they penetrate), with the
-link it belongs to. It is independent of the controller's geometry (capsules and the
-distance functions of ``puma_osc.core.distance``).
+link it belongs to. It is independent of the controller's geometry (capsules and coal's
+distances through Pinocchio, ``puma_osc.control.obstacles``).
 """
 
 from dataclasses import dataclass

@@ -1,5 +1,7 @@
-"""Exact distances between segments (capsule axes, points) and convex solids: sphere, box,
-finite cylinder. Pure numpy; no ROS.
+"""The tests' oracle: exact distances between segments (capsule axes, points) and convex
+solids: sphere, box, finite cylinder, written out in numpy. The package computes its distances
+with coal through Pinocchio (``puma_osc.control.obstacles``, ``obstacle_set.signed_distance``);
+test_distance.py checks this oracle by brute-force sampling and coal against it.
 
 Conventions (every length in metres, in one frame, e.g. base_link):
 
@@ -227,7 +229,7 @@ def point_to_solid(p, c, R, kind: str, size) -> Closest:
     return segment_to_solid(p, p, c, R, kind, size)
 
 
-# -- many segments against many spheres at once (the servo's broad phase) ----------------------
+# -- many segments against many spheres at once --------------------------------------------
 
 
 def segments_to_points(A, B, C):
