@@ -5,6 +5,7 @@ import pytest
 
 from puma_osc.bench import model as bench
 from puma_osc.core import model as pm
+from puma_osc.core import opspace
 from puma_osc.core.opspace import OperationalSpaceModel
 
 
@@ -46,3 +47,20 @@ def test_the_benchmark_prints_every_figure_with_its_target(capsys):
         assert coords in out
     assert out.count('eval/floor') == 2 and out.count('<= 3:') == 2
     assert out.count('eval median') == 2 and out.count('p99') >= 4
+
+
+@pytest.mark.parametrize('coords', ['planar', 'spatial'])
+def test_the_python_part_is_the_evaluation_without_pinocchio(monkeypatch, coords):
+    """python_part's cached evaluation makes no Pinocchio call, gives what the evaluation
+    gives (the cache answers as Pinocchio did) and puts Pinocchio back afterwards."""
+    osm = OperationalSpaceModel(pm.build_model(), coords)
+    q = bench.bench_configuration(coords)
+    want = osm.evaluate(q)
+    cached, calls_alone = bench.python_part(osm, q)
+    got = []
+    assert _pinocchio_calls(monkeypatch, lambda: got.append(cached())) == []
+    assert _pinocchio_calls(monkeypatch, calls_alone) == []
+    for name in ('x', 'J', 'Lambda', 'Pi', 'p'):
+        assert (getattr(got[0], name) == getattr(want, name)).all(), name
+    assert opspace.pin is pin
+    assert 'computeCoriolisMatrix' in _pinocchio_calls(monkeypatch, lambda: osm.evaluate(q))

@@ -11,6 +11,14 @@ For planar and spatial coordinates it times ``OperationalSpaceModel.evaluate`` b
   * old floor (issue 13's): the same with computeJointJacobiansTimeVariation before each
     frame Jacobian time variation, as the evaluation did before.
 
+What the rest is: ``python_part`` times the evaluation with Pinocchio's functions answered
+from a cache (each call returns a copy of the result it gave at q, as Pinocchio returns a fresh
+array), less the time of the cache's calls alone: the Python between the calls (the checks, the
+numpy algebra of eqs. 1-5, the result). floor + that part is printed against the evaluation,
+and the part in units of one 3x3 matrix product (``a @ b``, timed in the same run): numpy's
+cost per operation on such small arrays is its call overhead, so that count is how many array
+operations the algebra makes, each at its floor.
+
 The ratio target (issue 13: <= 3) is judged against the evaluation's floor, from interleaved
 measurements: each pass times one evaluation, then one floor, then one old floor, so that a
 load on the machine weighs on all three alike, and the judged ratio is the median of the
@@ -22,12 +30,13 @@ median <= 150 us.
 
 import argparse
 import time
+import types
 
 import numpy as np
 import pinocchio as pin
 
 from puma_osc.core import model as pm
-from puma_osc.core import robot
+from puma_osc.core import opspace, robot
 from puma_osc.core.opspace import OperationalSpaceModel
 
 MEDIAN_TARGET_US = {'planar': 60.0, 'spatial': 150.0}  # issue 2
@@ -89,6 +98,55 @@ def floor_calls(osm: OperationalSpaceModel, q: np.ndarray, old: bool = False):
     return old_floor if old else floor
 
 
+def python_part(osm: OperationalSpaceModel, q: np.ndarray):
+    """(evaluation with Pinocchio's answers cached, the cache's calls alone): two functions
+    whose time difference is the Python of one evaluation between its Pinocchio calls (the
+    first returns the evaluation)."""
+    model, data, fid = osm.model, osm.data, osm.frame_id
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    J6 = pin.computeFrameJacobian(model, data, q, fid, lwa)
+    M = pin.crba(model, data, q)
+    g = pin.computeGeneralizedGravity(model, data, q)
+    C, dJ = {}, []
+    for e in osm._units:
+        C[id(e)] = pin.computeCoriolisMatrix(model, data, q, e)
+        dJ.append(pin.getFrameJacobianTimeVariation(model, data, fid, lwa))
+    pin.computeFrameJacobian(model, data, q, fid, lwa)  # data as the evaluation leaves it
+    turn = [0]
+
+    def jacobian_dot(*_):
+        k = turn[0]
+        turn[0] = (k + 1) % len(dJ)
+        return dJ[k].copy()
+
+    cache = types.SimpleNamespace(
+        computeFrameJacobian=lambda *_: J6.copy(), crba=lambda *_: M.copy(),
+        computeGeneralizedGravity=lambda *_: g.copy(),
+        computeCoriolisMatrix=lambda _m, _d, _q, e: C[id(e)].copy(),
+        getFrameJacobianTimeVariation=jacobian_dot)
+    real = opspace.pin
+
+    def cached():
+        opspace.pin = cache
+        try:
+            return osm.evaluate(q)
+        finally:
+            opspace.pin = real
+
+    def calls_alone():
+        opspace.pin = cache
+        try:
+            cache.computeFrameJacobian(model, data, q, fid, lwa)
+            cache.crba(model, data, q)
+            cache.computeGeneralizedGravity(model, data, q)
+            for e in osm._units:
+                cache.computeCoriolisMatrix(model, data, q, e)
+                cache.getFrameJacobianTimeVariation(model, data, fid, lwa)
+        finally:
+            opspace.pin = real
+    return cached, calls_alone
+
+
 def bench_configuration(coords: str) -> np.ndarray:
     """The configuration timed: the paper's start pose (spatial: wrist joints 4, 6 turned)."""
     q = robot.Q_PAPER_START.copy()
@@ -133,6 +191,15 @@ def main(args=None):
               f'{np.median(together[:, 0] / together[:, 2]):.2f}')
         print(f'{"":8} eval median {med[0]:.1f} us <= {target:.0f} us: '
               f'{_verdict(med[0] <= target)}')
+        cached, calls_alone = python_part(osm, q)
+        a, b = np.random.default_rng(0).random((2, 3, 3))
+        py = _interleaved((cached, calls_alone, lambda a=a, b=b: a @ b), ns.n)
+        part = float(np.median(py[:, 0] - py[:, 1]))
+        product = float(np.median(py[:, 2]))
+        print(f'{"":8} the rest: Python between the Pinocchio calls {part:.1f} us (evaluate() '
+              f'with their answers cached, less the cache); floor + it {med[1] + part:.1f} us '
+              f'against eval {med[0]:.1f} us; it is {part / product:.0f} times one 3x3 product '
+              f"({product:.2f} us, numpy's per-call floor)")
     kin = OperationalSpaceModel(model, 'planar')
     q, qd = robot.Q_PAPER_START, np.zeros(6)
     kt = _times(lambda: kin.kinematics(q, qd), ns.n)

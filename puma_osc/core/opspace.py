@@ -243,21 +243,17 @@ class OperationalSpaceModel:
         lo, hi = np.minimum.outer(self.active, self.active), np.maximum.outer(self.active,
                                                                                self.active)
         self._idx_M = lo * 6 + hi
-        # A buffer of 6x6 blocks, raw[k] = C(q, e_k) and raw[n + k] = dJ(q, e_k), and the
-        # quadratic forms in the moving joints' rates that evaluate() takes from it in one
-        # piece, one form per row (a: moving joints, r: task rows):
+        # The 6x6 blocks C(q, e_k) (k < n) then dJ(q, e_k) stacked (raw[k], raw[n + k]), and
+        # the quadratic forms in the moving joints' rates that evaluate() takes from them in
+        # one piece, one form per row (a: moving joints, r: task rows):
         #   BD[i, j * n + k] = C(q, e_k)[a_i, a_j]        (b_i = qdot^T B_i qdot)
         #   BD[n + l, j * n + k] = dJ(q, e_k)[r_l, a_j]   ((Jdot qdot)_l = qdot^T D_l qdot)
         n = self.m
-        self._raw = np.zeros((2 * n, 6, 6))
         rows = np.array(self._task_rows)
         i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing='ij')
         self._idx_BD = np.concatenate([
             (k * 36 + self.active[i] * 6 + self.active[j]).reshape(n, n * n),
             ((n + k) * 36 + rows[i] * 6 + self.active[j]).reshape(n, n * n)])
-        # per moving joint k: (e_k, the buffer's C(q, e_k), the buffer's dJ(q, e_k))
-        self._quadratic_slots = [(e_k, self._raw[k], self._raw[n + k])
-                                 for k, e_k in enumerate(self._units)]
         if coords == 'spatial':
             # the Euler-rate term's pairs, Pi columns of (3 + a, 3 + b), a < b: where the pair
             # sums of _euler_rate_pair_sums go in a 3 x (number of pairs) matrix
@@ -443,19 +439,20 @@ class OperationalSpaceModel:
         g = pin.computeGeneralizedGravity(model, data, q).take(self.active)
         # Lambda = (J M^-1 J^T)^-1 = J^-T M J^-1 for a square, regular J (eq. 1); p = J^-T g.
         Lambda = JinvT @ M @ Jinv
-        Lambda = Lambda + Lambda.T.copy()  # symmetric to the last bit (a contiguous operand)
-        Lambda *= 0.5
+        Lambda = 0.5 * (Lambda + Lambda.T)  # symmetric to the last bit
         p = JinvT @ g
         # Quadratic terms (eqs. 2-5): per moving joint k one Coriolis matrix C(q, e_k) and the
-        # frame's dJ(q, e_k), into the buffer the forms are taken from. computeCoriolisMatrix's
+        # frame's dJ(q, e_k), stacked for the forms to be taken from. computeCoriolisMatrix's
         # forward pass leaves the joint Jacobians' time variation at qdot = e_k in data (the
         # very expressions of computeJointJacobiansTimeVariation), which dJ is read from.
         coriolis, jacobian_dot = pin.computeCoriolisMatrix, pin.getFrameJacobianTimeVariation
-        for e_k, C_k, dJ_k in self._quadratic_slots:
-            C_k[...] = coriolis(model, data, q, e_k)
-            dJ_k[...] = jacobian_dot(model, data, fid, _LWA)
+        C, dJ = [], []  # Pinocchio's fresh copies, kept (no copy into a buffer)
+        for e_k in self._units:
+            C.append(coriolis(model, data, q, e_k))
+            dJ.append(jacobian_dot(model, data, fid, _LWA))
         n = self.m
-        BD = self._raw.take(self._idx_BD)  # rows: the forms B_0 .. B_n-1, D_0 .. D_n-1
+        # rows: the forms B_0 .. B_n-1, D_0 .. D_n-1
+        BD = np.concatenate(C + dJ).take(self._idx_BD)
         B, D = BD[:n], BD[n:]
         if Einv is not None:
             D[3:] = Einv @ D[3:]  # rates of the Euler angles
