@@ -130,7 +130,7 @@ def _parts(osm, field, q, qdot, J, desired, arrays, repeat: int) -> dict:
         t.append(clock())
         Jp = field.jacobians(s, P)
         t.append(clock())
-        W = np.einsum('iak,ia->ik', Jp, N)
+        W = (N[:, None, :] @ Jp)[:, 0]
         accel = field._accel(rho, W @ qdot.take(active))
         t.append(clock())
         F = field.forces(q, Jp, N, accel)

@@ -419,19 +419,20 @@ def desired_velocity_blocks(controller: str, gains, layout, x_tilde: np.ndarray)
     m = x_tilde.shape[0]
     if controller == 'pd':
         return -(np.asarray(gains.kp) / np.asarray(gains.kv)) * x_tilde, np.ones(m)
-    lam = np.broadcast_to(np.asarray(gains.lam, dtype=float), (m,))
-    w = lam * x_tilde
-    out = np.zeros(m)
-    sigma = np.ones(m)
+    w = (np.asarray(gains.lam, dtype=float) * x_tilde).tolist()
+    out = [0.0] * m
+    sigma = [1.0] * m
     for axes, limit in ((layout.position_axes, gains.v_max), (layout.orientation_axes,
                                                                gains.omega_max)):
         if len(axes) == 0:
             continue
-        norm = float(np.linalg.norm(w[axes]))
+        norm = math.sqrt(sum(w[i] * w[i] for i in axes))
         nu = 1.0 if norm <= limit else limit / norm
-        out[axes] = -nu * w[axes]
-        sigma[axes] = min(1.0, norm / limit)
-    return out, sigma
+        s = min(1.0, norm / limit)
+        for i in axes:
+            out[i] = -nu * w[i]
+            sigma[i] = s
+    return np.array(out), np.array(sigma)
 
 
 # -- the field -----------------------------------------------------------------------------
@@ -459,12 +460,12 @@ class ObstacleField:
         lo, hi = np.minimum.outer(a, a), np.maximum.outer(a, a)
         self._idx_M = lo * 6 + hi  # the moving block of M from CRBA's upper triangle
         self.pos = np.asarray(osm.position_axes)
-        self.layout_pos = np.asarray(osm.position_axes)
-        self.layout_ori = np.asarray(osm.orientation_axes)
+        self._blocks = [list(axes) for axes in (osm.position_axes.tolist(),
+                                                osm.orientation_axes.tolist()) if len(axes)]
         self.m = osm.m
         # rows of J_p the active joints can move a PSP along: planar, x and z (the joints'
         # axes are normal to the plane of motion: J_p's y row is zero); spatial, all three
-        self._rows = np.array([0, 2] if osm.coords == 'planar' else [0, 1, 2])
+        self._rows = slice(0, 3, 2) if osm.coords == 'planar' else slice(0, 3)
         self._capsules = []
         for c in caps:
             placement, length = capsule_placement(c.a, c.b)
@@ -569,41 +570,44 @@ class ObstacleField:
         if g.scaling == 'unit':
             return aN
         n, na = Jp.shape[0], Jp.shape[2]
-        Jd = Jp[:, self._rows]  # (n, d, na): the directions the active joints can move in
+        rows = self._rows
+        Jd = Jp[:, rows]  # (n, d, na): the directions the active joints can move in
         M = pin.crba(self.model, self.data, q).take(self._idx_M)
         # M^-1 J_p^T of every PSP (one solve), then Lambda_p^-1 = J_p M^-1 J_p^T (n, d, d)
         d = Jd.shape[1]
         X = eigenpy.PartialPivLU(M).solve(np.transpose(Jd, (2, 0, 1)).reshape(na, d * n))
         A = Jd @ np.transpose(X.reshape(na, n, d), (1, 0, 2))
-        v = aN[:, self._rows, None]
-        Av = A @ v
-        tr = np.trace(A, axis1=1, axis2=2)[:, None, None]
-        if d == 2:  # Cayley-Hamilton: A^-1 = (tr I - A) / det
-            det = (A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0])[:, None, None]
-            Fd = tr * v - Av
+        v = aN[:, rows]
+        if d == 2:  # Cayley-Hamilton: A^-1 = (tr I - A) / det, tr I - A = [[e, -b], [-c, a]]
+            a, b, c, e = np.reshape(A, (n, 4)).T
+            tr = a + e
+            det = a * e - b * c
+            v0, v1 = v[:, 0], v[:, 1]
+            Fd = np.column_stack((e * v0 - b * v1, a * v1 - c * v0))
         else:  # A^-1 = (A^2 - tr A + c_2 I) / det, c_2 = (tr^2 - tr A^2) / 2
-            A2v = A @ Av
-            c2 = 0.5 * (tr * tr - np.einsum('iab,iba->i', A, A)[:, None, None])
-            det = np.linalg.det(A)[:, None, None]
-            Fd = A2v - tr * Av + c2 * v
+            Av = (A @ v[:, :, None])[:, :, 0]
+            tr = np.trace(A, axis1=1, axis2=2)
+            c2 = 0.5 * (tr * tr - np.einsum('iab,iba->i', A, A))
+            det = np.linalg.det(A)
+            Fd = (A @ Av[:, :, None])[:, :, 0] - tr[:, None] * Av + c2[:, None] * v
         # lambda_min / lambda_max >= det / tr^d: where that clears RANK_TOLERANCE every
         # eigenvalue is kept (the inverse); elsewhere the pseudo-inverse by eigenvalues
         strong = det > RANK_TOLERANCE * tr ** d
-        Fd = np.divide(Fd, det, out=np.zeros_like(Fd), where=strong)
-        weak = np.flatnonzero(~strong[:, 0, 0])
-        if weak.size:
+        Fd = np.divide(Fd, det[:, None], out=np.zeros_like(Fd), where=strong[:, None])
+        if not strong.all():
+            weak = np.flatnonzero(~strong)
             Aw = A[weak]
             vals, vecs = np.linalg.eigh(0.5 * (Aw + np.transpose(Aw, (0, 2, 1))))
             keep = vals > RANK_TOLERANCE * vals[:, -1:]  # ascending: the last is the largest
             inv_vals = np.where(keep, 1.0 / np.where(keep, vals, 1.0), 0.0)
-            Fd[weak] = vecs @ (inv_vals[:, :, None] * (np.transpose(vecs, (0, 2, 1)) @ v[weak]))
-        F = np.zeros((n, 3))
-        F[:, self._rows] = Fd[:, :, 0]
-        size = np.sqrt((F * F).sum(axis=1))
+            Fd[weak] = np.einsum('iab,ib->ia', vecs,
+                                 inv_vals * np.einsum('iba,ib->ia', vecs, v[weak]))
+        # |F_p| <= mass_max a
+        size = np.sqrt((Fd * Fd).sum(axis=1))
         cap = g.mass_max * accel
-        over = size > cap
-        if over.any():
-            F[over] *= (cap[over] / size[over])[:, None]
+        Fd *= np.divide(cap, size, out=np.ones(n), where=size > cap)[:, None]
+        F = np.zeros((n, 3))
+        F[:, rows] = Fd
         return F
 
     def clearance_at(self, q, obstacles: ObstacleArrays) -> tuple:
@@ -640,13 +644,13 @@ class ObstacleField:
         approaching = False
         if n_pairs:
             Jp = self.jacobians(s, P)
-            W = np.einsum('iak,ia->ik', Jp, N)  # J_p^T n per PSP
+            W = (N[:, None, :] @ Jp)[:, 0]  # J_p^T n per PSP
             qdot_a = eigenpy.PartialPivLU(J).solve(xdot) if qdot is None else \
                 np.asarray(qdot, dtype=float).take(self.active)
             accel = self._accel(rho, W @ qdot_a)  # W qdot = n . v_p: speeds away
             F = self.forces(q, Jp, N, accel)
             force = np.sqrt((F * F).sum(axis=1))
-            tau_a = np.einsum('iak,ia->k', Jp, F)  # sum_p J_p^T F_p
+            tau_a = (F[:, None, :] @ Jp).sum(axis=0)[0]  # sum_p J_p^T F_p
             tau[self.active] = tau_a
             # u_O = Lambda^-1 J^-T Gamma_O: the field as an acceleration of the unit mass
             u_field = eigenpy.PartialPivLU(J.T @ Lambda).solve(tau_a)
@@ -683,37 +687,47 @@ class ObstacleField:
         is piecewise linear and nondecreasing in s; the PSP's scale is the largest s with
         h(s) <= v_lim (exactly, over the breakpoints sigma_b, which every PSP shares)."""
         g = self.gains
-        xdot_d, sigma = desired
-        parts_rhs, sigmas = [], []
-        for axes in (self.layout_pos, self.layout_ori):
-            if len(axes) and np.any(np.abs(xdot_d[axes]) > _TINY):
-                part = np.zeros_like(xdot_d)
-                part[axes] = xdot_d[axes]
-                parts_rhs.append(part)
-                sigmas.append(max(float(sigma[axes[0]]), _TINY))
-        if not parts_rhs:
+        xd, sg = desired[0].tolist(), desired[1].tolist()
+        columns, sigmas = [], []
+        for axes in self._blocks:
+            if any(abs(xd[i]) > _TINY for i in axes):
+                columns.append([xd[i] if i in axes else 0.0 for i in range(len(xd))])
+                sigmas.append(max(sg[axes[0]], _TINY))
+        if not columns:
             return 1.0, False
         # c_b = -w . J^-1 (xdot_d on block b): one solve for both blocks
-        qdot_d = eigenpy.PartialPivLU(J).solve(np.stack(parts_rhs, axis=1))
-        cb = -(W @ np.reshape(qdot_d, (J.shape[1], len(parts_rhs))))  # (n, blocks)
+        qdot_d = eigenpy.PartialPivLU(J).solve(np.array(columns).T)
+        cb = -(W @ np.reshape(qdot_d, (J.shape[1], len(columns))))  # (n, blocks)
         c = cb.sum(axis=1)  # approach speed of each PSP at scale 1 [m/s]
+        approaching = bool((c > APPROACH_SPEED_TOLERANCE).any())
         f = np.minimum(np.maximum(rho - g.rho_stop, 0.0) / (g.rho_0 - g.rho_stop), 1.0)
         limit = f * np.maximum(c, g.approach_speed)
         cp = np.maximum(cb, 0.0)
-        # h at the breakpoints (sorted; the last is 1, where h = sum cp)
-        b = sorted({sb for sb in sigmas if sb < 1.0} | {1.0})
+        b = sorted({sb for sb in sigmas if sb < 1.0} | {1.0})  # h's breakpoints; h(1) = sum cp
+        if len(b) == 1:  # every block shrinks from scale 1: h(s) = s h(1)
+            h1 = cp.sum(axis=1)
+            over = h1 > limit
+            if not over.any():
+                return 1.0, approaching
+            s_min = float((limit[over] / h1[over]).min())
+            return max(g.scale_min, min(1.0, s_min)), approaching
         h = cp @ np.array([[min(1.0, bj / sb) for bj in b] for sb in sigmas])
-        over = np.flatnonzero(h[:, -1] > limit)
-        scale = 1.0
-        for lim, row in zip(limit[over].tolist(), h[over].tolist(), strict=True):
-            lo, h_lo = 0.0, 0.0
-            for bj, h_b in zip(b, row, strict=True):
-                if h_b > lim:
-                    s_i = lo + (bj - lo) * (lim - h_lo) / (h_b - h_lo) if h_b > h_lo else lo
-                    break
-                lo, h_lo = bj, h_b
-            scale = min(scale, s_i)
-        return max(g.scale_min, min(1.0, scale)), bool(c.max() > APPROACH_SPEED_TOLERANCE)
+        over = h[:, -1] > limit
+        if not over.any():
+            return 1.0, approaching
+        # per PSP over its limit, the first breakpoint j where h > limit, and h linear from
+        # (b_j-1, h_j-1) (b_-1 = h_-1 = 0) to (b_j, h_j); h_j > limit >= h_j-1 (limit >= 0)
+        h, limit = h[over], limit[over]
+        j = np.argmax(h > limit[:, None], axis=1)
+        width = len(b) + 1
+        h0 = np.zeros((h.shape[0], width))
+        h0[:, 1:] = h
+        h0 = h0.ravel()
+        at = np.arange(0, h0.size, width) + j  # (b_j-1, h_j-1) in the padded rows
+        b0 = np.array([0.0] + b)
+        lo, h_lo = b0[j], h0[at]
+        s_i = lo + (b0[j + 1] - lo) * (limit - h_lo) / (h0[at + 1] - h_lo)
+        return max(g.scale_min, min(1.0, float(s_i.min()))), approaching
 
     def _report(self, obstacles, s, k, rho, force):
         """The report slots (``AvoidanceOutput``): per obstacle within rho_0 its nearest pair,
