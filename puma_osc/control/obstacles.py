@@ -382,8 +382,8 @@ class AvoidanceOutput:
     report: per obstacle in force, in slots of MAX_OBSTACLES (NaN where empty): ``ids``
     (marker id), ``point`` (index into the points), ``rho`` [m], ``force`` [N] of its nearest
     PSP, for the obstacles within rho_0 (sorted by rho); ``within``: their count;
-    min_rho [m] over every pair (inf: none computed); stall: STALL_*; event: None or
-    (name, detail).
+    min_rho [m] over every pair (coal computes them all; inf: no obstacle); stall: STALL_*;
+    event: None or (name, detail).
     """
 
     tau: np.ndarray
