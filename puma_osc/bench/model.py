@@ -29,6 +29,7 @@ median <= 150 us.
 """
 
 import argparse
+import os
 import time
 import types
 
@@ -166,6 +167,7 @@ def main(args=None):
     model = pm.build_model()
     print(f'parameter evaluation [us], {ns.n} passes; floor: the Pinocchio calls the evaluation '
           'makes; old floor: with computeJointJacobiansTimeVariation per moving joint (issue 13)')
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs')
     print(f'{"coords":8} {"timing":12} {"":6} {"eval":>7} {"floor":>7} {"old floor":>9}')
     for coords in ('planar', 'spatial'):
         osm = OperationalSpaceModel(model, coords)

@@ -25,10 +25,14 @@ obstacles of the same run:
    obstacle set's update and ServoRule.update: what the servo node runs per tick). Target:
    p99 < 1 ms. The same loop without the obstacle beside it.
 
-No asserts: the figures depend on the machine, and a shared machine's load moves the tails.
+Every time is wall time (``--clock wall``) or the thread's CPU time (``--clock cpu``: the
+time the code ran, without the turns a loaded machine gives other processes; a real-time
+deadline is wall time, the code's own cost is CPU time). No asserts: the figures depend on the
+machine, and a shared machine's load moves the tails.
 """
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -62,6 +66,8 @@ LOOP_P99_TARGET_US = 1000.0  # the 1 kHz lockstep tick with the crossing obstacl
 LOOP_RATE_HZ = 1000.0
 PLANE_Y = -0.15005
 FAR_CASE = '10 spheres, all far from the arm'
+CLOCKS = {'wall': time.perf_counter_ns, 'cpu': time.thread_time_ns}
+_clock = CLOCKS['wall']  # main() sets it from --clock
 NEAR_CASE = '10 spheres, all placed near the tool'
 
 
@@ -114,7 +120,7 @@ def _verdict(ok: bool) -> str:
 def _parts(osm, field, q, qdot, J, desired, arrays, repeat: int) -> dict:
     """Median time [us] of each step of one evaluation (``ObstacleField.evaluate``'s order),
     timed one after the other on the same tick."""
-    clock = time.perf_counter_ns
+    clock = _clock
     names = ('computeDistances (coal, 50 pairs)', 'read the pairs within rho_0 from coal',
              'point Jacobians', 'accelerations', 'forces (Lambda_p a n)',
              'approach limit', 'report and stall')
@@ -169,10 +175,10 @@ def obstacle_term(repeat: int):
         times = []
         for i in range(repeat):
             osm.kinematics(q, qdot)  # as in the tick: the placements of this q
-            t0 = time.perf_counter_ns()
+            t0 = _clock()
             field.evaluate(q, kin.J, x_tilde, kin.xdot, d.Lambda, desired, arrays,
                            av.AvoidanceState(), i)
-            times.append((time.perf_counter_ns() - t0) * 1e-3)
+            times.append((_clock() - t0) * 1e-3)
         target = TARGETS_US.get(name)
         verdict = '' if target is None else (
             f'   (target median <= {target:g} us: {_verdict(np.median(times) <= target)})')
@@ -199,7 +205,7 @@ def whole_tick(repeat: int):
     dyns = [Dynamics(i * 10_000_000, q, d.x, d.Lambda, d.Pi, d.p, d.condition_number)
             for i in range(repeat)]
     goal = kin.x - np.array([0.0, 0.3, 0.0])
-    clock = time.perf_counter_ns
+    clock = _clock
     print('2. whole ServoRule.update (sliding law, the same state each tick), each pass one '
           'tick without obstacles then one with them:')
     for name, case in CASES.items():
@@ -243,7 +249,7 @@ def crossing_loop(duration_s: float, with_obstacle: bool = True) -> dict:
     world.receive(mover.message(0) if with_obstacle else [], 0)
     rule.set_obstacles(world.ordered())
     plant = Plant(PlantOptions(held_joints=tuple(robot.PLANAR_HELD), dt=period_ns * 1e-9))
-    clock = time.perf_counter_ns
+    clock = _clock
     times, min_rho = [], np.inf
     try:
         plant.release_brakes()
@@ -297,8 +303,14 @@ def main(argv=None) -> int:
     ap.add_argument('--repeat', type=int, default=3000)
     ap.add_argument('--loop-s', type=float, default=4.0,
                     help='seconds of the 1 kHz closed loop (0: skip it)')
+    ap.add_argument('--clock', choices=sorted(CLOCKS), default='wall',
+                    help="wall: time.perf_counter; cpu: this thread's CPU time, which the "
+                         "other processes of a loaded machine do not inflate")
     ns = ap.parse_args(argv)
-    print(f'pinocchio {pin.__version__}')
+    global _clock
+    _clock = CLOCKS[ns.clock]
+    print(f'pinocchio {pin.__version__}; clock: {ns.clock}; load average '
+          f'{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs')
     obstacle_term(ns.repeat)
     whole_tick(ns.repeat)
     if ns.loop_s > 0:
