@@ -635,7 +635,10 @@ def bench_targets(root: Path) -> str:
     ratio = constant('puma_osc/bench/model.py', 'RATIO_TARGET', root)
     loop = constant('puma_osc/bench/loop.py', 'TARGET_TICKS_PER_S', root)
     graph = constant('puma_osc/bench/graph.py', 'TARGETS', root)
-    obstacles = constant('puma_osc/bench/obstacles.py', 'TARGET_US', root)
+    far = constant('puma_osc/bench/obstacles.py', 'FAR_TARGET_US', root)
+    near = constant('puma_osc/bench/obstacles.py', 'NEAR_TARGET_US', root)
+    tick = constant('puma_osc/bench/obstacles.py', 'TICK_RATIO_TARGET', root)
+    loop_p99 = constant('puma_osc/bench/obstacles.py', 'LOOP_P99_TARGET_US', root)
     rows = [
         ['`python -m puma_osc.bench.model`', 'parameter evaluation (x, J, Lambda, Pi, p)',
          f"median <= {model['planar']:g} us planar, {model['spatial']:g} us spatial; "
@@ -651,8 +654,10 @@ def bench_targets(root: Path) -> str:
          f"{graph['latency_p50_ms']:g} ms, p99 <= {graph['latency_p99_ms']:g} ms"],
         ['`python -m puma_osc.bench.loop`', 'the whole lockstep loop, CPU per tick per node',
          f'>= {loop:g} ticks/s'],
-        ['`python -m puma_osc.bench.obstacles`', 'the obstacle term, 10 obstacles and 5 points',
-         f'median <= {obstacles:g} us'],
+        ['`python -m puma_osc.bench.obstacles`', 'the obstacle term, 10 obstacles and 5 '
+         'points; the whole tick with them; the 1 kHz lockstep loop with the crossing sphere',
+         f'median <= {far:g} us all far, <= {near:g} us with 8 within rho_0; tick with 8 '
+         f'within <= {tick:g}x the tick without; loop tick p99 < {loop_p99:g} us'],
     ]
     return table(['command', 'what it measures', 'target (named constant in the module)'], rows)
 
