@@ -1,21 +1,19 @@
 """Shared fixtures. Every DDS graph stays on loopback with a ROS_DOMAIN_ID of its own."""
 
 import os
-import random
 
 import pytest
 
+from puma_osc.ros.domains import DomainIds
 from puma_osc.ros.paths import with_dds_profile
 
-# In-process rclpy (tests that create nodes themselves) uses this session's domain.
-_BASE = random.SystemRandom().randrange(0, 100)
-_COUNTER = [0]
+DOMAIN_IDS = DomainIds(1, 100)
+"""The session's domain ids (puma_osc.ros.domains): each graph of a test gets one of its own."""
 
 
 def next_domain_id() -> int:
-    """A domain id in 1..100 not used before in this session."""
-    _COUNTER[0] += 1
-    return 1 + (_BASE + _COUNTER[0]) % 100
+    """A domain id in 1..100 not used before in this session (until all 100 were)."""
+    return DOMAIN_IDS.next()
 
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

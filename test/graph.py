@@ -1,15 +1,12 @@
 """Helpers for tests that run the package's executables in their own processes over DDS."""
 
 import json
-import os
-from pathlib import Path
-import signal
-import subprocess
 import time
 
 import numpy as np
 
-from puma_osc.ros import bag, paths
+from puma_osc.experiment.process import Process
+from puma_osc.ros import bag, node, paths
 
 
 def command(name: str) -> list:
@@ -27,36 +24,12 @@ def executable(name: str) -> str:
     return argv[0]
 
 
-class Proc:
-    """A node in its own process; output goes to a log file in ``log_dir``."""
+class Proc(Process):
+    """A node of this package in its own process (``puma_osc.experiment.process.Process``),
+    ``args[0]`` the executable's name; output in ``log_dir/<name>.log``."""
 
     def __init__(self, name: str, args, env: dict, log_dir):
-        self.name = name
-        self.log_path = Path(log_dir) / f'{name}.log'
-        self._log = open(self.log_path, 'w')
-        self.popen = subprocess.Popen(command(args[0]) + list(args[1:]), env=env,
-                                      stdout=self._log, stderr=subprocess.STDOUT,
-                                      start_new_session=True)
-
-    def log(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text()
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def stop(self, sig=signal.SIGINT, timeout: float = 15.0) -> int:
-        """Send ``sig`` and wait; return the exit code (kill after ``timeout``)."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(sig)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.popen.pid, signal.SIGKILL)
-                self.popen.wait()
-        self._log.close()
-        return self.popen.returncode
+        super().__init__(name, command(args[0]) + list(args[1:]), env, log_dir)
 
 
 def wait_for(predicate, timeout: float, period: float = 0.05) -> bool:
@@ -98,21 +71,9 @@ def check_complete_bag(run: dict, lockstep: bool) -> dict:
     return msgs
 
 
-class ContextNode:
+class ContextNode(node.ContextNode):
     """An rclpy node of the test process on a graph's domain (``env['ROS_DOMAIN_ID']``), in a
-    Context of its own, spun by a SingleThreadedExecutor; ``close`` tears all three down."""
+    Context of its own (``puma_osc.ros.node.ContextNode``)."""
 
     def __init__(self, env: dict, name: str):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def close(self):
-        import rclpy
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        super().__init__(int(env['ROS_DOMAIN_ID']), name)

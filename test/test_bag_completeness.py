@@ -4,9 +4,9 @@ test_bringup.py and test_spatial.py)."""
 
 import json
 from pathlib import Path
-import random
 import subprocess
 
+from conftest import next_domain_id
 from graph import check_complete_bag, executable
 import pytest
 
@@ -17,7 +17,7 @@ def realtime_run(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(f'realtime-{request.param}')
     r = subprocess.run([executable('bringup'), '--experiment', request.param, '--mode',
                         'realtime', '--controllers', 'sliding', '--out', str(out),
-                        '--domain-id', str(random.SystemRandom().randrange(1, 101)),
+                        '--domain-id', str(next_domain_id()),
                         '--no-analyze'], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     (run,) = json.loads((out / 'runs.json').read_text())['runs']

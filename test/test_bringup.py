@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 import subprocess
 
+from conftest import next_domain_id
 from graph import check_complete_bag, executable
 import pytest
 
@@ -26,10 +27,9 @@ PNG = b'\x89PNG\r\n\x1a\n'
 def paper_lockstep(tmp_path_factory):
     """One lockstep bringup of the paper experiment (sliding and pd): (result, out dir)."""
     import os
-    import random
     out = tmp_path_factory.mktemp('paper')
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
-    domain = random.SystemRandom().randrange(1, 101)
+    domain = next_domain_id()
     r = subprocess.run([executable('bringup'), '--experiment', 'paper', '--mode', 'lockstep',
                         '--out', str(out), '--domain-id', str(domain)], env=env,
                        capture_output=True, text=True, timeout=300)
@@ -171,7 +171,6 @@ def test_a_lockstep_goal_times_out_on_sim_time(tmp_path):
     settle_s: the bag spans about 1.0 + 0.5 s of sim time after the goal, not the several
     times more a wall-clock limit gives a loop that runs faster than real time."""
     import os
-    import random
 
     import yaml
 
@@ -183,7 +182,7 @@ def test_a_lockstep_goal_times_out_on_sim_time(tmp_path):
                analysis_window_s=1.0)
     path = tmp_path / 'unreachable.yaml'
     path.write_text(yaml.safe_dump(exp))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.SystemRandom().randrange(1, 101)))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain_id()))
     r = subprocess.run([executable('bringup'), '--experiment', str(path), '--mode', 'lockstep',
                         '--out', str(tmp_path / 'out'), '--no-analyze'], capture_output=True,
                        text=True, timeout=300, env=env)

@@ -13,11 +13,11 @@ be the install space's.
 import json
 import os
 from pathlib import Path
-import random
 import shutil
 import subprocess
 import sys
 
+from conftest import next_domain_id
 import pytest
 
 from puma_osc.ros.paths import EXECUTABLES
@@ -119,7 +119,7 @@ def test_model_json_from_the_install_space(install):
 def bringup_run(install):
     """A lockstep bringup of the paper experiment from the install space."""
     prefix, env, work = install
-    env = dict(env, ROS_DOMAIN_ID=str(random.SystemRandom().randrange(1, 101)))
+    env = dict(env, ROS_DOMAIN_ID=str(next_domain_id()))
     out = work / 'paper'
     r = subprocess.run([str(prefix / 'lib' / 'puma_osc' / 'bringup'), '--experiment', 'paper',
                         '--mode', 'lockstep', '--out', str(out)], cwd=work, env=env,

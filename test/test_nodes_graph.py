@@ -104,24 +104,6 @@ class Peer(ContextNode):
 
     # -- helpers ----------------------------------------------------------------------------
 
-    def spin_until(self, predicate, timeout: float, check_period: float = 0.02) -> bool:
-        """Spin until ``predicate()``; it is checked at most every ``check_period`` [s], so
-        that a costly predicate cannot make this reader fall behind a fast lockstep graph."""
-        deadline = time.monotonic() + timeout
-        next_check = 0.0
-        while True:
-            now = time.monotonic()
-            if now >= next_check:
-                if predicate():
-                    return True
-                next_check = now + check_period
-            if now >= deadline:
-                return bool(predicate())
-            self.executor.spin_once(timeout_sec=0.005)
-
-    def spin_for(self, seconds: float):
-        self.spin_until(lambda: False, seconds)
-
     @property
     def last(self):
         return self.records[-1] if self.records else None

@@ -3,9 +3,9 @@ joints move, the task point goes straight at V_max, the tool turns 30 deg, and i
 bags hold the whole run."""
 
 import json
-import random
 import subprocess
 
+from conftest import next_domain_id
 from graph import check_complete_bag, executable
 import numpy as np
 import pytest
@@ -21,7 +21,7 @@ V_MAX = 0.381  # [m/s] config/servo.yaml
 def spatial(tmp_path_factory):
     """One lockstep bringup of the spatial experiment (sliding and velocity_pd)."""
     out = tmp_path_factory.mktemp('spatial')
-    env_domain = str(random.SystemRandom().randrange(1, 101))
+    env_domain = str(next_domain_id())
     r = subprocess.run([executable('bringup'), '--experiment', 'spatial', '--mode', 'lockstep',
                         '--out', str(out), '--domain-id', env_domain], capture_output=True,
                        text=True, timeout=600)

@@ -360,13 +360,6 @@ def settle_time(t, error, tolerance: float = SETTLE_TOLERANCE_M) -> Optional[flo
     return float(t[j] - t[0])
 
 
-def last_finite(values) -> Optional[float]:
-    """The last finite value of a 1-D array, None when there is none."""
-    v = np.asarray(values, dtype=float)
-    idx = np.flatnonzero(np.isfinite(v))
-    return float(v[idx[-1]]) if idx.size else None
-
-
 # -- torques ----------------------------------------------------------------------------
 
 def peak_torque(tau) -> np.ndarray:

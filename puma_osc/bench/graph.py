@@ -10,12 +10,14 @@
     /osc/state record, the two publishes - publishers without subscribers); the parameter
     node's ``_evaluate`` per evaluation and the model evaluation alone.
 (b) REALTIME graph: sim, parameter and servo in their own processes (loopback, a random
-    ROS_DOMAIN_ID in 150-200), the paper move down and up again while a subscriber in this
-    process records /osc/state, /osc/dynamics and /joint_torques for ``--seconds``. Figures:
+    ROS_DOMAIN_ID in 150-200), the paper move down and up again for ``--seconds`` while the
+    package's recorder (``record``, its own process, as in bringup) records /osc/state,
+    /osc/dynamics, /joint_torques, /osc/goal_status and /sim/stats; the figures are read from
+    its bag, whose log times are the DDS receive times. Figures:
       - rates: messages per second of /osc/state and /osc/dynamics, counted by their receive
         times, and from their stamps (records over the stamp span);
       - tick jitter: |interval - 10 ms| of consecutive /joint_torques, with the DDS receive
-        timestamps of this subscriber (MessageInfo.received_timestamp, system clock) - the
+        timestamps of the recorder (MessageInfo.received_timestamp, system clock) - the
         servo's own stamps are joint-state stamps, quantised to the sim's 1 ms samples;
       - latency: received_timestamp of a /joint_torques minus its header.stamp (the stamp of
         the joint state it answers, the sim's ROS clock = the system clock in realtime).
@@ -29,10 +31,7 @@ import argparse
 import json
 import os
 from pathlib import Path
-import random
 import re
-import signal
-import struct
 import sys
 import tempfile
 import time
@@ -43,22 +42,21 @@ import numpy as np
 import rclpy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 
 from puma_osc.core import goals, robot
 from puma_osc.core.stamps import NS_PER_S as NS
 from puma_osc.core.stamps import stamp_to_ns
-from puma_osc.experiment.bringup import Process
-from puma_osc.ros import qos
+from puma_osc.experiment.bringup import matched_publishers
+from puma_osc.experiment.process import Process
+from puma_osc.ros import bag, domains, qos
 from puma_osc.ros.joints import joint_state_msg, read_joint_state
-from puma_osc.ros.node import freeze_garbage_collector
+from puma_osc.ros.node import ContextNode, freeze_garbage_collector
 from puma_osc.ros.osc_msgs import DynamicsReader, decode_state, encode_output
 from puma_osc.ros.paths import ExecutableNotFound, executable, with_dds_profile
 from puma_osc.ros.records import decode_record
 
 SERVO_PERIOD_NS = 10_000_000
-_STAMP = struct.Struct('<iI')
-_TWO_DOUBLES = struct.Struct('<dd')
 PARAMETER_PERIOD_NS = 20_000_000
 PLANE_Y = -0.15005
 MOVE = 0.30  # [m]
@@ -296,96 +294,50 @@ def _config_dir() -> Path:
     raise SystemExit('config/servo.yaml not found')
 
 
-class Recorder:
-    """This process's node on the graph's domain: goals out; receive times and stamps in.
+RECORDED_TOPICS = ('/osc/state', '/osc/dynamics', '/joint_torques', '/osc/goal_status',
+                   '/sim/stats')
+"""What the package's recorder (``record``, puma_osc.nodes.record) takes for the figures."""
 
-    Light enough not to starve the graph it measures at 1 kHz: an EventsExecutor (a third of
-    SingleThreadedExecutor's CPU per message here), the fast topics taken raw with their stamps
-    read from the bytes, the receive time taken in the callback (time.time_ns(): an upper
-    bound of the DDS receive time; rclpy 7.1's EventsExecutor fails on callbacks that take a
-    MessageInfo).
+
+class Probe(ContextNode):
+    """This process's node on the graph's domain: goals out, the newest /osc/state in.
+
+    The series the figures come from are not taken here: the package's recorder records them
+    (its log times are the DDS receive times, MessageInfo.received_timestamp, in real time),
+    and ``Series`` reads them from its bag.
     """
 
     def __init__(self, domain_id: int):
         from rclpy.experimental import EventsExecutor
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('bench_graph', context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.recording = False
-        self.state, self.dynamics, self.torques = [], [], []  # (stamp_ns, received_ns)
-        self.goals_sent = []  # system time [ns]
-        self.goal_answers = {}  # goal stamp [ns] -> receive time of its /osc/goal_status
-        self.sim_lags = []  # (receive time [ns], largest physics lag since the last [s])
-        self._last_state = None  # serialized
-        self._stamp_at = {}  # (topic, message length) -> offset of the record's stamp
+        super().__init__(domain_id, 'bench_graph', executor_class=EventsExecutor)
+        self.last_state = None
+        self.goals_sent = []  # stamps [ns] of the goals, system time
         self.goal_pub = self.node.create_publisher(PoseStamped, '/osc/goal', qos.GOAL)
         self.node.create_subscription(Float64MultiArray, '/osc/state', self._on_state,
-                                      qos.STATE, raw=True)
-        self.node.create_subscription(Float64MultiArray, '/osc/dynamics', self._on_dynamics,
-                                      qos.DYNAMICS, raw=True)
-        self.node.create_subscription(JointState, '/joint_torques', self._on_torque,
-                                      qos.JOINT_TORQUES, raw=True)
-        self.node.create_subscription(String, '/osc/goal_status', self._on_status,
-                                      qos.GOAL_STATUS)
-        self.node.create_subscription(Float64MultiArray, '/sim/stats', self._on_sim_stats,
-                                      qos.SIM_STATS)
+                                      qos.STATE)
 
-    @property
-    def last_state(self):
-        """The newest /osc/state as a message (None before the first)."""
-        if self._last_state is None:
-            return None
-        return deserialize_message(self._last_state, Float64MultiArray)
+    def _on_state(self, msg):
+        self.last_state = msg
 
-    def _record_stamp(self, topic: str, raw: bytes) -> int:
-        """The stamp [ns] of a record (its first field, (sec, nanosec) as floats): found by
-        deserializing the first message of each length (the layout is constant), then read
-        from the bytes."""
-        key = (topic, len(raw))
-        at = self._stamp_at.get(key)
-        if at is None:
-            msg = deserialize_message(raw, Float64MultiArray)
-            s = msg.layout.dim[0].stride + msg.layout.data_offset
-            at = self._stamp_at[key] = len(raw) - 8 * (len(msg.data) - s)
-        sec, nanosec = _TWO_DOUBLES.unpack_from(raw, at)
-        return int(sec) * NS + int(nanosec)
 
-    def _on_state(self, raw):
-        self._last_state = raw
-        if self.recording:
-            self.state.append((self._record_stamp('/osc/state', raw), time.time_ns()))
+class Series:
+    """(stamp [ns], receive time [ns]) of /osc/state, /osc/dynamics and /joint_torques, the
+    receive time of each goal's /osc/goal_status, and the sim's physics lags, read from the
+    recorder's bag between ``start_ns`` and ``end_ns`` (receive times, system clock)."""
 
-    def _on_dynamics(self, raw):
-        if self.recording:
-            self.dynamics.append((self._record_stamp('/osc/dynamics', raw), time.time_ns()))
+    def __init__(self, bag_dir: Path, goals_sent, start_ns: int, end_ns: int):
+        msgs = bag.read_topics(bag_dir, list(RECORDED_TOPICS))
 
-    def _on_sim_stats(self, msg):
-        if self.recording:
-            r = decode_record(msg)
-            self.sim_lags.append((time.time_ns(), float(r['max_lag_s'][0])))
-
-    def _on_status(self, msg):
-        self.goal_answers[int(json.loads(msg.data)['stamp_ns'])] = time.time_ns()
-
-    def _on_torque(self, raw):
-        if self.recording:
-            sec, nanosec = _STAMP.unpack_from(raw, 4)  # after the CDR encapsulation header
-            self.torques.append((sec * NS + nanosec, time.time_ns()))
-
-    def spin_for(self, seconds: float, until=None):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-            if until is not None and until():
-                return True
-        return False
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        def within(topic):
+            return [m for m in msgs.get(topic, []) if start_ns <= m.log_time_ns <= end_ns]
+        self.state, self.dynamics, self.torques = (
+            [(m.stamp_ns, m.log_time_ns) for m in within(t)]
+            for t in ('/osc/state', '/osc/dynamics', '/joint_torques'))
+        self.goals_sent = list(goals_sent)
+        self.goal_answers = {int(json.loads(m.msg.data)['stamp_ns']): m.log_time_ns
+                             for m in msgs.get('/osc/goal_status', [])}
+        self.sim_lags = [(m.log_time_ns, float(decode_record(m.msg)['max_lag_s'][0]))
+                         for m in within('/sim/stats')]
 
 
 def _rate(pairs, nominal_hz: float, seconds: float) -> str:
@@ -478,21 +430,23 @@ def _timing(torques, label: str, period_ns: int, shadow=None, windows=()):
 
 
 def _free_domain(tries: int = 10):
-    """(Recorder, domain id) of a domain in 150-200 where no other node shows up in 1.5 s."""
-    rng = random.SystemRandom()
-    for _ in range(tries):
-        domain = rng.randrange(150, 201)
-        rec = Recorder(domain)
-        rec.spin_for(1.5)
-        others = [n for n, _ in rec.node.get_node_names_and_namespaces() if n != 'bench_graph']
+    """(Probe, domain id) of a domain where no other node shows up in 1.5 s: the environment's
+    ROS_DOMAIN_ID first, if set, else (and then) random ones in 150-200."""
+    first = os.environ.get('ROS_DOMAIN_ID', '').strip() or None
+    for i in range(tries):
+        domain = domains.domain_id(first if i == 0 else None, 150, 200)
+        probe = Probe(domain)
+        probe.spin_for(1.5)
+        others = [n for n, _ in probe.node.get_node_names_and_namespaces()
+                  if n != 'bench_graph']
         if not others:
-            return rec, domain
-        rec.close()
-    raise SystemExit('no free ROS domain id in 150-200')
+            return probe, domain
+        probe.close()
+    raise SystemExit("no free ROS domain id (the environment's, then 150-200)")
 
 
 def bench_graph(seconds: float, executor: str = 'installed', rate_hz: float = 100.0):
-    rec, domain = _free_domain()
+    probe, domain = _free_domain()
     env = with_dds_profile(dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                                 ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1'))
     env.pop('ROS_STATIC_PEERS', None)
@@ -510,32 +464,41 @@ def bench_graph(seconds: float, executor: str = 'installed', rate_hz: float = 10
     how = 'as installed' if executor == 'installed' else f'with the {executor} executor'
     print(f'\n(b) REALTIME graph: sim, parameter, servo ({how}) in their own processes, domain '
           f'{domain}, logs in {logdir}')
+    bag_dir = logdir / 'bag'
+    recorder = Process('record', [*_executable('record'), '-o', str(bag_dir), '--topics',
+                                  *RECORDED_TOPICS], env, logdir)
     procs = {}
     try:
+        if not probe.spin_until(lambda: 'record: recording' in recorder.log(), 60.0):
+            raise SystemExit(f'the recorder did not start within 60 s:\n{recorder.tail()}')
         for name, cmd in cmds.items():
             procs[name] = Process(name, cmd, env, logdir)
-        if not rec.spin_for(60.0, until=lambda: rec.last_state is not None):
-            raise SystemExit('no /osc/state within 60 s')
-        rec.spin_for(2.0)  # warm-up
-        x0 = decode_state(rec.last_state)['x'].copy()
+        if not probe.spin_until(lambda: probe.last_state is not None and all(
+                matched_publishers(recorder.log()).get(t, 0) >= 1 for t in RECORDED_TOPICS
+                if t != '/osc/goal_status'), 60.0):
+            raise SystemExit('no /osc/state, or the recorder did not match the publishers, '
+                             'within 60 s')
+        probe.spin_for(2.0)  # warm-up
+        x0 = decode_state(probe.last_state)['x'].copy()
         goal_list = [x0 - np.array([0.0, MOVE, 0.0]), x0]
-        rec.recording = True
+        start_ns = time.time_ns()
         t0 = time.monotonic()
         k = 0
         while time.monotonic() - t0 < seconds:
             goal = _goal_msg(goal_list[k % 2])
-            rec.goals_sent.append(goal.header.stamp.sec * NS + goal.header.stamp.nanosec)
-            rec.goal_pub.publish(goal)
+            probe.goals_sent.append(goal.header.stamp.sec * NS + goal.header.stamp.nanosec)
+            probe.goal_pub.publish(goal)
             k += 1
-            rec.spin_for(min(2.5, seconds - (time.monotonic() - t0)))
-        rec.recording = False
+            probe.spin_for(min(2.5, seconds - (time.monotonic() - t0)))
+        end_ns = time.time_ns()
     finally:
-        rec.close()
+        probe.close()
         for proc in procs.values():  # all at once, then wait for each
-            if proc.alive():
-                proc.popen.send_signal(signal.SIGINT)
+            proc.interrupt()
         for proc in procs.values():
-            proc.stop(15.0)
+            proc.stop(timeout=15.0)
+        recorder.stop(timeout=30.0)  # last: it writes what it received, closes the bag
+    rec = Series(bag_dir, probe.goals_sent, start_ns, end_ns)
     logs = {name: (logdir / f'{name}.log').read_text() for name in procs}
     print(f'  {k} goals sent during {seconds:g} s (the paper move down, then up, ...)')
     print(f'  servo rate:      {_rate(rec.state, rate_hz, seconds)}')
@@ -584,7 +547,7 @@ def main(args=None):
                          '(EventsExecutor) for a comparison')
     ns = ap.parse_args(args)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randrange(150, 201)))
+    os.environ.setdefault('ROS_DOMAIN_ID', str(domains.domain_id(None, 150, 200)))
     if not ns.skip_in_process:
         with_dds_profile(os.environ)
         rclpy.init(args=[])

@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from puma_osc.experiment import bringup
+from puma_osc.ros import domains
 
 TARGET_TICKS_PER_S = 500.0
 SAMPLE_S = 0.02
@@ -137,9 +138,10 @@ def main(argv=None):
     print(f'whole lockstep loop: {args.experiment}, {args.controller}, {args.runs} runs, '
           f'{os.cpu_count()} CPUs (sim, parameter, servo, record and the goal client)')
     runs = []
+    ids = domains.DomainIds(150, 200)
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmp:
         for k in range(args.runs):
-            domain = 150 + (os.getpid() + k) % 50
+            domain = ids.next()
             r = one_run(exp, args.controller, domain, Path(tmp) / f'run{k}')
             runs.append(r)
             cpu = r['cpu_ms_per_tick']

@@ -14,7 +14,6 @@ Figures, not assertions: the machine is shared and noisy. Targets: RTF >= 0.99, 
 import argparse
 import os
 from pathlib import Path
-import random
 import re
 import tempfile
 import time
@@ -24,7 +23,8 @@ import pinocchio as pin
 
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.experiment.bringup import Process
+from puma_osc.experiment.process import Process
+from puma_osc.ros.domains import domain_id as pick_domain_id
 from puma_osc.ros.paths import executable
 from sim_bridge.core.plant import Plant, PlantOptions
 
@@ -66,29 +66,12 @@ def bench_plant(steps: int = 3000, repeats: int = 5):
               f'(median {np.median(rates) / 1000:.1f}x the 1 kHz real-time need)')
 
 
-class _Graph:
-    """An rclpy context, node and executor on the benchmark's domain."""
+def _graph(domain_id: int, name: str):
+    """This process's node on the benchmark's domain, with an EventsExecutor."""
+    from rclpy.experimental import EventsExecutor
 
-    def __init__(self, domain_id: int, name: str):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_for(self, seconds: float, until=None):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline and not (until and until()):
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+    from puma_osc.ros.node import ContextNode
+    return ContextNode(domain_id, name, executor_class=EventsExecutor)
 
 
 def _start_sim(args, env, log_path: Path) -> Process:
@@ -107,7 +90,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
     log_path = tmp / 'sim_realtime.log'
     proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'report_period_s:=1.0',
                        '-p', 'commander:=/bench_realtime_client'], env, log_path)
-    graph = _Graph(domain_id, 'bench_realtime_client')
+    graph = _graph(domain_id, 'bench_realtime_client')
     model = build_model()
     data = model.createData()
     arrivals, latest = [], [None]
@@ -127,10 +110,10 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
             pub.publish(joint_state_msg(msg.header.stamp, effort=tau))
 
     graph.node.create_timer(0.01, command)
-    graph.spin_for(20.0, until=lambda: len(arrivals) > 0)
+    graph.spin_until(lambda: len(arrivals) > 0, 20.0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = proc.stop(15.0)
+    code = proc.stop(timeout=15.0)
     graph.close()
     text = log_path.read_text()
     rtf = [float(x) for x in re.findall(r'realtime: RTF ([0-9.]+)', text)]
@@ -162,7 +145,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     for p in params:
         args += ['-p', p]
     proc = _start_sim(args, env, log_path)
-    graph = _Graph(domain_id, 'bench_lockstep_responder')
+    graph = _graph(domain_id, 'bench_lockstep_responder')
     model = build_model()
     data = model.createData()
     arrivals = []
@@ -175,10 +158,10 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
         pub.publish(joint_state_msg(msg.header.stamp, effort=tau))
 
     graph.node.create_subscription(JointState, '/joint_states', on_state, qos.JOINT_STATES)
-    graph.spin_for(20.0, until=lambda: len(arrivals) > 100)
+    graph.spin_until(lambda: len(arrivals) > 100, 20.0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = proc.stop(15.0)
+    code = proc.stop(timeout=15.0)
     graph.close()
     text = log_path.read_text()
     rates = [float(x) for x in re.findall(r'lockstep: tick \d+ .*?, ([0-9.]+) ticks/s', text)]
@@ -202,7 +185,7 @@ def main(argv=None):
     parser.add_argument('--seconds', type=float, default=5.0, help='per node run [s]')
     parser.add_argument('--only', choices=('plant', 'realtime', 'lockstep'), default=None)
     args = parser.parse_args(argv)
-    domain_id = random.SystemRandom().randrange(150, 201)
+    domain_id = pick_domain_id(None, 150, 200)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)

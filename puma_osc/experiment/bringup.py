@@ -90,17 +90,16 @@ import argparse
 import json
 import os
 from pathlib import Path
-import random
 import shutil
-import signal
-import subprocess
 import sys
 import time
 
 import yaml
 
 from puma_osc.core.parameter_level import REALTIME_READER_NODE
-from puma_osc.ros.node import last_counts, matched_lines, parse_published_lines
+from puma_osc.experiment.process import Process
+from puma_osc.ros import domains
+from puma_osc.ros.node import ContextNode, last_counts, matched_lines, parse_published_lines
 from puma_osc.ros.paths import (
     DDS_PROFILE_VARIABLES,
     ExecutableNotFound,
@@ -171,49 +170,6 @@ def node_params(node: str, overrides: list) -> dict:
     return params
 
 
-class Process:
-    """One node in its own process, its output in a log file."""
-
-    def __init__(self, name: str, argv: list, env: dict, log_dir: Path):
-        self.name = name
-        self.argv = list(argv)
-        self.log_path = log_dir / f'{name}.log'
-        self._log = open(self.log_path, 'w')
-        self.popen = subprocess.Popen(self.argv, env=env, stdout=self._log,
-                                      stderr=subprocess.STDOUT, start_new_session=True)
-        self._interrupted = False
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def text(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors='replace')
-
-    def tail(self, n: int = 15) -> str:
-        return '\n'.join(f'    {line}' for line in self.text().splitlines()[-n:])
-
-    def interrupt(self):
-        """Send SIGINT (the node's clean shutdown) once, without waiting: a second one would
-        interrupt the shutdown itself."""
-        if self.popen.poll() is None and not self._interrupted:
-            self.popen.send_signal(signal.SIGINT)
-            self._interrupted = True
-
-    def stop(self, timeout: float = 20.0) -> int:
-        if self.popen.poll() is None:
-            self.interrupt()
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.popen.pid, signal.SIGKILL)
-                self.popen.wait()
-        if not self._log.closed:
-            self._log.close()
-        return self.popen.returncode
-
-
 class _Quiet:
     """A stream for the progress of a caller that passed its own ``say``."""
 
@@ -262,10 +218,9 @@ def ros_env(domain_id=None, open_discovery: bool = False, environ=None) -> dict:
     if not open_discovery:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         env.pop('ROS_STATIC_PEERS', None)
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
-    elif not env.get('ROS_DOMAIN_ID', '').strip():
-        env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randrange(1, 101))
+    if domain_id is None and env.get('ROS_DOMAIN_ID', '').strip():
+        domain_id = env['ROS_DOMAIN_ID']
+    env['ROS_DOMAIN_ID'] = str(domains.domain_id(domain_id))
     return env
 
 
@@ -310,7 +265,7 @@ def _check_alive(procs: dict):
 
 def _wait_for_line(proc: Process, text: str, timeout: float, others=None):
     try:
-        _wait(lambda: text in proc.text() or not proc.alive(), timeout,
+        _wait(lambda: text in proc.log() or not proc.alive(), timeout,
               f'{proc.name} did not say {text!r}', others or {})
     except BringupError as err:
         raise BringupError(f'{err}; its last lines:\n{proc.tail()}') from None
@@ -321,7 +276,7 @@ def _wait_for_line(proc: Process, text: str, timeout: float, others=None):
 
 def _wait_recorder_matched(procs: dict, topics, spin=None):
     def done():
-        have = matched_publishers(procs['record'].text())
+        have = matched_publishers(procs['record'].log())
         return all(have.get(t, 0) >= 1 for t in topics)
     try:
         _wait(done, MATCH_TIMEOUT_S, f'the recorder did not match the publishers of '
@@ -350,7 +305,7 @@ def _wait_writers_matched(procs: dict, mode: str, spin=None):
     want = {**WRITER_MATCHES, **(LOCKSTEP_WRITER_MATCHES if mode == 'lockstep' else {})}
 
     def missing():
-        have = {n: matched_lines(procs[n].text()) for n in {n for n, _ in want}}
+        have = {n: matched_lines(procs[n].log()) for n in {n for n, _ in want}}
         return {f'{n} {t}': f'{have[n].get(t, 0)} of {k}' for (n, t), k in want.items()
                 if have[n].get(t, 0) < k}
     try:
@@ -364,21 +319,18 @@ class _Client:
     """bringup's own node: the goal client, and the probe that opens the sim's start gate."""
 
     def __init__(self, env: dict):
-        import rclpy
         from rclpy.experimental import EventsExecutor
 
         from puma_osc.nodes.goal import GoalClient
-        self.rclpy = rclpy
         for var in DDS_PROFILE_VARIABLES:  # this process's participant: the nodes' profile
             if env.get(var):
                 os.environ.setdefault(var, env[var])
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = GoalClient('bringup', context=self.context)
         # EventsExecutor: a third of SingleThreadedExecutor's CPU per message (~100 against
         # ~300 us here), and this node takes every /osc/state of the run
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self._own = ContextNode(int(env['ROS_DOMAIN_ID']), 'bringup', GoalClient,
+                                EventsExecutor)
+        self.context, self.node, self.executor = (self._own.context, self._own.node,
+                                                  self._own.executor)
         self.probe = None
         self.probe_messages = 0
         from visualization_msgs.msg import MarkerArray
@@ -435,8 +387,7 @@ class _Client:
         self.obstacle_pub.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         self.obstacle_count = self.obstacle_pub.count
         count = self.node.pub.count
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+        self._own.close()
         return count
 
 
@@ -573,7 +524,7 @@ def _count_messages(record: dict, procs: dict, goal_count, errors: list,
     from puma_osc.ros import bag as rbag
     published = {}
     for name in NODES:
-        counts = parse_published_lines(procs[name].text())
+        counts = parse_published_lines(procs[name].log())
         if not counts:
             errors.append(f"{name}'s log has no 'published:' line: its counts are unknown")
         published.update(counts)
@@ -651,7 +602,7 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
     def ready():
         if not client.goals_matched():
             return False
-        if 'lockstep: waiting for the first goal' in servo.text():
+        if 'lockstep: waiting for the first goal' in servo.log():
             return True
         return node.state is not None and int(node.state['status'][0]) == 0
 

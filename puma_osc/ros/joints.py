@@ -49,11 +49,6 @@ def read_joint_state(msg, names=JOINT_NAMES) -> tuple:
     return _ordered(msg, 'position', names), _ordered(msg, 'velocity', names)
 
 
-def read_effort(msg, names=JOINT_NAMES) -> np.ndarray:
-    """Efforts [N m] in the order of ``names``; raises InvalidInputError."""
-    return _ordered(msg, 'effort', names)
-
-
 def read_sample(codec, raw: bytes) -> tuple:
     """(stamp_ns, q, qdot) of a serialized JointState: the layout ``codec``
     (``puma_osc.ros.cdr.JointStateCodec``) knows is parsed directly, any other one deserialized

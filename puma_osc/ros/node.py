@@ -344,3 +344,56 @@ def run(node_class, args=None, executor_class=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class ContextNode:
+    """A node of this process on domain ``domain_id``, in an rclpy Context of its own and with
+    an executor of its own, so that it shares nothing with other nodes of the process (a
+    test's peer, bringup's goal client, a benchmark's probe); ``close`` tears the three down.
+
+    ``node_class(name, context=...)`` makes the node (default: a plain rclpy node);
+    ``executor_class(context=...)`` the executor (default: SingleThreadedExecutor).
+    """
+
+    def __init__(self, domain_id: int, name: str, node_class=None, executor_class=None):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(domain_id))
+        try:
+            if node_class is None:
+                self.node = rclpy.create_node(name, context=self.context)
+            else:
+                self.node = node_class(name, context=self.context)
+            self.executor = (executor_class or SingleThreadedExecutor)(context=self.context)
+            self.executor.add_node(self.node)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
+
+    def spin_once(self, timeout: float = 0.01):
+        """Run at most one callback, waiting up to ``timeout`` [s] for one."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def spin_until(self, predicate, timeout: float, check_period: float = 0.02) -> bool:
+        """Spin until ``predicate()`` holds (True) or ``timeout`` [s] passes (False); the
+        predicate is checked at most every ``check_period`` [s], so that a costly one cannot
+        make this node fall behind a fast graph."""
+        deadline = time.monotonic() + timeout
+        next_check = 0.0
+        while True:
+            now = time.monotonic()
+            if now >= next_check:
+                if predicate():
+                    return True
+                next_check = now + check_period
+            if now >= deadline:
+                return bool(predicate())
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def spin_for(self, seconds: float):
+        """Spin for ``seconds`` [s]."""
+        self.spin_until(lambda: False, seconds)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
