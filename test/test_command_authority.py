@@ -2,9 +2,11 @@
 
 sim, parameter and servo run in real time in their own processes (the servo holds the start
 pose, no goal); a rogue node in this process, in a Context of its own on the graph's domain,
-publishes valid-looking messages (finite, the right names and sizes, fresh stamps) for one
-second. The sim obeys only ``/servo`` on /joint_torques, the servo only ``/parameter`` on
-/osc/dynamics; goals stay open to any node (the test's peer sends one).
+publishes valid-looking messages (finite, the right names and sizes, fresh stamps) for at least
+a second and until the guarded node has named it and the test has seen ROGUE_STATES joint states
+meanwhile (events and counts: a loaded machine only makes it take longer). The sim obeys only
+``/servo`` on /joint_torques, the servo only ``/parameter`` on /osc/dynamics; goals stay open
+to any node (the test's peer sends one).
 """
 
 import time
@@ -24,7 +26,9 @@ from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
 from puma_osc.ros.osc_msgs import encode_dynamics
 
-ROGUE_S = 1.0  # [s] wall, how long the rogue publishes
+ROGUE_S = 1.0  # [s] wall, the least time the rogue publishes
+ROGUE_STATES = 150  # joint states the peer receives while the rogue publishes, at least
+ROGUE_TIMEOUT_S = 180.0  # [s] wall, a generous bound for those events on a loaded machine
 STILL_RAD = 1e-3  # [rad] how far a joint may move while the rogue publishes
 ROGUE_TORQUE = np.array([0.0, 150.0, 60.0, 0.0, 15.0, 0.0])  # [N m] valid, and far off gravity
 
@@ -58,14 +62,26 @@ def _wait_matched(g: Graph, rogue: Rogue, pub, topic: str):
     assert g.peer.spin_until(matched, 30.0), g.logs()
 
 
-def _publish_for(g: Graph, rogue: Rogue, seconds: float, publish, period: float):
-    """Spin the peer and the rogue for ``seconds``, calling ``publish()`` every ``period``."""
-    end = time.monotonic() + seconds
-    next_pub = 0.0
-    while time.monotonic() < end:
-        if time.monotonic() >= next_pub:
+def _states_since(g: Graph, since_ns: int) -> int:
+    return sum(1 for s in g.peer.q if s >= since_ns)
+
+
+def _publish_until(g: Graph, rogue: Rogue, publish, period: float, done) -> bool:
+    """Spin the peer and the rogue, calling ``publish()`` every ``period`` [s], for at least
+    ROGUE_S and until ``done()`` (checked every 50 ms); False if that takes ROGUE_TIMEOUT_S."""
+    start = time.monotonic()
+    next_pub = next_check = 0.0
+    while True:
+        now = time.monotonic()
+        if now >= next_pub:
             publish()
-            next_pub = time.monotonic() + period
+            next_pub = now + period
+        if now >= next_check:
+            if now - start >= ROGUE_S and done():
+                return True
+            if now - start > ROGUE_TIMEOUT_S:
+                return False
+            next_check = now + 0.05
         rogue.executor.spin_once(timeout_sec=0.0)
         g.peer.executor.spin_once(timeout_sec=0.002)
 
@@ -73,7 +89,7 @@ def _publish_for(g: Graph, rogue: Rogue, seconds: float, publish, period: float)
 def _joint_travel(g: Graph, since_ns: int) -> float:
     """Largest |q - q(first sample at or after since_ns)| over the later joint states [rad]."""
     stamps = sorted(s for s in g.peer.q if s >= since_ns)
-    assert len(stamps) > 100, 'too few joint states received'
+    assert len(stamps) >= ROGUE_STATES, f'{len(stamps)} joint states received'
     q = np.array([g.peer.q[s][0] for s in stamps])
     return float(np.abs(q - q[0]).max())
 
@@ -92,9 +108,9 @@ def _goal_arrives(g: Graph):
 
 @pytest.mark.parametrize('rogue_name', ['rogue', 'servo'])
 def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
-    """Valid torques from another node (named 'rogue', or 'servo' like the real one) for 1 s:
-    the arm stays within 1e-3 rad, the sim names the intruder once and holds the brakes; when
-    the rogue leaves, the servo commands again and a goal arrives."""
+    """Valid torques from another node (named 'rogue', or 'servo' like the real one) for 1 s
+    or more: the arm stays within 1e-3 rad, the sim names the intruder once and holds the
+    brakes; when the rogue leaves, the servo commands again and a goal arrives."""
     g = holding_graph
     sim = g.procs['sim']
     rogue = Rogue(g.env, rogue_name)
@@ -106,10 +122,11 @@ def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
         def publish():
             sec, nanosec = divmod(time.time_ns(), 10**9)
             pub.publish(joint_state_msg(Time(sec=sec, nanosec=nanosec), effort=ROGUE_TORQUE))
-        _publish_for(g, rogue, ROGUE_S, publish, 0.01)
         expected = '2 publishers named /servo' if rogue_name == 'servo' else 'intruder /rogue'
-        # a loaded machine may run the sim's callbacks late: wait for it, then look at the arm
-        assert g.peer.spin_until(lambda: expected in sim.log(), 20.0), sim.log()[-3000:]
+        # a loaded machine runs the sim's callbacks late: publish until it has named the rogue
+        # and the arm was watched for ROGUE_STATES joint states
+        assert _publish_until(g, rogue, publish, 0.01, lambda: expected in sim.log() and
+                              _states_since(g, start) >= ROGUE_STATES), sim.log()[-3000:]
         g.peer.spin_for(0.5)
         travel = _joint_travel(g, start)
         assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'
@@ -126,7 +143,7 @@ def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
 
 
 def test_rogue_dynamics_do_not_count(holding_graph):
-    """Valid-looking /osc/dynamics from another node for 1 s (fresh stamps, gravity three
+    """Valid-looking /osc/dynamics from another node for 1 s or more (fresh stamps, gravity three
     times too strong): the servo refuses them and holds (status HOLD_UNAUTHORISED, the brakes
     hold the arm within 1e-3 rad) and names the intruder; when it leaves, control resumes and a
     goal arrives."""
@@ -146,9 +163,13 @@ def test_rogue_dynamics_do_not_count(holding_graph):
             d = osm.evaluate(q)
             pub.publish(encode_dynamics(stamp, q, d.x, d.Lambda, d.Pi, 3.0 * d.p,
                                         d.condition_number))
-        _publish_for(g, rogue, ROGUE_S, publish, 0.02)
-        assert g.peer.spin_until(lambda: '/osc/dynamics: intruder /rogue' in servo.log(),
-                                 20.0), servo.log()[-3000:]
+
+        def held():
+            return ('/osc/dynamics: intruder /rogue' in servo.log() and
+                    _states_since(g, start) >= ROGUE_STATES and
+                    any(r['status'][0] == Status.HOLD_UNAUTHORISED
+                        for r in g.peer.records[n_records:]))
+        assert _publish_until(g, rogue, publish, 0.02, held), servo.log()[-3000:]
         g.peer.spin_for(0.5)
         travel = _joint_travel(g, start)
         assert travel <= STILL_RAD, f'the arm moved {travel:.4f} rad\n{g.logs()}'

@@ -43,10 +43,11 @@ the filtered nudot (and with it uhat) never swings past the value it converges t
 """
 
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 
+from puma_osc.core.checks import check_per_axis as _per_axis
+from puma_osc.core.checks import check_scalar as _scalar
 from puma_osc.core.errors import ConfigError
 
 INCH = 0.0254  # [m]
@@ -175,37 +176,6 @@ def axis_layout(m: int, position_axes, orientation_axes) -> AxisLayout:
 
 
 # -- validation helpers ---------------------------------------------------------------------
-
-
-def _scalar(name: str, value, unit: str, low: float, low_inclusive: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f'{name}: expected a number [{unit}], got {value!r}') from exc
-    ok = math.isfinite(v) and (v >= low if low_inclusive else v > low)
-    if not ok:
-        rel = '>=' if low_inclusive else '>'
-        raise ConfigError(
-            f'{name}: expected a finite number {rel} {low:g} [{unit}], got {value!r}')
-    return v
-
-
-def _per_axis(name: str, value, unit: str, low: float, low_inclusive: bool) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(
-            f'{name}: expected a number or one number per axis [{unit}], got {value!r}') from exc
-    if arr.ndim > 1 or arr.size == 0:
-        raise ConfigError(
-            f'{name}: expected a number or a 1-D array with one number per axis [{unit}], got '
-            f'shape {arr.shape}')
-    ok = np.isfinite(arr) & ((arr >= low) if low_inclusive else (arr > low))
-    if not ok.all():
-        rel = '>=' if low_inclusive else '>'
-        raise ConfigError(
-            f'{name}: expected finite numbers {rel} {low:g} [{unit}], got {arr.tolist()}')
-    return arr
 
 
 def _broadcast_fields(obj, specs) -> 'int | None':

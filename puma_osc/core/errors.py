@@ -1,4 +1,7 @@
-"""The package's exception hierarchy: one base type, a few specific ones."""
+"""The package's exception hierarchy: one base type, a few specific ones.
+
+The checks that raise them (finite numbers, shapes, ranges) are ``puma_osc.core.checks``.
+"""
 
 
 class PumaOscError(Exception):
@@ -23,17 +26,3 @@ class SingularConfigurationError(PumaOscError):
 
 class ConfigError(PumaOscError, ValueError):
     """A gain, limit or parameter set is not valid."""
-
-
-def check_vector(name: str, value, size: int, unit: str = '') -> 'object':
-    """Return ``value`` as a finite float vector of length ``size`` or raise InvalidInputError."""
-    import numpy as np
-
-    arr = value if type(value) is np.ndarray and value.dtype == np.float64 else \
-        np.asarray(value, dtype=float)
-    if arr.shape != (size,):
-        raise InvalidInputError(
-            f'{name}: expected {size} values{f" [{unit}]" if unit else ""}, got shape {arr.shape}')
-    if not np.isfinite(arr).all():
-        raise InvalidInputError(f'{name}: expected finite numbers, got {arr.tolist()}')
-    return arr

@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 
+from puma_osc.core.checks import all_finite as _finite
 from puma_osc.core.distance import point_to_solid
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.goals import quaternion_to_matrix
@@ -125,10 +126,6 @@ class Obstacle:
         if self.kind == 'cylinder':
             return (2 * self.size[0], 2 * self.size[0], 2 * self.size[1])
         return tuple(2 * h for h in self.size)
-
-
-def _finite(values) -> bool:
-    return all(math.isfinite(float(v)) for v in values)
 
 
 def obstacle_from_marker(m: MarkerData, effective_ns: int) -> Obstacle:

@@ -48,7 +48,8 @@ import numpy as np
 import pinocchio as pin
 
 from puma_osc.core import robot
-from puma_osc.core.errors import InvalidInputError, SingularConfigurationError, check_vector
+from puma_osc.core.checks import check_vector
+from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 
 COORDS = ('planar', 'spatial')
 DEFAULT_COND_MAX = 1.0e4

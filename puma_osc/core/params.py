@@ -10,8 +10,8 @@ given in degrees in ``_deg``; the clock mode is ``clock_mode`` in every node.
 """
 
 from dataclasses import dataclass
-import math
 
+from puma_osc.core.checks import check_number, range_text
 from puma_osc.core.errors import ConfigError
 
 KINDS = ('float', 'int', 'bool', 'str', 'float_list', 'int_list')
@@ -50,27 +50,10 @@ class Param:
             self.check(self.default)
 
     def _number(self, value, integer: bool):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            what = 'an integer' if integer else 'a number'
-            raise ConfigError(f'{self.name}: expected {what}{self._range()}, got {value!r}')
-        if integer and not isinstance(value, int):
-            raise ConfigError(f'{self.name}: expected an integer{self._range()}, got {value!r}')
-        v = int(value) if integer else float(value)
-        if not integer and not math.isfinite(v):
-            raise ConfigError(f'{self.name}: expected a finite number{self._range()}, got '
-                              f'{value!r}')
-        if (self.lo is not None and v < self.lo) or (self.hi is not None and v > self.hi):
-            raise ConfigError(f'{self.name}: expected{self._range()}, got {value!r}')
-        return v
+        return check_number(self.name, value, integer, self.lo, self.hi)
 
     def _range(self) -> str:
-        if self.lo is not None and self.hi is not None:
-            return f' in [{self.lo:g}, {self.hi:g}]'
-        if self.lo is not None:
-            return f' >= {self.lo:g}'
-        if self.hi is not None:
-            return f' <= {self.hi:g}'
-        return ''
+        return range_text(self.lo, self.hi)
 
     def check(self, value):
         """The value in its canonical Python type (float, int, bool, str, list), or

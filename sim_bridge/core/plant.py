@@ -52,7 +52,8 @@ import pinocchio as pin
 import pybullet
 
 from puma_osc.core import robot
-from puma_osc.core.errors import ConfigError, InvalidInputError, check_vector
+from puma_osc.core.checks import check_vector
+from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.model import ModelOptions, build_model
 
 NJ = len(robot.JOINT_NAMES)
