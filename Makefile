@@ -9,7 +9,7 @@ DEPS := $(VENV)/.deps-installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 
-.PHONY: all install test demo demo-lockstep demo-spatial demo-switch demo-rates demo-two-hosts \
+.PHONY: all install test test-quick demo demo-lockstep demo-spatial demo-switch demo-rates demo-two-hosts \
 	demo-obstacle robustness bench lint clean
 
 all: test
@@ -25,6 +25,10 @@ install: $(DEPS)
 # every tier, the colcon install space included (test/test_install_space.py)
 test: install
 	$(PY) -m pytest -q test
+
+# the pure tier only (no DDS, no node; tiers in pyproject.toml and test/conftest.py)
+test-quick: install
+	$(PY) -m pytest -q -m pure test
 
 demo: install
 	$(VENV)/bin/bringup --experiment paper --mode realtime --out results/paper

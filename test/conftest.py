@@ -1,4 +1,11 @@
-"""Shared fixtures. Every DDS graph stays on loopback with a ROS_DOMAIN_ID of its own."""
+"""Shared fixtures and the tiers. Every DDS graph stays on loopback with a ROS_DOMAIN_ID of its
+own.
+
+Tiers (markers registered in pyproject.toml; every module names its tier in ``pytestmark``):
+``pure`` (no DDS, no node: seconds, ``pytest -m pure``), ``closed_loop`` (the laws on the model
+or the plant, no ROS), ``dds`` (nodes over real DDS), ``e2e`` (the whole experiment, the
+install space), ``root`` (network namespaces; skipped without root). ``make test`` runs all.
+"""
 
 import os
 
@@ -30,3 +37,36 @@ def ros_env():
     env['ROS_DOMAIN_ID'] = str(next_domain_id())
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+TIERS = ('pure', 'closed_loop', 'dds', 'e2e', 'root')
+MODULE_TIERS = {
+    'test_bench_model': 'pure', 'test_control_filters': 'pure', 'test_control_pd': 'pure',
+    'test_control_rule': 'pure', 'test_control_sliding': 'pure', 'test_distance': 'pure',
+    'test_estimator': 'pure', 'test_link_metrics': 'pure', 'test_obstacle_field': 'pure',
+    'test_obstacle_metrics': 'pure', 'test_obstacle_set': 'pure',
+    'test_control_closed_loop': 'closed_loop', 'test_obstacle_closed_loop': 'closed_loop',
+    'test_sim_plant': 'closed_loop', 'test_sim_obstacles': 'closed_loop',
+    'test_sim_node': 'dds',
+}
+"""The tier of a module that does not name one in its ``pytestmark`` yet."""
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Every test has exactly one tier: its module's pytestmark, else MODULE_TIERS; a test
+    without one stops the session (so ``-m pure`` cannot silently leave it out)."""
+    missing = set()
+    for item in items:
+        tiers = {m.name for m in item.iter_markers() if m.name in TIERS}
+        if not tiers:
+            tier = MODULE_TIERS.get(item.module.__name__)
+            if tier is None:
+                missing.add(item.module.__name__)
+                continue
+            item.add_marker(tier)
+        elif len(tiers) > 1:
+            raise pytest.UsageError(f'{item.nodeid}: more than one tier {sorted(tiers)}')
+    if missing:
+        raise pytest.UsageError(f'test modules without a tier: {sorted(missing)}; add '
+                                f'pytestmark = pytest.mark.<one of {TIERS}>')

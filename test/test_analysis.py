@@ -8,6 +8,8 @@ import pytest
 
 from puma_osc.analysis import metrics as A
 
+pytestmark = pytest.mark.pure
+
 DT = 0.01  # [s]
 
 

@@ -14,6 +14,8 @@ from puma_osc.analysis import metrics as analysis
 from puma_osc.ros.bag import jazzy_typestore
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, encode_dynamics, encode_state
 
+pytestmark = pytest.mark.pure
+
 TS = jazzy_typestore()
 ANALYZE = [sys.executable, '-m', 'puma_osc.analysis.analyze']
 M = 3  # planar

@@ -17,6 +17,8 @@ from puma_osc.ros import bag as rbag
 from puma_osc.ros.bag import jazzy_typestore
 from puma_osc.ros.osc_msgs import STATE_AXIS_FIELDS, encode_state
 
+pytestmark = pytest.mark.pure
+
 TS = jazzy_typestore()
 ANALYZE = [sys.executable, '-m', 'puma_osc.analysis.analyze']
 F64 = 'std_msgs/msg/Float64MultiArray'

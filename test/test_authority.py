@@ -11,6 +11,8 @@ from puma_osc.core.authority import (
     judge,
 )
 
+pytestmark = pytest.mark.pure
+
 
 def test_the_entitled_node_alone_is_allowed():
     """One publisher, the entitled one, matched once: allowed, nobody an intruder."""

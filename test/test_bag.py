@@ -15,6 +15,8 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from puma_osc.ros import bag
 
+pytestmark = pytest.mark.pure
+
 TS = get_typestore(Stores.ROS2_JAZZY)
 INFINITE = QosTime(9223372036, 854775807)
 

@@ -10,6 +10,8 @@ from conftest import next_domain_id
 from graph import check_complete_bag, executable
 import pytest
 
+pytestmark = pytest.mark.e2e
+
 
 @pytest.fixture(scope='module', params=['paper', 'spatial'])
 def realtime_run(request, tmp_path_factory):

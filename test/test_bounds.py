@@ -14,6 +14,8 @@ from puma_osc.core.model import ModelOptions, build_model
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.studies.robustness import bounds_cli as tool
 
+pytestmark = pytest.mark.pure
+
 SMALL = B.Workspace(nx=3, nz=3)
 """A 3 x 3 grid over the same region: enough for the identities, fast."""
 

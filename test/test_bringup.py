@@ -9,6 +9,8 @@ from conftest import next_domain_id
 from graph import check_complete_bag, executable
 import pytest
 
+pytestmark = pytest.mark.e2e
+
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / 'results' / 'paper-lockstep' / 'metrics.json'
 REL_TOL = 1e-6

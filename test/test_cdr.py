@@ -17,6 +17,8 @@ from puma_osc.ros.cdr import JointStateCodec, RecordReader, RecordWriter, clock_
 from puma_osc.ros.joints import joint_state_msg
 from puma_osc.ros.records import encode_record
 
+pytestmark = pytest.mark.pure
+
 CODEC = JointStateCodec(robot.JOINT_NAMES)
 
 

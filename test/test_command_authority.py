@@ -26,6 +26,8 @@ from puma_osc.ros import qos
 from puma_osc.ros.joints import joint_state_msg
 from puma_osc.ros.osc_msgs import encode_dynamics
 
+pytestmark = pytest.mark.dds
+
 ROGUE_S = 1.0  # [s] wall, the least time the rogue publishes
 ROGUE_STATES = 150  # joint states the peer receives while the rogue publishes, at least
 ROGUE_TIMEOUT_S = 180.0  # [s] wall, a generous bound for those events on a loaded machine

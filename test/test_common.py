@@ -2,7 +2,11 @@
 
 import gc
 
+import pytest
+
 from puma_osc.ros import node as common
+
+pytestmark = pytest.mark.pure
 
 
 def test_freeze_garbage_collector_moves_the_startup_objects_out_of_reach():

@@ -10,8 +10,12 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from puma_osc.experiment.bringup import ros_env
 from puma_osc.ros.paths import DDS_PROFILE_VARIABLES, config_path, with_dds_profile
+
+pytestmark = pytest.mark.dds
 
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 

@@ -1,6 +1,10 @@
 """Gaps in a recording from the publishers' sequence numbers (no ROS)."""
 
+import pytest
+
 from puma_osc.core.gaps import Gap, GapTracker, explained_by_gaps, missing_by_topic
+
+pytestmark = pytest.mark.pure
 
 
 def test_consecutive_numbers_make_no_gap_and_a_jump_makes_one():

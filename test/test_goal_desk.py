@@ -3,12 +3,15 @@
 import json
 
 import numpy as np
+import pytest
 
 from puma_osc.control.goal_desk import GoalDesk
 from puma_osc.core import goals, robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
+
+pytestmark = pytest.mark.pure
 
 OSM = OperationalSpaceModel(build_model(), 'planar')
 Q0 = robot.Q_PAPER_START.copy()

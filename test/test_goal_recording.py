@@ -24,6 +24,8 @@ from puma_osc.nodes import goal as goal_tool
 from puma_osc.ros import bag, qos
 from puma_osc.ros.paths import config_path
 
+pytestmark = pytest.mark.dds
+
 PAPER = yaml.safe_load(config_path('experiments', 'paper.yaml').read_text())
 DOWN = PAPER['goals'][0]
 

@@ -10,6 +10,8 @@ from puma_osc.core import model as pm
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import OperationalSpaceModel, euler_yxz_to_matrix
 
+pytestmark = pytest.mark.pure
+
 PLANE_Y = -0.15005
 START = robot.Q_PAPER_START
 

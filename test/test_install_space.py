@@ -22,6 +22,8 @@ import pytest
 
 from puma_osc.ros.paths import EXECUTABLES
 
+pytestmark = pytest.mark.e2e
+
 ROOT = Path(__file__).resolve().parents[1]
 COPY_IGNORE = shutil.ignore_patterns('.venv', 'build', 'install', 'log', 'results', '.git',
                                      '__pycache__', '*.egg-info', '.pytest_cache', '.ruff_cache',

@@ -16,6 +16,8 @@ import yaml
 from puma_osc.control import servo_config as servo
 from puma_osc.core.opspace import COORDS
 
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'launch' / 'puma_osc.launch.py'
 

@@ -6,8 +6,11 @@ import subprocess
 import dh_reference as dh
 from graph import executable
 import numpy as np
+import pytest
 
 from puma_osc.core import robot
+
+pytestmark = pytest.mark.pure
 
 
 def run(*args):

@@ -9,6 +9,8 @@ from puma_osc.studies.two_hosts import netplan
 from puma_osc.studies.two_hosts.netplan import NetPlan, PlanError, discovery_env, placement
 from puma_osc.studies.two_hosts.packets import Tally, classify
 
+pytestmark = pytest.mark.pure
+
 
 def test_each_layout_places_every_node_once_and_the_paper_split_is_the_papers():
     """sim, parameter and servo on daproc and the user's side on esprit (paper); the parameter

@@ -22,6 +22,8 @@ from puma_osc.nodes.parameter import ParameterNode
 from puma_osc.nodes.servo import ServoNode
 from sim_bridge.sim_node import SimNode
 
+pytestmark = pytest.mark.dds
+
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 # Declared by rclpy itself for every node, not by ours.
 RCLPY_PARAMETERS = {'use_sim_time', 'start_type_description_service'}

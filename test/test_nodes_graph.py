@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 import signal
 import subprocess
+import sys
 import time
 
 from conftest import next_domain_id
@@ -27,9 +28,12 @@ from puma_osc.core import goals, robot
 from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.status import Status
+from puma_osc.experiment.process import Process
 from puma_osc.nodes.record import reader_qos
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
+
+pytestmark = pytest.mark.dds
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PAPER = yaml.safe_load((CONFIG / 'experiments' / 'paper.yaml').read_text())
@@ -156,7 +160,9 @@ class Graph:
                                  **(parameter or {})}
         self.peer = Peer(self.env, f'{name}_peer', joint_states=joint_states)
 
-    def start(self, node: str, name: str = None) -> Proc:
+    def start(self, node: str, name: str = None, argv=None) -> Proc:
+        """Start ``node`` (sim, parameter, servo) with the graph's parameters; ``argv``, if
+        given, runs instead of the node's executable (with the same ROS arguments)."""
         name = name or node
         if node == 'sim':
             args = ['sim', '--ros-args'] + ros_args(self.sim_params)
@@ -164,7 +170,10 @@ class Graph:
             params = self.servo_params if node == 'servo' else self.parameter_params
             args = [node, '--ros-args', '--params-file', str(CONFIG / f'{node}.yaml')] \
                 + ros_args(params)
-        proc = Proc(name, args, self.env, self.log_dir)
+        if argv is not None:
+            proc = Process(name, list(argv) + args[1:], self.env, self.log_dir)
+        else:
+            proc = Proc(name, args, self.env, self.log_dir)
         self.procs[name] = proc
         return proc
 
@@ -196,14 +205,14 @@ class Graph:
         return codes
 
 
-def start_lockstep_move(name, log_dir, goal, sim=None, servo=None) -> Graph:
+def start_lockstep_move(name, log_dir, goal, sim=None, servo=None, parameter_argv=None) -> Graph:
     """A lockstep graph whose servo has ``goal`` from tick 0."""
     g = Graph(name, log_dir, 'lockstep', sim=sim, servo=servo)
     try:
         g.start('sim')
         g.start('servo')
         g.preset_goal(goal)
-        g.start('parameter')
+        g.start('parameter', argv=parameter_argv)
     except BaseException:
         g.stop()
         raise
@@ -360,19 +369,46 @@ class TestPaperMove:
 # -- lockstep: the parameter node killed mid-move and restarted ----------------------------
 
 
+KILL_AT_NS = 400_000_000
+"""[ns] sim time at which the parameter node kills itself: 0.14 m into the 0.30 m move of the
+committed lockstep run (results/paper-lockstep)."""
+DYING_PARAMETER = f'''
+import os, signal, sys
+from puma_osc.nodes.parameter import ParameterNode
+from puma_osc.ros.node import run
+
+class DyingParameterNode(ParameterNode):
+    """The parameter node, SIGKILLed by itself when a joint state of sim time >= KILL_AT_NS
+    arrives, before it answers it."""
+
+    def _act(self, what, sample):
+        if sample[0] >= {KILL_AT_NS}:
+            os.kill(os.getpid(), signal.SIGKILL)
+        super()._act(what, sample)
+
+sys.exit(run(DyingParameterNode, sys.argv))
+'''
+
+
 def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_path):
-    """Parameter SIGKILLed: hold, no torques, brakes keep q; restarted: resumes and arrives."""
+    """Parameter SIGKILLed mid-move: hold, no torques, brakes keep q; restarted: resumes and
+    arrives. The kill is an event of the loop, not of the test's clock: the node kills itself
+    on the joint state of sim time KILL_AT_NS (lockstep waits for it), so a loaded machine
+    cannot make it land after the move."""
     # The sim advances 0.2 s (wall) after an unanswered tick; the servo gives up waiting for a
     # tick's dynamics before that (0.1 s), so it still decides every tick.
     g = start_lockstep_move('kill', tmp_path, GOAL_DOWN, sim={'lockstep_timeout_s': 0.2},
-                            servo={'lockstep_dynamics_wait_s': 0.1})
+                            servo={'lockstep_dynamics_wait_s': 0.1},
+                            parameter_argv=[sys.executable, '-c', DYING_PARAMETER])
     peer = g.peer
     try:
-        moved = lambda: peer.last is not None and X_START[1] - peer.last['x'][1] > 0.05  # noqa
-        assert peer.spin_until(moved, 60.0), g.logs()
-        g.procs['parameter'].popen.send_signal(signal.SIGKILL)
-        killed_at = peer.last['stamp_ns']
-        travelled = X_START[1] - peer.last['x'][1]
+        parameter = g.procs['parameter']
+        assert peer.spin_until(lambda: not parameter.alive(), 120.0), g.logs()
+        assert parameter.popen.returncode == -signal.SIGKILL, g.logs()
+        killed_at = KILL_AT_NS
+        assert peer.spin_until(lambda: peer.last_stamp() >= killed_at, 60.0), g.logs()
+        at_kill = next(r for r in peer.records if r['stamp_ns'] >= killed_at)
+        travelled = X_START[1] - at_kill['x'][1]
         holding = lambda: [r for r in peer.records  # noqa: E731
                            if int(r['status'][0]) == Status.HOLD_NO_DATA]
         assert peer.spin_until(lambda: holding(), 30.0), g.logs()

@@ -17,6 +17,8 @@ from puma_osc.core.opspace import (
     wrap_angle,
 )
 
+pytestmark = pytest.mark.pure
+
 RNG = np.random.default_rng(7)
 
 

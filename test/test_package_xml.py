@@ -8,6 +8,10 @@ from pathlib import Path
 import sys
 import xml.etree.ElementTree as ET
 
+import pytest
+
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = ('puma_osc', 'sim_bridge', 'launch')
 ROS = {'rclpy', 'launch', 'launch_ros', 'ament_index_python'}

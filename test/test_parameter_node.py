@@ -20,6 +20,8 @@ from puma_osc.nodes.parameter import ParameterNode
 from puma_osc.ros.joints import joint_state_msg
 from puma_osc.ros.osc_msgs import decode_dynamics
 
+pytestmark = pytest.mark.dds
+
 PERIOD_NS = 20_000_000  # 50 Hz, the node's default
 
 

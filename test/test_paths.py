@@ -16,6 +16,8 @@ import pytest
 
 from puma_osc.ros import paths
 
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 Q = ['0', '1.0472', '-2.9671', '0', '0.3491', '0']
 

@@ -14,6 +14,8 @@ import sys
 
 import pytest
 
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 PURE_FOLDERS = ('puma_osc/core', 'puma_osc/control', 'sim_bridge/core')
 ALLOWED_THIRD_PARTY = {'numpy', 'pinocchio', 'eigenpy'}

@@ -23,6 +23,8 @@ import yaml
 
 from puma_osc.ros import bag, qos
 
+pytestmark = pytest.mark.dds
+
 N_JOINT_STATES = 300  # published at about RATE_HZ
 N_STRINGS = 40
 RATE_HZ = 300.0

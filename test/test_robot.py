@@ -10,6 +10,8 @@ import pytest
 from puma_osc.core import model as pm
 from puma_osc.core import robot
 
+pytestmark = pytest.mark.pure
+
 RNG = np.random.default_rng(20261213)
 
 

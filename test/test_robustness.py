@@ -9,6 +9,8 @@ import pytest
 
 from puma_osc.studies.robustness import run as R
 
+pytestmark = pytest.mark.e2e
+
 SCENARIOS = {'nominal': ['sliding', 'pd', 'sliding_sgn'], 'payload_2kg': ['sliding', 'pd']}
 
 

@@ -11,6 +11,8 @@ import pytest
 
 from puma_osc.studies.robustness import report
 
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / 'results' / 'robustness' / 'robustness.json'
 

@@ -4,6 +4,7 @@ going back; dynamics late, early, twice or never; re-sends; start on the first g
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 from puma_osc.control.schedule import (
     KEEP_DYNAMICS,
@@ -12,6 +13,8 @@ from puma_osc.control.schedule import (
     LockstepSchedule,
     RealtimeGrid,
 )
+
+pytestmark = pytest.mark.pure
 
 MS = 1_000_000
 TICK = 10 * MS  # servo period

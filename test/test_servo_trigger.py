@@ -15,6 +15,8 @@ from puma_osc.core import robot
 from puma_osc.nodes.servo import ServoNode
 from puma_osc.ros.joints import joint_state_msg
 
+pytestmark = pytest.mark.dds
+
 MS = 1_000_000
 
 

@@ -14,6 +14,8 @@ import yaml
 from puma_osc.ros import bag
 from puma_osc.ros.paths import config_path
 
+pytestmark = pytest.mark.e2e
+
 V_MAX = 0.381  # [m/s] config/servo.yaml
 
 

@@ -4,12 +4,15 @@ of the machine (obstacle_demo), the analysis window of the studies' bags
 (robustness.experiment_window_s)."""
 
 import numpy as np
+import pytest
 
 from puma_osc.analysis import metrics as analysis
 from puma_osc.analysis.metrics import ServoSeries
 from puma_osc.core.status import Status
 from puma_osc.experiment.runs import experiment_window_s
 from puma_osc.studies.obstacles import demo as obstacle_demo
+
+pytestmark = pytest.mark.pure
 
 
 def _series(status, goal_seq):

@@ -22,8 +22,9 @@ from puma_osc.studies.two_hosts.netplan import NetPlan
 
 ROOT = Path(__file__).resolve().parents[1]
 WHY = netns.unavailable()
-pytestmark = pytest.mark.skipif(WHY is not None, reason=f'cannot make network namespaces: '
-                                                         f'{WHY}')
+pytestmark = [pytest.mark.root,
+              pytest.mark.skipif(WHY is not None,
+                                 reason=f'cannot make network namespaces: {WHY}')]
 
 
 def _two_hosts(out: Path, *args, timeout=600) -> tuple:
