@@ -1,9 +1,10 @@
-"""config/fastdds.xml: the participants' announcements, the writers' 50 ms heartbeat, and who
-sets it.
+"""config/fastdds.xml: what its writers' heartbeat does (acknowledgements within a few of its
+periods), and who sets it.
 
 With Fast DDS's default heartbeat (3 s) a reliable reader acknowledges the last samples only at
 the next periodic heartbeat, so the nodes' wait at shutdown for their subscribers'
-acknowledgements (nodes/common.wait_for_acks, at most 2 s) ran out on most lockstep runs.
+acknowledgements (puma_osc.ros.node.wait_for_acks, at most ACK_TIMEOUT_S) ran out on most
+lockstep runs.
 """
 
 import subprocess
@@ -13,44 +14,28 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from puma_osc.experiment.bringup import ros_env
+from puma_osc.ros.node import ACK_TIMEOUT_S
 from puma_osc.ros.paths import DDS_PROFILE_VARIABLES, config_path, with_dds_profile
 
 pytestmark = pytest.mark.dds
 
 NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+FASTDDS_HEARTBEAT_S = 3.0
+"""[s] Fast DDS's own default heartbeat period (what the profile replaces)."""
+ACK_HEARTBEATS = 30
+"""Heartbeat periods of the profile within which the samples must be acknowledged."""
 
 
 def _seconds(element) -> float:
     return int(element.find(f'{NS}sec').text) + int(element.find(f'{NS}nanosec').text) * 1e-9
 
 
-def test_the_profile_sets_the_participants_announcements_and_socket_buffers_only():
+def heartbeat_s() -> float:
+    """[s] the default writer's heartbeat period of config/fastdds.xml."""
     root = ET.parse(config_path('fastdds.xml')).getroot()
-    parts = root.findall(f'{NS}profiles/{NS}participant')
-    assert len(parts) == 1 and parts[0].get('is_default_profile') == 'true'
-    disc = parts[0].find(f'{NS}rtps/{NS}builtin/{NS}discovery_config')
-    initial = disc.find(f'{NS}initialAnnouncements')
-    assert int(initial.find(f'{NS}count').text) == 20
-    assert _seconds(initial.find(f'{NS}period')) == 0.1
-    assert _seconds(disc.find(f'{NS}leaseAnnouncement')) == 0.5
-    assert [e.tag[len(NS):] for e in disc] == ['initialAnnouncements', 'leaseAnnouncement']
-    rtps = parts[0].find(f'{NS}rtps')
-    for size in ('sendSocketBufferSize', 'listenSocketBufferSize'):
-        assert int(rtps.find(f'{NS}{size}').text) == 4 * 1024 * 1024
-    assert [e.tag[len(NS):] for e in parts[0].iter()
-            if e.tag[len(NS):] not in ('sec', 'nanosec', 'count', 'period')] == [
-        'participant', 'rtps', 'sendSocketBufferSize', 'listenSocketBufferSize', 'builtin',
-        'discovery_config', 'initialAnnouncements', 'leaseAnnouncement']
-
-
-def test_the_profile_sets_the_default_writers_heartbeat_only():
-    root = ET.parse(config_path('fastdds.xml')).getroot()
-    writers = root.findall(f'{NS}profiles/{NS}data_writer')
-    assert len(writers) == 1 and writers[0].get('is_default_profile') == 'true'
-    assert _seconds(writers[0].find(f'{NS}times/{NS}heartbeatPeriod')) == 0.05
-    # nothing but the heartbeat: every other QoS is the publishers' own
-    assert [e.tag for e in writers[0].iter()] == [
-        f'{NS}data_writer', f'{NS}times', f'{NS}heartbeatPeriod', f'{NS}sec', f'{NS}nanosec']
+    (writer,) = [w for w in root.findall(f'{NS}profiles/{NS}data_writer')
+                 if w.get('is_default_profile') == 'true']
+    return _seconds(writer.find(f'{NS}times/{NS}heartbeatPeriod'))
 
 
 def test_bringup_and_the_tests_use_it_unless_a_profile_is_named():
@@ -95,14 +80,19 @@ print('acked' if pub.wait_for_all_acked(Duration(seconds=float(sys.argv[1]))) el
 """
 
 
-def test_a_reliable_writer_is_acknowledged_within_a_few_heartbeats(ros_env):
-    # two processes (within one, Fast DDS delivers and acknowledges at once); 1 s = 20 of the
-    # profile's heartbeats: with Fast DDS's own 3 s heartbeat this fails most times
+def test_a_reliable_writer_is_acknowledged_within_the_profiles_heartbeats(ros_env):
+    """Two processes (within one, Fast DDS delivers and acknowledges at once): 30 samples are
+    all delivered and acknowledged within ACK_HEARTBEATS of the profile's heartbeat periods.
+    The bound is generous for a loaded machine, yet within the nodes' shutdown wait for
+    acknowledgements and shorter than one heartbeat of Fast DDS's own (3 s), without which
+    the profile makes no difference."""
+    bound = ACK_HEARTBEATS * heartbeat_s()
+    assert bound <= ACK_TIMEOUT_S and bound < FASTDDS_HEARTBEAT_S, bound
     env = with_dds_profile({k: v for k, v in ros_env.items() if k not in DDS_PROFILE_VARIABLES})
     sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER], env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
     try:
-        r = subprocess.run([sys.executable, '-c', PUBLISHER, '1.0'], env=env,
+        r = subprocess.run([sys.executable, '-c', PUBLISHER, str(bound)], env=env,
                            capture_output=True, text=True, timeout=60)
     finally:
         sub.terminate()

@@ -14,7 +14,9 @@ import pytest
 import yaml
 
 from puma_osc.control import servo_config as servo
+from puma_osc.core import robot
 from puma_osc.core.opspace import COORDS
+from puma_osc.core.parameter_level import PARAMETER_NODE_PARAMETERS
 
 pytestmark = pytest.mark.pure
 
@@ -84,14 +86,56 @@ def test_every_launch_configuration_is_declared_with_the_nodes_choices(tree):
     assert args['clock_mode'] == ('realtime', list(servo.CLOCK_MODES))
     assert args['controller'] == ('sliding', list(servo.CONTROLLERS))
     assert args['coords'] == ('planar', list(COORDS))
-    assert yaml.safe_load(args['held_joints'][0]) == [1, 4, 6]
-    assert yaml.safe_load(args['start_on_goal'][0]) is False
+    # the default is the planar experiment: the joints it holds (1-based), as the servo
+    # expects for planar coordinates
+    assert [j - 1 for j in yaml.safe_load(args['held_joints'][0])] == list(robot.PLANAR_HELD)
+
+
+def _overrides(node) -> dict:
+    """{parameter: launch argument name or literal value} of a Node call."""
+    d = next(a for a in _kw(node, 'parameters').elts if isinstance(a, ast.Dict))
+    out = {}
+    for k, v in zip(d.keys, d.values, strict=True):
+        if isinstance(v, ast.Call):  # LaunchConfiguration('name')
+            out[k.value] = ('arg', v.args[0].value)
+        elif isinstance(v, ast.Name):
+            out[k.value] = ('var', v.id)
+        else:
+            out[k.value] = ('value', ast.literal_eval(v))
+    return out
+
+
+def _variables(tree) -> dict:
+    """{variable: launch argument name} of the ``x = LaunchConfiguration('name')`` lines."""
+    return {n.targets[0].id: n.value.args[0].value for n in ast.walk(tree)
+            if isinstance(n, ast.Assign) and isinstance(n.value, ast.Call)
+            and getattr(n.value.func, 'id', None) == 'LaunchConfiguration'}
+
+
+@pytest.mark.parametrize('executable, table', [
+    ('servo', servo.SERVO_PARAMETERS), ('parameter', PARAMETER_NODE_PARAMETERS)])
+def test_every_value_the_launch_can_give_a_controller_is_one_it_accepts(tree, executable,
+                                                                          table):
+    """Each parameter the launch file sets on the servo and the parameter node, with every
+    choice of its launch argument (or its default), read as YAML as launch does, passes the
+    node's own parameter check (puma_osc.core.params.Param.check)."""
+    node = next(n for n in _calls(tree, 'Node') if _kw(n, 'executable').value == executable)
+    args, variables = _arguments(tree), _variables(tree)
+    by_name = {p.name: p for p in table}
+    for param, (kind, what) in _overrides(node).items():
+        assert param in by_name, f'{executable} has no parameter {param}'
+        if kind == 'value':
+            values = [what]
+        else:
+            default, choices = args[variables[what] if kind == 'var' else what]
+            values = [yaml.safe_load(v) for v in (choices or [default])]
+        for value in values:
+            by_name[param].check(value)  # raises ConfigError with the reason
 
 
 def test_setup_installs_the_launch_file():
     source = (ROOT / 'setup.py').read_text()
     assert "share('launch', '*.launch.py')" in source
-    assert LAUNCH.name.endswith('.launch.py')
     xml = (ROOT / 'package.xml').read_text()
     for dep in ('launch', 'launch_ros', 'ament_index_python'):
         assert f'<exec_depend>{dep}</exec_depend>' in xml

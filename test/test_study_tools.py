@@ -3,13 +3,18 @@
 of the machine (obstacle_demo), the analysis window of the studies' bags
 (robustness.experiment_window_s)."""
 
+import json
+
 import numpy as np
 import pytest
+import yaml
 
 from puma_osc.analysis import metrics as analysis
 from puma_osc.analysis.metrics import ServoSeries
 from puma_osc.core.status import Status
+from puma_osc.experiment.bringup import analysis_window_args
 from puma_osc.experiment.runs import experiment_window_s
+from puma_osc.ros.paths import config_path
 from puma_osc.studies.obstacles import demo as obstacle_demo
 
 pytestmark = pytest.mark.pure
@@ -43,5 +48,38 @@ def test_a_real_time_obstacle_run_names_what_the_machine_did():
                                    'hold_ticks': 0}).startswith('no /sim/stats')
 
 
-def test_the_studies_analyse_the_paper_experiments_window():
-    assert experiment_window_s('paper') == 3.0
+EXPERIMENTS = sorted(p.stem for p in config_path('experiments').glob('*.yaml'))
+
+
+@pytest.mark.parametrize('experiment', EXPERIMENTS)
+def test_the_studies_window_is_the_one_bringup_gives_analyze(experiment):
+    """For every experiment, the window the studies analyse over (experiment_window_s) is the
+    one bringup passes to ``analyze --window``, or neither has one."""
+    exp = yaml.safe_load(config_path('experiments', f'{experiment}.yaml').read_text())
+    args = analysis_window_args(exp)
+    window = experiment_window_s(experiment)
+    assert (args == [] and window is None) or (args[0] == '--window' and
+                                               float(args[1]) == window), (args, window)
+
+
+def test_a_study_analyses_a_bag_over_the_window_as_analyze_does(tmp_path):
+    """analyse_bag(window_s=W) and ``analyze --window W`` give the same metrics of one bag, and
+    a window shorter than the move changes them (the window is applied, not ignored)."""
+    from test_analyze_cli import V_MAX, write_run_bag
+
+    from puma_osc.analysis import analyze
+    from puma_osc.experiment.runs import analyse_bag
+    bag = write_run_bag(tmp_path / 'bag')
+    window = 0.4  # [s] of the goal's 1 s
+    assert analyze.main([str(bag), '--out', str(tmp_path / 'out'), '--no-figures',
+                         '--vmax', str(V_MAX), '--mode', 'lockstep', '--controller', 'sliding',
+                         '--window', str(window)]) == 0
+    (by_analyze,) = json.loads((tmp_path / 'out' / 'metrics.json').read_text())['runs']
+    by_study, _ = analyse_bag(bag, 'sliding', V_MAX, window_s=window)
+    whole, _ = analyse_bag(bag, 'sliding', V_MAX)
+    numbers = [k for k, v in by_study.items() if isinstance(v, (int, float)) and
+               not isinstance(v, bool) and k in by_analyze]
+    assert len(numbers) > 5, numbers
+    for k in numbers:
+        assert by_study[k] == pytest.approx(by_analyze[k], rel=1e-12, abs=1e-12, nan_ok=True), k
+    assert any(whole[k] != pytest.approx(by_study[k], nan_ok=True) for k in numbers)

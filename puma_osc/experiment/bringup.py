@@ -224,6 +224,12 @@ def ros_env(domain_id=None, open_discovery: bool = False, environ=None) -> dict:
     return env
 
 
+def analysis_window_args(exp: dict) -> list:
+    """``analyze``'s arguments for the experiment's analysis_window_s (none without one)."""
+    window = exp.get('analysis_window_s')
+    return ['--window', str(float(window))] if window else []
+
+
 def matched_publishers(record_log: str) -> dict:
     """``{topic: publishers}`` from the recorder's last ``record: matched`` line per topic."""
     return last_counts(record_log, MATCHED_PREFIX, 'publishers')
@@ -777,10 +783,8 @@ def main(args=None, on_progress=None) -> int:
         return EXIT_OK if arrived else EXIT_FAILED
     print('bringup: analysing the bags')
     from puma_osc.analysis import analyze
-    window = ['--window', str(float(exp['analysis_window_s']))] \
-        if exp.get('analysis_window_s') else []
     code = analyze.main([*(r['bag'] for r in summary['runs']), '--out', str(out),
-                         '--csv', str(out / 'signals.csv'), *window])
+                         '--csv', str(out / 'signals.csv'), *analysis_window_args(exp)])
     summary['analysis_exit_code'] = code
     if code:
         summary['status'], summary['error'] = 'failed', f'analyze exited {code}'
