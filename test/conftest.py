@@ -47,7 +47,7 @@ MODULE_TIERS = {
     'test_obstacle_metrics': 'pure', 'test_obstacle_set': 'pure',
     'test_control_closed_loop': 'closed_loop', 'test_obstacle_closed_loop': 'closed_loop',
     'test_sim_plant': 'closed_loop', 'test_sim_obstacles': 'closed_loop',
-    'test_sim_node': 'dds',
+    'test_sim_node': 'dds', 'test_obstacles_graph': 'dds',
 }
 """The tier of a module that does not name one in its ``pytestmark`` yet."""
 

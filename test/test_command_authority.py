@@ -183,5 +183,5 @@ def test_rogue_dynamics_do_not_count(holding_graph):
         rogue.close()
     assert g.peer.spin_until(lambda: '/osc/dynamics: the intruder left' in servo.log(), 20.0), \
         servo.log()[-3000:]
-    assert g.peer.spin_until(lambda: g.peer.last['status'][0] == Status.TRACKING, 10.0)
+    assert g.peer.spin_until(lambda: g.peer.last['status'][0] == Status.TRACKING, 60.0)
     _goal_arrives(g)

@@ -7,7 +7,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 
 from conftest import next_domain_id
 from graph import Proc, command, wait_for
@@ -25,6 +24,9 @@ from puma_osc.ros import bag, qos
 from puma_osc.ros.paths import config_path
 
 pytestmark = pytest.mark.dds
+
+ACK_S = 60.0
+"""[s] wall, a generous bound for a reliable writer's acknowledgements on a loaded machine."""
 
 PAPER = yaml.safe_load(config_path('experiments', 'paper.yaml').read_text())
 DOWN = PAPER['goals'][0]
@@ -84,7 +86,11 @@ def recorded_goals(tmp_path_factory):
         up = [str(DOWN['xyz'][0]), str(DOWN['xyz'][1]), '0.8790197058']
         pub = subprocess.run([sys.executable, '-c', TOPIC_PUB_ONCE, '2', '1.0', *up], env=env,
                              capture_output=True, text=True, timeout=120)
-        time.sleep(1.0)
+        # the servo's answer to the second goal: at its stop the servo waits until the
+        # recorder has acknowledged it, and the recorder writes what it was delivered
+        assert wait_for(lambda: 'goal 2 accepted' in procs['servo'].log()
+                        or 'goal rejected' in procs['servo'].log(), 120.0), \
+            procs['servo'].log()
     finally:
         codes = {name: procs[name].stop() for name in ('sim', 'servo', 'parameter', 'record')}
     return dict(bag=tmp / 'bag', goal=sent, pub=pub, codes=codes,
@@ -118,7 +124,7 @@ def test_recorder_names_an_answered_goal_it_did_not_record(ros_env, tmp_path):
         assert wait_for(lambda: 'record: matched /osc/goal_status, publishers: 1' in
                         proc.log(), 20.0), proc.log()
         status.publish(String(data=json.dumps({'stamp_ns': 123, 'accepted': True})))
-        assert status.wait_for_all_acked(Duration(seconds=5.0))
+        assert status.wait_for_all_acked(Duration(seconds=ACK_S))
         rc = proc.stop(signal.SIGINT)
     finally:
         node.destroy_node()

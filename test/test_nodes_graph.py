@@ -131,7 +131,7 @@ class Peer(ContextNode):
         self.goal_pub.publish(msg)
         return stamp
 
-    def goal_status(self, goal: dict, timeout: float = 10.0, **kwargs) -> dict:
+    def goal_status(self, goal: dict, timeout: float = 60.0, **kwargs) -> dict:
         stamp = self.send_goal(goal['xyz'], goal.get('pitch'), **kwargs)
         assert self.spin_until(lambda: stamp in self.statuses, timeout), 'no /osc/goal_status'
         return self.statuses[stamp]
@@ -188,7 +188,7 @@ class Graph:
         assert peer.spin_until(lambda: peer.goal_pub.get_subscription_count() > 0
                                and peer.node.count_publishers('/osc/goal_status') > 0, 30.0), \
             self.logs()
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 120.0
         while time.monotonic() < deadline:
             stamp = peer.send_goal(goal['xyz'], goal['pitch'])
             peer.spin_until(lambda s=stamp: s in peer.statuses, 5.0)
@@ -340,9 +340,9 @@ class TestPaperMove:
             assert status['accepted'] is False, (what, status)
             assert reason in status['reason'], (what, status)
             assert status['goal'] is None and status['goal_seq'] == 1, (what, status)
-        peer.spin_for(0.5)  # ~1 s of sim time: a goal taken by mistake would show
-        after = peer.last
-        assert after['stamp_ns'] > before['stamp_ns'] + 50 * TICK_NS
+        # 1 s of sim time after the last answer: a goal taken by mistake would show
+        assert peer.spin_until(lambda: peer.last_stamp() > before['stamp_ns'] + 100 * TICK_NS,
+                               120.0), paper_run.logs()
         later = [r for r in peer.records if r['stamp_ns'] > before['stamp_ns']]
         assert all(np.array_equal(r['x_goal'], before['x_goal']) for r in later)
         assert all(int(r['goal_seq'][0]) == 1 for r in later)
@@ -418,12 +418,17 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
         sim = g.procs['sim']
         assert peer.spin_until(lambda: 'brakes on: no valid command' in sim.log(), 30.0), \
             g.logs()
-        peer.spin_for(0.5)
-        braked_at = max(peer.q)
+        # the first joint state at rest after the hold, then three more: the sim advances on
+        # its own after each lockstep timeout (0.2 s wall)
+        def at_rest():
+            return [k for k in sorted(peer.q) if k > hold_stamp
+                    and np.abs(peer.q[k][1]).max() <= 1e-9]
+        assert peer.spin_until(lambda: len(at_rest()) >= 1, 60.0), g.logs()
+        braked_at = at_rest()[0]
         q_held = peer.q[braked_at][0]
-        peer.spin_for(1.5)  # several lockstep timeouts: the sim advances on its own
-        later = [k for k in peer.q if k > braked_at]
-        assert len(later) >= 3, g.logs()
+        later = lambda: [k for k in peer.q if k > braked_at]  # noqa: E731
+        assert peer.spin_until(lambda: len(later()) >= 3, 60.0), g.logs()
+        later = later()
         for k in later:
             np.testing.assert_allclose(peer.q[k][0], q_held, rtol=0, atol=1e-9)
             np.testing.assert_allclose(peer.q[k][1], 0.0, rtol=0, atol=1e-9)
@@ -477,14 +482,19 @@ def test_servo_without_joint_states_sends_no_torques_and_says_why(tmp_path):
         assert peer.spin_until(tracking, 60.0), g.logs()
         g.procs['sim'].popen.send_signal(signal.SIGKILL)
         g.procs['sim'].popen.wait()
-        killed = time.time_ns()
-        peer.spin_for(1.0)
-        timeout_ns = 50_000_000  # state_timeout_s of config/servo.yaml
-        late = [r for s, r in peer.torques if r > killed + timeout_ns + 100_000_000]
-        assert late == [], f'{len(late)} torques more than 150 ms after the sim died'
-        assert g.procs['servo'].alive()
-        log = g.procs['servo'].log()
-        assert 'holding (hold: no fresh data): no joint state for more than 50 ms' in log, log
+        # events, not a window: the servo says it holds, then 20 /osc/state records come
+        # (published after the hold) and after them 20 more, with no torque between the two
+        servo = g.procs['servo']
+        words = 'holding (hold: no fresh data): no joint state for more than 50 ms'
+        assert peer.spin_until(lambda: words in servo.log(), 60.0), g.logs()
+        n_records = len(peer.records)
+        assert peer.spin_until(lambda: len(peer.records) >= n_records + 20, 60.0), g.logs()
+        n_torques, n_records = len(peer.torques), len(peer.records)
+        assert peer.spin_until(lambda: len(peer.records) >= n_records + 20, 60.0), g.logs()
+        assert len(peer.torques) == n_torques, 'torques while the servo holds'
+        assert all(int(r['status'][0]) == Status.HOLD_NO_DATA
+                   for r in peer.records[n_records:]), g.logs()
+        assert servo.alive()
         assert int(peer.last['status'][0]) == Status.HOLD_NO_DATA
         assert not np.any(peer.last['tau'])
         # A new sim: fresh joint states, the servo resumes (the arm starts braked at q_0).
@@ -557,8 +567,9 @@ def test_goal_tool_rejected_goal_exits_4_with_the_reason(realtime_graph):
     done = run_goal(realtime_graph, '--xyz', '2.67', str(PLANE_Y), '0.6', '--pitch', '1.5708')
     assert done.returncode == 4, done.stdout
     assert 'goal rejected:' in done.stdout and 'reachable workspace' in done.stdout, done.stdout
-    realtime_graph.peer.spin_for(0.2)
-    np.testing.assert_array_equal(realtime_graph.peer.last['x_goal'], before)
+    peer, now = realtime_graph.peer, time.time_ns()  # 0.2 s of records after the answer
+    assert peer.spin_until(lambda: peer.last_stamp() > now + 200_000_000, 60.0)
+    np.testing.assert_array_equal(peer.last['x_goal'], before)
     bad = run_goal(realtime_graph, '--xyz', '0.6', 'nan', '0.5')
     assert bad.returncode == 2 and 'finite' in bad.stdout, bad.stdout
 

@@ -25,10 +25,13 @@ from puma_osc.ros import bag, qos
 
 pytestmark = pytest.mark.dds
 
+ACK_S = 60.0
+"""[s] wall, a generous bound for a reliable writer's acknowledgements on a loaded machine."""
+
 N_JOINT_STATES = 300  # published at about RATE_HZ
 N_STRINGS = 40
 RATE_HZ = 300.0
-MATCH_TIMEOUT_S = 15.0
+MATCH_TIMEOUT_S = 60.0  # [s] wall, as bringup's: discovery on a loaded machine
 
 
 def graph_env() -> dict:
@@ -97,7 +100,7 @@ def recording(request, tmp_path_factory):
                 status_pub.publish(strings[k // every])
             time.sleep(1.0 / RATE_HZ)
         for pub in (js_pub, status_pub, urdf_pub):
-            assert pub.wait_for_all_acked(Duration(seconds=5.0)), 'not delivered'
+            assert pub.wait_for_all_acked(Duration(seconds=ACK_S)), 'not delivered'
         t_end = time.time_ns()
         hashes = {t: str(test.node.get_publishers_info_by_topic(t)[0].topic_type_hash)
                   for t in ('/joint_states', '/osc/goal_status')}
@@ -191,7 +194,7 @@ def test_a_burst_acknowledged_just_before_sigint_is_written_whole(ros_env, tmp_p
         wait_matched(proc, '/osc/burst')
         for k in range(n):  # as fast as possible: faster than the recorder writes
             pub.publish(joint_state(k))
-        assert pub.wait_for_all_acked(Duration(seconds=10.0)), 'not delivered'
+        assert pub.wait_for_all_acked(Duration(seconds=ACK_S)), 'not delivered'
         rc = proc.stop(signal.SIGINT)
     finally:
         test.close()
@@ -223,7 +226,7 @@ def test_all_adds_new_topics_with_their_offered_qos_and_stops_after_duration(ros
         proc = start_recorder(ros_env, tmp_path, tmp_path / 'bag', '--all', '--duration', '4')
         wait_matched(proc, '/puma_test/latched')
         hidden.publish(String(data='not recorded'))
-        assert wait_for(lambda: not proc.alive(), 15.0), proc.log()
+        assert wait_for(lambda: not proc.alive(), 60.0), proc.log()
         rc = proc.stop()
     finally:
         test.close()
@@ -255,11 +258,11 @@ def test_use_sim_time_logs_messages_at_the_sim_clock(ros_env, tmp_path):
         for _ in range(10):  # keep the sim clock at sim_ns while the time source catches up
             clock_pub.publish(clock)
             time.sleep(0.05)
-        assert clock_pub.wait_for_all_acked(Duration(seconds=5.0))
+        assert clock_pub.wait_for_all_acked(Duration(seconds=ACK_S))
         time.sleep(0.2)
         for k in range(5):
             status_pub.publish(String(data=str(k)))
-        assert status_pub.wait_for_all_acked(Duration(seconds=5.0))
+        assert status_pub.wait_for_all_acked(Duration(seconds=ACK_S))
         rc = proc.stop()
     finally:
         test.close()

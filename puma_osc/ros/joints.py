@@ -4,6 +4,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
+from puma_osc.core.checks import check_finite
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.robot import JOINT_NAMES
 from puma_osc.core.stamps import stamp_to_ns
@@ -25,11 +26,7 @@ def joint_state_msg(stamp, position=None, velocity=None, effort=None,
 def _ordered(msg, field: str, names) -> np.ndarray:
     values = getattr(msg, field)
     if list(msg.name) == list(names) and len(values) == len(names):  # the usual order: fast
-        arr = np.array(values, dtype=float)
-        if not np.isfinite(arr).all():
-            raise InvalidInputError(
-                f'JointState.{field}: expected finite numbers, got {arr.tolist()}')
-        return arr
+        return check_finite(f'JointState.{field}', np.array(values, dtype=float))
     if len(values) != len(msg.name):
         raise InvalidInputError(
             f'JointState.{field}: expected one value per name ({len(msg.name)}), '
@@ -38,10 +35,8 @@ def _ordered(msg, field: str, names) -> np.ndarray:
     if len(index) != len(msg.name) or set(index) != set(names):
         raise InvalidInputError(
             f'JointState.name: expected the joints {list(names)}, got {list(msg.name)}')
-    arr = np.array([values[index[n]] for n in names], dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f'JointState.{field}: expected finite numbers, got {arr.tolist()}')
-    return arr
+    return check_finite(f'JointState.{field}',
+                        np.array([values[index[n]] for n in names], dtype=float))
 
 
 def read_joint_state(msg, names=JOINT_NAMES) -> tuple:
