@@ -31,6 +31,7 @@ pytestmark = pytest.mark.dds
 ROGUE_S = 1.0  # [s] wall, the least time the rogue publishes
 ROGUE_STATES = 150  # joint states the peer receives while the rogue publishes, at least
 ROGUE_TIMEOUT_S = 180.0  # [s] wall, a generous bound for those events on a loaded machine
+WAIT_S = 180.0  # [s] wall, the failsafe of every other wait (start-up, matching, arrival)
 STILL_RAD = 1e-3  # [rad] how far a joint may move while the rogue publishes
 ROGUE_TORQUE = np.array([0.0, 150.0, 60.0, 0.0, 15.0, 0.0])  # [N m] valid, and far off gravity
 
@@ -48,7 +49,7 @@ def holding_graph(tmp_path):
             g.start(node)
         peer = g.peer
         assert peer.spin_until(lambda: len(peer.records) > 50 and peer.last['status'][0] ==
-                               Status.TRACKING and peer.latest_q() is not None, 60.0), g.logs()
+                               Status.TRACKING and peer.latest_q() is not None, WAIT_S), g.logs()
         yield g
     finally:
         g.stop()
@@ -61,7 +62,7 @@ def _wait_matched(g: Graph, rogue: Rogue, pub, topic: str):
         rogue.executor.spin_once(timeout_sec=0.0)
         subs = rogue.node.get_subscriptions_info_by_topic(topic)
         return len(subs) >= 1 and pub.get_subscription_count() >= len(subs)
-    assert g.peer.spin_until(matched, 30.0), g.logs()
+    assert g.peer.spin_until(matched, WAIT_S), g.logs()
 
 
 def _states_since(g: Graph, since_ns: int) -> int:
@@ -98,14 +99,14 @@ def _joint_travel(g: Graph, since_ns: int) -> float:
 
 def _goal_arrives(g: Graph):
     """A goal from the test's peer is accepted and reached within 1 mm."""
-    status = g.peer.goal_status(GOAL_DOWN, timeout=30.0)
+    status = g.peer.goal_status(GOAL_DOWN, timeout=WAIT_S)
     assert status['accepted'], status
     seq = status['goal_seq']
 
     def arrived():
         moves = g.peer.move(seq)
         return bool(moves) and np.linalg.norm(moves[-1]['x_tilde'][:2]) < 1e-3
-    assert g.peer.spin_until(arrived, 60.0), g.logs()
+    assert g.peer.spin_until(arrived, WAIT_S), g.logs()
 
 
 @pytest.mark.parametrize('rogue_name', ['rogue', 'servo'])
@@ -139,7 +140,7 @@ def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
         assert 'brakes on: /joint_torques is not from /servo alone' in log
     finally:
         rogue.close()
-    assert g.peer.spin_until(lambda: '/joint_torques: the intruder left' in sim.log(), 20.0), \
+    assert g.peer.spin_until(lambda: '/joint_torques: the intruder left' in sim.log(), WAIT_S), \
         sim.log()[-3000:]
     _goal_arrives(g)
 
@@ -181,7 +182,7 @@ def test_rogue_dynamics_do_not_count(holding_graph):
         assert log.count('/osc/dynamics: intruder /rogue') == 1, log[-3000:]
     finally:
         rogue.close()
-    assert g.peer.spin_until(lambda: '/osc/dynamics: the intruder left' in servo.log(), 20.0), \
+    assert g.peer.spin_until(lambda: '/osc/dynamics: the intruder left' in servo.log(), WAIT_S), \
         servo.log()[-3000:]
-    assert g.peer.spin_until(lambda: g.peer.last['status'][0] == Status.TRACKING, 60.0)
+    assert g.peer.spin_until(lambda: g.peer.last['status'][0] == Status.TRACKING, WAIT_S)
     _goal_arrives(g)

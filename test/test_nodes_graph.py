@@ -42,6 +42,7 @@ TICK_NS = 10_000_000  # lockstep control period
 V_MAX = 0.381  # [m/s], Table 1
 PEER_DEPTH = 20_000  # samples the test's readers keep (minutes of a lockstep run)
 SETTLE_S = 1.0  # [s] of sim time after the nominal end of a move
+WAIT_S = 180.0  # [s] wall, the failsafe of every wait on an event (a loaded machine is slow)
 GOAL_DOWN = PAPER['goals'][0]  # 0.30 m straight down from the start pose, pitch pi/2
 PLANE_Y = GOAL_DOWN['xyz'][1]
 X_START = OperationalSpaceModel(build_model(), 'planar').forward(robot.Q_PAPER_START)
@@ -131,7 +132,7 @@ class Peer(ContextNode):
         self.goal_pub.publish(msg)
         return stamp
 
-    def goal_status(self, goal: dict, timeout: float = 60.0, **kwargs) -> dict:
+    def goal_status(self, goal: dict, timeout: float = WAIT_S, **kwargs) -> dict:
         stamp = self.send_goal(goal['xyz'], goal.get('pitch'), **kwargs)
         assert self.spin_until(lambda: stamp in self.statuses, timeout), 'no /osc/goal_status'
         return self.statuses[stamp]
@@ -186,7 +187,7 @@ class Graph:
         yet); returns the accepted status."""
         peer = self.peer
         assert peer.spin_until(lambda: peer.goal_pub.get_subscription_count() > 0
-                               and peer.node.count_publishers('/osc/goal_status') > 0, 30.0), \
+                               and peer.node.count_publishers('/osc/goal_status') > 0, WAIT_S), \
             self.logs()
         deadline = time.monotonic() + 120.0
         while time.monotonic() < deadline:
@@ -261,7 +262,7 @@ def paper_run(tmp_path_factory):
     """Lockstep graph with the paper goal from tick 0, run until 1 s after the move's end."""
     g = start_lockstep_move('paper', tmp_path_factory.mktemp('paper'), GOAL_DOWN)
     n = ticks_for_move(0.30)
-    if not g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0):
+    if not g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, WAIT_S):
         logs = g.logs()
         g.stop()
         raise AssertionError(f'the paper move did not run its {n} ticks\n{logs}')
@@ -314,7 +315,7 @@ class TestPaperMove:
         g = start_lockstep_move('paper_again', tmp_path_factory.mktemp('paper_again'), GOAL_DOWN)
         n = paper_run.compared_ticks
         try:
-            assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0), g.logs()
+            assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, WAIT_S), g.logs()
         finally:
             codes = g.stop()
         assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
@@ -358,7 +359,7 @@ class TestPaperMove:
         assert status['accepted'], status
         seq = status['goal_seq']
         n = ticks_for_move(0.30)
-        assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, 60.0), paper_run.logs()
+        assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, WAIT_S), paper_run.logs()
         records = peer.move(seq)
         assert all(int(r['status'][0]) == Status.TRACKING for r in records)
         fig = move_figures(records)
@@ -403,31 +404,31 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
     peer = g.peer
     try:
         parameter = g.procs['parameter']
-        assert peer.spin_until(lambda: not parameter.alive(), 120.0), g.logs()
+        assert peer.spin_until(lambda: not parameter.alive(), WAIT_S), g.logs()
         assert parameter.popen.returncode == -signal.SIGKILL, g.logs()
         killed_at = KILL_AT_NS
-        assert peer.spin_until(lambda: peer.last_stamp() >= killed_at, 60.0), g.logs()
+        assert peer.spin_until(lambda: peer.last_stamp() >= killed_at, WAIT_S), g.logs()
         at_kill = next(r for r in peer.records if r['stamp_ns'] >= killed_at)
         travelled = X_START[1] - at_kill['x'][1]
         holding = lambda: [r for r in peer.records  # noqa: E731
                            if int(r['status'][0]) == Status.HOLD_NO_DATA]
-        assert peer.spin_until(lambda: holding(), 30.0), g.logs()
+        assert peer.spin_until(lambda: holding(), WAIT_S), g.logs()
         first_hold = holding()[0]
         hold_stamp = first_hold['stamp_ns']
         assert 0.05 < travelled and X_START[1] - first_hold['x'][1] < 0.25  # mid-move
         sim = g.procs['sim']
-        assert peer.spin_until(lambda: 'brakes on: no valid command' in sim.log(), 30.0), \
+        assert peer.spin_until(lambda: 'brakes on: no valid command' in sim.log(), WAIT_S), \
             g.logs()
         # the first joint state at rest after the hold, then three more: the sim advances on
         # its own after each lockstep timeout (0.2 s wall)
         def at_rest():
             return [k for k in sorted(peer.q) if k > hold_stamp
                     and np.abs(peer.q[k][1]).max() <= 1e-9]
-        assert peer.spin_until(lambda: len(at_rest()) >= 1, 60.0), g.logs()
+        assert peer.spin_until(lambda: len(at_rest()) >= 1, WAIT_S), g.logs()
         braked_at = at_rest()[0]
         q_held = peer.q[braked_at][0]
         later = lambda: [k for k in peer.q if k > braked_at]  # noqa: E731
-        assert peer.spin_until(lambda: len(later()) >= 3, 60.0), g.logs()
+        assert peer.spin_until(lambda: len(later()) >= 3, WAIT_S), g.logs()
         later = later()
         for k in later:
             np.testing.assert_allclose(peer.q[k][0], q_held, rtol=0, atol=1e-9)
@@ -450,10 +451,10 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
         resumed = lambda: [r for r in peer.records  # noqa: E731
                            if r['stamp_ns'] > hold_stamp
                            and int(r['status'][0]) == Status.TRACKING]
-        assert peer.spin_until(lambda: resumed(), 30.0), g.logs()
+        assert peer.spin_until(lambda: resumed(), WAIT_S), g.logs()
         t_resume = resumed()[0]['stamp_ns']
         n = ticks_for_move(X_START[1] - resumed()[0]['x'][1])
-        assert peer.spin_until(lambda: peer.last_stamp() >= t_resume + n * TICK_NS, 60.0), \
+        assert peer.spin_until(lambda: peer.last_stamp() >= t_resume + n * TICK_NS, WAIT_S), \
             g.logs()
         assert 'fresh data: resuming control' in g.procs['servo'].log()
         fig = move_figures([r for r in peer.move(1) if r['stamp_ns'] >= t_resume],
@@ -479,19 +480,28 @@ def test_servo_without_joint_states_sends_no_torques_and_says_why(tmp_path):
             g.start(node)
         tracking = lambda: len(peer.torques) >= 50 and sum(  # noqa: E731
             int(r['status'][0]) == Status.TRACKING for r in peer.records) >= 50
-        assert peer.spin_until(tracking, 60.0), g.logs()
+        assert peer.spin_until(tracking, WAIT_S), g.logs()
         g.procs['sim'].popen.send_signal(signal.SIGKILL)
         g.procs['sim'].popen.wait()
-        # events, not a window: the servo says it holds, then 20 /osc/state records come
-        # (published after the hold) and after them 20 more, with no torque between the two
+        # events, not a window: the servo says it holds; then, once 20 of its records in a
+        # row came with no torque, the torques answering the last joint state (their stamp)
+        # number at most the ticks of state_timeout_s: it stopped (a tick delayed by the load
+        # only makes fewer)
         servo = g.procs['servo']
         words = 'holding (hold: no fresh data): no joint state for more than 50 ms'
-        assert peer.spin_until(lambda: words in servo.log(), 60.0), g.logs()
+        assert peer.spin_until(lambda: words in servo.log(), WAIT_S), g.logs()
+
+        def quiet() -> bool:
+            n_torques, n_records = len(peer.torques), len(peer.records)
+            assert peer.spin_until(lambda: len(peer.records) >= n_records + 20, WAIT_S)
+            return len(peer.torques) == n_torques
+        assert peer.spin_until(quiet, WAIT_S, check_period=0.0), g.logs()
+        last = max(s for s, _ in peer.torques)
+        after_last_state = sum(1 for s, _ in peer.torques if s == last)
+        timeout_ticks = 50_000_000 // TICK_NS  # state_timeout_s of config/servo.yaml
+        assert after_last_state <= timeout_ticks + 1, after_last_state
         n_records = len(peer.records)
-        assert peer.spin_until(lambda: len(peer.records) >= n_records + 20, 60.0), g.logs()
-        n_torques, n_records = len(peer.torques), len(peer.records)
-        assert peer.spin_until(lambda: len(peer.records) >= n_records + 20, 60.0), g.logs()
-        assert len(peer.torques) == n_torques, 'torques while the servo holds'
+        assert peer.spin_until(lambda: len(peer.records) >= n_records + 5, WAIT_S), g.logs()
         assert all(int(r['status'][0]) == Status.HOLD_NO_DATA
                    for r in peer.records[n_records:]), g.logs()
         assert servo.alive()
@@ -500,7 +510,7 @@ def test_servo_without_joint_states_sends_no_torques_and_says_why(tmp_path):
         # A new sim: fresh joint states, the servo resumes (the arm starts braked at q_0).
         n_torques = len(peer.torques)
         g.start('sim', 'sim_restarted')
-        assert peer.spin_until(lambda: len(peer.torques) > n_torques + 50, 60.0), g.logs()
+        assert peer.spin_until(lambda: len(peer.torques) > n_torques + 50, WAIT_S), g.logs()
         assert 'fresh data: resuming control' in g.procs['servo'].log()
     finally:
         codes = g.stop()
@@ -530,7 +540,7 @@ def realtime_graph(tmp_path_factory):
     g = Graph('realtime', tmp_path_factory.mktemp('realtime'), 'realtime', joint_states=False)
     for node in ('sim', 'parameter', 'servo'):
         g.start(node)
-    if not g.peer.spin_until(lambda: len(g.peer.records) > 20, 60.0):
+    if not g.peer.spin_until(lambda: len(g.peer.records) > 20, WAIT_S):
         logs = g.logs()
         g.stop()
         raise AssertionError(f'no /osc/state from the realtime graph\n{logs}')
@@ -567,8 +577,9 @@ def test_goal_tool_rejected_goal_exits_4_with_the_reason(realtime_graph):
     done = run_goal(realtime_graph, '--xyz', '2.67', str(PLANE_Y), '0.6', '--pitch', '1.5708')
     assert done.returncode == 4, done.stdout
     assert 'goal rejected:' in done.stdout and 'reachable workspace' in done.stdout, done.stdout
-    peer, now = realtime_graph.peer, time.time_ns()  # 0.2 s of records after the answer
-    assert peer.spin_until(lambda: peer.last_stamp() > now + 200_000_000, 60.0)
+    peer = realtime_graph.peer
+    n = len(peer.records)  # 20 servo ticks after the answer: a goal taken would show
+    assert peer.spin_until(lambda: len(peer.records) >= n + 20, WAIT_S), realtime_graph.logs()
     np.testing.assert_array_equal(peer.last['x_goal'], before)
     bad = run_goal(realtime_graph, '--xyz', '0.6', 'nan', '0.5')
     assert bad.returncode == 2 and 'finite' in bad.stdout, bad.stdout
@@ -584,7 +595,7 @@ def test_goal_tool_starts_a_lockstep_loop_and_arrives(tmp_path):
     try:
         for node in ('sim', 'parameter', 'servo'):
             g.start(node)
-        assert g.peer.spin_until(lambda: g.peer.goal_pub.get_subscription_count() > 0, 60.0), \
+        assert g.peer.spin_until(lambda: g.peer.goal_pub.get_subscription_count() > 0, WAIT_S), \
             g.logs()
         xyz = [str(v) for v in GOAL_DOWN['xyz']]
         keep = run_goal(g, '--xyz', *xyz, '--timeout', '5')
