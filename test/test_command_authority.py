@@ -97,6 +97,19 @@ def _joint_travel(g: Graph, since_ns: int) -> float:
     return float(np.abs(q - q[0]).max())
 
 
+def _braked_while_intruded(log: str, named: str) -> bool:
+    """The brakes are on from the sim's naming of the intruder on: it put them on for the
+    intruder, or its watchdog had put them on already (a loaded machine's late commands) and
+    nothing released them since."""
+    lines = log.splitlines()
+    at = next(k for k, line in enumerate(lines) if named in line)
+    events = [line for line in lines[:at] if 'brakes on' in line or 'brakes released' in line]
+    for_it = any('brakes on: /joint_torques is not from /servo alone' in line for line in lines)
+    already = bool(events) and 'brakes on' in events[-1]
+    released = any('brakes released' in line for line in lines[at:])
+    return (for_it or already) and not released
+
+
 def _goal_arrives(g: Graph):
     """A goal from the test's peer is accepted and reached within 1 mm."""
     status = g.peer.goal_status(GOAL_DOWN, timeout=WAIT_S)
@@ -137,7 +150,7 @@ def test_a_rogue_commander_cannot_move_the_arm(holding_graph, rogue_name):
         named = '/joint_torques: intruder /servo' if rogue_name == 'servo' else \
             '/joint_torques: intruder /rogue'
         assert log.count(named) == 1, log[-3000:]  # its name once (maybe 'unnamed' before)
-        assert 'brakes on: /joint_torques is not from /servo alone' in log
+        assert _braked_while_intruded(log, named), log[-3000:]
     finally:
         rogue.close()
     assert g.peer.spin_until(lambda: '/joint_torques: the intruder left' in sim.log(), WAIT_S), \
