@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 from test_purity import imported_modules
 
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = (
     ('puma_osc.core',),

@@ -12,6 +12,7 @@ import os
 from pathlib import Path
 import signal
 import subprocess
+import sys
 import time
 
 from conftest import next_domain_id
@@ -27,9 +28,12 @@ from puma_osc.core import goals, robot
 from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.status import Status
+from puma_osc.experiment.process import Process
 from puma_osc.nodes.record import reader_qos
 from puma_osc.ros import qos
 from puma_osc.ros.osc_msgs import decode_state
+
+pytestmark = pytest.mark.dds
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PAPER = yaml.safe_load((CONFIG / 'experiments' / 'paper.yaml').read_text())
@@ -38,6 +42,7 @@ TICK_NS = 10_000_000  # lockstep control period
 V_MAX = 0.381  # [m/s], Table 1
 PEER_DEPTH = 20_000  # samples the test's readers keep (minutes of a lockstep run)
 SETTLE_S = 1.0  # [s] of sim time after the nominal end of a move
+WAIT_S = 180.0  # [s] wall, the failsafe of every wait on an event (a loaded machine is slow)
 GOAL_DOWN = PAPER['goals'][0]  # 0.30 m straight down from the start pose, pitch pi/2
 PLANE_Y = GOAL_DOWN['xyz'][1]
 X_START = OperationalSpaceModel(build_model(), 'planar').forward(robot.Q_PAPER_START)
@@ -104,24 +109,6 @@ class Peer(ContextNode):
 
     # -- helpers ----------------------------------------------------------------------------
 
-    def spin_until(self, predicate, timeout: float, check_period: float = 0.02) -> bool:
-        """Spin until ``predicate()``; it is checked at most every ``check_period`` [s], so
-        that a costly predicate cannot make this reader fall behind a fast lockstep graph."""
-        deadline = time.monotonic() + timeout
-        next_check = 0.0
-        while True:
-            now = time.monotonic()
-            if now >= next_check:
-                if predicate():
-                    return True
-                next_check = now + check_period
-            if now >= deadline:
-                return bool(predicate())
-            self.executor.spin_once(timeout_sec=0.005)
-
-    def spin_for(self, seconds: float):
-        self.spin_until(lambda: False, seconds)
-
     @property
     def last(self):
         return self.records[-1] if self.records else None
@@ -145,7 +132,7 @@ class Peer(ContextNode):
         self.goal_pub.publish(msg)
         return stamp
 
-    def goal_status(self, goal: dict, timeout: float = 10.0, **kwargs) -> dict:
+    def goal_status(self, goal: dict, timeout: float = WAIT_S, **kwargs) -> dict:
         stamp = self.send_goal(goal['xyz'], goal.get('pitch'), **kwargs)
         assert self.spin_until(lambda: stamp in self.statuses, timeout), 'no /osc/goal_status'
         return self.statuses[stamp]
@@ -174,7 +161,9 @@ class Graph:
                                  **(parameter or {})}
         self.peer = Peer(self.env, f'{name}_peer', joint_states=joint_states)
 
-    def start(self, node: str, name: str = None) -> Proc:
+    def start(self, node: str, name: str = None, argv=None) -> Proc:
+        """Start ``node`` (sim, parameter, servo) with the graph's parameters; ``argv``, if
+        given, runs instead of the node's executable (with the same ROS arguments)."""
         name = name or node
         if node == 'sim':
             args = ['sim', '--ros-args'] + ros_args(self.sim_params)
@@ -182,7 +171,10 @@ class Graph:
             params = self.servo_params if node == 'servo' else self.parameter_params
             args = [node, '--ros-args', '--params-file', str(CONFIG / f'{node}.yaml')] \
                 + ros_args(params)
-        proc = Proc(name, args, self.env, self.log_dir)
+        if argv is not None:
+            proc = Process(name, list(argv) + args[1:], self.env, self.log_dir)
+        else:
+            proc = Proc(name, args, self.env, self.log_dir)
         self.procs[name] = proc
         return proc
 
@@ -195,9 +187,9 @@ class Graph:
         yet); returns the accepted status."""
         peer = self.peer
         assert peer.spin_until(lambda: peer.goal_pub.get_subscription_count() > 0
-                               and peer.node.count_publishers('/osc/goal_status') > 0, 30.0), \
+                               and peer.node.count_publishers('/osc/goal_status') > 0, WAIT_S), \
             self.logs()
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 120.0
         while time.monotonic() < deadline:
             stamp = peer.send_goal(goal['xyz'], goal['pitch'])
             peer.spin_until(lambda s=stamp: s in peer.statuses, 5.0)
@@ -214,14 +206,14 @@ class Graph:
         return codes
 
 
-def start_lockstep_move(name, log_dir, goal, sim=None, servo=None) -> Graph:
+def start_lockstep_move(name, log_dir, goal, sim=None, servo=None, parameter_argv=None) -> Graph:
     """A lockstep graph whose servo has ``goal`` from tick 0."""
     g = Graph(name, log_dir, 'lockstep', sim=sim, servo=servo)
     try:
         g.start('sim')
         g.start('servo')
         g.preset_goal(goal)
-        g.start('parameter')
+        g.start('parameter', argv=parameter_argv)
     except BaseException:
         g.stop()
         raise
@@ -270,7 +262,7 @@ def paper_run(tmp_path_factory):
     """Lockstep graph with the paper goal from tick 0, run until 1 s after the move's end."""
     g = start_lockstep_move('paper', tmp_path_factory.mktemp('paper'), GOAL_DOWN)
     n = ticks_for_move(0.30)
-    if not g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0):
+    if not g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, WAIT_S):
         logs = g.logs()
         g.stop()
         raise AssertionError(f'the paper move did not run its {n} ticks\n{logs}')
@@ -323,7 +315,7 @@ class TestPaperMove:
         g = start_lockstep_move('paper_again', tmp_path_factory.mktemp('paper_again'), GOAL_DOWN)
         n = paper_run.compared_ticks
         try:
-            assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, 60.0), g.logs()
+            assert g.peer.spin_until(lambda: g.peer.last_stamp() >= n * TICK_NS, WAIT_S), g.logs()
         finally:
             codes = g.stop()
         assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
@@ -349,9 +341,9 @@ class TestPaperMove:
             assert status['accepted'] is False, (what, status)
             assert reason in status['reason'], (what, status)
             assert status['goal'] is None and status['goal_seq'] == 1, (what, status)
-        peer.spin_for(0.5)  # ~1 s of sim time: a goal taken by mistake would show
-        after = peer.last
-        assert after['stamp_ns'] > before['stamp_ns'] + 50 * TICK_NS
+        # 1 s of sim time after the last answer: a goal taken by mistake would show
+        assert peer.spin_until(lambda: peer.last_stamp() > before['stamp_ns'] + 100 * TICK_NS,
+                               120.0), paper_run.logs()
         later = [r for r in peer.records if r['stamp_ns'] > before['stamp_ns']]
         assert all(np.array_equal(r['x_goal'], before['x_goal']) for r in later)
         assert all(int(r['goal_seq'][0]) == 1 for r in later)
@@ -367,7 +359,7 @@ class TestPaperMove:
         assert status['accepted'], status
         seq = status['goal_seq']
         n = ticks_for_move(0.30)
-        assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, 60.0), paper_run.logs()
+        assert peer.spin_until(lambda: len(peer.moves.get(seq, ())) > n, WAIT_S), paper_run.logs()
         records = peer.move(seq)
         assert all(int(r['status'][0]) == Status.TRACKING for r in records)
         fig = move_figures(records)
@@ -378,34 +370,66 @@ class TestPaperMove:
 # -- lockstep: the parameter node killed mid-move and restarted ----------------------------
 
 
+KILL_AT_NS = 400_000_000
+"""[ns] sim time at which the parameter node kills itself: 0.14 m into the 0.30 m move of the
+committed lockstep run (results/paper-lockstep)."""
+DYING_PARAMETER = f'''
+import os, signal, sys
+from puma_osc.nodes.parameter import ParameterNode
+from puma_osc.ros.node import run
+
+class DyingParameterNode(ParameterNode):
+    """The parameter node, SIGKILLed by itself when a joint state of sim time >= KILL_AT_NS
+    arrives, before it answers it."""
+
+    def _act(self, what, sample):
+        if sample[0] >= {KILL_AT_NS}:
+            os.kill(os.getpid(), signal.SIGKILL)
+        super()._act(what, sample)
+
+sys.exit(run(DyingParameterNode, sys.argv))
+'''
+
+
 def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_path):
-    """Parameter SIGKILLed: hold, no torques, brakes keep q; restarted: resumes and arrives."""
+    """Parameter SIGKILLed mid-move: hold, no torques, brakes keep q; restarted: resumes and
+    arrives. The kill is an event of the loop, not of the test's clock: the node kills itself
+    on the joint state of sim time KILL_AT_NS (lockstep waits for it), so a loaded machine
+    cannot make it land after the move."""
     # The sim advances 0.2 s (wall) after an unanswered tick; the servo gives up waiting for a
     # tick's dynamics before that (0.1 s), so it still decides every tick.
     g = start_lockstep_move('kill', tmp_path, GOAL_DOWN, sim={'lockstep_timeout_s': 0.2},
-                            servo={'lockstep_dynamics_wait_s': 0.1})
+                            servo={'lockstep_dynamics_wait_s': 0.1},
+                            parameter_argv=[sys.executable, '-c', DYING_PARAMETER])
     peer = g.peer
     try:
-        moved = lambda: peer.last is not None and X_START[1] - peer.last['x'][1] > 0.05  # noqa
-        assert peer.spin_until(moved, 60.0), g.logs()
-        g.procs['parameter'].popen.send_signal(signal.SIGKILL)
-        killed_at = peer.last['stamp_ns']
-        travelled = X_START[1] - peer.last['x'][1]
+        parameter = g.procs['parameter']
+        assert peer.spin_until(lambda: not parameter.alive(), WAIT_S), g.logs()
+        assert parameter.popen.returncode == -signal.SIGKILL, g.logs()
+        killed_at = KILL_AT_NS
+        assert peer.spin_until(lambda: peer.last_stamp() >= killed_at, WAIT_S), g.logs()
+        at_kill = next(r for r in peer.records if r['stamp_ns'] >= killed_at)
+        travelled = X_START[1] - at_kill['x'][1]
         holding = lambda: [r for r in peer.records  # noqa: E731
                            if int(r['status'][0]) == Status.HOLD_NO_DATA]
-        assert peer.spin_until(lambda: holding(), 30.0), g.logs()
+        assert peer.spin_until(lambda: holding(), WAIT_S), g.logs()
         first_hold = holding()[0]
         hold_stamp = first_hold['stamp_ns']
         assert 0.05 < travelled and X_START[1] - first_hold['x'][1] < 0.25  # mid-move
         sim = g.procs['sim']
-        assert peer.spin_until(lambda: 'brakes on: no valid command' in sim.log(), 30.0), \
+        assert peer.spin_until(lambda: 'brakes on: no valid command' in sim.log(), WAIT_S), \
             g.logs()
-        peer.spin_for(0.5)
-        braked_at = max(peer.q)
+        # the first joint state at rest after the hold, then three more: the sim advances on
+        # its own after each lockstep timeout (0.2 s wall)
+        def at_rest():
+            return [k for k in sorted(peer.q) if k > hold_stamp
+                    and np.abs(peer.q[k][1]).max() <= 1e-9]
+        assert peer.spin_until(lambda: len(at_rest()) >= 1, WAIT_S), g.logs()
+        braked_at = at_rest()[0]
         q_held = peer.q[braked_at][0]
-        peer.spin_for(1.5)  # several lockstep timeouts: the sim advances on its own
-        later = [k for k in peer.q if k > braked_at]
-        assert len(later) >= 3, g.logs()
+        later = lambda: [k for k in peer.q if k > braked_at]  # noqa: E731
+        assert peer.spin_until(lambda: len(later()) >= 3, WAIT_S), g.logs()
+        later = later()
         for k in later:
             np.testing.assert_allclose(peer.q[k][0], q_held, rtol=0, atol=1e-9)
             np.testing.assert_allclose(peer.q[k][1], 0.0, rtol=0, atol=1e-9)
@@ -427,10 +451,10 @@ def test_parameter_killed_mid_move_holds_and_restarted_resumes_to_the_goal(tmp_p
         resumed = lambda: [r for r in peer.records  # noqa: E731
                            if r['stamp_ns'] > hold_stamp
                            and int(r['status'][0]) == Status.TRACKING]
-        assert peer.spin_until(lambda: resumed(), 30.0), g.logs()
+        assert peer.spin_until(lambda: resumed(), WAIT_S), g.logs()
         t_resume = resumed()[0]['stamp_ns']
         n = ticks_for_move(X_START[1] - resumed()[0]['x'][1])
-        assert peer.spin_until(lambda: peer.last_stamp() >= t_resume + n * TICK_NS, 60.0), \
+        assert peer.spin_until(lambda: peer.last_stamp() >= t_resume + n * TICK_NS, WAIT_S), \
             g.logs()
         assert 'fresh data: resuming control' in g.procs['servo'].log()
         fig = move_figures([r for r in peer.move(1) if r['stamp_ns'] >= t_resume],
@@ -456,23 +480,37 @@ def test_servo_without_joint_states_sends_no_torques_and_says_why(tmp_path):
             g.start(node)
         tracking = lambda: len(peer.torques) >= 50 and sum(  # noqa: E731
             int(r['status'][0]) == Status.TRACKING for r in peer.records) >= 50
-        assert peer.spin_until(tracking, 60.0), g.logs()
+        assert peer.spin_until(tracking, WAIT_S), g.logs()
         g.procs['sim'].popen.send_signal(signal.SIGKILL)
         g.procs['sim'].popen.wait()
-        killed = time.time_ns()
-        peer.spin_for(1.0)
-        timeout_ns = 50_000_000  # state_timeout_s of config/servo.yaml
-        late = [r for s, r in peer.torques if r > killed + timeout_ns + 100_000_000]
-        assert late == [], f'{len(late)} torques more than 150 ms after the sim died'
-        assert g.procs['servo'].alive()
-        log = g.procs['servo'].log()
-        assert 'holding (hold: no fresh data): no joint state for more than 50 ms' in log, log
+        # events, not a window: the servo says it holds; then, once 20 of its records in a
+        # row came with no torque, the torques answering the last joint state (their stamp)
+        # number at most the ticks of state_timeout_s: it stopped (a tick delayed by the load
+        # only makes fewer)
+        servo = g.procs['servo']
+        words = 'holding (hold: no fresh data): no joint state for more than 50 ms'
+        assert peer.spin_until(lambda: words in servo.log(), WAIT_S), g.logs()
+
+        def quiet() -> bool:
+            n_torques, n_records = len(peer.torques), len(peer.records)
+            assert peer.spin_until(lambda: len(peer.records) >= n_records + 20, WAIT_S)
+            return len(peer.torques) == n_torques
+        assert peer.spin_until(quiet, WAIT_S, check_period=0.0), g.logs()
+        last = max(s for s, _ in peer.torques)
+        after_last_state = sum(1 for s, _ in peer.torques if s == last)
+        timeout_ticks = 50_000_000 // TICK_NS  # state_timeout_s of config/servo.yaml
+        assert after_last_state <= timeout_ticks + 1, after_last_state
+        n_records = len(peer.records)
+        assert peer.spin_until(lambda: len(peer.records) >= n_records + 5, WAIT_S), g.logs()
+        assert all(int(r['status'][0]) == Status.HOLD_NO_DATA
+                   for r in peer.records[n_records:]), g.logs()
+        assert servo.alive()
         assert int(peer.last['status'][0]) == Status.HOLD_NO_DATA
         assert not np.any(peer.last['tau'])
         # A new sim: fresh joint states, the servo resumes (the arm starts braked at q_0).
         n_torques = len(peer.torques)
         g.start('sim', 'sim_restarted')
-        assert peer.spin_until(lambda: len(peer.torques) > n_torques + 50, 60.0), g.logs()
+        assert peer.spin_until(lambda: len(peer.torques) > n_torques + 50, WAIT_S), g.logs()
         assert 'fresh data: resuming control' in g.procs['servo'].log()
     finally:
         codes = g.stop()
@@ -502,7 +540,7 @@ def realtime_graph(tmp_path_factory):
     g = Graph('realtime', tmp_path_factory.mktemp('realtime'), 'realtime', joint_states=False)
     for node in ('sim', 'parameter', 'servo'):
         g.start(node)
-    if not g.peer.spin_until(lambda: len(g.peer.records) > 20, 60.0):
+    if not g.peer.spin_until(lambda: len(g.peer.records) > 20, WAIT_S):
         logs = g.logs()
         g.stop()
         raise AssertionError(f'no /osc/state from the realtime graph\n{logs}')
@@ -539,8 +577,10 @@ def test_goal_tool_rejected_goal_exits_4_with_the_reason(realtime_graph):
     done = run_goal(realtime_graph, '--xyz', '2.67', str(PLANE_Y), '0.6', '--pitch', '1.5708')
     assert done.returncode == 4, done.stdout
     assert 'goal rejected:' in done.stdout and 'reachable workspace' in done.stdout, done.stdout
-    realtime_graph.peer.spin_for(0.2)
-    np.testing.assert_array_equal(realtime_graph.peer.last['x_goal'], before)
+    peer = realtime_graph.peer
+    n = len(peer.records)  # 20 servo ticks after the answer: a goal taken would show
+    assert peer.spin_until(lambda: len(peer.records) >= n + 20, WAIT_S), realtime_graph.logs()
+    np.testing.assert_array_equal(peer.last['x_goal'], before)
     bad = run_goal(realtime_graph, '--xyz', '0.6', 'nan', '0.5')
     assert bad.returncode == 2 and 'finite' in bad.stdout, bad.stdout
 
@@ -555,7 +595,7 @@ def test_goal_tool_starts_a_lockstep_loop_and_arrives(tmp_path):
     try:
         for node in ('sim', 'parameter', 'servo'):
             g.start(node)
-        assert g.peer.spin_until(lambda: g.peer.goal_pub.get_subscription_count() > 0, 60.0), \
+        assert g.peer.spin_until(lambda: g.peer.goal_pub.get_subscription_count() > 0, WAIT_S), \
             g.logs()
         xyz = [str(v) for v in GOAL_DOWN['xyz']]
         keep = run_goal(g, '--xyz', *xyz, '--timeout', '5')

@@ -14,7 +14,6 @@ Figures, not assertions: the machine is shared and noisy. Targets: RTF >= 0.99, 
 import argparse
 import os
 from pathlib import Path
-import random
 import tempfile
 import time
 from types import SimpleNamespace
@@ -24,7 +23,8 @@ import pinocchio as pin
 
 from puma_osc.core import robot
 from puma_osc.core.model import build_model
-from puma_osc.experiment.bringup import Process
+from puma_osc.experiment.process import Process
+from puma_osc.ros.domains import domain_id as pick_domain_id
 from puma_osc.ros.paths import executable
 from sim_bridge.core.plant import Plant, PlantOptions
 from sim_bridge.core.report import run_figures
@@ -67,41 +67,27 @@ def bench_plant(steps: int = 3000, repeats: int = 5):
               f'(median {np.median(rates) / 1000:.1f}x the 1 kHz real-time need)')
 
 
-class _Graph:
-    """An rclpy context, node and executor on the benchmark's domain."""
+def _graph(domain_id: int, name: str):
+    """This process's node on the benchmark's domain (an EventsExecutor), collecting the
+    sim's /sim/stats messages as a bag's reader gives them (``stats``)."""
 
-    def __init__(self, domain_id: int, name: str):
-        import rclpy
-        from rclpy.experimental import EventsExecutor
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Float64MultiArray
 
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stats = []  # the sim's /sim/stats messages, as a bag's reader gives them
-        from std_msgs.msg import Float64MultiArray
+    from puma_osc.ros import qos
+    from puma_osc.ros.node import ContextNode
+    graph = ContextNode(domain_id, name, executor_class=EventsExecutor)
+    graph.stats = []
+    graph.node.create_subscription(Float64MultiArray, '/sim/stats',
+                                   lambda m: graph.stats.append(SimpleNamespace(msg=m)),
+                                   qos.SIM_STATS)
+    return graph
 
-        from puma_osc.ros import qos
-        self.node.create_subscription(Float64MultiArray, '/sim/stats',
-                                      lambda m: self.stats.append(SimpleNamespace(msg=m)),
-                                      qos.SIM_STATS)
 
-    def sim_stats(self) -> 'dict | None':
-        """The /sim/stats records received, {field: (N,) array} (analyze's form)."""
-        from puma_osc.analysis.analyze import sim_stats_from_messages
-        return sim_stats_from_messages(self.stats)
-
-    def spin_for(self, seconds: float, until=None):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline and not (until and until()):
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+def _sim_stats(graph) -> 'dict | None':
+    """The /sim/stats records the graph's node received, {field: (N,) array} (analyze's)."""
+    from puma_osc.analysis.analyze import sim_stats_from_messages
+    return sim_stats_from_messages(graph.stats)
 
 
 def _window_rates(stats, per_second: float) -> list:
@@ -143,7 +129,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
     log_path = tmp / 'sim_realtime.log'
     proc = _start_sim(['-p', 'clock_mode:=realtime', '-p', 'stats_rate_hz:=1.0',
                        '-p', 'commander:=/bench_realtime_client'], env, log_path)
-    graph = _Graph(domain_id, 'bench_realtime_client')
+    graph = _graph(domain_id, 'bench_realtime_client')
     model = build_model()
     data = model.createData()
     arrivals, latest = [], [None]
@@ -163,12 +149,12 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
             pub.publish(joint_state_msg(msg.header.stamp, effort=tau))
 
     graph.node.create_timer(0.01, command)
-    graph.spin_for(20.0, until=lambda: len(arrivals) > 0)
+    graph.spin_until(lambda: len(arrivals) > 0, 20.0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = proc.stop(15.0)
+    code = proc.stop(timeout=15.0)
     graph.spin_for(2.0)  # the last /sim/stats, sent at shutdown, waits in the reader
-    stats = graph.sim_stats()
+    stats = _sim_stats(graph)
     graph.close()
     rtf = _window_rates(stats, 1.0)
     steady = rtf[1:] if len(rtf) > 2 else rtf
@@ -198,7 +184,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     for p in params:
         args += ['-p', p]
     proc = _start_sim(args, env, log_path)
-    graph = _Graph(domain_id, 'bench_lockstep_responder')
+    graph = _graph(domain_id, 'bench_lockstep_responder')
     model = build_model()
     data = model.createData()
     arrivals = []
@@ -211,12 +197,12 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
         pub.publish(joint_state_msg(msg.header.stamp, effort=tau))
 
     graph.node.create_subscription(JointState, '/joint_states', on_state, qos.JOINT_STATES)
-    graph.spin_for(20.0, until=lambda: len(arrivals) > 100)
+    graph.spin_until(lambda: len(arrivals) > 100, 20.0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = proc.stop(15.0)
+    code = proc.stop(timeout=15.0)
     graph.spin_for(2.0)  # the last /sim/stats, sent at shutdown, waits in the reader
-    stats = graph.sim_stats()
+    stats = _sim_stats(graph)
     graph.close()
     rates = _window_rates(stats, 1.0 / 0.01)  # control period 10 ms
     steady = rates[1:] if len(rates) > 2 else rates
@@ -238,7 +224,7 @@ def main(argv=None):
     parser.add_argument('--seconds', type=float, default=5.0, help='per node run [s]')
     parser.add_argument('--only', choices=('plant', 'realtime', 'lockstep'), default=None)
     args = parser.parse_args(argv)
-    domain_id = random.SystemRandom().randrange(150, 201)
+    domain_id = pick_domain_id(None, 150, 200)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)

@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 from pinocchio import coal
 
+from puma_osc.core.checks import all_finite as _finite
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.goals import quaternion_to_matrix
 
@@ -126,10 +127,6 @@ class Obstacle:
         if self.kind == 'cylinder':
             return (2 * self.size[0], 2 * self.size[0], 2 * self.size[1])
         return tuple(2 * h for h in self.size)
-
-
-def _finite(values) -> bool:
-    return all(math.isfinite(float(v)) for v in values)
 
 
 def obstacle_from_marker(m: MarkerData, effective_ns: int) -> Obstacle:

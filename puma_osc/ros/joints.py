@@ -8,6 +8,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
+from puma_osc.core.checks import check_finite
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.robot import JOINT_NAMES
 from puma_osc.core.stamps import stamp_to_ns
@@ -29,11 +30,7 @@ def joint_state_msg(stamp, position=None, velocity=None, effort=None,
 def _ordered(msg, field: str, names) -> np.ndarray:
     values = getattr(msg, field)
     if list(msg.name) == list(names) and len(values) == len(names):  # the usual order: fast
-        arr = np.array(values, dtype=float)
-        if not np.isfinite(arr).all():
-            raise InvalidInputError(
-                f'JointState.{field}: expected finite numbers, got {arr.tolist()}')
-        return arr
+        return check_finite(f'JointState.{field}', np.array(values, dtype=float))
     if len(values) != len(msg.name):
         raise InvalidInputError(
             f'JointState.{field}: expected one value per name ({len(msg.name)}), '
@@ -47,20 +44,13 @@ def _ordered(msg, field: str, names) -> np.ndarray:
         raise InvalidInputError(
             f'JointState.name: expected the joints {list(names)} (others are ignored), '
             f'missing {missing}')
-    arr = np.array([values[index[n]] for n in names], dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f'JointState.{field}: expected finite numbers, got {arr.tolist()}')
-    return arr
+    return check_finite(f'JointState.{field}',
+                        np.array([values[index[n]] for n in names], dtype=float))
 
 
 def read_joint_state(msg, names=JOINT_NAMES) -> tuple:
     """(q [rad], qdot [rad/s]) in the order of ``names``; raises InvalidInputError."""
     return _ordered(msg, 'position', names), _ordered(msg, 'velocity', names)
-
-
-def read_effort(msg, names=JOINT_NAMES) -> np.ndarray:
-    """Efforts [N m] in the order of ``names``; raises InvalidInputError."""
-    return _ordered(msg, 'effort', names)
 
 
 def read_sample(codec, raw: bytes) -> tuple:
