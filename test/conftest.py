@@ -40,15 +40,7 @@ def ros_env():
 
 
 TIERS = ('pure', 'closed_loop', 'dds', 'e2e', 'root')
-MODULE_TIERS = {
-    'test_bench_model': 'pure', 'test_control_filters': 'pure', 'test_control_pd': 'pure',
-    'test_control_rule': 'pure', 'test_control_sliding': 'pure', 'test_distance': 'pure',
-    'test_estimator': 'pure', 'test_link_metrics': 'pure', 'test_obstacle_field': 'pure',
-    'test_obstacle_metrics': 'pure', 'test_obstacle_set': 'pure',
-    'test_control_closed_loop': 'closed_loop', 'test_obstacle_closed_loop': 'closed_loop',
-    'test_sim_plant': 'closed_loop', 'test_sim_obstacles': 'closed_loop',
-    'test_sim_node': 'dds', 'test_obstacles_graph': 'dds',
-}
+MODULE_TIERS = {}
 """The tier of a module that does not name one in its ``pytestmark`` yet."""
 
 

@@ -8,6 +8,8 @@ from puma_osc.core import model as pm
 from puma_osc.core import opspace
 from puma_osc.core.opspace import OperationalSpaceModel
 
+pytestmark = pytest.mark.pure
+
 
 def _pinocchio_calls(monkeypatch, fn) -> list:
     """The names of the Pinocchio functions fn() calls, in order."""

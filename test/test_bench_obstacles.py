@@ -1,6 +1,10 @@
 """The obstacle benchmark (puma_osc.bench.obstacles): that it runs and prints every target."""
 
+import pytest
+
 from puma_osc.bench import obstacles as bench
+
+pytestmark = pytest.mark.pure
 
 
 def test_the_benchmark_prints_every_figure_with_its_target(capsys):

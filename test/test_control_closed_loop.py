@@ -25,6 +25,8 @@ from puma_osc.core.model import build_model
 from puma_osc.core.opspace import Dynamics, OperationalSpaceModel
 from puma_osc.core.status import Status
 
+pytestmark = pytest.mark.closed_loop
+
 PLANT_DT = 1e-3  # [s]
 SERVO_EVERY = 10  # plant steps per servo tick (100 Hz)
 DYNAMICS_EVERY = 20  # plant steps per parameter evaluation (50 Hz)

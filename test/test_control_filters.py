@@ -14,6 +14,8 @@ from puma_osc.control.filters import (
 )
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
+pytestmark = pytest.mark.pure
+
 W, DT = 20.0, 0.01  # Table 1 omega_c [rad/s], servo period [s]
 
 

@@ -10,6 +10,8 @@ from puma_osc.control.pd import pd_law, velocity_pd_law
 from puma_osc.control.sliding import SlidingState, desired_velocity, sliding_step
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
+pytestmark = pytest.mark.pure
+
 POS, ORI = np.array([0, 1]), np.array([2])
 
 

@@ -11,6 +11,8 @@ from puma_osc.core.model import build_model
 from puma_osc.core.opspace import Dynamics, OperationalSpaceModel, velocity_products
 from puma_osc.core.status import Status
 
+pytestmark = pytest.mark.pure
+
 MS = 1_000_000
 OSM = OperationalSpaceModel(build_model(), 'planar')
 Q0 = robot.Q_PAPER_START.copy()

@@ -8,6 +8,8 @@ from puma_osc.control.servo_config import DERIVED, SERVO_PARAMETERS, make_servo_
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.params import defaults
 
+pytestmark = pytest.mark.pure
+
 NAMES = ('alpha_0', 'alpha_1', 'eta', 'k_L', 'alpha_L')
 
 

@@ -28,6 +28,8 @@ from puma_osc.control.sliding import (
 )
 from puma_osc.core.errors import ConfigError, InvalidInputError
 
+pytestmark = pytest.mark.pure
+
 DT = 0.01  # servo period [s]
 PLANAR = (3, np.array([0, 1]), np.array([2]))
 SPATIAL = (6, np.array([0, 1, 2]), np.array([3, 4, 5]))

@@ -15,6 +15,8 @@ from puma_osc.core.model import build_model
 from puma_osc.core.obstacle_set import ADD, TYPE_OF_KIND, MarkerData, ObstacleSet, signed_distance
 from puma_osc.core.opspace import OperationalSpaceModel
 
+pytestmark = pytest.mark.pure
+
 RNG = np.random.default_rng(11)
 
 

@@ -21,6 +21,8 @@ from puma_osc.core.estimator import (
 )
 from puma_osc.core.model import ModelOptions, build_model, mass_matrix
 
+pytestmark = pytest.mark.pure
+
 DT_NS = 1_000_000  # 1 kHz, as the sim publishes
 EPS = EstimatorConfig().coulomb_velocity_scale
 # Sum of sines: five frequencies [Hz] per joint, amplitudes falling as 1 / k.

@@ -3,6 +3,7 @@
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from puma_osc.analysis import fidelity
 from puma_osc.analysis.analyze import sim_stats_from_messages
@@ -10,6 +11,8 @@ from puma_osc.core.status import Status
 from puma_osc.ros.records import encode_record, ns_to_stamp_fields
 from puma_osc.studies.two_hosts import link_metrics
 from sim_bridge.core.report import SimFigures
+
+pytestmark = pytest.mark.pure
 
 MS = 1_000_000
 

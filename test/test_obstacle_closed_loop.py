@@ -12,6 +12,8 @@ from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.studies.obstacles.stall import servo_values, simulate, sphere
 
+pytestmark = pytest.mark.closed_loop
+
 RHO_0 = servo_values()['obstacle_rho_0']
 X_LINE, PLANE_Y, Z_MID = 0.6709662599, -0.15005, 0.7290197058
 OFFSET = (X_LINE + 0.02, PLANE_Y, Z_MID)

@@ -16,6 +16,8 @@ from puma_osc.core.model import build_model
 from puma_osc.core.obstacle_set import ADD, CUBE, CYLINDER, SPHERE, MarkerData, ObstacleSet
 from puma_osc.core.opspace import OperationalSpaceModel
 
+pytestmark = pytest.mark.pure
+
 G = av.AvoidanceGains()
 Q0 = robot.Q_PAPER_START.copy()
 PLANE_Y = -0.15005

@@ -6,6 +6,8 @@ import pytest
 from puma_osc.analysis.metrics import ServoSeries
 from puma_osc.studies.obstacles.metrics import OBSTACLE_METRIC_KEYS, obstacle_metrics
 
+pytestmark = pytest.mark.pure
+
 MS = 1_000_000
 
 

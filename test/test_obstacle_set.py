@@ -23,6 +23,8 @@ from puma_osc.core.obstacle_set import (
     markers_from_config,
 )
 
+pytestmark = pytest.mark.pure
+
 MS = 1_000_000
 
 

@@ -18,6 +18,8 @@ from puma_osc.ros import qos
 from puma_osc.ros.markers import marker_array
 from puma_osc.ros.osc_msgs import decode_clearance
 
+pytestmark = pytest.mark.dds
+
 RHO_0 = 0.05  # [m] config/servo.yaml
 X_LINE = GOAL_DOWN['xyz'][0]
 OFFSET_SPHERE = (X_LINE + 0.02, PLANE_Y, 0.7290197058)  # the paper line's middle, +2 cm

@@ -11,6 +11,8 @@ import pytest
 
 from puma_osc.analysis import pages
 
+pytestmark = pytest.mark.pure
+
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = {}
 

@@ -5,6 +5,8 @@ import pytest
 from sim_bridge.core.commands import CommandRejected
 from sim_bridge.core.lockstep import ACCEPT, ADVANCE, REPUBLISH, STALE, LockstepProtocol
 
+pytestmark = pytest.mark.pure
+
 PERIOD_NS = 10_000_000
 
 

@@ -27,6 +27,8 @@ from puma_osc.ros.joints import joint_state_msg, read_joint_state
 from sim_bridge.core.config import SIM_PARAMETERS
 from sim_bridge.core.config import make_sim_config as make_config
 
+pytestmark = pytest.mark.dds
+
 Q0 = robot.Q_PAPER_START
 NS = 1_000_000_000
 PERIOD_NS = 10_000_000  # lockstep control period (default 10 ms)

@@ -12,6 +12,8 @@ from puma_osc.core.obstacle_set import ADD, CUBE, CYLINDER, SPHERE, MarkerData, 
 from sim_bridge.core.obstacles import CLEARANCE_RANGE, ObstacleBodies
 from sim_bridge.core.plant import Plant, PlantOptions
 
+pytestmark = pytest.mark.closed_loop
+
 PLANE_Y = -0.15005
 TOOL = np.array([0.6709662599, PLANE_Y, 0.8790197058])  # task point at Q_PAPER_START
 

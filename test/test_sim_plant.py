@@ -18,6 +18,8 @@ from sim_bridge.core.commands import (
 )
 from sim_bridge.core.plant import Plant, PlantOptions
 
+pytestmark = pytest.mark.closed_loop
+
 Q0 = robot.Q_PAPER_START
 DT = 1e-3
 

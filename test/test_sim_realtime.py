@@ -7,6 +7,8 @@ import pytest
 from sim_bridge.core.commands import CommandRejected
 from sim_bridge.core.realtime import Inbox, Pacer
 
+pytestmark = pytest.mark.pure
+
 DT = 0.001
 
 

@@ -1,8 +1,11 @@
 """The sim's brakes and watchdog (sim_bridge.core.watchdog) with scripted command times."""
 
 import numpy as np
+import pytest
 
 from sim_bridge.core.watchdog import Brakes, Watchdog
+
+pytestmark = pytest.mark.pure
 
 
 def test_brakes_are_on_until_the_first_valid_command():

@@ -167,7 +167,7 @@ def bench_in_process(repeat: int = 5):
         # serialized joint state to both publishes, and the part up to the /joint_torques
         # publish (what the joint state -> torque latency sees), of the ticks that command
         servo = ServoNode()
-        freeze_garbage_collector()  # as nodes.common.run does before the node spins
+        freeze_garbage_collector()  # as puma_osc.ros.node.run does before the node spins
         publish = servo.torque_pub.publish
         published_at = []
 

@@ -57,7 +57,7 @@ from puma_osc.core.obstacle_set import (
 )
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.core.params import defaults
-from puma_osc.paths import config_path
+from puma_osc.ros.paths import config_path
 
 FAR_TARGET_US = 50.0  # the obstacle term, every obstacle far
 NEAR_TARGET_US = 100.0  # the obstacle term, eight within rho_0

@@ -91,7 +91,8 @@ import numpy as np
 import pinocchio as pin
 
 from puma_osc.core import robot
-from puma_osc.core.errors import ConfigError, InvalidInputError, check_vector
+from puma_osc.core.checks import check_vector
+from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.model import ModelOptions, build_model
 
 NJ = 6

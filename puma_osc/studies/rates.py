@@ -197,8 +197,8 @@ def main(argv=None) -> int:
     fig = figure(lock, out / 'rates.png')
     lines = ['# Servo rates from 50 Hz to 1 kHz', '',
              'Written by `make demo-rates` (`python -m puma_osc.studies.rates`): the paper '
-             'experiment, one bringup per rate. Definitions: puma_osc/tools/rate_study.py and '
-             'puma_osc/core/analysis.py.', '', '## Lockstep', ''] + lockstep_table(lock)
+             'experiment, one bringup per rate. Definitions: puma_osc/studies/rates.py and '
+             'puma_osc/analysis/metrics.py.', '', '## Lockstep', ''] + lockstep_table(lock)
     if real:
         lines += ['', '## Real time', '',
                   f'Targets at 1 kHz: achieved rate >= {TARGET_RATE_FRACTION:.1%}, latency p50 '

@@ -162,8 +162,8 @@ def main(argv=None) -> int:
     lines = ['# The velocity-saturation switch', '',
              'Written by `make demo-switch` (`python -m puma_osc.studies.switch`): the paper '
              'experiment with sliding, one run per variant (servo overrides in switch.json). '
-             f'Target: s/phi after reaching <= {MARGIN_TARGET:g}. Columns: puma_osc/tools/'
-             'switch_study.py.', ''] + table(rows) + ['', f'![switch]({fig.name})', '']
+             f'Target: s/phi after reaching <= {MARGIN_TARGET:g}. Columns: puma_osc/studies/'
+             'switch.py.', ''] + table(rows) + ['', f'![switch]({fig.name})', '']
     (out / 'switch.md').write_text('\n'.join(lines))
     (out / 'switch.json').write_text(json.dumps(analysis.json_ready({'runs': rows}), indent=1)
                                      + '\n')
