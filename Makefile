@@ -8,9 +8,11 @@ DEPS := $(VENV)/.deps-installed
 # DDS stays on this machine: loopback discovery and a domain id of our own.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
+# the targets below that write results/ rewrite committed files, and say so first
+REWRITES = @echo "$@: rewrites the committed results in $(1) (git diff --stat $(1) shows what changed)"
 
-.PHONY: all install test test-quick demo demo-lockstep demo-spatial demo-switch demo-rates demo-two-hosts \
-	demo-obstacle robustness bench lint clean
+.PHONY: all install test test-quick demo demo-lockstep demo-spatial demo-switch demo-rates \
+	demo-two-hosts demo-obstacle robustness bench lint clean
 
 all: test
 
@@ -31,32 +33,40 @@ test-quick: install
 	$(PY) -m pytest -q -m pure test
 
 demo: install
+	$(call REWRITES,results/paper/)
 	$(VENV)/bin/bringup --experiment paper --mode realtime --out results/paper
 
 demo-lockstep: install
+	$(call REWRITES,results/paper-lockstep/)
 	$(VENV)/bin/bringup --experiment paper --mode lockstep --out results/paper-lockstep
 
 # the 6-DOF experiment (config/experiments/spatial.yaml), sliding and velocity PD, lockstep
 demo-spatial: install
+	$(call REWRITES,results/spatial/)
 	$(VENV)/bin/bringup --experiment spatial --mode lockstep --out results/spatial
 
 demo-rates: install
+	$(call REWRITES,results/rates/)
 	$(PY) -m puma_osc.studies.rates --out results/rates
 
 demo-switch: install
+	$(call REWRITES,results/switch/)
 	$(PY) -m puma_osc.studies.switch --realtime --out results/switch
 
 # ESPRIT and DAPROC on emulated hosts (network namespaces, root): the paper experiment in three
 # layouts and both modes, cut links, a capture of the machine's interfaces (results/two-hosts/)
 demo-two-hosts: install
+	$(call REWRITES,results/two-hosts/)
 	$(PY) -m puma_osc.studies.two_hosts.run --out results/two-hosts
 
-# obstacle avoidance (issue 11): four experiments x (sliding, velocity PD lockstep; sliding real
+# obstacle avoidance: four experiments x (sliding, velocity PD lockstep; sliding real
 # time), metrics from the sim's ground-truth clearance, figures, the stall study
 demo-obstacle: install
+	$(call REWRITES,results/obstacle/)
 	$(PY) -m puma_osc.studies.obstacles.demo --out results/obstacle
 
 robustness: install
+	$(call REWRITES,results/robustness/)
 	$(PY) -m puma_osc.studies.robustness.run --out results/robustness
 
 bench: install
@@ -66,6 +76,8 @@ bench: install
 	$(PY) -m puma_osc.bench.graph
 	$(PY) -m puma_osc.bench.loop
 	$(PY) -m puma_osc.bench.obstacles
+	$(PY) -m puma_osc.bench.estimator
+	$(PY) -m puma_osc.bench.restart
 
 lint: $(DEPS)
 	$(VENV)/bin/ruff check puma_osc sim_bridge test

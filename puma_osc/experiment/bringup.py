@@ -1,8 +1,14 @@
 """``bringup``: run an experiment end to end (what ``ros2 launch`` would do), and record all of it.
 
-    bringup --experiment paper [--mode realtime|lockstep] [--out results/paper]
+    bringup --experiment paper [--mode realtime|lockstep] [--out DIR] [--check]
             [--controllers sliding pd] [--scenario FILE] [--domain-id N] [--open-discovery]
             [--prefix NODE=COMMAND ...] [--accept-recorded-gaps]
+
+The output goes to a new folder ``runs/<experiment>-<mode>-<date>-<time>/`` that git ignores,
+unless --out names one (the make targets name the committed ``results/...`` folders, and say
+that they rewrite them). After the analysis it prints PASS or MISS per fidelity target of the
+paper experiment and a warning when the machine disturbed a real-time run
+(``puma_osc.analysis.fidelity``); the exit code is 0 either way unless --check is given.
 
 For each controller of the experiment it starts ``record``, ``parameter``, ``servo`` and
 ``sim`` as separate processes (the executables of this package's layout, ``puma_osc.ros.paths``)
@@ -719,6 +725,17 @@ def parse_prefixes(items) -> dict:
     return out
 
 
+def default_out(experiment: str, mode: str, now=None) -> Path:
+    """``runs/<experiment>-<mode>-<YYYYmmdd-HHMMSS>/`` (git ignores runs/), a new folder."""
+    stamp = time.strftime('%Y%m%d-%H%M%S', time.localtime(now))
+    out = Path('runs') / f'{experiment}-{mode}-{stamp}'
+    k = 1
+    while out.exists():
+        k += 1
+        out = Path('runs') / f'{experiment}-{mode}-{stamp}-{k}'
+    return out
+
+
 def main(args=None, on_progress=None) -> int:
     """The command line (module docstring); ``on_progress`` as in ``run_one``."""
     ap = argparse.ArgumentParser(
@@ -728,7 +745,10 @@ def main(args=None, on_progress=None) -> int:
     ap.add_argument('--scenario', help='name in config/scenarios or a file (optional)')
     ap.add_argument('--mode', choices=('realtime', 'lockstep'), default='realtime')
     ap.add_argument('--controllers', nargs='+', help="override the experiment's controllers")
-    ap.add_argument('--out', default='results/paper', help='output directory')
+    ap.add_argument('--out', help='output directory (default: a new runs/<experiment>-<mode>-'
+                                  '<date>-<time>/, which git ignores)')
+    ap.add_argument('--check', action='store_true',
+                    help='exit 3 when a sliding run misses a fidelity target')
     ap.add_argument('--domain-id', type=int,
                     help="ROS_DOMAIN_ID (default: the environment's, else random in 1..100)")
     ap.add_argument('--open-discovery', action='store_true',
@@ -752,7 +772,7 @@ def main(args=None, on_progress=None) -> int:
     except (BringupError, OSError, yaml.YAMLError) as e:
         print(f'bringup: error: {e}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    out = Path(ns.out)
+    out = Path(ns.out) if ns.out else default_out(exp_path.stem, ns.mode)
     out.mkdir(parents=True, exist_ok=True)
     env = ros_env(ns.domain_id, ns.open_discovery)
     print(f'bringup: {exp_path.stem}{" / " + ns.scenario if ns.scenario else ""}, {ns.mode}, '
@@ -784,8 +804,12 @@ def main(args=None, on_progress=None) -> int:
     print('bringup: analysing the bags')
     from puma_osc.analysis import analyze
     code = analyze.main([*(r['bag'] for r in summary['runs']), '--out', str(out),
-                         '--csv', str(out / 'signals.csv'), *analysis_window_args(exp)])
+                         '--csv', str(out / 'signals.csv'), *analysis_window_args(exp),
+                         *(['--check'] if ns.check else [])])
     summary['analysis_exit_code'] = code
+    if code == analyze.EXIT_MISSED:
+        write_summary()
+        return code  # --check: a fidelity target was missed (analyze said which)
     if code:
         summary['status'], summary['error'] = 'failed', f'analyze exited {code}'
     write_summary()
