@@ -316,3 +316,19 @@ def test_wrong_number_of_labels_is_rejected(tmp_path):
     bag = write_run_bag(tmp_path / 'run')
     r = run(bag, '--out', tmp_path, '--label', 'a', 'b', '--no-figures')
     assert r.returncode != 0 and 'one per bag' in r.stderr
+
+
+def test_each_fidelity_target_gets_a_verdict_and_check_exits_3_on_a_miss(sliding_run,
+                                                                         tmp_path):
+    """After the table: a PASS, MISS or MISSING line per target of the sliding run; the exit
+    code is 0 without --check, and with it 3 exactly when a line is not PASS."""
+    r, _, _ = sliding_run
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    start = lines.index('fidelity targets of the paper experiment, sliding:')
+    verdicts = [s.split()[0] for s in lines[start + 1:start + 8]]
+    assert len(verdicts) == 7 and set(verdicts) <= {'PASS', 'MISS', 'MISSING'}, lines[start:]
+    bag = write_run_bag(tmp_path / 'again', run_json={'controller': 'sliding',
+                                                      'mode': 'realtime', 'vmax_mps': V_MAX})
+    checked = run(bag, '--out', tmp_path / 'out', '--no-figures', '--check')
+    assert checked.returncode == (0 if set(verdicts) == {'PASS'} else 3), checked.stdout
