@@ -28,17 +28,13 @@ def _pinocchio_calls(monkeypatch, fn) -> list:
 
 @pytest.mark.parametrize('coords', ['planar', 'spatial'])
 def test_the_floor_is_the_pinocchio_calls_of_an_evaluation(monkeypatch, coords):
-    """The benchmark's floor makes exactly the Pinocchio calls evaluate() makes, in order; the
-    old floor adds one computeJointJacobiansTimeVariation per moving joint."""
+    """The benchmark's floor makes exactly the Pinocchio calls evaluate() makes, in order."""
     osm = OperationalSpaceModel(pm.build_model(), coords)
     q = bench.bench_configuration(coords)
     evaluation = _pinocchio_calls(monkeypatch, lambda: osm.evaluate(q))
     floor = _pinocchio_calls(monkeypatch, bench.floor_calls(osm, q))
-    old = _pinocchio_calls(monkeypatch, bench.floor_calls(osm, q, old=True))
     assert evaluation == floor
     assert evaluation.count('computeCoriolisMatrix') == osm.m
-    assert [c for c in old if c != 'computeJointJacobiansTimeVariation'] == floor
-    assert old.count('computeJointJacobiansTimeVariation') == osm.m
 
 
 def test_the_benchmark_prints_every_figure_with_its_target(capsys):

@@ -2,14 +2,11 @@
 
     python -m puma_osc.bench.model [--n 5000]
 
-For planar and spatial coordinates it times ``OperationalSpaceModel.evaluate`` beside two
-"Pinocchio floors", the bare Pinocchio calls from Python and nothing else:
-
-  * floor (the evaluation's): the calls the evaluation makes: the frame Jacobian, CRBA,
-    gravity, and per moving joint one Coriolis matrix and one frame Jacobian time variation
-    read from it (computeCoriolisMatrix leaves the joint Jacobians' time variation in data);
-  * old floor (issue 13's): the same with computeJointJacobiansTimeVariation before each
-    frame Jacobian time variation, as the evaluation did before.
+For planar and spatial coordinates it times ``OperationalSpaceModel.evaluate`` beside its
+"Pinocchio floor", the bare Pinocchio calls from Python and nothing else: the calls the
+evaluation makes: the frame Jacobian, CRBA, gravity, and per moving joint one Coriolis matrix
+and one frame Jacobian time variation read from it (computeCoriolisMatrix leaves the joint
+Jacobians' time variation in data).
 
 What the rest is: ``python_part`` times the evaluation with Pinocchio's functions answered
 from a cache (each call returns a copy of the result it gave at q, as Pinocchio returns a fresh
@@ -19,13 +16,13 @@ and the part in units of one 3x3 matrix product (``a @ b``, timed in the same ru
 cost per operation on such small arrays is its call overhead, so that count is how many array
 operations the algebra makes, each at its floor.
 
-The ratio target (issue 13: <= 3) is judged against the evaluation's floor, from interleaved
-measurements: each pass times one evaluation, then one floor, then one old floor, so that a
-load on the machine weighs on all three alike, and the judged ratio is the median of the
+The ratio target (<= 3) is judged against the evaluation's floor, from interleaved
+measurements: each pass times one evaluation, then one floor, so that a load on the machine
+weighs on both alike, and the judged ratio is the median of the
 passes' ratios (eval / floor of the same pass). The ratio of the interleaved medians and of
 the medians of each function run alone (back to back, caches warm for it) are printed too,
-with every median and p99. The absolute targets are issue 2's: planar median <= 60 us, spatial
-median <= 150 us.
+with every median and p99. The absolute targets: planar median <= 60 us, spatial median
+<= 150 us.
 """
 
 import argparse
@@ -73,9 +70,8 @@ def _interleaved(fns, n: int) -> np.ndarray:
     return out * 1e6
 
 
-def floor_calls(osm: OperationalSpaceModel, q: np.ndarray, old: bool = False):
-    """The bare Pinocchio calls of one evaluation at q (``old``: with the Jacobian time
-    variation recomputed per moving joint, as before)."""
+def floor_calls(osm: OperationalSpaceModel, q: np.ndarray):
+    """The bare Pinocchio calls of one evaluation at q."""
     model, data, fid = osm.model, osm.data, osm.frame_id
     units = [np.eye(6)[k] for k in osm.active]
     lwa = pin.LOCAL_WORLD_ALIGNED
@@ -87,16 +83,7 @@ def floor_calls(osm: OperationalSpaceModel, q: np.ndarray, old: bool = False):
         for e in units:
             pin.computeCoriolisMatrix(model, data, q, e)
             pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
-
-    def old_floor():
-        pin.computeFrameJacobian(model, data, q, fid, lwa)
-        pin.crba(model, data, q)
-        pin.computeGeneralizedGravity(model, data, q)
-        for e in units:
-            pin.computeCoriolisMatrix(model, data, q, e)
-            pin.computeJointJacobiansTimeVariation(model, data, q, e)
-            pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
-    return old_floor if old else floor
+    return floor
 
 
 def python_part(osm: OperationalSpaceModel, q: np.ndarray):
@@ -166,14 +153,13 @@ def main(args=None):
     ns = ap.parse_args(args)
     model = pm.build_model()
     print(f'parameter evaluation [us], {ns.n} passes; floor: the Pinocchio calls the evaluation '
-          'makes; old floor: with computeJointJacobiansTimeVariation per moving joint (issue 13)')
+          'makes')
     print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs')
-    print(f'{"coords":8} {"timing":12} {"":6} {"eval":>7} {"floor":>7} {"old floor":>9}')
+    print(f'{"coords":8} {"timing":12} {"":6} {"eval":>7} {"floor":>7}')
     for coords in ('planar', 'spatial'):
         osm = OperationalSpaceModel(model, coords)
         q = bench_configuration(coords)
-        fns = (lambda osm=osm, q=q: osm.evaluate(q), floor_calls(osm, q),
-               floor_calls(osm, q, old=True))
+        fns = (lambda osm=osm, q=q: osm.evaluate(q), floor_calls(osm, q))
         together = _interleaved(fns, ns.n)
         alone = np.column_stack([_times(fn, ns.n) for fn in fns])
         for i, (kind, t) in enumerate((('interleaved', together), ('alone', alone))):
@@ -181,7 +167,7 @@ def main(args=None):
                             ('p99', np.percentile(t, 99, axis=0))):
                 label = kind if stat == 'median' else ''
                 print(f'{coords if i == 0 and stat == "median" else "":8} {label:12} {stat:6} '
-                      f'{v[0]:7.1f} {v[1]:7.1f} {v[2]:9.1f}')
+                      f'{v[0]:7.1f} {v[1]:7.1f}')
         per_pass = np.median(together[:, 0] / together[:, 1])
         med = np.median(together, axis=0)
         alone_med = np.median(alone, axis=0)
@@ -189,8 +175,7 @@ def main(args=None):
         print(f'{"":8} eval/floor {per_pass:.2f} (median of the interleaved passes\' ratios) '
               f'<= {RATIO_TARGET:g}: {_verdict(per_pass <= RATIO_TARGET)}; '
               f'{med[0] / med[1]:.2f} of the interleaved medians, '
-              f'{alone_med[0] / alone_med[1]:.2f} alone; eval/old floor '
-              f'{np.median(together[:, 0] / together[:, 2]):.2f}')
+              f'{alone_med[0] / alone_med[1]:.2f} alone')
         print(f'{"":8} eval median {med[0]:.1f} us <= {target:.0f} us: '
               f'{_verdict(med[0] <= target)}')
         cached, calls_alone = python_part(osm, q)

@@ -403,11 +403,6 @@ class AvoidanceOutput:
 _NAN_SLOTS = np.full(MAX_OBSTACLES, np.nan)
 
 
-def empty_report() -> dict:
-    """The obstacle fields of /osc/state when there is no obstacle (constant arrays)."""
-    return {'ids': _NAN_SLOTS, 'point': _NAN_SLOTS, 'rho': _NAN_SLOTS, 'force': _NAN_SLOTS}
-
-
 # -- the desired velocity of the law, for the approach limit -------------------------------
 
 
