@@ -50,6 +50,7 @@ import yaml
 
 from puma_osc.analysis import fidelity
 from puma_osc.core.status import Status
+from puma_osc.ros.domains import domain_id
 from puma_osc.studies.two_hosts import link_metrics, netplan
 from puma_osc.studies.two_hosts.netplan import NetPlan, placement
 
@@ -351,8 +352,8 @@ def outer(ns, say=print) -> int:
     netns.terminate_on_signals()
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    domain = ns.domain_id if ns.domain_id is not None else int(os.environ.get(
-        'ROS_DOMAIN_ID') or 1 + os.getpid() % 100)
+    domain = domain_id(ns.domain_id if ns.domain_id is not None
+                       else os.environ.get('ROS_DOMAIN_ID') or None)
     prefix = f'{netplan.NAME_PREFIX}{os.getpid()}'
     machine = _start_capture(out / 'capture-machine.json')
     say(f"two_hosts: capturing the machine's interfaces; layouts {ns.layouts}, modes "
