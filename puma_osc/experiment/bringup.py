@@ -403,23 +403,9 @@ class _Client:
         return count
 
 
-def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, env: dict,
-            say=print, prefixes=None, on_progress=None, accept_recorded_gaps=False) -> dict:
-    """One run of one controller; returns its run record (module docstring), also written to
-    OUT/bags/<controller>.run.json. Never raises BringupError: a failure is in the record.
-
-    ``prefixes``: {node: [argv prefix]} (``--prefix``); ``on_progress(fraction, state)`` is
-    called while a goal is under way (fraction of its distance done, the servo's last
-    /osc/state record); ``accept_recorded_gaps`` as ``--accept-recorded-gaps``."""
-    prefixes = prefixes or {}
-    run_dir = out / 'bags' / controller
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
-    params_dir = out / 'params' / controller
-    logs = out / 'logs' / controller
-    params_dir.mkdir(parents=True, exist_ok=True)
-    logs.mkdir(parents=True, exist_ok=True)
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
+def parameter_layers(exp: dict, scenario: dict, controller: str, mode: str) -> dict:
+    """{node: [parameter overrides, later ones win]} of one run: the experiment's, the
+    scenario's (its servo_by_controller for this controller), the mode's."""
     common = {'clock_mode': mode}
     # lockstep: the servo answers no tick before the first goal, so the motion starts at
     # t = 0 whatever wall time the goal arrives at: the same metrics and CSV on every run.
@@ -439,12 +425,76 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         # the parameter level keeps its own
         servo_rate = float(node_params('servo', layers['servo']).get('rate_hz', 100.0))
         layers['sim'].append({'control_period_s': 1.0 / servo_rate})
+    return layers
+
+
+def _open_the_gate(procs: dict, client, mode: str):
+    """Wait until the recorder matched every publisher of the run, the graph shows every
+    /joint_states reader and every writer matched its readers; then the probe subscribes, the
+    last subscription the sim's start gate waits for, and the first joint state comes."""
+    _wait_for_line(procs['record'], 'record: recording', START_TIMEOUT_S)
+    sim_topics = ['/joint_states', '/robot_description', '/sim/stats', '/sim/clearance'] + (
+        ['/clock'] if mode == 'lockstep' else [])
+    _wait_recorder_matched(procs, [t for t, who in PUBLISHERS.items()
+                                   if who in ('parameter', 'servo', 'bringup')]
+                           + sim_topics, client.spin)
+    readers = {'parameter' if mode == 'lockstep' else REALTIME_READER_NODE, 'servo',
+               'record'}
+    _wait(lambda: readers <= set(client.subscriber_nodes('/joint_states')),
+          START_TIMEOUT_S, "bringup's graph did not show the /joint_states subscriptions "
+          f'of {", ".join(sorted(readers))}', procs, client.spin)
+    _wait_writers_matched(procs, mode, client.spin)
+    client.open_probe()
+    _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
+          f"the sim's start gate did not open (start_subscribers {GATE_SUBSCRIBERS})", procs,
+          client.spin)
+    client.close_probe()
+
+
+def _stop_all(procs: dict, client) -> tuple:
+    """Stop every publisher of the run first: the sim (the loop stops), then the servo and the
+    parameter level together; bringup's client; the recorder last. Returns ({node: exit
+    code}, the goals the client published)."""
+    codes, goal_count = {}, None
+    if 'sim' in procs:
+        codes['sim'] = procs['sim'].stop()
+    for name in ('servo', 'parameter'):
+        if name in procs:
+            procs[name].interrupt()
+    for name in ('servo', 'parameter'):
+        if name in procs:
+            codes[name] = procs[name].stop()
+    if client is not None:
+        goal_count = client.close()
+    if 'record' in procs:
+        codes['record'] = procs['record'].stop()
+    return codes, goal_count
+
+
+def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, env: dict,
+            say=print, prefixes=None, on_progress=None, accept_recorded_gaps=False) -> dict:
+    """One run of one controller; returns its run record (module docstring), also written to
+    OUT/bags/<controller>.run.json. Never raises BringupError: a failure is in the record.
+
+    ``prefixes``: {node: [argv prefix]} (``--prefix``); ``on_progress(fraction, state)`` is
+    called while a goal is under way (fraction of its distance done, the servo's last
+    /osc/state record); ``accept_recorded_gaps`` as ``--accept-recorded-gaps``."""
+    prefixes = prefixes or {}
+    run_dir = out / 'bags' / controller
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    params_dir = out / 'params' / controller
+    logs = out / 'logs' / controller
+    params_dir.mkdir(parents=True, exist_ok=True)
+    logs.mkdir(parents=True, exist_ok=True)
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    layers = parameter_layers(exp, scenario, controller, mode)
     record = {'controller': controller, 'mode': mode, 'status': 'failed', 'error': None,
               'arrived': False, 'final_error_m_at_stop': None, 'recorded_until_ns': None,
               'vmax_mps': float(node_params('servo', layers['servo']).get('v_max', 0.381)),
               'bag': str(run_dir), 'domain_id': int(env['ROS_DOMAIN_ID']), 'executables': {},
               'messages': {}, 'messages_complete': False}
-    procs, errors, client, goal_count = {}, [], None, None
+    procs, errors, client, codes, goal_count = {}, [], None, {}, None
 
     def start_node(node: str, extra=None):
         params = node_params(node, layers[node] + [extra or {}])
@@ -471,43 +521,13 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         start_node('servo')
         start_node('sim', {'start_subscribers': GATE_SUBSCRIBERS})
         client = _Client(env)
-        _wait_for_line(procs['record'], 'record: recording', START_TIMEOUT_S)
-        sim_topics = ['/joint_states', '/robot_description', '/sim/stats', '/sim/clearance'] + (
-            ['/clock'] if mode == 'lockstep' else [])
-        _wait_recorder_matched(procs, [t for t, who in PUBLISHERS.items()
-                                       if who in ('parameter', 'servo', 'bringup')]
-                               + sim_topics, client.spin)
-        readers = {'parameter' if mode == 'lockstep' else REALTIME_READER_NODE, 'servo',
-                   'record'}
-        _wait(lambda: readers <= set(client.subscriber_nodes('/joint_states')),
-              START_TIMEOUT_S, "bringup's graph did not show the /joint_states subscriptions "
-              f'of {", ".join(sorted(readers))}', procs, client.spin)
-        _wait_writers_matched(procs, mode, client.spin)
-        client.open_probe()
-        _wait(lambda: client.probe_messages > 0, START_TIMEOUT_S,
-              f"the sim's start gate did not open (start_subscribers {GATE_SUBSCRIBERS})", procs,
-              client.spin)
-        client.close_probe()
+        _open_the_gate(procs, client, mode)
         say(f'  {controller}: sim, parameter, servo, record started ({mode})')
         record.update(_drive(exp, procs, client, controller, say, mode, on_progress))
     except (BringupError, ExecutableNotFound, OSError) as err:
         errors.append(str(err))
     finally:
-        codes = {}
-        # every publisher of the run first: the sim (the loop stops), then the servo and the
-        # parameter level together; the recorder last
-        if 'sim' in procs:
-            codes['sim'] = procs['sim'].stop()
-        for name in ('servo', 'parameter'):
-            if name in procs:
-                procs[name].interrupt()
-        for name in ('servo', 'parameter'):
-            if name in procs:
-                codes[name] = procs[name].stop()
-        if client is not None:
-            goal_count = client.close()
-        if 'record' in procs:
-            codes['record'] = procs['record'].stop()
+        codes, goal_count = _stop_all(procs, client)
     bad = {n: c for n, c in codes.items() if c != 0}
     if bad:
         errors.append('not every process exited 0:\n' + '\n'.join(
@@ -600,13 +620,72 @@ def _send_obstacles(exp: dict, procs: dict, client: _Client, mode: str, say):
     return mover
 
 
+def _follow_goal(client: _Client, procs: dict, seq: int, limit: float, tolerance: float, bar,
+                 move_obstacles, on_progress) -> tuple:
+    """Follow goal ``seq`` on the servo's records until it arrives (the first tick within
+    ``tolerance`` [m] and ORIENTATION_TOLERANCE) or its time limit ``limit`` [s] passes on the
+    servo's stamps (sim time in lockstep, where a run goes several times faster than real
+    time; the wall clock only bounds a stalled graph). Returns (arrived, the stamp it ended
+    at: its arrival tick or its time limit; None if no record of it came)."""
+    from puma_osc.nodes.goal import ORIENTATION_TOLERANCE
+    node, executor = client.node, client.executor
+    limit_ns, goal_t0, first = int(round(limit * 1e9)), None, None
+    wall_end = time.monotonic() + limit * WALL_PER_SIM + 10.0
+    while time.monotonic() < wall_end:
+        _check_alive(procs)
+        executor.spin_once(timeout_sec=0.02)
+        move_obstacles()
+        # every record since the last look: arrival is the first tick within tolerance,
+        # whatever the rate of this loop (lockstep runs several ticks per look)
+        last = ended = None
+        for s in node.new_states():
+            if int(s['goal_seq'][0]) != seq:
+                continue
+            goal_t0 = int(s['stamp_ns']) if goal_t0 is None else goal_t0
+            if int(s['stamp_ns']) - goal_t0 > limit_ns:
+                ended = False, goal_t0 + limit_ns
+                break
+            err, rot, speed = node.errors(s)
+            first = err if first is None else first
+            last = s, err, speed
+            if err <= tolerance and rot <= ORIENTATION_TOLERANCE:
+                ended = True, int(s['stamp_ns'])
+                break
+        if last is not None:
+            s, err, speed = last
+            bar.update(1.0 - err / max(first, 1e-9), f'{err * 1e3:8.2f} mm to go, '
+                       f'{speed:.3f} m/s')
+            if on_progress is not None:
+                on_progress(1.0 - err / max(first, 1e-9), s)
+        if ended is not None:
+            return ended
+    return False, None
+
+
+def _settle(client: _Client, procs: dict, ended_ns, settle: float, move_obstacles) -> int:
+    """Record the settling: ``settle`` [s] of sim time (state stamps) after the last goal
+    ended (its arrival tick or its time limit: stamps, so that in lockstep the span every run
+    records for sure, until the returned recorded_until_ns, is the same on every run)."""
+    node, executor = client.node, client.executor
+    t0 = ended_ns if ended_ns is not None else int(node.state['stamp_ns'])
+    until_ns = t0 + int(round(settle * 1e9))
+    t_end = time.monotonic() + settle * WALL_PER_SIM + 10
+    while int(node.state['stamp_ns']) < until_ns:
+        _check_alive(procs)
+        if time.monotonic() > t_end:
+            break
+        executor.spin_once(timeout_sec=0.02)
+        move_obstacles()
+    return until_ns
+
+
 def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
            mode: str = 'realtime', on_progress=None) -> dict:
     """Send the obstacles and the goals through bringup's client; return the outcome."""
     import numpy as np
 
     from puma_osc.core.errors import InvalidInputError
-    from puma_osc.nodes.goal import ORIENTATION_TOLERANCE, parse_waypoint
+    from puma_osc.nodes.goal import parse_waypoint
 
     node, executor = client.node, client.executor
     servo = procs['servo']
@@ -652,59 +731,14 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
         seq = status['goal_seq']
         bar = Progress(f'{controller} goal {i + 1}/{len(exp["goals"])}',
                        sys.stdout if say is print else _Quiet())
-        first = None
-        # the goal's time limit counts on the servo's stamps (sim time in lockstep, where a run
-        # goes several times faster than real time); the wall clock bounds a stalled graph
-        limit = wp.timeout or timeout
-        limit_ns, goal_t0 = int(round(limit * 1e9)), None
-        wall_end = time.monotonic() + limit * WALL_PER_SIM + 10.0
-        ok = timed_out = False
-        ended_ns = None  # the stamp the goal ended at: its arrival, or its time limit
-        while time.monotonic() < wall_end and not (ok or timed_out):
-            _check_alive(procs)
-            executor.spin_once(timeout_sec=0.02)
-            move_obstacles()
-            # every record since the last look: arrival is the first tick within tolerance,
-            # whatever the rate of this loop (lockstep runs several ticks per look)
-            last = None
-            for s in node.new_states():
-                if int(s['goal_seq'][0]) != seq:
-                    continue
-                goal_t0 = int(s['stamp_ns']) if goal_t0 is None else goal_t0
-                if int(s['stamp_ns']) - goal_t0 > limit_ns:
-                    timed_out = True
-                    ended_ns = goal_t0 + limit_ns
-                    break
-                err, rot, speed = node.errors(s)
-                first = err if first is None else first
-                last = s, err, speed
-                if err <= (wp.tolerance or tolerance) and rot <= ORIENTATION_TOLERANCE:
-                    ok = True
-                    ended_ns = int(s['stamp_ns'])
-                    break
-            if last is not None:
-                s, err, speed = last
-                bar.update(1.0 - err / max(first, 1e-9), f'{err * 1e3:8.2f} mm to go, '
-                           f'{speed:.3f} m/s')
-                if on_progress is not None:
-                    on_progress(1.0 - err / max(first, 1e-9), s)
+        ok, ended_ns = _follow_goal(client, procs, seq, wp.timeout or timeout,
+                                    wp.tolerance or tolerance, bar, move_obstacles,
+                                    on_progress)
         err = node.errors()[0] if node.state is not None else float('nan')
         bar.done(f'{"arrived" if ok else "did NOT arrive"} (position error '
                  f'{err * 1e3:.3f} mm)')
         arrived.append(ok)
-    # record the settling: settle_s of sim time (state stamps) after the last goal ended (its
-    # arrival tick or its time limit: stamps, so that in lockstep the span every run records
-    # for sure, until recorded_until_ns, is the same on every run)
-    settle = float(exp.get('settle_s', 1.0))
-    t0 = ended_ns if ended_ns is not None else int(node.state['stamp_ns'])
-    until_ns = t0 + int(round(settle * 1e9))
-    t_end = time.monotonic() + settle * WALL_PER_SIM + 10
-    while int(node.state['stamp_ns']) < until_ns:
-        _check_alive(procs)
-        if time.monotonic() > t_end:
-            break
-        executor.spin_once(timeout_sec=0.02)
-        move_obstacles()
+    until_ns = _settle(client, procs, ended_ns, float(exp.get('settle_s', 1.0)), move_obstacles)
     m = node.state['x'].size
     final = float(np.linalg.norm(node.state['x_tilde'][:2 if m == 3 else 3]))
     return {'arrived': all(arrived), 'final_error_m_at_stop': final,
