@@ -27,3 +27,12 @@ sim:
                                   #   subscriptions (bringup: its recorder and nodes) [-]; 0 = off
     commander: /servo             # command authority: the node whose /joint_torques count (fully
                                   #   qualified); another publisher on the topic = brakes on
+    effort_command_topic: ''      # Float64MultiArray torque commands (ros2_control convention,
+                                  #   e.g. /effort_controller/commands), data in joints order; '' = off
+    joints: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]  # order of effort_command_topic data
+    payload_attached_mass: 0.0    # LIVE: payload attached during the run [kg]; > 0 attaches, 0 releases
+    payload_attached_com: [0.0, 0.0, 0.0]  # LIVE: its centre of mass, tool frame, |com| <= 1 m [m]
+    position_noise_std: 0.0       # white noise on the published q [rad]; 0 = none
+    velocity_noise_std: 0.0       # white noise on the published qdot [rad/s]; 0 = none
+    effort_noise_std: 0.0         # white noise on the published effort [N m]; 0 = none
+    noise_seed: 0                 # seed of the noise generator [-]

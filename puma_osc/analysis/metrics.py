@@ -409,6 +409,36 @@ def rate_hz(stamps_ns) -> Optional[float]:
     return float((st.size - 1) / ((st[-1] - st[0]) * 1e-9))
 
 
+def stamp_consistency(series: ServoSeries) -> Optional[float]:
+    """Whether the stamps follow the physics: the median over the cruise of
+    |d(nu)/dt over the stamps - nu_dot| / |nu_dot| [-] (position block; nu (15), nu_dot the
+    servo's analytic derivative of it). The cruise: the tracking ticks of the goal's segment
+    whose nu < 1 and nu_dot != 0. d(nu)/dt is the central difference over the neighbouring
+    ticks of distinct stamps (a tick that re-used a stamp is left out). A sample stamped when
+    it was published instead of when it was measured makes this large under load. None when
+    fewer than three cruise ticks remain."""
+    k0 = goal_segment(series.column('goal_seq'))
+    stamps = series.stamp_ns[k0:]
+    first = np.ones(stamps.size, bool)
+    first[1:] = np.diff(stamps) > 0
+    idx = np.flatnonzero(first) + k0
+    pos = position_axes(series.m)[0]
+    t = series.stamp_ns[idx] * 1e-9
+    nu = series.fields['nu'][idx, pos]
+    nu_dot = series.fields['nu_dot'][idx, pos]
+    status = series.column('status')[idx]
+    if idx.size < 3:
+        return None
+    rate = (nu[2:] - nu[:-2]) / (t[2:] - t[:-2])
+    mid = slice(1, -1)
+    sel = ((status[mid] == Status.TRACKING) & (nu[mid] < 1.0) & (nu[:-2] < 1.0)
+           & (nu[2:] < 1.0) & (nu_dot[mid] != 0.0) & np.isfinite(rate)
+           & np.isfinite(nu_dot[mid]))
+    if np.count_nonzero(sel) < 3:
+        return None
+    return float(np.median(np.abs(rate[sel] - nu_dot[mid][sel]) / np.abs(nu_dot[mid][sel])))
+
+
 def latency_ms(log_time_ns, stamp_ns) -> np.ndarray:
     """Per message: log time minus header stamp [ms] (joint state -> torque, for
     /joint_torques, whose stamp is the stamp of the joint state it answers)."""

@@ -14,7 +14,7 @@ import math
 
 from puma_osc.core.errors import ConfigError
 
-KINDS = ('float', 'int', 'bool', 'str', 'float_list', 'int_list')
+KINDS = ('float', 'int', 'bool', 'str', 'float_list', 'int_list', 'str_list')
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,10 @@ class Param:
             raise ConfigError(f'{self.name}: expected a list, got {value!r}')
         if self.size is not None and len(items) != self.size:
             raise ConfigError(f'{self.name}: expected {self.size} values, got {value!r}')
+        if kind == 'str_list':
+            if not all(isinstance(v, str) for v in items):
+                raise ConfigError(f'{self.name}: expected a list of strings, got {value!r}')
+            return list(items)
         return [self._number(v, kind == 'int_list') for v in items]
 
 

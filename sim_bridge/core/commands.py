@@ -1,9 +1,11 @@
 """Checking torque commands, and the bookkeeping of rejected ones (no ROS here).
 
 A command is the ``name`` and ``effort`` lists of a ``/joint_torques`` JointState and its stamp
-in integer nanoseconds. It is valid when it names the six PUMA joints once each (any order),
-carries one finite effort per name, and its stamp does not go backwards; the checks that depend
-on the clock mode (stale or future stamps in lockstep) live in the node.
+in integer nanoseconds, or the ``data`` of a Float64MultiArray in the order of the ``joints``
+parameter (the ros2_control effort convention; no stamp). It is valid when it names the six
+PUMA joints once each (any order), carries one finite effort per name, and its stamp does not
+go backwards; the checks that depend on the clock mode (stale or future stamps in lockstep)
+live in ``sim_bridge.core.lockstep`` and ``sim_bridge.core.realtime``.
 """
 
 from dataclasses import dataclass, field
@@ -41,6 +43,18 @@ def torques_from_command(names, effort, joint_names=JOINT_NAMES) -> np.ndarray:
     if not np.all(np.isfinite(tau)):
         raise CommandRejected('nonfinite', f'expected finite efforts [N m], got {tau.tolist()}')
     return tau
+
+
+def torques_from_array(data, joints=JOINT_NAMES) -> np.ndarray:
+    """The efforts [N m] in the order of JOINT_NAMES of a Float64MultiArray command (the
+    ros2_control effort convention: ``data`` in the order of ``joints``, no names, no stamp);
+    raises CommandRejected: a wrong length is refused (JointGroupEffortController would fail
+    and deactivate), a non-finite value dropped."""
+    data = list(data)
+    if len(data) != len(joints):
+        raise CommandRejected('length', f'expected {len(joints)} efforts [N m] in the order of '
+                                        f'joints {list(joints)}, got {len(data)}; refused')
+    return torques_from_command(joints, data)
 
 
 def check_stamp_order(stamp_ns: int, last_stamp_ns) -> None:

@@ -1,14 +1,19 @@
 """The sim's parameters: one table (``SIM_PARAMETERS``) and the frozen ``SimConfig``.
 
-config/sim.yaml documents every entry with its default (test_sim_config.py checks it). Every
-parameter is read-only: the plant, the clocks and the protocol are built once at start, so a
-change at run time is refused instead of silently ignored.
+config/sim.yaml documents every entry with its default (test_sim_node.py checks it). Every
+parameter is read-only (the plant, the clocks and the protocol are built once at start, so a
+change at run time is refused instead of silently ignored) except the payload attached during
+the run, ``payload_attached_mass`` and ``payload_attached_com``: live, checked by
+``check_attached_payload`` before a change is accepted (a refused change changes nothing).
+``help_text`` is what ``sim --help`` prints: the table, with units and paper symbols.
 
 ``held_joints`` has no default (``None``): rclpy cannot declare an empty integer list, so it
 is declared by type, and unset (or ``[]``) means no joint is held.
 """
 
 from dataclasses import dataclass
+import math
+import re
 
 import numpy as np
 
@@ -24,6 +29,8 @@ GATE_CHECK_PERIOD_S = 0.005
 """[s] wall, how often a closed start gate looks at the graph."""
 
 _POSE_DEG = [float(v) for v in np.degrees(robot.Q_PAPER_START).round(9)]
+PAYLOAD_COM_MAX_M = 1.0
+"""[m] the farthest centre of mass of a payload attached during the run from the tool frame."""
 
 SIM_PARAMETERS = (
     Param('clock_mode', 'realtime', "clock mode: 'realtime' (wall-clock paced) or 'lockstep' "
@@ -74,7 +81,37 @@ SIM_PARAMETERS = (
           '/joint_torques the sim obeys [-]; while any other publisher (or a second one of '
           'that name) is on /joint_torques every command is refused and the brakes are on',
           kind='str'),
+    Param('effort_command_topic', '', "topic [-] of torque commands as "
+          "std_msgs/Float64MultiArray, beside /joint_torques; '' = off (the ros2_control "
+          "convention: '/<controller>/commands' of a JointGroupEffortController): data in N m, "
+          'in the order of joints; no stamp, so in lockstep a command answers the waiting tick',
+          kind='str'),
+    Param('joints', list(robot.JOINT_NAMES), 'the joint order of the data of '
+          'effort_command_topic [-] (each PUMA joint once; layout ignored)', kind='str_list'),
+    Param('payload_attached_mass', 0.0, 'LIVE: payload attached during the run at the tool, on '
+          'top of payload_mass, unknown to the controllers [kg]; > 0 attaches (or replaces), 0 '
+          'releases', lo=0.0, live=True),
+    Param('payload_attached_com', [0.0, 0.0, 0.0], 'LIVE: centre of mass of the attached '
+          f'payload in the tool frame [m], at most {PAYLOAD_COM_MAX_M:g} m from its origin',
+          kind='float_list', size=3, live=True),
+    Param('position_noise_std', 0.0, 'std of the white Gaussian noise on the published joint '
+          'positions [rad]; 0 = none', lo=0.0),
+    Param('velocity_noise_std', 0.0, 'std of the white Gaussian noise on the published joint '
+          'velocities [rad/s]; 0 = none', lo=0.0),
+    Param('effort_noise_std', 0.0, 'std of the white Gaussian noise on the published joint '
+          'efforts [N m]; 0 = none', lo=0.0),
+    Param('noise_seed', 0, 'seed of the measurement noise generator [-] (same seed, same '
+          'noise)', kind='int', lo=0),
 )
+
+SYMBOLS = {
+    'physics_rate_hz': '1/dt', 'control_period_s': 't_k = k * period',
+    'rotor_inertia': 'A = Jm G^2 [C94]', 'friction': 'B, Tc+- [C94]',
+    'friction_velocity_scale': 'v_s', 'brake_time_constant_s': 'T_b',
+    'initial_pose_deg': 'q_0',
+    }
+"""Paper (or plant model) symbols of the parameters that have one, for ``help_text``."""
+LIVE = tuple(p.name for p in SIM_PARAMETERS if p.live)
 
 
 @dataclass(frozen=True)
@@ -96,6 +133,9 @@ class SimConfig:
     reject_log_period_s: float
     start_subscribers: int = 0
     commander: str = '/servo'
+    effort_command_topic: str = ''
+    joints: tuple = robot.JOINT_NAMES
+    payload_attached: 'tuple | None' = None  # (mass [kg], com (3,) [m]) at start, or None
 
     @property
     def lockstep(self) -> bool:
@@ -141,13 +181,23 @@ def make_sim_config(values: dict) -> SimConfig:
         payload_mass=v['payload_mass'], payload_com=tuple(v['payload_com']),
         held_joints=tuple(j - 1 for j in held),
         q_initial=tuple(np.radians(v['initial_pose_deg'])),
-        brake_time_constant_s=v['brake_time_constant_s'], gui=v['gui'])
+        brake_time_constant_s=v['brake_time_constant_s'], gui=v['gui'],
+        position_noise_std=v['position_noise_std'], velocity_noise_std=v['velocity_noise_std'],
+        effort_noise_std=v['effort_noise_std'], noise_seed=v['noise_seed'])
     try:
         commander = check_node_name('commander', v['commander'])
     except ValueError as err:
         raise ConfigError(str(err)) from None
     if v['max_catch_up_s'] < dt:
         raise ConfigError(f'max_catch_up_s: expected at least one physics step ({dt} s)')
+    joints = tuple(v['joints'])
+    if sorted(joints) != sorted(robot.JOINT_NAMES):
+        raise ConfigError(f'joints: expected the joints {list(robot.JOINT_NAMES)} once each '
+                          f'(any order), got {list(joints)}')
+    topic = v['effort_command_topic']
+    if topic and (not topic.startswith('/') or topic == '/joint_torques' or ' ' in topic):
+        raise ConfigError(f"effort_command_topic: expected '' or an absolute topic name other "
+                          f'than /joint_torques, got {topic!r}')
     return SimConfig(
         clock_mode=v['clock_mode'], plant=plant, publish_every=publish_every,
         steps_per_tick=steps_per_tick, dt_ns=dt_ns, period_ns=steps_per_tick * dt_ns,
@@ -155,7 +205,34 @@ def make_sim_config(values: dict) -> SimConfig:
         lockstep_timeout_s=v['lockstep_timeout_s'], command_timeout_s=v['command_timeout_s'],
         max_catch_up_s=v['max_catch_up_s'], report_period_s=v['report_period_s'],
         stats_rate_hz=v['stats_rate_hz'], reject_log_period_s=v['reject_log_period_s'],
-        start_subscribers=v['start_subscribers'], commander=commander)
+        start_subscribers=v['start_subscribers'], commander=commander,
+        effort_command_topic=topic, joints=joints, payload_attached=check_attached_payload(v))
+
+
+def check_attached_payload(values: dict) -> 'tuple | None':
+    """(mass [kg], com (3,) [m]) of the payload attached during the run that ``values`` ask
+    for (``payload_attached_mass``, ``payload_attached_com``), or None for none (mass 0);
+    ConfigError for a negative or non-finite mass or a centre of mass that is not finite or
+    farther than PAYLOAD_COM_MAX_M from the tool frame."""
+    mass = values['payload_attached_mass']
+    com = np.asarray(values['payload_attached_com'], dtype=float)
+    if isinstance(mass, bool) or not isinstance(mass, (int, float)) or not (
+            math.isfinite(mass) and mass >= 0.0):
+        raise ConfigError(f'payload_attached_mass: expected a finite mass >= 0 [kg], got '
+                          f'{mass!r}')
+    if com.shape != (3,) or not np.isfinite(com).all() or \
+            np.linalg.norm(com) > PAYLOAD_COM_MAX_M:
+        raise ConfigError(f'payload_attached_com: expected 3 finite coordinates within '
+                          f'{PAYLOAD_COM_MAX_M:g} m of the tool frame [m], got '
+                          f'{com.tolist()}')
+    return (float(mass), tuple(com.tolist())) if mass > 0.0 else None
+
+
+def payload_text(payload: 'tuple | None') -> str:
+    """'2 kg at [0.0, 0.0, 0.1] m (tool frame)' or 'none'."""
+    if payload is None:
+        return 'none'
+    return f'{payload[0]:g} kg at {list(payload[1])} m (tool frame)'
 
 
 def _fmt(v, digits=3) -> str:
@@ -180,4 +257,37 @@ def startup_line(c: SimConfig, armature) -> str:
     return (f'sim: clock_mode {c.clock_mode}, {rates}, held joints {held}, payload {payload}, '
             f'friction {friction}, rotor inertia {rotor}, command_timeout_s '
             f'{c.command_timeout_s:g} s, initial pose {_fmt(np.degrees(o.q_initial), 1)} deg, '
-            'brakes on until the first valid command')
+            f'brakes on until the first valid command; attached payload '
+            f'{payload_text(c.payload_attached)}, noise std q {o.position_noise_std:g} rad, '
+            f'qdot {o.velocity_noise_std:g} rad/s, effort {o.effort_noise_std:g} N m (seed '
+            f'{o.noise_seed}), effort_command_topic {c.effort_command_topic or "off"}')
+
+
+def parameters_line(values: dict) -> str:
+    """The effective parameters in one log line: ``sim parameters: name=value, ...``."""
+    return 'sim parameters: ' + ', '.join(f'{p.name}={values.get(p.name)!r}'
+                                          for p in SIM_PARAMETERS)
+
+
+def _unit(description: str) -> str:
+    units = re.findall(r'\[([^\]]+)\]', description)
+    units = [u for u in units if u != 'C94' and ',' not in u]
+    return units[0] if units else '-'
+
+
+def help_text(prog: str = 'sim') -> str:
+    """What ``sim --help`` prints: usage, then every parameter of SIM_PARAMETERS with its
+    default, unit, whether it is read-only or live, its paper symbol and description."""
+    rows = [(p.name, repr(p.default) if p.default is not None else 'unset', _unit(p.description),
+             'live' if p.live else 'read-only', SYMBOLS.get(p.name, ''), p.description)
+            for p in SIM_PARAMETERS]
+    widths = [min(max(len(r[i]) for r in rows), 24) for i in range(5)]
+    head = ('name', 'default', 'unit', 'change', 'symbol')
+    lines = [f'usage: {prog} [--help] [--ros-args -p NAME:=VALUE ...]', '',
+             'The simulated PUMA 560 (sim_bridge.sim_node). Parameters (config/sim.yaml; '
+             'live ones change with ros2 param set):', '',
+             '  '.join(h.ljust(w) for h, w in zip(head, widths, strict=True)).rstrip()]
+    for r in rows:
+        lines.append('  '.join(v.ljust(w) for v, w in zip(r[:5], widths, strict=True)).rstrip())
+        lines.append('    ' + r[5])
+    return '\n'.join(lines) + '\n'

@@ -3,7 +3,13 @@
 ``Pacer`` says when the next physics step is due: it sleeps to each deadline
 next_t = t_0 + n dt, catches up (steps at once) when late, and when more than
 ``max_catch_up_s`` late drops the lag (an overrun: the deadline restarts from now). It keeps
-the figures /sim/stats reports: overruns, dropped time, late steps, the largest lag.
+the figures /sim/stats reports: overruns, dropped time, late steps, the largest lag. It also
+says when the step just taken was scheduled (``scheduled_ns``: (n - 1) dt plus the lags
+dropped, in integer ns from the first deadline): the time its sample is stamped with, however
+late the loop ran it (REP 145: a sample is stamped with the time it was acquired).
+
+``DelayWindow`` collects the publication delays (publication time minus stamp) between two
+/sim/stats records.
 
 ``Inbox`` carries what the executor thread hands the physics thread: the newest valid command,
 a reset request and the command authority's verdict, each taken once per physics step. Stamps
@@ -34,6 +40,8 @@ class Pacer:
 
     def __init__(self, dt: float, max_catch_up_s: float):
         self.dt = float(dt)
+        self.dt_ns = round(self.dt * 1e9)
+        self.dropped_ns = 0  # the lags dropped, in integer ns (the stamps' offset)
         self.max_catch_up_s = float(max_catch_up_s)
         self.next_t = None
         self.steps = 0
@@ -56,6 +64,7 @@ class Pacer:
         if lag > self.max_catch_up_s:
             self.overruns += 1
             self.dropped_s += lag
+            self.dropped_ns += round(lag * 1e9)
             self.next_t = now
         elif lag > self.dt:
             self.late += 1
@@ -65,20 +74,58 @@ class Pacer:
         self.steps += 1
         return 0.0
 
+    @property
+    def scheduled_ns(self) -> int:
+        """When the step just taken was due, from the first deadline [ns]: (steps - 1) dt
+        plus the lags dropped (the stamp of its sample, on the caller's clock)."""
+        return (self.steps - 1) * self.dt_ns + self.dropped_ns
+
     def take_window(self) -> float:
         """The largest lag since the last call [s] (then 0 again)."""
         lag, self.window_lag_s = self.window_lag_s, 0.0
         return lag
 
 
+class DelayWindow:
+    """Publication delays [ns] between two ``take`` calls (one thread adds, another takes;
+    one lock). At most ``limit`` are kept per window (the newest dropped beyond)."""
+
+    def __init__(self, limit: int = 100_000):
+        self._lock = threading.Lock()
+        self._delays = []
+        self.limit = int(limit)
+
+    def add(self, delay_ns: int):
+        with self._lock:
+            if len(self._delays) < self.limit:
+                self._delays.append(delay_ns)
+
+    def take(self) -> tuple:
+        """(p50, max) of the delays since the last call [ms] ((0.0, 0.0) without any)."""
+        with self._lock:
+            d, self._delays = self._delays, []
+        if not d:
+            return 0.0, 0.0
+        d.sort()
+        n = len(d)
+        p50 = d[n // 2] if n % 2 else 0.5 * (d[n // 2 - 1] + d[n // 2])
+        return p50 * 1e-6, d[-1] * 1e-6
+
+
+NO_PAYLOAD = 'release'
+"""``Inbox.request_payload`` value that releases the payload attached during the run."""
+
+
 @dataclass
 class Taken:
     """What one physics step takes from the Inbox: ``command`` (tau, receipt time) or None,
-    ``reset`` (a threading.Event to set once done) or None, ``intruder`` (brakes on)."""
+    ``reset`` (a threading.Event to set once done) or None, ``intruder`` (brakes on),
+    ``payload`` ((mass, com) to attach, NO_PAYLOAD to release, or None: no change)."""
 
     command: 'tuple | None'
     reset: 'threading.Event | None'
     intruder: bool
+    payload: 'tuple | str | None' = None
 
 
 class Inbox:
@@ -94,6 +141,7 @@ class Inbox:
         self._command = None
         self._reset = None
         self._intruder = False
+        self._payload = None
         self._last_stamp_ns = None
         self._min_stamp_ns = 0
         self.accepted = 0
@@ -125,11 +173,17 @@ class Inbox:
             self._command = None
             self._intruder = True
 
+    def request_payload(self, payload):
+        """Attach ``payload`` ((mass [kg], com [m])) or release (NO_PAYLOAD) at the next
+        step; replaces a request not yet taken."""
+        with self._lock:
+            self._payload = payload
+
     def take(self) -> Taken:
         """Everything waiting, once (physics thread)."""
         with self._lock:
-            taken = Taken(self._command, self._reset, self._intruder)
-            self._command, self._reset, self._intruder = None, None, False
+            taken = Taken(self._command, self._reset, self._intruder, self._payload)
+            self._command, self._reset, self._intruder, self._payload = None, None, False, None
         return taken
 
     def reset_done(self, min_stamp_ns: int):

@@ -19,6 +19,10 @@ Fields of a /sim/stats record:
 * ``commands_accepted``, ``commands_stale``, ``commands_rejected``, ``commands_refused``
   (command authority), ``commands_clipped`` (to TAU_MAX) [-].
 * ``lockstep_timeouts``, ``lockstep_republished`` [-]: ``sim_bridge.core.lockstep``.
+* ``publish_delay_p50_ms``, ``publish_delay_max_ms`` [ms]: real time, the publication delay
+  of the /joint_states since the previous record (the ROS clock when published minus the
+  stamp, the time of the physics step sampled): what the loop's lateness and the publication
+  cost add; 0 in lockstep (the stamps are sim time there).
 """
 
 from dataclasses import asdict, dataclass, fields
@@ -46,6 +50,8 @@ class SimFigures:
     commands_clipped: int = 0
     lockstep_timeouts: int = 0
     lockstep_republished: int = 0
+    publish_delay_p50_ms: float = 0.0
+    publish_delay_max_ms: float = 0.0
 
     def record_fields(self) -> dict:
         """``{field: [value]}`` of a /sim/stats record (after its stamp), as floats."""
@@ -109,9 +115,14 @@ def run_figures(stats) -> 'dict | None':
     last = {name: float(np.asarray(v)[-1]) for name, v in stats.items() if name != 'stamp_ns'}
     out = {'rtf': rtf(last['sim_time_s'], last['wall_s']),
            'max_lag_ms': float(np.max(stats['max_lag_s']) * 1e3)}
+    delays = ('publish_delay_p50_ms', 'publish_delay_max_ms')
     for name in STATS_FIELDS:
-        if name not in ('max_lag_s', 'brakes_on', 'dropped_s', 'sim_time_s', 'wall_s'):
+        if name not in ('max_lag_s', 'brakes_on', 'dropped_s', 'sim_time_s', 'wall_s',
+                        *delays) and name in last:
             out[name] = int(round(last[name]))
+    if delays[1] in stats:  # records of a sim that stamps samples at their physics step
+        out['publish_delay_max_ms'] = float(np.max(stats[delays[1]]))
+        out['publish_delay_p50_ms_median'] = float(np.median(stats[delays[0]]))
     out.update(dropped_s=last['dropped_s'], sim_time_s=last['sim_time_s'],
                wall_s=last['wall_s'], brakes_on=bool(last['brakes_on']))
     return out

@@ -1,0 +1,345 @@
+"""What the sim does, without ROS: one object that the ``sim`` node feeds and that steps the
+plant, decides the brakes, stamps the samples and keeps the figures.
+
+``SimStepper`` holds the plant, the brakes (``watchdog``), the obstacles, the lockstep
+protocol (``lockstep``) or the real-time pacer and inbox (``realtime``), and the counters. The
+node converts messages to arrays and hands them over (``command``, ``obstacles``, ``reset``,
+``set_payload``, ``intruder``); the stepper publishes and logs through the callables of
+``Outputs``, and reads the clocks through them too, so scripted sequences test every path.
+
+Stamps (REP 145, sensor_msgs: ``header.stamp`` is when the sample was acquired): every sample
+is stamped with the time of the physics step it samples, the same for /joint_states and
+/sim/clearance. Lockstep: t_k = k * control period, sim time. Real time: the ROS clock when the
+step was scheduled, T_0 + (n - 1) dt plus the lags dropped (``Pacer.scheduled_ns``, T_0 the
+ROS clock at the first deadline), however late the loop ran it; the publication delay (the ROS
+clock when published minus the stamp) goes into /sim/stats.
+
+Threads (real time): the executor thread calls ``command``, ``obstacles``, ``reset``,
+``set_payload``, ``intruder`` and the figures; the physics thread ``realtime_step``. They
+meet in the Inbox, the ObstacleWorld and the DelayWindow (each with its lock) and in the log
+of brake changes (``ChangeLog``, under the stepper's lock). Lockstep: one thread.
+"""
+
+from dataclasses import dataclass
+import threading
+from typing import Callable
+
+from puma_osc.core.changes import ChangeLog
+from puma_osc.core.errors import InvalidInputError
+from puma_osc.core.stamps import NS_PER_S as NS
+from sim_bridge.core import lockstep, report
+from sim_bridge.core.commands import CommandRejected, RejectLog
+from sim_bridge.core.config import SimConfig, payload_text
+from sim_bridge.core.realtime import NO_PAYLOAD, DelayWindow, Inbox, Pacer
+from sim_bridge.core.watchdog import Brakes
+
+INFO, WARNING, ERROR = 'info', 'warning', 'error'
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What the stepper needs from its node: publishers, the log and the clocks.
+
+    state(stamp_ns, PlantState): publish a joint state. clearance(stamp_ns, ids, Clearance):
+    publish /sim/clearance. clock(stamp_ns): publish /clock (lockstep). log(level, line):
+    level one of INFO, WARNING, ERROR. ros_now_ns(): the ROS clock [ns]. wall(): a monotonic
+    wall clock [s] (the lockstep waits, the log throttles). perf(): the real-time loop's clock
+    [s] (its watchdog, and the gate's figures).
+    """
+
+    state: Callable
+    clearance: Callable
+    clock: Callable
+    log: Callable
+    ros_now_ns: Callable
+    wall: Callable
+    perf: Callable
+
+
+class SimStepper:
+    """The sim's logic (module docstring); ``plant`` and ``world`` (an ObstacleWorld on the
+    plant) are built by the caller, who closes the plant."""
+
+    def __init__(self, cfg: SimConfig, plant, world, out: Outputs):
+        self.cfg = cfg
+        self.plant = plant
+        self.world = world
+        self.out = out
+        self.rejects = RejectLog(cfg.reject_log_period_s)
+        self.changes = ChangeLog()
+        self._log_lock = threading.Lock()
+        self.published = 0
+        self.latest_stamp_ns = 0  # of the last sample published (what a stampless command answers)
+        self.delays = DelayWindow()
+        self.t0_wall = out.perf()
+        self.reported = report.SimFigures()
+        self.gate_opened = cfg.start_subscribers == 0
+        if cfg.lockstep:  # watchdog on sim time [ns]
+            self.brakes = Brakes(plant, cfg.command_timeout_ns, 'sim', 1.0 / NS,
+                                 cfg.command_timeout_s)
+            self.lockstep = lockstep.LockstepProtocol(
+                cfg.period_ns, cfg.lockstep_republish_s, cfg.lockstep_timeout_s, out.wall())
+        else:  # watchdog on wall time [s]
+            self.brakes = Brakes(plant, cfg.command_timeout_s, 'wall', 1.0, cfg.command_timeout_s)
+            self.pacer = Pacer(cfg.dt_ns / NS, cfg.max_catch_up_s)
+            self.inbox = Inbox()
+            self._t0_ros_ns = None
+        self.payload = None
+        if cfg.payload_attached is not None:
+            self._apply_payload(cfg.payload_attached)
+
+    # -- the log ----------------------------------------------------------------------------
+
+    def _say(self, level: str, line: 'str | None'):
+        if line:
+            self.out.log(level, line)
+
+    def _brake_change(self, level: str, line: 'str | None'):
+        """A change of the brakes: logged once per change, throttled when they flap."""
+        if not line:
+            return
+        with self._log_lock:
+            said = self.changes.offer('brakes', level, line, self.out.wall())
+        if said is not None:
+            self.out.log(*said)
+
+    def flush_logs(self):
+        """Say where the brakes ended after changes that were not logged (periodically)."""
+        with self._log_lock:
+            lines = self.changes.flush(self.out.wall())
+        for level, line in lines:
+            self.out.log(level, line)
+
+    # -- the start gate ---------------------------------------------------------------------
+
+    def gate_open(self, matched: Callable) -> bool:
+        """True once ``matched()`` (the matched subscriptions of /joint_states) reached
+        ``start_subscribers`` (then for ever: the gate only holds the first publication)."""
+        if not self.gate_opened:
+            n = matched()
+            if n >= self.cfg.start_subscribers:
+                self.gate_opened = True
+                self.restart_figures()
+                self.out.log(INFO, f'start gate open: /joint_states has {n} matched '
+                                   f'subscriptions (start_subscribers '
+                                   f'{self.cfg.start_subscribers}); first publication')
+        return self.gate_opened
+
+    def restart_figures(self):
+        """The run's wall time starts now."""
+        self.t0_wall, self.reported = self.out.perf(), report.SimFigures()
+
+    # -- samples ----------------------------------------------------------------------------
+
+    def publish_state(self, stamp_ns: int):
+        """Publish the plant's sample stamped ``stamp_ns`` (and the clearance, if any)."""
+        self.out.state(stamp_ns, self.plant.state())
+        self.published += 1
+        self.latest_stamp_ns = stamp_ns
+        if not self.cfg.lockstep:
+            self.delays.add(self.out.ros_now_ns() - stamp_ns)
+        if len(self.world):
+            c, began = self.world.clearance()
+            self.out.clearance(stamp_ns, self.world.ids, c)
+            if began:
+                self.out.log(WARNING, f'contact: the arm touches an obstacle (distance '
+                                      f'{c.min_distance * 1e3:.1f} mm, sim time '
+                                      f'{stamp_ns / NS:.3f} s)')
+
+    def now_ns(self) -> int:
+        """The sim's time [ns]: t_k in lockstep, the ROS clock in real time."""
+        return self.lockstep.t_k_ns if self.cfg.lockstep else self.out.ros_now_ns()
+
+    # -- what the node hands over -----------------------------------------------------------
+
+    def obstacles(self, read: Callable):
+        """An /osc/obstacles message: ``read()`` gives its markers. A bad one is refused and
+        the bodies stay; nothing raises."""
+        try:
+            now = self.now_ns()
+            self.world.receive(read(), now)
+            if self.cfg.lockstep:
+                self._sync_obstacles(now)
+        except InvalidInputError as err:
+            self.out.log(WARNING, f'rejected /osc/obstacles: {err}; the '
+                                  f'{self.world.in_force()} obstacle(s) in force stay')
+        except Exception as err:  # noqa: B902 - deliberately broad
+            self.out.log(ERROR, f'/osc/obstacles: {type(err).__name__}: {err}')
+
+    def _sync_obstacles(self, now_ns: int):
+        obstacles = self.world.sync(now_ns)
+        if obstacles is not None:
+            self.out.log(INFO, f'obstacles: {len(obstacles)} collision bodies '
+                               f'({", ".join(o.label for o in obstacles)})')
+
+    def command(self, read: Callable, allowed: bool = True):
+        """A torque command: ``read()`` gives (tau [N m] in joint order, stamp_ns or None: no
+        stamp, it answers the latest sample) or raises CommandRejected. ``allowed``: the
+        command authority let it through (refused ones are counted by the guard). Nothing
+        raises: a bad command is a counted, throttled rejection, and feeds no watchdog."""
+        try:
+            if not allowed:
+                return
+            tau, stamp_ns = read()
+            if stamp_ns is None:
+                stamp_ns = self.latest_stamp_ns
+            if not self.cfg.lockstep:
+                self.inbox.offer(tau, stamp_ns, self.out.perf())
+            elif self.lockstep.on_command(stamp_ns) == lockstep.ACCEPT:
+                self._brake_change(INFO, self.brakes.apply(
+                    tau, self.plant.step_count * self.cfg.dt_ns))
+                self.advance()
+        except CommandRejected as err:
+            self._say(WARNING, self.rejects.note(err.reason, str(err), self.out.wall()))
+        except Exception as err:  # noqa: B902 - deliberately broad
+            self._say(WARNING, self.rejects.note('error', f'{type(err).__name__}: {err}',
+                                                 self.out.wall()))
+
+    def intruder(self):
+        """The command authority broke (another publisher): brakes on now (lockstep) or at
+        the next physics step (real time)."""
+        if self.cfg.lockstep:
+            self._brake_change(WARNING, self.brakes.intruder(self.cfg.commander))
+        else:
+            self.inbox.intruded()
+
+    def reset(self, done: threading.Event):
+        """Initial pose, at rest, brakes on; ``done`` is set once the plant is reset (at once
+        in lockstep, at the next physics step in real time)."""
+        if self.cfg.lockstep:
+            self._say(INFO, self.brakes.reset())
+            self.advance()  # the answers to the old tick become stale
+            done.set()
+        else:
+            self.inbox.request_reset(done)
+
+    def set_payload(self, payload: 'tuple | None'):
+        """Attach ``payload`` ((mass [kg], com [m], checked by
+        ``config.check_attached_payload``)), or release it (None): now in lockstep, at the
+        next physics step in real time."""
+        if self.cfg.lockstep:
+            self._apply_payload(payload)
+        else:
+            self.inbox.request_payload(NO_PAYLOAD if payload is None else payload)
+
+    def _apply_payload(self, payload: 'tuple | None'):
+        before = self.payload
+        if payload is None:
+            self.plant.release_payload()
+        else:
+            self.plant.attach_payload(payload[0], payload[1])
+        self.payload = payload
+        self.out.log(INFO, f'payload attached during the run: {payload_text(before)} -> '
+                           f'{payload_text(payload)} (sim time {self.plant.time:.3f} s)')
+
+    # -- lockstep ---------------------------------------------------------------------------
+
+    def publish_tick(self, republish: bool = False):
+        """Publish the waiting tick (/clock, joint state); the first time, obstacles follow."""
+        stamp_ns = self.lockstep.t_k_ns
+        if not republish:
+            self._sync_obstacles(stamp_ns)
+        self.out.clock(stamp_ns)
+        self.publish_state(stamp_ns)
+        if not republish:
+            self.lockstep.published(self.out.wall())
+
+    def advance(self):
+        """Apply the held command for one control period and publish the next tick."""
+        for _ in range(self.cfg.steps_per_tick):
+            self._brake_change(WARNING, self.brakes.check(self.plant.step_count * self.cfg.dt_ns))
+            self.plant.step()
+        self.lockstep.advance()
+        self.publish_tick()
+
+    def lockstep_timer(self, matched: Callable):
+        """The lockstep wall timer: behind the gate, publish the first tick once it opens;
+        then advance after a time-out, or re-publish the waiting tick."""
+        if not self.gate_opened:
+            if self.gate_open(matched):
+                self.publish_tick()
+            return
+        event = self.lockstep.on_timer(self.out.wall())
+        if event == lockstep.ADVANCE:
+            if self.lockstep.timeout_worth_logging:
+                self.out.log(WARNING, f'lockstep: no answer to tick {self.lockstep.tick} (t = '
+                                      f'{self.lockstep.t_k_ns / NS:.3f} s) for '
+                                      f'{self.cfg.lockstep_timeout_s:g} s: advancing with the '
+                                      f'held command ({self.lockstep.timeouts} such advances '
+                                      'so far)')
+            self.advance()
+        elif event == lockstep.REPUBLISH:
+            self.publish_tick(republish=True)
+
+    # -- real time --------------------------------------------------------------------------
+
+    def start_realtime(self, now: float):
+        """The first physics step is due at ``now`` [s, perf()]; the ROS clock now is T_0."""
+        self.pacer.start(now)
+        self._t0_ros_ns = self.out.ros_now_ns()
+
+    def step_stamp_ns(self) -> int:
+        """The ROS time [ns] the step just counted by the pacer was scheduled at: the stamp
+        of its sample."""
+        return self._t0_ros_ns + self.pacer.scheduled_ns
+
+    def realtime_step(self, now: float):
+        """One physics step at ``now`` [s, perf()], due by the pacer: take what the executor
+        handed over, check the watchdog, step, publish every ``publish_every`` steps."""
+        stamp_ns = self.step_stamp_ns()
+        taken = self.inbox.take()
+        if taken.reset is not None:
+            self._say(INFO, self.brakes.reset())
+            self.inbox.reset_done(stamp_ns)  # commands answering older samples are stale
+            taken.reset.set()
+        elif taken.command is not None:
+            self._brake_change(INFO, self.brakes.apply(*taken.command))
+        if taken.payload is not None:
+            self._apply_payload(None if taken.payload == NO_PAYLOAD else taken.payload)
+        if taken.intruder:  # after a command taken before the intrusion was seen
+            self._brake_change(WARNING, self.brakes.intruder(self.cfg.commander))
+        if self.world.may_change():
+            self._sync_obstacles(stamp_ns)
+        self._brake_change(WARNING, self.brakes.check(now))
+        self.plant.step()
+        if self.pacer.steps % self.cfg.publish_every == 0:
+            self.publish_state(stamp_ns)
+
+    # -- figures ----------------------------------------------------------------------------
+
+    def figures(self, window: bool = False, authority_refused: int = 0) -> report.SimFigures:
+        """The counters now; ``window``: the largest lag and the publication delays since
+        the last window (a /sim/stats record), else the run's largest lag."""
+        ls = self.cfg.lockstep
+        src = self.lockstep if ls else self.inbox
+        p = None if ls else self.pacer
+        lag = 0.0 if ls else (p.take_window() if window else p.max_lag_s)
+        delay = self.delays.take() if window and not ls else (0.0, 0.0)
+        return report.SimFigures(
+            overruns=p.overruns if p else 0, dropped_s=p.dropped_s if p else 0.0,
+            late_steps=p.late if p else 0, max_lag_s=lag,
+            watchdog_trips=self.brakes.watchdog.trips, brakes_on=self.brakes.watchdog.brakes_on,
+            sim_time_s=(self.lockstep.t_k_ns if ls else p.steps * self.cfg.dt_ns) / NS,
+            wall_s=self.out.perf() - self.t0_wall, joint_states=self.published,
+            commands_accepted=src.accepted, commands_stale=src.stale,
+            commands_rejected=self.rejects.total, commands_refused=authority_refused,
+            commands_clipped=self.plant.commands_clipped,
+            lockstep_timeouts=self.lockstep.timeouts if ls else 0,
+            lockstep_republished=self.lockstep.republished if ls else 0,
+            publish_delay_p50_ms=delay[0], publish_delay_max_ms=delay[1])
+
+    def counters(self, f: report.SimFigures) -> str:
+        return report.counters_text(f, self.rejects.summary(), self.plant.clip_count.tolist())
+
+    def status_line(self, authority_refused: int) -> str:
+        """The periodic log line (rates since the last one)."""
+        f = self.figures(authority_refused=authority_refused)
+        line = report.status_line(self.cfg.lockstep, f, self.reported, self.counters(f),
+                                  self.cfg.period_ns)
+        self.reported = f
+        return line
+
+    def summary_line(self, authority_refused: int) -> str:
+        """The log line at shutdown, over the whole run."""
+        f = self.figures(authority_refused=authority_refused)
+        return report.summary_line(self.cfg.lockstep, f, self.counters(f), self.cfg.period_ns)
