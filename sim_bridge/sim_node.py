@@ -48,7 +48,6 @@ from sim_bridge.core.config import (
     GATE_CHECK_PERIOD_S,
     LIVE,
     SIM_PARAMETERS,
-    check_attached_payload,
     help_text,
     make_sim_config,
     parameters_line,
@@ -67,9 +66,10 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim', **kwargs)
-        values = declare_table(self, SIM_PARAMETERS, on_change=self._on_parameters)
+        values = declare_table(self, SIM_PARAMETERS,
+                               on_change=lambda v, check_only=False: self.sim.live_change(
+                                   v, check_only))
         self.cfg = cfg = make_sim_config(values)
-        self._live = {n: values[n] for n in LIVE}
         self.plant = Plant(cfg.plant)
         self._pub = {t: counted_publisher(self, m, t, q) for t, m, q in (
             ('/joint_states', JointState, qos.JOINT_STATES),
@@ -82,11 +82,16 @@ class SimNode(Node):
         self._codec = JointStateCodec(robot.JOINT_NAMES)
         self.get_logger().info(parameters_line(values))
         self.get_logger().info(startup_line(cfg, self.plant.armature))
+        pub = self._pub
         self.sim = SimStepper(cfg, self.plant, ObstacleWorld(
             self.plant.physics_client, self.plant.robot_body), Outputs(
-            state=self._send_state, clearance=self._send_clearance, clock=self._send_clock,
+            state=lambda stamp_ns, s: pub['/joint_states'].publish(
+                self._codec.state_message(stamp_ns, s.q, s.qdot, s.effort)),
+            clearance=lambda stamp_ns, ids, c: pub['/sim/clearance'].publish(encode_clearance(
+                stamp_ns, ids, c.distance, c.link, c.min_distance, c.contact)),
+            clock=lambda stamp_ns: pub['/clock'].publish(clock_message(stamp_ns)),
             log=self._log, ros_now_ns=lambda: self.get_clock().now().nanoseconds,
-            wall=time.monotonic, perf=time.perf_counter))
+            wall=time.monotonic, perf=time.perf_counter), {n: values[n] for n in LIVE})
         self._authorities = [self._guarded_subscription(
             '/joint_torques', JointState, self._on_command, qos.JOINT_TORQUES, raw=True)]
         if cfg.effort_command_topic:
@@ -106,8 +111,8 @@ class SimNode(Node):
             self.create_timer(cfg.lockstep_timer_s, self._on_lockstep_timer)
         else:
             self._stop = threading.Event()
-            self._thread = threading.Thread(target=self._run_realtime, name='sim_physics',
-                                            daemon=True)
+            self._thread = threading.Thread(target=self.sim.run_realtime, name='sim_physics',
+                                            daemon=True, args=(self._running, time.sleep))
         self.create_timer(cfg.report_period_s, self._report)
         self.create_timer(1.0 / cfg.stats_rate_hz, self._publish_stats)
 
@@ -128,17 +133,6 @@ class SimNode(Node):
             logger.warning(line)
         else:
             logger.error(line)
-
-    def _send_state(self, stamp_ns: int, s):
-        self._pub['/joint_states'].publish(
-            self._codec.state_message(stamp_ns, s.q, s.qdot, s.effort))
-
-    def _send_clearance(self, stamp_ns: int, ids, c):
-        self._pub['/sim/clearance'].publish(encode_clearance(
-            stamp_ns, ids, c.distance, c.link, c.min_distance, c.contact))
-
-    def _send_clock(self, stamp_ns: int):
-        self._pub['/clock'].publish(clock_message(stamp_ns))
 
     def _matched(self) -> int:
         return self._pub['/joint_states'].get_subscription_count()
@@ -188,17 +182,6 @@ class SimNode(Node):
             self.get_logger().error(f'reset failed: {response.message}')
         return response
 
-    def _on_parameters(self, values: dict, check_only: bool = False):
-        """A live change (the payload attached during the run): checked, then applied."""
-        payload = check_attached_payload(values)  # ConfigError refuses the change
-        if check_only:
-            return
-        changed = {n: (self._live[n], values[n]) for n in LIVE if values[n] != self._live[n]}
-        self.get_logger().info('parameters changed: ' + ', '.join(
-            f'{n} {old!r} -> {new!r}' for n, (old, new) in changed.items()))
-        self._live = {n: values[n] for n in LIVE}
-        self.sim.set_payload(payload)
-
     # -- clocks -----------------------------------------------------------------------------
 
     def _on_lockstep_timer(self):
@@ -226,22 +209,8 @@ class SimNode(Node):
             self._gate_timer = None
             self._thread.start()
 
-    def _run_realtime(self):
-        pacer = self.sim.pacer
-        self.sim.start_realtime(time.perf_counter())
-        while not self._stop.is_set() and self.context.ok():
-            now = time.perf_counter()
-            wait = pacer.due(now)
-            if wait > 0.0:
-                time.sleep(wait)
-                continue
-            try:
-                self.sim.realtime_step(now)
-            except Exception as err:  # noqa: B902 - the loop must survive, say why
-                if not self.context.ok():
-                    break  # shutting down: the publishers are gone
-                self.get_logger().error(f'physics step: {type(err).__name__}: {err}',
-                                        throttle_duration_sec=1.0)
+    def _running(self) -> bool:
+        return not self._stop.is_set() and self.context.ok()
 
     # -- figures ----------------------------------------------------------------------------
 

@@ -12,13 +12,15 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from test_sim_node import Peer, gravity, peer, start_sim  # noqa: F401 - the fixtures
+import test_sim_node
+from test_sim_node import Peer, gravity
 
 from puma_osc.core import robot
 from puma_osc.core.model import ModelOptions, build_model
 from puma_osc.ros import qos
 from puma_osc.ros.joints import read_joint_state
 
+peer, start_sim = test_sim_node.peer, test_sim_node.start_sim  # the fixtures
 TOPIC = '/effort_controller/commands'
 Q0 = robot.Q_PAPER_START
 

@@ -109,7 +109,7 @@ def test_a_rejected_command_moves_nothing_and_the_node_is_told_once(make):
 def test_realtime_samples_are_stamped_at_the_scheduled_step_however_late(make):
     """Real time: the sample of step n is stamped T_0 + (n - 1) dt whatever the loop's
     lateness; the publication delay (ROS clock when published - stamp) is what /sim/stats
-    reports; a dropped lag shifts the later stamps by that lag."""
+    reports; after a dropped lag the stamps stay on the physics' grid (the delay grows by it)."""
     sim, s = make(publish_rate_hz=500.0)  # every second physics step
     sim.start_realtime(s.perf_s)
     late_ms = [0.0, 0.3, 1.7, 0.2, 4.0, 0.1, 0.0, 2.5]
@@ -125,14 +125,15 @@ def test_realtime_samples_are_stamped_at_the_scheduled_step_however_late(make):
     assert f.publish_delay_max_ms == pytest.approx(delays[-1])
     assert f.publish_delay_p50_ms == pytest.approx(0.5 * (delays[1] + delays[2]))
     assert sim.figures(window=True).publish_delay_max_ms == 0.0  # the window was taken
-    s.perf_s += 0.5  # a stall of 0.5 s: dropped (an overrun), the stamps move on with it
-    lag_ns = round((s.perf_s - (50.0 + len(late_ms) * 1e-3)) * NS)
+    s.perf_s += 0.5  # a stall of 0.5 s: dropped (an overrun); the physics did not run
+    s.ros_ns += 500_000_000
     for _ in range(2):
         assert sim.pacer.due(s.perf_s) == 0.0
         sim.realtime_step(s.perf_s)
         s.perf_s += 1e-3
     assert sim.pacer.overruns == 1
-    assert s.states[-1][0] == T0_ROS_NS + 9 * 1_000_000 + lag_ns
+    assert s.states[-1][0] == T0_ROS_NS + 9 * 1_000_000
+    assert sim.figures(window=True).publish_delay_max_ms > 500.0
 
 
 def test_realtime_reset_makes_answers_to_earlier_samples_stale(make):

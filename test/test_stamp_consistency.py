@@ -15,6 +15,7 @@ def _cruise(stamp_ns):
     t = np.arange(N) * DT_NS * 1e-9
     nu = 0.5 * np.exp(-t)
     f = {name: np.zeros((N, 3)) for name in ('x', 'xdot', 'x_goal', 'x_tilde', 's', 'phi')}
+    f['xdot'][:, 1] = -0.38  # at the saturated speed
     f['nu'] = np.repeat(nu[:, None], 3, axis=1)
     f['nu_dot'] = -f['nu']
     f['status'] = np.full((N, 1), float(Status.TRACKING))
@@ -35,12 +36,20 @@ def test_stamps_at_publication_under_load_are_not():
     assert A.stamp_consistency(_cruise(np.maximum.accumulate(stamps))) > 0.2
 
 
-def test_repeated_stamps_count_once_and_no_cruise_is_none():
-    """A tick that re-used a stamp is left out; without nu < 1 there is no figure."""
+def test_repeated_stamps_holds_and_rest_are_left_out():
+    """A tick that re-used a stamp, hold ticks (nu = 0 in their records) and ticks at rest
+    (nu < 1 behind the brakes, nu_dot ~ 0) are not the cruise; without nu < 1 no figure."""
     stamps = 1_000_000_000 + np.arange(N) * DT_NS
     s = _cruise(stamps)
     twice = A.ServoSeries(np.repeat(stamps, 2)[:N], {k: np.repeat(v, 2, axis=0)[:N]
                                                     for k, v in s.fields.items()})
     assert A.stamp_consistency(twice) < 1e-3
+    status, nu = s.fields['status'].copy(), s.fields['nu'].copy()
+    xdot = s.fields['xdot'].copy()
+    status[::7], nu[::7] = float(Status.HOLD_NO_DATA), 0.0
+    xdot[:120, 1] = -1e-4  # creeping first (most of the ticks): nu nearly constant
+    nu[:120] = nu[120] + 1e-7 * np.arange(120)[:, None]
+    mixed = A.ServoSeries(stamps, {**s.fields, 'status': status, 'nu': nu, 'xdot': xdot})
+    assert A.stamp_consistency(mixed) < 1e-3
     still = A.ServoSeries(stamps, {**s.fields, 'nu': np.ones((N, 3))})
     assert A.stamp_consistency(still) is None

@@ -409,30 +409,43 @@ def rate_hz(stamps_ns) -> Optional[float]:
     return float((st.size - 1) / ((st[-1] - st[0]) * 1e-9))
 
 
+CRUISE_SPEED_FRACTION = 0.5
+"""[-] a tick belongs to the cruise when its speed is at least this fraction of the 95th
+percentile of the speed over the saturated (nu < 1) tracking ticks (``stamp_consistency``)."""
+
+
 def stamp_consistency(series: ServoSeries) -> Optional[float]:
     """Whether the stamps follow the physics: the median over the cruise of
     |d(nu)/dt over the stamps - nu_dot| / |nu_dot| [-] (position block; nu (15), nu_dot the
-    servo's analytic derivative of it). The cruise: the tracking ticks of the goal's segment
-    whose nu < 1 and nu_dot != 0. d(nu)/dt is the central difference over the neighbouring
-    ticks of distinct stamps (a tick that re-used a stamp is left out). A sample stamped when
-    it was published instead of when it was measured makes this large under load. None when
-    fewer than three cruise ticks remain."""
+    servo's analytic derivative of it, from the same sample).
+
+    The ticks used: the tracking ticks of the goal's segment, one per distinct stamp (a tick
+    that re-used a stamp left out). d(nu)/dt at a tick is the central difference over its two
+    neighbours among them; the cruise is the ticks where it and both neighbours have nu < 1
+    and the speed |xdot| is at least CRUISE_SPEED_FRACTION of the 95th percentile of the
+    speed of those ticks (moving at the saturated speed: not at rest behind the brakes). A
+    sample stamped when it was published instead of when it was measured makes this large
+    under load. None when fewer than three cruise ticks remain."""
     k0 = goal_segment(series.column('goal_seq'))
-    stamps = series.stamp_ns[k0:]
-    first = np.ones(stamps.size, bool)
-    first[1:] = np.diff(stamps) > 0
-    idx = np.flatnonzero(first) + k0
-    pos = position_axes(series.m)[0]
-    t = series.stamp_ns[idx] * 1e-9
-    nu = series.fields['nu'][idx, pos]
-    nu_dot = series.fields['nu_dot'][idx, pos]
-    status = series.column('status')[idx]
+    idx = np.arange(k0, len(series))
+    idx = idx[series.column('status')[idx] == Status.TRACKING]
     if idx.size < 3:
+        return None
+    first = np.ones(idx.size, bool)
+    first[1:] = np.diff(series.stamp_ns[idx]) > 0
+    idx = idx[first]
+    pos = position_axes(series.m)
+    t = series.stamp_ns[idx] * 1e-9
+    nu = series.fields['nu'][idx, pos[0]]
+    nu_dot = series.fields['nu_dot'][idx, pos[0]]
+    speed = np.linalg.norm(series.fields['xdot'][idx][:, pos], axis=1)
+    if idx.size < 3 or not (nu < 1.0).any():
         return None
     rate = (nu[2:] - nu[:-2]) / (t[2:] - t[:-2])
     mid = slice(1, -1)
-    sel = ((status[mid] == Status.TRACKING) & (nu[mid] < 1.0) & (nu[:-2] < 1.0)
-           & (nu[2:] < 1.0) & (nu_dot[mid] != 0.0) & np.isfinite(rate)
+    fast = CRUISE_SPEED_FRACTION * np.percentile(speed[nu < 1.0], 95)
+    sel = ((nu[mid] < 1.0) & (nu[:-2] < 1.0) & (nu[2:] < 1.0) & (speed[mid] >= fast)
+           & (speed[mid] > 0.0) & (nu_dot[mid] != 0.0) & np.isfinite(rate)
            & np.isfinite(nu_dot[mid]))
     if np.count_nonzero(sel) < 3:
         return None

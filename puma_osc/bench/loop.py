@@ -6,8 +6,9 @@ Each run is a bringup run of the experiment in lockstep (sim, parameter, servo, 
 bringup's goal client, every process as ``make robustness`` runs them), in a ROS domain of its
 own on loopback. Printed per run and as medians:
 
-* the loop's rate: ticks per wall second between the sim's first tick and its last (the sim's
-  ``lockstep summary`` line); the target is >= 500 ticks/s;
+* the loop's rate: ticks per wall second from the sim's first tick to its shutdown (the last
+  /sim/stats record of the bag: ``sim_time_s`` = t_k of the waiting tick, ``wall_s`` since the
+  start gate opened); the target is >= 500 ticks/s;
 * the CPU each process spent per tick in that window (utime + stime from /proc, sampled every
   20 ms), so the slowest link shows; their sum against the wall time per tick says how much of
   the machine's cores the loop used (a loop that waits on DDS uses less than the cores);
@@ -33,7 +34,6 @@ TARGET_TICKS_PER_S = 500.0
 SAMPLE_S = 0.02
 NODES = ('sim', 'parameter', 'servo', 'record')
 _STAMP = re.compile(r'\[(\d+\.\d+)\]')
-_SUMMARY = re.compile(r'lockstep summary: (\d+) ticks .* in ([\d.]+) s wall')
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -103,6 +103,23 @@ def _log_times(text: str, needle: str) -> list:
             for m in [_STAMP.search(line)] if m]
 
 
+def control_period_s(exp: dict) -> float:
+    """[s] the lockstep control period of an experiment: 1 / the servo's rate (as bringup
+    sets it: config/servo.yaml under the experiment's servo section)."""
+    return 1.0 / float(bringup.node_params('servo', [exp.get('servo')]).get('rate_hz', 100.0))
+
+
+def sim_loop(bag: Path, period_s: float) -> tuple:
+    """(ticks, wall seconds) of the sim's lockstep loop from the last /sim/stats record of
+    the bag (sent at shutdown): t_k / period ticks in ``wall_s`` since the gate opened."""
+    from puma_osc.analysis.analyze import SIM_STATS_TOPIC, sim_stats_from_messages
+    from puma_osc.ros import bag as rbag
+    stats = sim_stats_from_messages(rbag.read_topics(bag, [SIM_STATS_TOPIC])[SIM_STATS_TOPIC])
+    if stats is None:
+        raise SystemExit(f'bench.loop: no /sim/stats in {bag}')
+    return int(round(stats['sim_time_s'][-1] / period_s)), float(stats['wall_s'][-1])
+
+
 def one_run(exp: dict, controller: str, domain_id: int, out: Path) -> dict:
     env = bringup.ros_env(domain_id)
     sampler = Sampler()
@@ -114,13 +131,12 @@ def one_run(exp: dict, controller: str, domain_id: int, out: Path) -> dict:
     sampler.join()
     if record['status'] != 'ok':
         raise SystemExit(f'bench.loop: the run failed: {record["error"]}')
+    ticks, loop_s = sim_loop(Path(record['bag']), control_period_s(exp))
+    # the CPU window on the wall clock of the samples: from the gate's opening (its log
+    # line's stamp: when, not what) for the sim's own wall time of the loop
     sim_log = (out / 'logs' / controller / 'sim.log').read_text()
     first = _log_times(sim_log, 'start gate open')[0]
-    last = _log_times(sim_log, 'lockstep summary')[0]
-    m = _SUMMARY.search(sim_log)
-    ticks = int(m.group(1))
-    # the sim's own wall figure is rounded to 0.1 s in its log; the stamps are exact
-    loop_s = last - first
+    last = first + loop_s
     cpu = sampler.cpu_between(first, last)
     return {'ticks': ticks, 'loop_s': loop_s, 'ticks_per_s': ticks / loop_s,
             'cpu_ms_per_tick': {k: 1e3 * v / ticks for k, v in cpu.items()},

@@ -4,9 +4,10 @@
 next_t = t_0 + n dt, catches up (steps at once) when late, and when more than
 ``max_catch_up_s`` late drops the lag (an overrun: the deadline restarts from now). It keeps
 the figures /sim/stats reports: overruns, dropped time, late steps, the largest lag. It also
-says when the step just taken was scheduled (``scheduled_ns``: (n - 1) dt plus the lags
-dropped, in integer ns from the first deadline): the time its sample is stamped with, however
-late the loop ran it (REP 145: a sample is stamped with the time it was acquired).
+says when step n was due on the physics' own grid (``step_time_ns`` = (n - 1) dt in integer
+ns from the first deadline, the lags dropped not counted: the physics did not run through
+them): the time its sample is stamped with, however late the loop ran it (REP 145: a sample
+is stamped with the time it was acquired).
 
 ``DelayWindow`` collects the publication delays (publication time minus stamp) between two
 /sim/stats records.
@@ -41,7 +42,6 @@ class Pacer:
     def __init__(self, dt: float, max_catch_up_s: float):
         self.dt = float(dt)
         self.dt_ns = round(self.dt * 1e9)
-        self.dropped_ns = 0  # the lags dropped, in integer ns (the stamps' offset)
         self.max_catch_up_s = float(max_catch_up_s)
         self.next_t = None
         self.steps = 0
@@ -64,7 +64,6 @@ class Pacer:
         if lag > self.max_catch_up_s:
             self.overruns += 1
             self.dropped_s += lag
-            self.dropped_ns += round(lag * 1e9)
             self.next_t = now
         elif lag > self.dt:
             self.late += 1
@@ -75,10 +74,10 @@ class Pacer:
         return 0.0
 
     @property
-    def scheduled_ns(self) -> int:
-        """When the step just taken was due, from the first deadline [ns]: (steps - 1) dt
-        plus the lags dropped (the stamp of its sample, on the caller's clock)."""
-        return (self.steps - 1) * self.dt_ns + self.dropped_ns
+    def step_time_ns(self) -> int:
+        """When the step just taken was due on the physics' grid, from the first deadline
+        [ns]: (steps - 1) dt (the stamp of its sample, on the caller's clock)."""
+        return (self.steps - 1) * self.dt_ns
 
     def take_window(self) -> float:
         """The largest lag since the last call [s] (then 0 again)."""

@@ -9,10 +9,13 @@ node converts messages to arrays and hands them over (``command``, ``obstacles``
 
 Stamps (REP 145, sensor_msgs: ``header.stamp`` is when the sample was acquired): every sample
 is stamped with the time of the physics step it samples, the same for /joint_states and
-/sim/clearance. Lockstep: t_k = k * control period, sim time. Real time: the ROS clock when the
-step was scheduled, T_0 + (n - 1) dt plus the lags dropped (``Pacer.scheduled_ns``, T_0 the
-ROS clock at the first deadline), however late the loop ran it; the publication delay (the ROS
-clock when published minus the stamp) goes into /sim/stats.
+/sim/clearance. Lockstep: t_k = k * control period, sim time. Real time: the ROS time step n
+was scheduled at, T_0 + (n - 1) dt (``Pacer.step_time_ns``; T_0 the ROS clock at the first
+deadline), however late the loop ran it. A lag dropped at an overrun is time the physics did
+not run: the stamps stay on the physics' grid (d/dt over them is the physics' own) and fall
+behind the ROS clock by the time dropped (``dropped_s``). The publication delay (the ROS clock
+when published minus the stamp: the loop's lateness, the time dropped, the publication cost)
+goes into /sim/stats. Obstacles follow the ROS clock, as their stamps do.
 
 Threads (real time): the executor thread calls ``command``, ``obstacles``, ``reset``,
 ``set_payload``, ``intruder`` and the figures; the physics thread ``realtime_step``. They
@@ -29,7 +32,7 @@ from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.stamps import NS_PER_S as NS
 from sim_bridge.core import lockstep, report
 from sim_bridge.core.commands import CommandRejected, RejectLog
-from sim_bridge.core.config import SimConfig, payload_text
+from sim_bridge.core.config import LIVE, SimConfig, check_attached_payload, payload_text
 from sim_bridge.core.realtime import NO_PAYLOAD, DelayWindow, Inbox, Pacer
 from sim_bridge.core.watchdog import Brakes
 
@@ -60,8 +63,9 @@ class SimStepper:
     """The sim's logic (module docstring); ``plant`` and ``world`` (an ObstacleWorld on the
     plant) are built by the caller, who closes the plant."""
 
-    def __init__(self, cfg: SimConfig, plant, world, out: Outputs):
+    def __init__(self, cfg: SimConfig, plant, world, out: Outputs, live: 'dict | None' = None):
         self.cfg = cfg
+        self.live = live  # the live parameters' values ({name: value})
         self.plant = plant
         self.world = world
         self.out = out
@@ -222,6 +226,20 @@ class SimStepper:
         else:
             self.inbox.request_payload(NO_PAYLOAD if payload is None else payload)
 
+    def live_change(self, values: dict, check_only: bool = False):
+        """A change of the live parameters (``values``: all of them, checked by their table):
+        ConfigError refuses it (nothing changed); else it is logged, old and new, and the
+        payload set (``set_payload``)."""
+        payload = check_attached_payload(values)
+        if check_only:
+            return
+        old = self.live or {}
+        changed = [f'{n} {old.get(n)!r} -> {values[n]!r}' for n in LIVE
+                   if values[n] != old.get(n)]
+        self.out.log(INFO, 'parameters changed: ' + (', '.join(changed) or 'none'))
+        self.live = {n: values[n] for n in LIVE}
+        self.set_payload(payload)
+
     def _apply_payload(self, payload: 'tuple | None'):
         before = self.payload
         if payload is None:
@@ -278,10 +296,32 @@ class SimStepper:
         self.pacer.start(now)
         self._t0_ros_ns = self.out.ros_now_ns()
 
+    def run_realtime(self, running: Callable, sleep: Callable):
+        """The physics thread's loop while ``running()``: sleep until a step is due, take it.
+        An error in a step is logged (at most once a second, with the count) and the loop goes
+        on."""
+        self.start_realtime(self.out.perf())
+        while running():
+            now = self.out.perf()
+            wait = self.pacer.due(now)
+            if wait > 0.0:
+                sleep(wait)
+                continue
+            try:
+                self.realtime_step(now)
+            except Exception as err:  # noqa: B902 - the loop must survive, say why
+                if not running():
+                    break  # shutting down: the publishers are gone
+                with self._log_lock:
+                    said = self.changes.offer('physics_error', ERROR, f'physics step: '
+                                              f'{type(err).__name__}: {err}', self.out.wall())
+                if said is not None:
+                    self.out.log(*said)
+
     def step_stamp_ns(self) -> int:
-        """The ROS time [ns] the step just counted by the pacer was scheduled at: the stamp
-        of its sample."""
-        return self._t0_ros_ns + self.pacer.scheduled_ns
+        """T_0 + (n - 1) dt [ns], n the step just counted by the pacer: the stamp of its
+        sample."""
+        return self._t0_ros_ns + self.pacer.step_time_ns
 
     def realtime_step(self, now: float):
         """One physics step at ``now`` [s, perf()], due by the pacer: take what the executor
@@ -299,7 +339,7 @@ class SimStepper:
         if taken.intruder:  # after a command taken before the intrusion was seen
             self._brake_change(WARNING, self.brakes.intruder(self.cfg.commander))
         if self.world.may_change():
-            self._sync_obstacles(stamp_ns)
+            self._sync_obstacles(self.out.ros_now_ns())
         self._brake_change(WARNING, self.brakes.check(now))
         self.plant.step()
         if self.pacer.steps % self.cfg.publish_every == 0:
