@@ -7,14 +7,22 @@
 3. lockstep mode against a trivial responder here that answers every joint state at once with
    the gravity torques of the nominal model: control ticks per second.
 
+4. (``--only stamps``) whether the real-time stamps follow the physics under load: the paper
+   experiment in real time (bringup, sliding) beside ``--busy`` busy loops (``yes``, started
+   and ended here), then ``puma_osc.analysis.metrics.stamp_consistency`` of its bag (median
+   |d(nu)/dt over the stamps - nu_dot| / |nu_dot| in the cruise) and the sim's publication
+   delay and overruns from its /sim/stats.
+
 Figures, not assertions: the machine is shared and noisy. Targets: RTF >= 0.99, lockstep
->= 500 ticks/s. DDS stays on loopback with a random ROS_DOMAIN_ID in 150..200.
+>= 500 ticks/s, stamp consistency <= 20 %. DDS stays on loopback with a random ROS_DOMAIN_ID in
+150..200 (``--domain-id`` to choose).
 """
 
 import argparse
 import os
 from pathlib import Path
 import random
+import subprocess
 import tempfile
 import time
 from types import SimpleNamespace
@@ -233,12 +241,53 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     print(f'  node (/sim/stats): {_summary(stats)} (exit code {code})')
 
 
+TARGET_STAMP_CONSISTENCY = 0.20
+"""[-] the largest median relative error of d(nu)/dt over the stamps against nu_dot."""
+
+
+def bench_stamps(domain_id: int, busy: int, tmp: Path):
+    """The paper move in real time beside ``busy`` busy loops: stamp consistency (item 4)."""
+    from puma_osc.analysis import metrics
+    from puma_osc.analysis.analyze import LoadedBag
+    from puma_osc.experiment import bringup
+    print(f'\nstamps under load: the paper experiment in real time (sliding) beside {busy} busy '
+          'loop(s)')
+    loops = [subprocess.Popen(['yes'], stdout=subprocess.DEVNULL) for _ in range(busy)]
+    try:
+        exp = bringup._load_yaml(bringup.resolve('experiment', 'paper'))
+        record = bringup.run_one(exp, {}, 'sliding', 'realtime', tmp / 'stamps',
+                                 bringup.ros_env(domain_id), say=lambda *_: None)
+    finally:
+        for proc in loops:
+            proc.kill()
+            proc.wait()
+    if record['status'] != 'ok':
+        print(f'  the run failed: {record["error"]}')
+        return
+    bag = LoadedBag(Path(record['bag']))
+    value = metrics.stamp_consistency(bag.series)
+    f = run_figures(bag.sim_stats) or {}
+    verdict = 'no cruise' if value is None else (
+        'met' if value <= TARGET_STAMP_CONSISTENCY else 'MISSED')
+    print(f'  stamp consistency (median |d(nu)/dt over stamps - nu_dot| / |nu_dot|, cruise): '
+          f'{"-" if value is None else f"{100 * value:.1f} %"} (target <= '
+          f'{100 * TARGET_STAMP_CONSISTENCY:g} %: {verdict})')
+    print(f'  sim: RTF {f.get("rtf", float("nan")):.3f}, overruns {f.get("overruns")} (dropped '
+          f'{f.get("dropped_s", float("nan")):.2f} s), publication delay: median of the '
+          f'records\' p50 {f.get("publish_delay_p50_ms_median", float("nan")):.2f} ms, max '
+          f'{f.get("publish_delay_max_ms", float("nan")):.1f} ms')
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=5.0, help='per node run [s]')
-    parser.add_argument('--only', choices=('plant', 'realtime', 'lockstep'), default=None)
+    parser.add_argument('--only', choices=('plant', 'realtime', 'lockstep', 'stamps'),
+                        default=None)
+    parser.add_argument('--busy', type=int, default=2, help='busy loops beside the stamps run')
+    parser.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: random)')
     args = parser.parse_args(argv)
-    domain_id = random.SystemRandom().randrange(150, 201)
+    domain_id = args.domain_id if args.domain_id is not None else \
+        random.SystemRandom().randrange(150, 201)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
     env.pop('ROS_STATIC_PEERS', None)
@@ -253,6 +302,8 @@ def main(argv=None):
             bench_lockstep(env, domain_id, args.seconds, Path(tmp))
             bench_lockstep(env, domain_id, args.seconds, Path(tmp),
                            'paper experiment: joints 1, 4, 6 braked', ['held_joints:=[1,4,6]'])
+        if args.only in (None, 'stamps'):
+            bench_stamps(domain_id, args.busy, Path(tmp))
 
 
 if __name__ == '__main__':
