@@ -234,3 +234,17 @@ def test_help_lists_every_parameter_with_unit_and_whether_live():
     assert ' kg ' in line and 'live' in line
     line = next(ln for ln in text.splitlines() if ln.startswith('brake_time_constant_s'))
     assert 'read-only' in line and 'T_b' in line
+
+
+def test_the_noise_parameters_reach_the_plant_and_default_to_none():
+    """Noise stds and seed go to the plant's options; the defaults make no noise at all (the
+    lockstep streams stay bit-identical); a negative std is refused."""
+    base = defaults(SIM_PARAMETERS)
+    assert not make_sim_config(base).plant.noisy
+    cfg = make_sim_config({**base, 'position_noise_std': 1e-4, 'velocity_noise_std': 2e-3,
+                           'effort_noise_std': 0.5, 'noise_seed': 7})
+    o = cfg.plant
+    assert (o.position_noise_std, o.velocity_noise_std, o.effort_noise_std, o.noise_seed) == \
+        (1e-4, 2e-3, 0.5, 7) and o.noisy
+    with pytest.raises(ConfigError, match='velocity_noise_std'):
+        make_sim_config({**base, 'velocity_noise_std': -1.0})

@@ -12,9 +12,12 @@ deviation, final error, overshoot, torque variation and the layer's margin again
 Real-time columns, from the bag: the servo's achieved rate (its /osc/state ticks over the
 stamps' span), the tick jitter (|interval - period| of consecutive /joint_torques as the recorder
 received them: an upper bound, the recorder's own delays included), the joint state -> torque
-latency (receive time at the recorder minus the stamp it answers: also an upper bound), the
-ticks the servo held during the move, and the sim's overruns in the run (its log). Targets at
-1 kHz (issue 13): achieved rate >= 99.5 %, latency p50 <= 1 ms, no hold during the move.
+latency (receive time at the recorder minus the stamp it answers: also an upper bound; the
+stamps are the physics steps' times, so time the sim dropped at an overrun counts in it), the
+ticks the servo held during the move, the sim's overruns in the run (its /sim/stats), and the
+stamp consistency (``analysis.metrics.stamp_consistency``: d(nu)/dt over the stamps against
+the servo's nu_dot in the cruise). Targets at 1 kHz: achieved rate >= 99.5 %, latency p50
+<= 1 ms, no hold during the move.
 """
 
 import argparse
@@ -88,6 +91,7 @@ def run_case(rate: float, mode: str, out: Path, domain_id: int, reuse: bool,
         if mode == 'realtime':
             m.update(realtime_figures(bag, 1.0 / rate))
             m['holds_in_move'] = analysis.holds_in_move(series)
+            m['stamp_consistency'] = analysis.stamp_consistency(series)
         rows.append(m)
     return rows
 
@@ -114,7 +118,7 @@ def lockstep_table(rows) -> list:
 def realtime_table(rows) -> list:
     out = ['| servo [Hz] | achieved [Hz] | of the set rate | parameter [Hz] | jitter p50 / p99 '
            '[ms] | latency p50 / p99 [ms] | holds in the move | sim overruns / largest lag [ms] | '
-           'path dev. [mm] | s/phi after reaching |', '|' + '---|' * 10]
+           'path dev. [mm] | s/phi after reaching | stamp consistency |', '|' + '---|' * 11]
     for r in rows:
         achieved = r['servo_rate_hz']
         frac = None if achieved is None else achieved / r['servo_rate_set_hz']
@@ -125,7 +129,8 @@ def realtime_table(rows) -> list:
             f'{_fmt(r["latency_p99_ms"], ".3f")} | {r["holds_in_move"]} | '
             f'{_fmt(r["sim_overruns"], "d")} / {_fmt(r["sim_max_lag_ms"], ".1f")} | '
             f'{_fmt(1e3 * r["path_deviation_max_m"], ".3g")} | '
-            f'{_fmt(r["s_over_phi_after_reaching"], ".3f")} |')
+            f'{_fmt(r["s_over_phi_after_reaching"], ".3f")} | '
+            f'{_fmt(r.get("stamp_consistency"), ".2%")} |')
     return out
 
 
@@ -197,13 +202,15 @@ def main(argv=None) -> int:
     fig = figure(lock, out / 'rates.png')
     lines = ['# Servo rates from 50 Hz to 1 kHz', '',
              'Written by `make demo-rates` (`python -m puma_osc.studies.rates`): the paper '
-             'experiment, one bringup per rate. Definitions: puma_osc/tools/rate_study.py and '
-             'puma_osc/core/analysis.py.', '', '## Lockstep', ''] + lockstep_table(lock)
+             'experiment, one bringup per rate. Definitions: puma_osc/studies/rates.py and '
+             'puma_osc/analysis/metrics.py.', '', '## Lockstep', ''] + lockstep_table(lock)
     if real:
         lines += ['', '## Real time', '',
                   f'Targets at 1 kHz: achieved rate >= {TARGET_RATE_FRACTION:.1%}, latency p50 '
                   f'<= {TARGET_LATENCY_P50_MS:g} ms, no hold during the move. Jitter and latency '
-                  'are measured at the recorder (upper bounds).', ''] + realtime_table(real)
+                  'are measured at the recorder (upper bounds). Stamp consistency: median '
+                  '|d(nu)/dt over the stamps - nu_dot| / |nu_dot| in the cruise.', '']
+        lines += realtime_table(real)
     lines += ['', f'![rates]({fig.name})', '']
     (out / 'rates.md').write_text('\n'.join(lines))
     (out / 'rates.json').write_text(json.dumps(analysis.json_ready(
