@@ -1,7 +1,9 @@
 """sim_bridge.core.stepper: the sim's logic on scripted sequences (a PyBullet plant, no ROS)."""
 
+import subprocess
 import threading
 
+from graph import command
 import numpy as np
 import pytest
 
@@ -248,3 +250,13 @@ def test_the_noise_parameters_reach_the_plant_and_default_to_none():
         (1e-4, 2e-3, 0.5, 7) and o.noisy
     with pytest.raises(ConfigError, match='velocity_noise_std'):
         make_sim_config({**base, 'velocity_noise_std': -1.0})
+
+
+def test_sim_help_prints_the_table_and_exits_0_without_ros():
+    """`sim --help` (and -h): the parameter table on stdout, exit 0, no node started."""
+    for flag in ('--help', '-h'):
+        out = subprocess.run(command('sim') + [flag], capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert 'payload_attached_mass' in out.stdout and 'usage: sim' in out.stdout
+        assert '[INFO]' not in out.stdout + out.stderr  # no node, no ROS logging
