@@ -11,10 +11,11 @@ import pytest
 from puma_osc.control.servo_config import SERVO_PARAMETERS
 from puma_osc.core.parameter_level import PARAMETER_NODE_PARAMETERS
 from puma_osc.core.params import changes_line, describe, values_line
-from sim_bridge.core.config import SIM_PARAMETERS
+from sim_bridge.core.config import SIM_PARAMETERS, SYMBOLS
 
 TABLES = {'servo': SERVO_PARAMETERS, 'parameter': PARAMETER_NODE_PARAMETERS,
           'sim': SIM_PARAMETERS}
+SYMBOL_TABLES = {'sim': SYMBOLS}
 
 
 @pytest.mark.pure
@@ -26,8 +27,9 @@ def test_help_prints_every_parameter_and_exits_0_without_ros(ros_env, node):
     done = subprocess.run(command(node) + ['--help'], env=env, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
+    symbols = SYMBOL_TABLES.get(node, {})
     for p in TABLES[node]:
-        assert describe(p) in done.stdout, p.name
+        assert describe(p, symbols.get(p.name, '')) in done.stdout, p.name
     assert f'usage: {node}' in done.stdout
 
 

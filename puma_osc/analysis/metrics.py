@@ -402,6 +402,49 @@ def rate_hz(stamps_ns) -> Optional[float]:
     return float((st.size - 1) / ((st[-1] - st[0]) * 1e-9))
 
 
+CRUISE_SPEED_FRACTION = 0.5
+"""[-] a tick belongs to the cruise when its speed is at least this fraction of the 95th
+percentile of the speed over the saturated (nu < 1) tracking ticks (``stamp_consistency``)."""
+
+
+def stamp_consistency(series: ServoSeries) -> Optional[float]:
+    """Whether the stamps follow the physics: the median over the cruise of
+    |d(nu)/dt over the stamps - nu_dot| / |nu_dot| [-] (position block; nu (15), nu_dot the
+    servo's analytic derivative of it, from the same sample).
+
+    The ticks used: the tracking ticks of the goal's segment, one per distinct stamp (a tick
+    that re-used a stamp left out). d(nu)/dt at a tick is the central difference over its two
+    neighbours among them; the cruise is the ticks where it and both neighbours have nu < 1
+    and the speed |xdot| is at least CRUISE_SPEED_FRACTION of the 95th percentile of the
+    speed of those ticks (moving at the saturated speed: not at rest behind the brakes). A
+    sample stamped when it was published instead of when it was measured makes this large
+    under load. None when fewer than three cruise ticks remain."""
+    k0 = goal_segment(series.column('goal_seq'))
+    idx = np.arange(k0, len(series))
+    idx = idx[series.column('status')[idx] == Status.TRACKING]
+    if idx.size < 3:
+        return None
+    first = np.ones(idx.size, bool)
+    first[1:] = np.diff(series.stamp_ns[idx]) > 0
+    idx = idx[first]
+    pos = position_axes(series.m)
+    t = series.stamp_ns[idx] * 1e-9
+    nu = series.fields['nu'][idx, pos[0]]
+    nu_dot = series.fields['nu_dot'][idx, pos[0]]
+    speed = np.linalg.norm(series.fields['xdot'][idx][:, pos], axis=1)
+    if idx.size < 3 or not (nu < 1.0).any():
+        return None
+    rate = (nu[2:] - nu[:-2]) / (t[2:] - t[:-2])
+    mid = slice(1, -1)
+    fast = CRUISE_SPEED_FRACTION * np.percentile(speed[nu < 1.0], 95)
+    sel = ((nu[mid] < 1.0) & (nu[:-2] < 1.0) & (nu[2:] < 1.0) & (speed[mid] >= fast)
+           & (speed[mid] > 0.0) & (nu_dot[mid] != 0.0) & np.isfinite(rate)
+           & np.isfinite(nu_dot[mid]))
+    if np.count_nonzero(sel) < 3:
+        return None
+    return float(np.median(np.abs(rate[sel] - nu_dot[mid][sel]) / np.abs(nu_dot[mid][sel])))
+
+
 def latency_ms(log_time_ns, stamp_ns) -> np.ndarray:
     """Per message: log time minus header stamp [ms] (joint state -> torque, for
     /joint_torques, whose stamp is the stamp of the joint state it answers)."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from puma_osc.core.checks import check_number, range_text
 from puma_osc.core.errors import ConfigError
 
-KINDS = ('float', 'int', 'bool', 'str', 'float_list', 'int_list')
+KINDS = ('float', 'int', 'bool', 'str', 'float_list', 'int_list', 'str_list')
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,10 @@ class Param:
             raise ConfigError(f'{self.name}: expected a list, got {value!r}')
         if self.size is not None and len(items) != self.size:
             raise ConfigError(f'{self.name}: expected {self.size} values, got {value!r}')
+        if kind == 'str_list':
+            if not all(isinstance(v, str) for v in items):
+                raise ConfigError(f'{self.name}: expected a list of strings, got {value!r}')
+            return list(items)
         return [self._number(v, kind == 'int_list') for v in items]
 
 
@@ -125,9 +129,10 @@ def _shown(value) -> str:
     return repr(value) if isinstance(value, str) else str(value)
 
 
-def describe(p: Param) -> str:
+def describe(p: Param, symbol: str = '') -> str:
     """One parameter for a reader: name, kind, default, bounds or choices, read-only or live,
-    and its description (unit in brackets, the paper's symbol if any)."""
+    its symbol (the paper's or the plant model's) if given, and its description (unit in
+    brackets)."""
     limits = ''
     if p.choices:
         limits = f', one of {list(p.choices)}'
@@ -135,16 +140,18 @@ def describe(p: Param) -> str:
         limits = f', {p._range().strip()}'
     size = f', {p.size} values' if p.size is not None else ''
     mode = 'live' if p.live else 'read-only'
-    return f'  {p.name} ({p.kind}{size}, default {_shown(p.default)}{limits}; {mode})\n' \
+    sym = f'; symbol {symbol}' if symbol else ''
+    return f'  {p.name} ({p.kind}{size}, default {_shown(p.default)}{limits}; {mode}{sym})\n' \
            f'      {p.description}'
 
 
-def help_text(node: str, summary: str, table) -> str:
-    """What ``<node> --help`` prints: usage, what the node is, and every parameter."""
+def help_text(node: str, summary: str, table, symbols=None) -> str:
+    """What ``<node> --help`` prints: usage, what the node is, and every parameter
+    (``symbols``: {name: symbol} of those that have one)."""
     lines = [f'usage: {node} [--ros-args [-p NAME:=VALUE ...] [--params-file FILE]]', '',
              summary.strip(), '', f'parameters ({len(table)}; read-only ones are set at '
              'start, live ones also with `ros2 param set`):']
-    lines += [describe(p) for p in table]
+    lines += [describe(p, (symbols or {}).get(p.name, '')) for p in table]
     return '\n'.join(lines) + '\n'
 
 

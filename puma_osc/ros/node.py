@@ -335,7 +335,8 @@ def wants_help(args=None) -> bool:
     return '-h' in argv or '--help' in argv
 
 
-def run(node_class, args=None, executor_class=None, table=None, summary: str = '') -> int:
+def run(node_class, args=None, executor_class=None, table=None, summary: str = '',
+        symbols=None) -> int:
     """The standard main(): init, spin, clean shutdown on SIGINT/SIGTERM; exit code 0.
 
     With ``-h`` or ``--help`` (and a ``table``) it prints the node's parameters
@@ -350,7 +351,7 @@ def run(node_class, args=None, executor_class=None, table=None, summary: str = '
     """
     if table is not None and wants_help(args):
         name = Path(sys.argv[0] if args is None else args[0]).name
-        print(help_text(name, summary, table), end='')
+        print(help_text(name, summary, table, symbols), end='')
         return 0
     with_dds_profile(os.environ)  # config/fastdds.xml unless a Fast DDS profile is named
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
