@@ -165,8 +165,9 @@ def test_realtime_reset_makes_answers_to_earlier_samples_stale(make):
 
 
 def test_flapping_brakes_are_logged_once_per_second_with_the_count(make):
-    """Brakes released and tripped every few steps: the first change logged, the others
-    counted; after a second the newest state and how many were not logged."""
+    """Brakes released and tripped every few steps: the first release and the first trip
+    logged, the others counted; after a second the newest state and how many were not
+    logged."""
     sim, s = make(command_timeout_s=0.002)
     sim.start_realtime(s.perf_s)
     tau = _gravity_tau(sim)
@@ -179,7 +180,8 @@ def test_flapping_brakes_are_logged_once_per_second_with_the_count(make):
         s.wall_s += 1e-3
     assert sim.brakes.watchdog.trips >= 5
     brake_lines = s.said('brakes')
-    assert len(brake_lines) == 1 and 'brakes released' in brake_lines[0]
+    assert len(brake_lines) == 2 and 'brakes released' in brake_lines[0]
+    assert brake_lines[1].startswith('brakes on')
     s.wall_s += 1.0
     sim.flush_logs()
     last = s.said('brakes')[-1]
