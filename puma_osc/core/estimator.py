@@ -689,3 +689,36 @@ class DynamicsEstimator:
         """Fv qdot + Fc tanh(qdot / eps) of the estimate (or ``theta``) [N m]."""
         theta = self.project(self.state.theta) if theta is None else theta
         return friction_torque(theta, qdot, self._eps)
+
+
+class ModelWriter:
+    """Writes parameters into an existing Pinocchio model in place: link inertias, payload and
+    armature as ``model_from_parameters`` builds them (test_adaptation.py checks the two agree),
+    without parsing the URDF again. The model must be a ``build_model`` PUMA 560 (any options:
+    every inertia and the armature are overwritten)."""
+
+    def __init__(self, gravity: float = 9.81):
+        base = build_model(ModelOptions(rotor_inertia=False, gravity=gravity))
+        self._nominal = [pin.Inertia(base.inertias[j]) for j in range(base.njoints)]
+        frame = base.frames[base.getFrameId(robot.TOOL_FRAME)]
+        self._tool_joint = frame.parentJoint
+        self._tool_placement = pin.SE3(frame.placement)
+
+    def write(self, theta, *models):
+        """theta (34,) into each of ``models`` (their inertias and armature)."""
+        theta = check_vector('theta', theta, N_PARAMETERS)
+        scale = theta[SCALE]
+        inertias = []
+        for j in range(1, len(self._nominal)):
+            nominal = self._nominal[j]
+            s = float(scale[j - 1])
+            inertias.append(pin.Inertia(nominal) if s == 1.0 else pin.Inertia(
+                s * nominal.mass, nominal.lever.copy(), s * nominal.inertia.copy()))
+        if np.any(theta[PAYLOAD] != 0.0):
+            inertias[self._tool_joint - 1] += self._tool_placement.act(
+                inertia_from_parameters(theta[PAYLOAD]))
+        armature = np.array(theta[ROTOR], dtype=float)
+        for model in models:
+            for j, inertia in enumerate(inertias, start=1):
+                model.inertias[j] = inertia
+            model.armature = armature.copy()

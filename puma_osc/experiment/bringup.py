@@ -118,6 +118,7 @@ WALL_PER_SIM = 20.0  # [s wall / s of stamps] bound of a goal or the settling on
 # topic -> who publishes it in a run (the recorder must have matched each before the motion)
 PUBLISHERS = {
     '/osc/dynamics': 'parameter',
+    '/osc/estimate': 'parameter',
     '/joint_torques': 'servo',
     '/osc/state': 'servo',
     '/osc/goal_status': 'servo',
@@ -335,6 +336,7 @@ WRITER_MATCHES = {
     ('servo', '/osc/state'): 2,  # the recorder, bringup
     ('servo', '/osc/goal_status'): 2,  # the recorder, bringup
     ('parameter', '/osc/dynamics'): 2,  # the servo, the recorder
+    ('parameter', '/osc/estimate'): 1,  # the recorder
     ('sim', '/sim/stats'): 1,  # the recorder
     ('sim', '/robot_description'): 1,  # the recorder
     ('sim', '/sim/clearance'): 1,  # the recorder

@@ -81,6 +81,7 @@ SYSTEM_TOPICS = {
     '/clock': ('rosgraph_msgs/msg/Clock', qos.CLOCK),
     '/robot_description': ('std_msgs/msg/String', qos.ROBOT_DESCRIPTION),
     '/osc/dynamics': ('std_msgs/msg/Float64MultiArray', qos.DYNAMICS),
+    '/osc/estimate': ('std_msgs/msg/Float64MultiArray', qos.DYNAMICS),
     '/osc/state': ('std_msgs/msg/Float64MultiArray', qos.STATE),
     '/osc/goal': ('geometry_msgs/msg/PoseStamped', qos.GOAL),
     '/osc/goal_status': ('std_msgs/msg/String', qos.GOAL_STATUS),

@@ -5,6 +5,7 @@ import numpy as np
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.obstacle_set import MAX_OBSTACLES
 from puma_osc.core.opspace import Dynamics
+from puma_osc.core.parameter_level import ESTIMATE_LAYOUT
 from puma_osc.core.stamps import stamp_fields_to_ns
 from puma_osc.ros.cdr import RecordReader, RecordWriter
 from puma_osc.ros.records import decode_record, encode_record, ns_to_stamp_fields
@@ -227,4 +228,30 @@ def decode_clearance(msg) -> dict:
     """Decode a /sim/clearance message to {name: array}, 'stamp_ns' added."""
     r = decode_record(msg, CLEARANCE_FIELDS)
     r['stamp_ns'] = stamp_fields_to_ns(r['stamp'])
+    return r
+
+
+ESTIMATE_FIELDS = ('stamp', 'theta', 'std', 'frozen', 'updates', 'adaptation', 'declared')
+"""/osc/estimate (the parameter level's estimate of the model, one per evaluation): the
+evaluated joint state's stamp (2), theta (34) and its std (34) in the order of
+``puma_osc.core.estimator.PARAMETER_NAMES`` (units there), frozen (34: 1 = held, not
+excited), updates so far (1), adaptation (1: 1 = the evaluated model is the estimate) and
+declared (1: 1 = a payload was declared since the last reset);
+``puma_osc.core.parameter_level.ESTIMATE_LAYOUT``."""
+
+
+def encode_estimate(stamp_ns: int, fields: dict):
+    """The /osc/estimate message of ``fields`` (``ModelLevel.estimate_fields``)."""
+    return encode_record({'stamp': ns_to_stamp_fields(stamp_ns),
+                          **{name: fields[name] for name in ESTIMATE_FIELDS[1:]}})
+
+
+def decode_estimate(msg) -> dict:
+    """{name: array} of an /osc/estimate message, 'stamp' as ns; the sizes checked."""
+    r = decode_record(msg, ESTIMATE_FIELDS)
+    for name, size in ESTIMATE_LAYOUT:
+        if r[name].size != size:
+            raise InvalidInputError(f'/osc/estimate: {name} has {r[name].size} values, '
+                                    f'expected {size}')
+    r['stamp'] = stamp_fields_to_ns(r['stamp'])
     return r
