@@ -12,6 +12,7 @@ parameter:
     # paper's fixed model; on, the level learns the model from every joint state.
     adaptation: false              # learn the model online and evaluate the estimate
     estimator_torque_std: 0.5      # [N m] sigma: std of the measured torque the estimator assumes
+    estimator_torque_hold: step    # step: the effort is the torque held over the last step
     # A declared payload (live: `ros2 param set /parameter payload_mass 2.0`); all zero: none.
     payload_mass: 0.0              # [kg]
     payload_com: [0.0, 0.0, 0.0]   # [m] centre of mass in the tool frame

@@ -111,6 +111,7 @@ _COULOMB_PUBLISHED = np.maximum(robot.JOINT_COULOMB_POS, -robot.JOINT_COULOMB_NE
 _SUPPORT = np.triu(np.ones((NJ, NJ)))  # [k, b] = 1 where joint k moves body b (k <= b)
 _EYE6 = np.eye(NJ)
 _DIAG = np.arange(NJ)
+TORQUE_HOLDS = ('linear', 'step')
 SYMMETRIZE_EVERY = 100
 """P is made exactly symmetric again every this many updates (rounding makes it drift)."""
 
@@ -247,6 +248,11 @@ class EstimatorConfig:
         excitation_time_constant_s: averaging time of the information rate [s].
         declared_std_fraction: std of a declared payload as a fraction of its prior std [-].
         max_gap_s: longest interval between joint states the filters bridge [s].
+        torque_hold: how the torque runs between two samples: 'linear' (first-order hold,
+            as the momentum and beta regressors do: a torque sampled from a smooth signal),
+            'step' (the sample at t_k is the torque held over (t_k-1, t_k]: a zero-order-hold
+            command, what the sim's JointState effort reports; the torque filter is then
+            exact: z_k = a z_k-1 + (1 - a) tau_k).
     """
 
     prior: ModelOptions = ModelOptions()
@@ -272,8 +278,12 @@ class EstimatorConfig:
     excitation_time_constant_s: float = 0.05
     declared_std_fraction: float = 0.01
     max_gap_s: float = 0.05
+    torque_hold: str = 'linear'
 
     def __post_init__(self):
+        if self.torque_hold not in TORQUE_HOLDS:
+            raise ConfigError(f'torque_hold: expected one of {TORQUE_HOLDS}, got '
+                              f'{self.torque_hold!r}')
         if not isinstance(self.prior, ModelOptions):
             raise ConfigError(f'prior: expected a ModelOptions, got {self.prior!r}')
         positive = ('filter_rate', 'torque_std', 'coulomb_velocity_scale', 'scale_std',
@@ -435,6 +445,7 @@ class DynamicsEstimator:
         self._r_inv = np.full(NJ, 1.0 / c.torque_std ** 2)
         self._max_gap_ns = int(round(c.max_gap_s * 1e9))
         self._dt_cached = None
+        self._torque_step = c.torque_hold == 'step'
 
         p = c.prior
         theta0 = np.zeros(N_PARAMETERS)
@@ -612,7 +623,10 @@ class DynamicsEstimator:
         Z_b *= a
         Z_b += b1 * st.U_b
         Z_b += b0 * Phi_b
-        st.z_tau = a * st.z_tau + b1 * st.u_tau + b0 * tau
+        if self._torque_step:
+            st.z_tau = a * st.z_tau + (b1 + b0) * tau
+        else:
+            st.z_tau = a * st.z_tau + b1 * st.u_tau + b0 * tau
         st.U_p, st.U_b, st.u_tau = Phi_p, Phi_b, tau
         st.t_ns = t_ns
         W = self._lam * (Phi_p - Z_p)

@@ -30,6 +30,7 @@ from puma_osc.core import model as pm
 from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.estimator import (
     N_PARAMETERS,
+    TORQUE_HOLDS,
     DynamicsEstimator,
     Estimate,
     EstimatorConfig,
@@ -62,6 +63,9 @@ PARAMETER_NODE_PARAMETERS = (
           'model)', kind='bool'),
     Param('estimator_torque_std', EstimatorConfig.torque_std, 'std of the measured joint torque '
           'the estimator assumes, sigma [N m]', lo=1e-6, hi=100.0),
+    Param('estimator_torque_hold', 'step', 'how the JointState effort runs between samples: '
+          'step (the torque held over the interval the sample ends: what the sim reports), '
+          'linear (a sampled smooth torque)', kind='str', choices=TORQUE_HOLDS),
     Param('payload_mass', 0.0, 'declared payload mass (live: a change declares the payload of '
           'payload_mass, payload_com, payload_inertia) [kg]', lo=0.0,
           hi=EstimatorConfig.payload_mass_max, live=True),
@@ -104,7 +108,7 @@ def make_parameter_config(values: dict) -> ParameterConfig:
             prior=pm.ModelOptions(mass_scale=v['estimate_mass_scale'],
                                   payload_mass=v['estimate_payload_mass'],
                                   rotor_inertia=v['estimate_rotor_inertia']),
-            torque_std=v['estimator_torque_std']),
+            torque_std=v['estimator_torque_std'], torque_hold=v['estimator_torque_hold']),
         payload=declared_payload(v))
 
 
