@@ -68,3 +68,6 @@ servo:
     escape_accel: 2.0              # [m/s^2] size of the escape acceleration
     escape_time_s: 3.0             # [s] longest escape, then hold
     obstacle_damping: 40.0         # [1/s] k_d of the approach damper k_d (1 - f(rho)) max(0, -n.v)
+    # integral of s (puma_osc.control.integral; docs/adaptation.md), sliding laws only
+    integral_gain: 0.0             # k_I [1/s^2] of u_I = -k_I int s dt (0: off, as in the paper)
+    integral_limit: 2.0            # [m/s^2] clamp of |u_I| (orientation: x omega_max / V_max)

@@ -53,6 +53,20 @@ Readings and choices (docs/paper-notes.md; the printed eqs. are garbled):
 * G's off-diagonal part (``coupling``): eq. (22) treats each axis as a scalar system with a gain
   in [sigma_min, sigma_max]. It is reported, not bounded away.
 
+* An ADAPTED model (``ModelError.adapted``, an ``Adaptation``: the parameter level learns the
+  model online, puma_osc.core.estimator): the estimate is no longer the scenario's estimate
+  but the truth plus what the estimator has not removed,
+      theta-hat = Proj(theta + r (theta_0 - theta) + k sigma_track sgn(theta_0 - theta)),
+  theta the truth's parameters, theta_0 the prior's (the scenario's estimate), r the
+  convergence allowance (``convergence``: the share of the prior's error the gains must still
+  cover, the estimate before it has converged or after a load change), sigma_track the
+  estimator's steady-state std (P tends to Pd = (tracking_fraction std0)^2 along the excited
+  directions) taken k = ``sigmas`` times, Proj the estimator's projection (a physical
+  payload). The estimate's age enters as above (``estimate_age_s``). Friction is in the
+  adapted model's p (J^-T tau_f-hat): what stays outside it is the residual friction
+  tau_f - tau_f-hat: |B - B-hat| |qdot| + max(|Tc+ - Fc-hat|, |Tc- + Fc-hat|) per joint (the
+  estimator's Coulomb term is symmetric; the plant's is not).
+
 Beyond the model: the switch lambda |x~| = V_max. With the paper's nu = min(1, .) its second-
 order filter (the paper does not say where it sits; ours acts on sigma = nudot / nu^2, see
 puma_osc.control.sliding) deliberately makes uhat differ from the exact -d/dt(lambda nu x~),
@@ -73,6 +87,7 @@ import numpy as np
 
 from puma_osc.control import gains as G
 from puma_osc.control import sliding
+from puma_osc.core import estimator as E
 from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.goals import solve_ik
@@ -120,6 +135,57 @@ class Workspace:
 
 
 @dataclass(frozen=True)
+class Adaptation:
+    """What an adapted model still gets wrong (module docstring, "An ADAPTED model").
+
+    Attributes:
+        convergence: r, the share of the prior's parameter error left [-] (0: converged).
+        sigmas: k, the estimator's steady-state std counted this many times [-].
+        estimator: the estimator's configuration (its std0 and tracking_fraction); its prior
+            is replaced by the scenario's estimate.
+    """
+
+    convergence: float = 0.05
+    sigmas: float = 2.0
+    estimator: E.EstimatorConfig = field(default_factory=E.EstimatorConfig)
+
+    def __post_init__(self):
+        for name in ('convergence', 'sigmas'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InvalidInputError(f'{name}: expected a finite number >= 0, got {v!r}')
+        if self.convergence > 1.0:
+            raise InvalidInputError(f'convergence: expected a share in [0, 1], got '
+                                    f'{self.convergence}')
+
+
+def plant_parameters(truth: ModelOptions, friction: bool) -> np.ndarray:
+    """theta (the estimator's 34 parameters) of the plant: link scales from truth.mass_scale,
+    the payload a point mass, armature A or 0, [C94] friction as the symmetric estimator sees
+    it (Fc = max(Tc+, |Tc-|)) or 0."""
+    theta = np.zeros(E.N_PARAMETERS)
+    if truth.payload_mass > 0.0:
+        theta[E.PAYLOAD] = E.inertial_parameters(truth.payload_mass, truth.payload_com)
+    theta[E.SCALE] = truth.mass_scale
+    theta[E.ROTOR] = robot.ROTOR_INERTIA if truth.rotor_inertia else 0.0
+    if friction:
+        theta[E.VISCOUS] = robot.JOINT_VISCOUS
+        theta[E.COULOMB] = np.maximum(robot.JOINT_COULOMB_POS, -robot.JOINT_COULOMB_NEG)
+    return theta
+
+
+def adapted_parameters(error: 'ModelError') -> np.ndarray:
+    """theta-hat of an adapted model (module docstring)."""
+    a = error.adapted
+    est = E.DynamicsEstimator(replace(a.estimator, prior=error.estimate))
+    theta = plant_parameters(error.truth, error.friction)
+    delta = est.theta0 - theta
+    sigma = a.estimator.tracking_fraction * est.std0
+    direction = np.where(delta < 0.0, -1.0, 1.0)
+    return est.project(theta + a.convergence * delta + a.sigmas * sigma * direction)
+
+
+@dataclass(frozen=True)
 class ModelError:
     """What the servo does not know: the plant's truth against the controller's estimate.
 
@@ -132,6 +198,8 @@ class ModelError:
         v_max: [m/s] the path speed (for the staleness and the friction bound).
         omega_max: [rad/s] orientation speed limit (orientation scale V_max / omega_max).
         direction: unit vector of the path in the (X, Z) plane (the paper's: straight down).
+        adapted: None (the estimate is ``estimate``, fixed) or an ``Adaptation``: the
+            parameter level learns the model, ``estimate`` is its prior.
     """
 
     truth: ModelOptions = field(default_factory=ModelOptions)
@@ -141,6 +209,7 @@ class ModelError:
     v_max: float = G.V_MAX
     omega_max: float = G.OMEGA_MAX
     direction: tuple = (0.0, -1.0)
+    adapted: Optional[Adaptation] = None
 
     def __post_init__(self):
         if not (math.isfinite(self.estimate_age_s) and self.estimate_age_s >= 0.0):
@@ -190,7 +259,13 @@ class BoundsModels:
     def __init__(self, error: ModelError):
         self.error = error
         self.truth = OperationalSpaceModel(build_model(error.truth), 'planar')
-        self.estimate = OperationalSpaceModel(build_model(error.estimate), 'planar')
+        self.theta_hat = None
+        if error.adapted is None:
+            self.estimate = OperationalSpaceModel(build_model(error.estimate), 'planar')
+        else:
+            self.theta_hat = adapted_parameters(error)
+            self.estimate = OperationalSpaceModel(
+                E.model_from_parameters(self.theta_hat, error.estimate.gravity), 'planar')
         c = error.orientation_scale
         self.S = np.diag([1.0, 1.0, c])
         self.S_inv = np.diag([1.0, 1.0, 1.0 / c])
@@ -226,7 +301,14 @@ class BoundsModels:
             JMinv = np.linalg.solve(Ma.T, tru.J.T).T
             xdot = np.array([e.v_max * e.direction[0], e.v_max * e.direction[1], 0.0])
             qdot = np.linalg.solve(tru.J, xdot)
-            per_joint = robot.JOINT_VISCOUS[a] * np.abs(qdot) + self.coulomb[a]
+            if self.theta_hat is None:
+                per_joint = robot.JOINT_VISCOUS[a] * np.abs(qdot) + self.coulomb[a]
+            else:  # what the adapted model's p does not take (module docstring)
+                th = self.theta_hat
+                fc = th[E.COULOMB][a]
+                per_joint = (np.abs(robot.JOINT_VISCOUS[a] - th[E.VISCOUS][a]) * np.abs(qdot)
+                             + np.maximum(np.abs(robot.JOINT_COULOMB_POS[a] - fc),
+                                          np.abs(-robot.JOINT_COULOMB_NEG[a] - fc)))
             friction = np.abs(JMinv) @ per_joint
         return PointErrors(
             x=np.asarray(x, float), q=np.asarray(q, float), G=Gm,

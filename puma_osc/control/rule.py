@@ -40,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from puma_osc.control import gains as G
+from puma_osc.control import integral as integral_term
 from puma_osc.control import obstacles as avoidance
 from puma_osc.control import pd as pd_laws
 from puma_osc.control import sliding
@@ -128,6 +129,7 @@ class RuleConfig:
     cond_hold: float
     tau_max: np.ndarray = field(default_factory=lambda: robot.TAU_MAX)
     avoidance: 'avoidance.AvoidanceGains | None' = None  # None: obstacles are ignored
+    integral: 'integral_term.IntegralGains | None' = None  # None: no integral of s
 
     def __post_init__(self):
         if self.controller not in ('sliding', 'sliding_sgn', 'pd', 'velocity_pd'):
@@ -151,6 +153,7 @@ class ServoRule:
         self.field = None  # the ObstacleField (config.avoidance)
         self.obstacles = None  # ObstacleArrays in force, None when there is none
         self.avoid_state = avoidance.AvoidanceState()
+        self.integral = integral_term.IntegralState()  # int s dt (config.integral)
         self.configure(config)
 
     def configure(self, config: RuleConfig):
@@ -185,6 +188,7 @@ class ServoRule:
         self.last_tick_ns = None
         if self.sliding:
             self.state = sliding.SlidingState()
+        self.integral = integral_term.IntegralState()
 
     # -- the law ----------------------------------------------------------------------
 
@@ -195,8 +199,12 @@ class ServoRule:
         if self.sliding:
             o = sliding.sliding_step(c.gains, self.state, x_tilde, xdot, self.dt, self.layout,
                                      speed_scale=speed_scale)
+            u = o.u
+            if c.integral is not None:  # u_I = -k_I int s dt (puma_osc.control.integral)
+                u = u + integral_term.integral_step(c.integral, self.integral, o.s, o.phi,
+                                                    self.dt)
             return LawSignals(o.nu, o.nu_dot_raw, o.nu_dot, o.s, o.phi, o.k, o.k_d, o.u_hat,
-                              o.u_r, o.u_L, o.u)
+                              o.u_r, o.u_L, u)
         z = self._zeros.u
         if c.controller == 'pd':
             o = pd_laws.pd_law(c.gains, x_tilde, xdot, speed_scale=speed_scale)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_osc.control import gains as G
+from puma_osc.control import integral as integral_term
 from puma_osc.control import obstacles as avoidance
 from puma_osc.control.rule import RuleConfig
 from puma_osc.core.authority import check_node_name
@@ -148,6 +149,11 @@ SERVO_PARAMETERS = (
     Param('obstacle_damping', 40.0, 'k_d of the approach damper: a point within rho_0 gets '
           'k_d (1 - f(rho)) max(0, -n . v) more acceleration away from the obstacle [1/s]',
           lo=0.0, live=True),
+    # --- integral of s (puma_osc.control.integral; sliding laws only; 0: off) ---
+    Param('integral_gain', 0.0, 'k_I of u_I = -k_I int s dt, s integrated inside the boundary '
+          'layer only [1/s^2] (0: no integral term; the paper has none)', lo=0.0, hi=1e4),
+    Param('integral_limit', 2.0, 'clamp of |u_I| on the position axes [m/s^2] (orientation: '
+          'times omega_max / V_max)', lo=0.0, hi=100.0),
 )
 
 
@@ -185,6 +191,7 @@ class ServoConfig:
     gains: object
     avoidance: 'avoidance.AvoidanceGains | None'
     values: dict  # every checked value by name (for a live change: changed copy -> new config)
+    integral: 'integral_term.IntegralGains | None' = None  # None: no integral of s
 
     @property
     def lockstep(self) -> bool:
@@ -249,7 +256,16 @@ def make_servo_config(values: dict) -> ServoConfig:
         lockstep_start_on_goal=v['lockstep_start_on_goal'],
         gains=make_gains(v, layout_of(v['coords'])),
         avoidance=make_avoidance_gains(v),
-        values=v)
+        values=v, integral=make_integral_gains(v, layout_of(v['coords'])))
+
+
+def make_integral_gains(v: dict, layout: G.AxisLayout) -> 'integral_term.IntegralGains | None':
+    """The integral of s of the checked values (None: integral_gain 0, or not a sliding law)."""
+    if v['integral_gain'] <= 0.0 or v['controller'] not in ('sliding', 'sliding_sgn'):
+        return None
+    rot = v['omega_max'] / v['v_max']
+    limit = np.where(layout.position_mask, v['integral_limit'], v['integral_limit'] * rot)
+    return integral_term.IntegralGains(gain=v['integral_gain'], limit=limit)
 
 
 def make_avoidance_gains(v: dict) -> 'avoidance.AvoidanceGains | None':
@@ -272,4 +288,4 @@ def rule_config(cfg: ServoConfig) -> RuleConfig:
     return RuleConfig(controller=cfg.controller, gains=cfg.gains, dt=1.0 / cfg.rate_hz,
                       period_ns=cfg.period_ns, dynamics_timeout_ns=cfg.dynamics_timeout_ns,
                       cond_slow=cfg.cond_slow, cond_hold=cfg.cond_hold,
-                      avoidance=cfg.avoidance)
+                      avoidance=cfg.avoidance, integral=cfg.integral)

@@ -26,8 +26,8 @@ level a quarter of a core. With adaptation on the estimator needs every sample: 
 then as deep as /joint_states' QoS (100 samples, 0.1 s at 1 kHz) and the timer feeds every
 sample waiting, oldest first, before it evaluates. The joint states are read raw, the sim's
 layout parsed directly (``puma_osc.ros.cdr.JointStateCodec``; any other layout goes through
-rclpy and ``read_joint_state``), and /osc/dynamics is published serialized (``RecordWriter``, laid out
-as ``encode_dynamics`` lays it out); a lockstep re-send publishes the same bytes again.
+rclpy and ``read_joint_state``), and /osc/dynamics is published serialized (``RecordWriter``,
+laid out as ``encode_dynamics`` lays it out); a lockstep re-send publishes the same bytes again.
 """
 
 import struct
