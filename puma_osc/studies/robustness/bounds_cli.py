@@ -27,6 +27,7 @@ the files are current.
 """
 
 import argparse
+from dataclasses import replace
 import json
 from pathlib import Path
 import sys
@@ -101,6 +102,39 @@ def model_error(doc: dict) -> tuple:
                        estimate_age_s=round(age, 12), v_max=float(servo.get('v_max', G.V_MAX)),
                        omega_max=float(servo.get('omega_max', G.OMEGA_MAX)))
     return err, servo, float(par.get('rate_hz', 50.0))
+
+
+def switching_gains(gains: dict, lam: float, v_max: float, eta: float) -> dict:
+    """k of eq. (22) on the position axes [m/s^2] for ``gains`` at cruise (|uhat| = 0, |v| =
+    V_max^2: the task point at V_max) and at the velocity switch (|uhat| = lambda V_max)."""
+    eps = gains['alpha_0_position'] + gains['alpha_1_position'] * v_max ** 2
+    b = gains['beta_0']
+    return {'cruise': b * (eps + eta), 'switch': (b - 1.0) * lam * v_max + b * (eps + eta)}
+
+
+def evaluate_adapted(name, workspace: B.Workspace, safety: float,
+                     adaptation: 'B.Adaptation | None' = None) -> dict:
+    """Bounds and gains of one scenario for the ADAPTED model (``bounds.Adaptation``: the
+    scenario's estimate is the estimator's prior), JSON-ready, with the switching gain k of
+    the unknown model's gains over the adapted one's (``switching_gains``)."""
+    adaptation = B.Adaptation() if adaptation is None else adaptation
+    _, doc = load_scenario(name)
+    err, servo, _ = model_error(doc)
+    err = replace(err, adapted=adaptation)
+    bounds = B.compute_bounds(err, workspace)
+    eta = float(servo.get('eta_position', G.ETA))
+    derived = B.servo_gains(bounds, v_max=err.v_max, omega_max=err.omega_max, safety=safety,
+                            eta_position=eta)
+    fixed = B.servo_gains(B.compute_bounds(replace(err, adapted=None), workspace),
+                          v_max=err.v_max, omega_max=err.omega_max, safety=safety,
+                          eta_position=eta)
+    lam = float(servo.get('lam', 35.0))
+    k_a = switching_gains(derived.params, lam, err.v_max, eta)
+    k_f = switching_gains(fixed.params, lam, err.v_max, eta)
+    return {'adaptation': {'convergence': adaptation.convergence, 'sigmas': adaptation.sigmas},
+            'bounds': bounds.as_dict(), 'gains': derived.params, 'gain_parts': derived.parts,
+            'k_adapted': k_a, 'k_unknown_model': k_f,
+            'k_ratio': {w: k_f[w] / k_a[w] for w in k_a}}
 
 
 def evaluate(name, workspace: B.Workspace, safety: float) -> dict:

@@ -17,6 +17,20 @@ DEFAULTS_VARIANT = 'sliding_defaults'
 """The extra run of every scenario: sliding with the servo's default gains (config/servo.yaml:
 Table 1 with alpha_1 = 0.2 /in, not Table 1's printed 2.0 /in), i.e. without the bounds tool:
 inside the bounds where they exceed the model error, outside them where they do not."""
+ADAPTED_VARIANTS = ('sliding_adapted', 'sliding_adapted_integral', 'velocity_pd_adapted')
+"""The runs with the parameter level adapting (parameter ``adaptation: true``, the scenario's
+estimate its prior): sliding with the gains of the adapted model's bounds
+(``bounds.Adaptation``), the same with the integral of s (``ADAPTED_INTEGRAL``), and velocity
+PD (an honest comparison: adaptation helps PD too)."""
+ADAPTED_SCENARIOS = ('nominal', 'payload_2kg', 'no_rotor_inertia', 'friction', 'all_errors')
+"""The scenarios that also run ``ADAPTED_VARIANTS``."""
+ADAPTED_INTEGRAL = {'integral_gain': 200.0, 'integral_limit': 2.0}
+"""The integral of s of sliding_adapted_integral (puma_osc.control.integral): k_I [1/s^2]
+below (lambda / beta_0)^2 / 4 ~ 270 /s^2 of the adapted gains (beta_0 < 1.1: an overdamped
+PI loop on s), clamp [m/s^2] above the adapted bounds' residual friction (<= 1.2 m/s^2)."""
+PAPER_ADAPTED_VARIANT = 'sliding_defaults_adapted'
+"""The paper experiment with adaptation on (nominal scenario, the servo's default gains),
+compared with the committed paper run (results/paper-lockstep/signals-sliding.csv)."""
 SURFACE_PANELS = ('nominal', 'payload_0.5kg', 'payload_2kg', 'mass_low', 'friction', 'rate_10hz')
 """Scenarios whose s_Z and phi_Z are drawn (sliding_surface_layer.png)."""
 
@@ -38,6 +52,20 @@ TARGET_PAYLOAD_DEVIATION_M = 10e-3
 TARGET_FRICTION_ARRIVAL_S = 2.0
 TARGET_TV_RATIO = 10.0
 TARGET_PD_RATIO = 10.0
+
+# The adaptation's targets (lockstep, final error at the end of the 3 s window, 2.5 s after
+# arrival): scenario -> (path deviation [m], cruise within [-], peak speed [V_max], final
+# error [m], final orientation error [rad] or None, saturated ticks [-]).
+ADAPTED_TARGETS = {
+    'payload_2kg': (1e-3, 0.02, 1.05, 0.1e-3, None, 0.0),
+    'all_errors': (2e-3, 0.03, 1.25, 0.1e-3, np.radians(0.05), 0.01),
+    'no_rotor_inertia': (1e-3, 0.03, 1.25, 0.1e-3, np.radians(0.05), 0.0),
+    'friction': (2e-3, 0.03, None, 0.05e-3, None, 0.0),
+}
+PAPER_X_TOLERANCE_M = 0.1e-3
+"""[m] the paper experiment with adaptation on: x(t) within this of the committed run ..."""
+PAPER_TAU_TOLERANCE_NM = 1.0
+"""[N m] ... and tau(t) within this."""
 
 
 def window_tv(t, tau, t0: float = 0.0, t1: float = TV_WINDOW_S) -> float:

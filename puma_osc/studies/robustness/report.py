@@ -15,8 +15,15 @@ from puma_osc.analysis import metrics as analysis
 from puma_osc.core import robot
 from puma_osc.core.status import Status
 from puma_osc.studies.robustness.metrics import (
+    ADAPTED_INTEGRAL,
+    ADAPTED_SCENARIOS,
+    ADAPTED_TARGETS,
+    ADAPTED_VARIANTS,
     CONTROLLERS,
     DEFAULTS_VARIANT,
+    PAPER_ADAPTED_VARIANT,
+    PAPER_TAU_TOLERANCE_NM,
+    PAPER_X_TOLERANCE_M,
     SURFACE_PANELS,
     TARGET_FRICTION_ARRIVAL_S,
     TARGET_MASS_DEVIATION_M,
@@ -161,7 +168,137 @@ def check_targets(results) -> list:
                 r['name'],
                 f'{b / max(a, 1e-12):.3g}x ({mm(b)} / {mm(a)} mm)',
                 b >= TARGET_PD_RATIO * a)
+    return out + adapted_targets(results)
+
+
+# -- adaptation -------------------------------------------------------------------------------
+
+PAPER_RUN_CSV = 'results/paper-lockstep/signals-sliding.csv'
+"""The committed paper run the paper experiment with adaptation on is compared with."""
+
+
+def compare_with_paper(series, csv_path=None) -> dict:
+    """Largest |x(t) - x_paper(t)| over the position axes [m] and |tau(t) - tau_paper(t)| [N m]
+    of a run's goal segment against the committed paper run's CSV (``PAPER_RUN_CSV``, same
+    ticks: t = 0 at the goal), over the ticks both have."""
+    from puma_osc.ros.paths import source_root
+    root = source_root()
+    if csv_path is None and root is None:
+        return {'error': f'no source tree: {PAPER_RUN_CSV} not found'}
+    path = Path(csv_path) if csv_path else root / PAPER_RUN_CSV
+    ref = np.genfromtxt(path, delimiter=',', names=True)
+    k0 = analysis.goal_segment(series.column('goal_seq'))
+    t = analysis.relative_time(series.stamp_ns[k0:], series.stamp_ns[k0])
+    n = min(len(t), len(ref['t']))
+    if n == 0 or np.max(np.abs(t[:n] - ref['t'][:n])) > 1e-6:
+        return {'error': f'the ticks of the run and of {path.name} differ'}
+    pos = analysis.position_axes(series.m)
+    x = series.fields['x'][k0:k0 + n]
+    x_ref = np.column_stack([ref[f'x_{i}'][:n] for i in pos])
+    tau = series.fields['tau'][k0:k0 + n]
+    tau_ref = np.column_stack([ref[f'tau_{j}'][:n] for j in range(6)])
+    dx = float(np.max(np.linalg.norm(x[:, pos] - x_ref, axis=1)))
+    dtau = float(np.max(np.abs(tau - tau_ref)))
+    return {'ticks': int(n), 'x_max_diff_m': dx, 'tau_max_diff_nm': dtau,
+            'met': dx <= PAPER_X_TOLERANCE_M and dtau <= PAPER_TAU_TOLERANCE_NM}
+
+
+def adapted_targets(results) -> list:
+    """The adaptation's targets (``ADAPTED_TARGETS``), one check per quantity and scenario,
+    for sliding_adapted_integral if it ran, else sliding_adapted; and the paper experiment with
+    adaptation on against the committed run."""
+    out = []
+    for r in results:
+        name = r['name']
+        if name not in ADAPTED_TARGETS:
+            continue
+        dev_t, cruise_t, peak_t, fin_t, rot_t, sat_t = ADAPTED_TARGETS[name]
+        for variant in ('sliding_adapted', 'sliding_adapted_integral'):
+            m = r['runs'].get(variant) or {}
+            if 'path_deviation_max_m' not in m:
+                continue
+            vmax = m.get('vmax_mps') or float('nan')
+
+            def add(what, value, met, variant=variant, name=name):
+                out.append({'target': f'adapted: {what}', 'scenario': f'{name} ({variant})',
+                            'value': value, 'met': None if met is None else bool(met)})
+            add(f'path deviation <= {dev_t * MM:g} mm', f'{mm(m["path_deviation_max_m"])} mm',
+                m['path_deviation_max_m'] <= dev_t)
+            c = m.get('cruise_speed_ratio')
+            add(f'cruise within {100 * cruise_t:g} % of V_max', f'{_num(c, ".4f")} V_max',
+                c is not None and abs(c - 1.0) <= cruise_t)
+            if peak_t is not None:
+                pk = m['peak_speed_mps'] / vmax
+                add(f'peak speed <= {peak_t:g} V_max', f'{pk:.3f} V_max', pk <= peak_t)
+            add(f'final error <= {fin_t * MM:g} mm', f'{mm(m["final_error_m"])} mm',
+                m['final_error_m'] <= fin_t)
+            if rot_t is not None:
+                rot = m['final_orientation_error_rad']
+                add(f'final orientation error <= {np.degrees(rot_t):g} deg',
+                    f'{np.degrees(rot):.2g} deg', rot <= rot_t)
+            sat = m['saturation_fraction']
+            add(f'saturated ticks <= {100 * sat_t:g} %', f'{100 * sat:.2g} %', sat <= sat_t)
+    for r in results:
+        p = r.get('paper_adapted')
+        if p is None:
+            continue
+        if 'error' in p:
+            out.append({'target': 'adapted: the paper experiment with adaptation on',
+                        'scenario': r['name'], 'value': p['error'], 'met': False})
+            continue
+        out.append({'target': f'adapted: the paper experiment with adaptation on: x(t) within '
+                              f'{PAPER_X_TOLERANCE_M * MM:g} mm and tau(t) within '
+                              f'{PAPER_TAU_TOLERANCE_NM:g} N m of the committed run',
+                    'scenario': f'{r["name"]} ({PAPER_ADAPTED_VARIANT})',
+                    'value': f'{mm(p["x_max_diff_m"])} mm, {p["tau_max_diff_nm"]:.3g} N m over '
+                             f'{p["ticks"]} ticks', 'met': p['met']})
     return out
+
+
+ADAPTED_HEAD = ('| scenario | run | path dev. [mm] | cruise / V_max | peak / V_max | final err. '
+                '[mm] | final theta err. [deg] | sat. [%] | settle [s] |')
+
+
+def adapted_rows(results) -> list:
+    """Fixed against adapted model, per scenario of ``ADAPTED_SCENARIOS``."""
+    rows = [ADAPTED_HEAD, '|' + '---|' * (ADAPTED_HEAD.count('|') - 1)]
+    for r in results:
+        if r['name'] not in ADAPTED_SCENARIOS:
+            continue
+        for c in ('sliding', 'velocity_pd', *ADAPTED_VARIANTS, PAPER_ADAPTED_VARIANT):
+            m = r['runs'].get(c) or {}
+            if 'path_deviation_max_m' not in m:
+                continue
+            vmax = m.get('vmax_mps') or float('nan')
+            rot = m['final_orientation_error_rad']
+            rows.append(
+                f'| {r["name"]} | {c} | {mm(m["path_deviation_max_m"])} | '
+                f'{_num(m.get("cruise_speed_ratio"), ".3f")} | '
+                f'{m["peak_speed_mps"] / vmax:.3f} | {mm(m["final_error_m"])} | '
+                f'{"-" if rot is None else format(np.degrees(rot), ".2g")} | '
+                f'{100 * m["saturation_fraction"]:.2g} | {_num(m["settle_time_s"], ".2f")} |')
+    return rows
+
+
+def adapted_gain_rows(results) -> list:
+    """The adapted model's bounds and gains against the unknown model's, per scenario."""
+    rows = ['| scenario | beta_0 unknown / adapted | alpha_0 pos. unknown / adapted [m/s^2] | '
+            'alpha_0 parts adapted: model, friction, switch [m/s^2] | k cruise unknown / adapted '
+            '[m/s^2] | k at the switch unknown / adapted [m/s^2] |', '|' + '---|' * 6]
+    for r in results:
+        a = r.get('adapted')
+        if not a:
+            continue
+        g, ga, pa = r['gains'], a['gains'], a['gain_parts']
+        kf, ka, kr = a['k_unknown_model'], a['k_adapted'], a['k_ratio']
+        rows.append(
+            f'| {r["name"]} | {g["beta_0"]:.3g} / {ga["beta_0"]:.3g} | '
+            f'{g["alpha_0_position"]:.3g} / {ga["alpha_0_position"]:.3g} | '
+            f'{pa["alpha_0_model"][0]:.3g}, {pa["alpha_0_friction"][0]:.3g}, '
+            f'{pa["alpha_0_filter"][0]:.3g} | {kf["cruise"]:.3g} / {ka["cruise"]:.3g} '
+            f'({kr["cruise"]:.2g}x) | {kf["switch"]:.3g} / {ka["switch"]:.3g} '
+            f'({kr["switch"]:.2g}x) |')
+    return rows
 
 
 def velocity_pd_comparison(results) -> list:
@@ -464,6 +601,20 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
               '|---|---|---|---|']
     for t in targets:
         lines.append(f'| {t["target"]} | {t["scenario"]} | {t["value"]} | {_yes(t["met"])} |')
+    if any(r.get('adapted') for r in results):
+        lines += ['', '## The parameter level adapting (docs/adaptation.md)', '',
+                  "Runs with `adaptation: true` on the parameter level (the scenario's estimate "
+                  "is the estimator's prior): sliding_adapted with the gains of the adapted "
+                  "model's bounds (`bounds.Adaptation`), sliding_adapted_integral the same with "
+                  f'the integral of s (integral_gain {ADAPTED_INTEGRAL["integral_gain"]:g} '
+                  f'/s^2, integral_limit {ADAPTED_INTEGRAL["integral_limit"]:g} m/s^2), '
+                  'velocity_pd_adapted velocity PD on the same adapted model; '
+                  f'{PAPER_ADAPTED_VARIANT}: the paper experiment (servo defaults) with '
+                  'adaptation on. sliding and velocity_pd: the fixed model, as above.', '']
+        lines += adapted_rows(results)
+        lines += ['', "Gains: the unknown model's bounds against the adapted model's (k of "
+                  'eq. 22 on the position axes at cruise, |uhat| = 0, and at the velocity switch, '
+                  '|uhat| = lambda V_max).', ''] + adapted_gain_rows(results)
     lines += ['', '## Sliding against velocity PD (eq. 14) at equal bandwidth (k_v = lambda = '
               f'{d["kv"]:g})', ''] + velocity_pd_comparison(results)
     lines += ['', '## Bounds of eqs. (24)-(26) and the gains set', '',

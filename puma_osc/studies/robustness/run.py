@@ -52,8 +52,11 @@ from puma_osc.ros.paths import config_path
 from puma_osc.studies.robustness import bounds_cli as bounds_tool
 from puma_osc.studies.robustness import report
 from puma_osc.studies.robustness.metrics import (
+    ADAPTED_INTEGRAL,
+    ADAPTED_SCENARIOS,
     CONTROLLERS,
     DEFAULTS_VARIANT,
+    PAPER_ADAPTED_VARIANT,
     SURFACE_PANELS,
     TV_WINDOW_S,
     nominal_start,
@@ -76,9 +79,51 @@ def scenario_document(name: str, gains: dict) -> dict:
     return doc
 
 
+def _variant_run(sdir: Path, sub: str, doc: dict, controllers, domain_id: int, reuse: bool,
+                 say, note: str) -> bool:
+    """One more bringup of a scenario's variant in sdir/sub (the scenario file written there),
+    retried once; True if it ran."""
+    tdir = sdir / sub
+    tdir.mkdir(parents=True, exist_ok=True)
+    scen = tdir / 'scenario.yaml'
+    with open(scen, 'w') as f:
+        f.write(f'# written by the robustness study: {note}\n')
+        yaml.safe_dump(doc, f, sort_keys=False)
+    todo = [c for c in controllers
+            if not (reuse and (tdir / 'bags' / c / 'metadata.yaml').exists())]
+    if not todo:
+        return False
+    say(f'    {note}:')
+    for attempt in ('bringup.log', 'bringup-retry.log'):
+        _, failed = run_bringup(scen, tdir, todo, domain_id, tdir / attempt, say)
+        todo = [c for c in todo if c in failed
+                or not (tdir / 'bags' / c / 'metadata.yaml').exists()]
+        if not todo:
+            break
+    return True
+
+
+def adapted_documents(doc: dict, gains: dict, paper: bool) -> dict:
+    """sub-directory -> (scenario document, controllers, {label: controller}) of the adapted
+    variants (``ADAPTED_VARIANTS``; with ``paper`` also ``PAPER_ADAPTED_VARIANT``)."""
+    base = {k: v for k, v in doc.items() if k != 'servo_by_controller'}
+    base['parameter'] = {**(doc.get('parameter') or {}), 'adaptation': True}
+    out = {
+        'adapted': ({**base, 'servo_by_controller': {'sliding': dict(gains)}},
+                    ['sliding', 'velocity_pd'],
+                    {'sliding_adapted': 'sliding', 'velocity_pd_adapted': 'velocity_pd'}),
+        'adapted_integral': ({**base, 'servo_by_controller': {
+            'sliding': {**gains, **ADAPTED_INTEGRAL}}}, ['sliding'],
+            {'sliding_adapted_integral': 'sliding'}),
+    }
+    if paper:
+        out['adapted_defaults'] = (base, ['sliding'], {PAPER_ADAPTED_VARIANT: 'sliding'})
+    return out
+
+
 def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
                  safety: float, workspace: B.Workspace, defaults: bool = True,
-                 say=print) -> tuple:
+                 say=print, adapted: bool = True) -> tuple:
     """Bounds, gains, bringup and metrics of one scenario (module docstring)."""
     info = bounds_tool.evaluate(name, workspace, safety)
     _, doc = bounds_tool.load_scenario(name)
@@ -129,6 +174,16 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
                 if not failed and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists():
                     break
             ran = True
+    adapted_info = None
+    if adapted and name in ADAPTED_SCENARIOS:
+        adapted_info = bounds_tool.evaluate_adapted(name, workspace, safety)
+        for sub, (vdoc, ctrls, labels_of) in adapted_documents(
+                doc, adapted_info['gains'], name == 'nominal').items():
+            ran |= _variant_run(sdir, sub, vdoc, ctrls, domain_id, reuse, say,
+                                f'{", ".join(labels_of)} (adaptation on)')
+            for label, law in labels_of.items():
+                bag_of[label] = sdir / sub / 'bags' / law
+                labels[label] = law
     timing = sdir / 'timing.json'
     if ran:
         timing.write_text(json.dumps({'runs_wall_s': time.monotonic() - t0}) + '\n')
@@ -149,6 +204,8 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
     start = nominal_start()
     for c, s in series.items():
         runs[c].update(robustness_metrics(s, lam, start))
+    if adapted_info is not None:
+        info['adapted'] = adapted_info
     info.update({'name': name, 'lambda': lam, 'runs': runs,
                  'gains_file_current': not stale, 'runs_wall_s': runs_wall,
                  'bringup_exit_code': code})
@@ -166,6 +223,8 @@ def main(argv=None) -> int:
     ap.add_argument('--reuse', action='store_true', help='reuse existing bags (redraw only)')
     ap.add_argument('--no-defaults', action='store_true',
                     help="skip the extra sliding run with the servo's default gains")
+    ap.add_argument('--no-adapted', action='store_true',
+                    help='skip the runs with the parameter level adapting')
     ap.add_argument('--safety', type=float, default=1.2,
                     help="factor on the discrete-time switch's share of alpha_0 (bounds --safety)")
     ns = ap.parse_args(argv)
@@ -186,7 +245,8 @@ def main(argv=None) -> int:
               flush=True)
         try:
             info, series = run_scenario(name, out, ns.controllers, domain, ns.reuse, ns.safety,
-                                        workspace, defaults=not ns.no_defaults)
+                                        workspace, defaults=not ns.no_defaults,
+                                        adapted=not ns.no_adapted)
         except Exception as e:  # noqa: BLE001 - one scenario's failure is reported, not fatal
             print(f'    FAILED: {type(e).__name__}: {e}', flush=True)
             results.append({'name': name, 'error': f'{type(e).__name__}: {e}', 'runs': {},
@@ -195,6 +255,8 @@ def main(argv=None) -> int:
         results.append(info)
         if name in keep_series:
             kept[name] = series
+        if PAPER_ADAPTED_VARIANT in series:
+            info['paper_adapted'] = report.compare_with_paper(series[PAPER_ADAPTED_VARIANT])
         s = info['runs'].get('sliding') or {}
         pd = info['runs'].get('pd') or {}
         print(f'    done in {time.monotonic() - t:.0f} s; sliding: path '
@@ -217,6 +279,10 @@ def main(argv=None) -> int:
     print(f'robustness: wrote {out / "robustness.md"}, {out / "robustness.json"} and '
           f'{len(figs)} figures in {wall / 60:.1f} min'
           + (f'; FAILED scenarios: {failed}' if failed else ''))
+    for t in targets:
+        if t['target'].startswith('adapted:'):
+            verdict = '-' if t['met'] is None else ('met' if t['met'] else 'MISSED')
+            print(f'  {verdict:6s} {t["target"]} [{t["scenario"]}]: {t["value"]}')
     met = sum(1 for t in targets if t['met'])
     print(f'robustness: {met} of {len(targets)} target checks met')
     return 1 if failed else 0
