@@ -28,6 +28,7 @@ metres or seconds of a set-up (a 0.30 m move, a 0.5 s cut) are not checked.
 import argparse
 import ast
 import json
+import math
 from pathlib import Path
 import re
 import sys
@@ -328,6 +329,63 @@ def robustness_targets(root: Path) -> str:
     lines += [f"- {t['scenario']}: {t['target']} ({t['value']})"
               for t in targets if not t['met']]
     return '\n'.join(lines) + '\n'
+
+
+ADAPTATION_RUNS = ('sliding', 'sliding_adapted', 'sliding_adapted_integral', 'velocity_pd',
+                   'velocity_pd_adapted', 'sliding_defaults_adapted')
+"""The runs the adaptation page shows, fixed model first (results/robustness)."""
+
+
+def adaptation_table(root: Path) -> str:
+    data = _json(root, 'results/robustness/robustness.json')
+    rows = []
+    for s in data['scenarios']:
+        if not s.get('adapted'):
+            continue
+        for c in ADAPTATION_RUNS:
+            r = s['runs'].get(c) or {}
+            if 'path_deviation_max_m' not in r:
+                continue
+            rot = r['final_orientation_error_rad']
+            rows.append([s['scenario'], c, mm(r['path_deviation_max_m']),
+                         num(r.get('cruise_speed_ratio'), 4),
+                         num(r['peak_speed_mps'] / r['vmax_mps'], 3),
+                         mm(r['final_error_m']),
+                         '-' if rot is None else num(math.degrees(rot), 2),
+                         num(100 * r['saturation_fraction'], 2)])
+    head = ['scenario', 'run', 'path dev. [mm]', 'cruise / V_max', 'peak / V_max',
+            'final err. [mm]', 'final theta err. [deg]', 'sat. [%]']
+    return table(head, rows)
+
+
+def adaptation_gains(root: Path) -> str:
+    data = _json(root, 'results/robustness/robustness.json')
+    rows = []
+    for s in data['scenarios']:
+        a = s.get('adapted')
+        if not a:
+            continue
+        g, ga = s['gains'], a['gains']
+        rows.append([s['scenario'], f"{num(g['beta_0'])} / {num(ga['beta_0'])}",
+                     f"{num(g['alpha_0_position'])} / {num(ga['alpha_0_position'])}",
+                     f"{num(a['k_unknown_model']['cruise'])} / {num(a['k_adapted']['cruise'])}"
+                     f" ({num(a['k_ratio']['cruise'], 2)}x)",
+                     f"{num(a['k_unknown_model']['switch'])} / {num(a['k_adapted']['switch'])}"
+                     f" ({num(a['k_ratio']['switch'], 2)}x)"])
+    head = ['scenario', 'beta_0 unknown / adapted', 'alpha_0 position unknown / adapted '
+            '[m/s^2]', 'k at cruise unknown / adapted [m/s^2]',
+            'k at the switch unknown / adapted [m/s^2]']
+    return table(head, rows)
+
+
+def adaptation_targets(root: Path) -> str:
+    data = _json(root, 'results/robustness/robustness.json')
+    targets = [t for t in data['targets'] if t['target'].startswith('adapted:')]
+    rows = [[t['scenario'], t['target'].removeprefix('adapted: '), t['value'], met(t['met'])]
+            for t in targets]
+    n_met = sum(1 for t in targets if t['met'])
+    return (f'{n_met} of {len(targets)} checks met.\n\n'
+            + table(['scenario (run)', 'target', 'measured', ''], rows))
 
 
 def obstacle_table(root: Path) -> str:
@@ -670,6 +728,9 @@ BLOCKS = {
     'spatial-table': spatial_table,
     'robustness-table': robustness_table,
     'robustness-targets': robustness_targets,
+    'adaptation-table': adaptation_table,
+    'adaptation-gains': adaptation_gains,
+    'adaptation-targets': adaptation_targets,
     'obstacle-table': obstacle_table,
     'stall-summary': stall_summary,
     'switch-table': switch_table,

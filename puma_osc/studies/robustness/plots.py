@@ -227,3 +227,60 @@ def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
 def as_series(t, fields: Mapping[str, np.ndarray], pos=(0, 1)) -> Dict[str, np.ndarray]:
     """Convenience: speed over the position axes from recorded fields."""
     return {'t': np.asarray(t), 'speed': np.linalg.norm(fields['xdot'][:, list(pos)], axis=1)}
+
+
+ADAPTED_COLORS = {'sliding': '#1f77b4', 'velocity_pd': '#2ca02c',
+                  'sliding_adapted': '#9467bd', 'sliding_adapted_integral': '#8c564b',
+                  'velocity_pd_adapted': '#17becf'}
+ADAPTED_LABELS = {'sliding': 'sliding, fixed model (bounds gains)',
+                  'velocity_pd': 'velocity PD, fixed model',
+                  'sliding_adapted': 'sliding, adapted model (adapted bounds)',
+                  'sliding_adapted_integral': 'sliding, adapted + integral of s',
+                  'velocity_pd_adapted': 'velocity PD, adapted model'}
+
+
+def adaptation_panels(panels: Mapping[str, Mapping[str, tuple]], path: Path, vmax: float,
+                      t_max: float = 1.5) -> Path:
+    """Per scenario (a row): distance from the straight line [mm] and speed / V_max against
+    time, fixed against adapted model. panels: scenario -> run -> (t, deviation_m, speed)."""
+    n = len(panels)
+    fig, axes = plt.subplots(n, 2, figsize=(11.0, 2.6 * n), dpi=DPI, squeeze=False)
+    for row, (name, runs) in zip(axes, panels.items(), strict=True):
+        for c, (t, dev, speed) in runs.items():
+            sel = t <= t_max
+            kw = {'color': ADAPTED_COLORS.get(c), 'label': ADAPTED_LABELS.get(c, c), 'lw': 1.4,
+                  'ls': '--' if c.startswith('velocity') else '-'}
+            row[0].plot(t[sel], 1e3 * dev[sel], **kw)
+            row[1].plot(t[sel], speed[sel] / vmax, **kw)
+        row[0].set_ylabel(f'{name}\ndistance from line [mm]', fontsize=9)
+        row[1].set_ylabel('speed / V_max', fontsize=9)
+        row[1].axhline(1.0, color='k', lw=0.6, ls=':')
+        for ax in row:
+            ax.grid(True, alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc='upper right')
+    for ax in axes[-1]:
+        ax.set_xlabel('time from the goal [s]')
+    fig.suptitle('The parameter level adapting: fixed against adapted model (lockstep)',
+                 fontsize=11)
+    return _save(fig, path)
+
+
+def estimate_traces(traces: Mapping[str, tuple], path: Path, t_max: float = 1.5) -> Path:
+    """The estimate over time, one panel per scenario: traces: scenario -> (t, values (n, k),
+    std (n, k), labels (k,), truths (k,) or None)."""
+    n = len(traces)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), dpi=DPI, squeeze=False)
+    for ax, (name, (t, v, sd, labels, truths)) in zip(axes[0], traces.items(), strict=True):
+        sel = t <= t_max
+        for j, lab in enumerate(labels):
+            line, = ax.plot(t[sel], v[sel, j], lw=1.4, label=lab)
+            ax.fill_between(t[sel], v[sel, j] - 2 * sd[sel, j], v[sel, j] + 2 * sd[sel, j],
+                            color=line.get_color(), alpha=0.15)
+            if truths is not None:
+                ax.axhline(truths[j], color=line.get_color(), lw=0.8, ls=':')
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel('time from the goal [s]')
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle('Estimate on /osc/estimate (+-2 std shaded, dotted: the plant)', fontsize=11)
+    return _save(fig, path)

@@ -356,6 +356,10 @@ FIGURE_CAPTIONS = {
     "the servo's defaults (dashed).",
     'path_deviation_overview': 'Path deviation of every law in every scenario.',
     'final_error_overview': 'Final error of every law in every scenario.',
+    'adaptation': 'Fixed against adapted model: distance from the straight line and speed over '
+    'time (docs/adaptation.md).',
+    'estimate': 'What the parameter level learnt, from /osc/estimate of the sliding_adapted '
+    'runs.',
 }
 
 
@@ -715,3 +719,64 @@ def draw(out: Path, results, kept) -> list:
     return figs
 
 
+
+
+ESTIMATE_TRACES = {
+    'payload_2kg': (('payload mass [kg]', 0, 1.0, 2.0),),
+    'no_rotor_inertia': tuple((f'A_{j + 1} / Jm G^2', 16 + j, float(robot.ROTOR_INERTIA[j]),
+                               1.0) for j in robot.PLANAR_ACTIVE),
+    'friction': tuple((f'Fv_{j + 1} / [C94]', 22 + j, float(robot.JOINT_VISCOUS[j]), 1.0)
+                      for j in robot.PLANAR_ACTIVE[:2]),
+    'all_errors': (('payload mass [kg]', 0, 1.0, 2.0), ('link scale 2', 11, 1.0, 1.0),
+                   ('link scale 3', 12, 1.0, 1.0)),
+}
+"""scenario -> (label, index in theta, divisor, the plant's value after dividing) per trace."""
+
+
+def estimate_trace(estimates: list, name: str) -> tuple:
+    """(t, values, std, labels, truths) of ``ESTIMATE_TRACES[name]`` from decoded
+    /osc/estimate records (``puma_osc.ros.osc_msgs.decode_estimate``; t = 0 at the goal, the
+    lockstep run's first stamp)."""
+    spec = ESTIMATE_TRACES[name]
+    t = np.array([e['stamp'] for e in estimates], dtype=float) * 1e-9
+    idx = [i for _, i, _, _ in spec]
+    div = np.array([d for _, _, d, _ in spec])
+    v = np.array([e['theta'][idx] for e in estimates]) / div
+    sd = np.array([e['std'][idx] for e in estimates]) / div
+    return t, v, sd, [lab for lab, _, _, _ in spec], [tr for _, _, _, tr in spec]
+
+
+def _deviation(series) -> tuple:
+    """(t, distance from the start-goal line [m], speed [m/s]) of a run's goal segment."""
+    k0 = analysis.goal_segment(series.column('goal_seq'))
+    t = analysis.relative_time(series.stamp_ns[k0:], series.stamp_ns[k0])
+    pos = analysis.position_axes(series.m)
+    x = series.fields['x'][k0:][:, pos]
+    goal = series.fields['x_goal'][k0][pos]
+    d = (goal - x[0]) / np.linalg.norm(goal - x[0])
+    rel = x - x[0]
+    dev = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+    speed = np.linalg.norm(series.fields['xdot'][k0:][:, pos], axis=1)
+    return t, dev, speed
+
+
+def draw_adaptation(out: Path, kept: dict, estimates: dict, vmax: float) -> list:
+    """adaptation.png (fixed against adapted, per adapted scenario kept) and estimate.png
+    (``estimates``: scenario -> decoded /osc/estimate records)."""
+    from puma_osc.studies.robustness import plots as P
+    figs = []
+    panels = {}
+    for name in ADAPTED_SCENARIOS:
+        if name == 'nominal' or name not in kept:
+            continue
+        runs = {c: _deviation(kept[name][c]) for c in
+                ('sliding', 'velocity_pd', *ADAPTED_VARIANTS) if c in kept[name]}
+        if any(c in runs for c in ADAPTED_VARIANTS):
+            panels[name] = runs
+    if panels:
+        figs.append(P.adaptation_panels(panels, out / 'adaptation.png', vmax))
+    traces = {n: estimate_trace(e, n) for n, e in estimates.items()
+              if e and n in ESTIMATE_TRACES}
+    if traces:
+        figs.append(P.estimate_traces(traces, out / 'estimate.png'))
+    return figs

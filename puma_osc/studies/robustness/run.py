@@ -42,12 +42,15 @@ import yaml
 
 from puma_osc.analysis import metrics as analysis
 from puma_osc.control import bounds as B
+from puma_osc.control import gains as GAINS
 from puma_osc.experiment.runs import (
     EXPERIMENT,
     analyse_bag,
     domain_id,
     run_bringup,
 )
+from puma_osc.ros.bag import read_topics
+from puma_osc.ros.osc_msgs import decode_estimate
 from puma_osc.ros.paths import config_path
 from puma_osc.studies.robustness import bounds_cli as bounds_tool
 from puma_osc.studies.robustness import report
@@ -236,7 +239,8 @@ def main(argv=None) -> int:
           f'lockstep, ROS_DOMAIN_ID={domain}, output {out}')
     t_start = time.monotonic()
     results, kept = [], {}
-    keep_series = {'nominal', 'payload_2kg', *SURFACE_PANELS}
+    keep_series = {'nominal', 'payload_2kg', *SURFACE_PANELS, *ADAPTED_SCENARIOS}
+    estimates = {}
     for i, name in enumerate(ns.scenarios):
         t = time.monotonic()
         elapsed = t - t_start
@@ -255,6 +259,10 @@ def main(argv=None) -> int:
         results.append(info)
         if name in keep_series:
             kept[name] = series
+        bag = out / 'bags' / name / 'adapted' / 'bags' / 'sliding'
+        if 'sliding_adapted' in series and (bag / 'metadata.yaml').exists():
+            estimates[name] = [decode_estimate(m.msg) for m in
+                               read_topics(bag, ['/osc/estimate'])['/osc/estimate']]
         if PAPER_ADAPTED_VARIANT in series:
             info['paper_adapted'] = report.compare_with_paper(series[PAPER_ADAPTED_VARIANT])
         s = info['runs'].get('sliding') or {}
@@ -268,6 +276,7 @@ def main(argv=None) -> int:
     wall = time.monotonic() - t_start
     targets = report.check_targets(ok)
     figs = report.draw(out, ok, kept)
+    figs += report.draw_adaptation(out, kept, estimates, vmax=GAINS.V_MAX)
     doc = {'generated_by': 'python -m puma_osc.studies.robustness.run', 'experiment': EXPERIMENT,
            'mode': 'lockstep', 'wall_time_s': wall, 'controllers': ns.controllers,
            'tv_window_s': TV_WINDOW_S, 'targets': targets,
