@@ -56,6 +56,21 @@ def test_model_writer_writes_what_model_from_parameters_builds():
                                pin.computeGeneralizedGravity(ref, dr, q), atol=1e-12)
 
 
+def test_a_gram_payload_on_a_long_lever_is_written():
+    """A consistent payload of a few grams whose centre of mass is far off (what an estimate
+    of no payload hovers at) makes a model: its rounding is not refused by Pinocchio."""
+    est = E.DynamicsEstimator()
+    theta = est.theta0.copy()
+    # the projected estimate of the nominal lockstep run at 0.04 s (Pinocchio refused it)
+    theta[E.PAYLOAD] = [0.00046702105513258055, 0.0, -3.473597929567888e-06,
+                        -4.450303747657608e-05, 4.26658756670439e-06, 0.0,
+                        4.240751723879545e-06, 0.0, -3.3100361780098356e-07,
+                        2.583584282484495e-08]
+    model = pm.build_model()
+    E.ModelWriter().write(theta, model)
+    assert np.isfinite(pin.crba(model, model.createData(), robot.Q_PAPER_START)).all()
+
+
 def test_adaptation_off_evaluates_the_fixed_model_bit_for_bit():
     """With adaptation off nothing is learnt (feed is a no-op) and the evaluation is that of
     the estimate_* model built at start, to the last bit."""

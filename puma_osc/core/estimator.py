@@ -141,14 +141,26 @@ def inertial_parameters(mass: float, com, inertia_com=None) -> np.ndarray:
     return np.concatenate([[mass], mass * c, _parameters_from_sym(I_o)])
 
 
+def _psd(S: np.ndarray) -> np.ndarray:
+    """S (symmetric 3x3) with its eigenvalues clipped at 0: a consistent inertia's rounding
+    (Pinocchio refuses a rotational inertia with a negative eigenvalue, however small)."""
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    if w[0] >= 0.0:
+        return S
+    return (V * np.maximum(w, 0.0)) @ V.T
+
+
 def inertia_from_parameters(pi) -> pin.Inertia:
-    """The Pinocchio inertia of 10 standard parameters (a massless one: no lever)."""
+    """The Pinocchio inertia of 10 standard parameters (a massless one: no lever). The
+    rotational inertia about the centre of mass is clipped to positive semidefinite (``_psd``):
+    of a physically consistent pi (``project_payload``) that removes only rounding, e.g. of a
+    payload of a few grams whose centre of mass is a lever of a metre."""
     m, h = float(pi[0]), np.asarray(pi[1:4], dtype=float)
     I_o = _sym_from_parameters(pi[4:10])
     if m <= 1e-12:
-        return pin.Inertia(0.0, np.zeros(3), I_o)
+        return pin.Inertia(0.0, np.zeros(3), _psd(I_o))
     c = h / m
-    return pin.Inertia(m, c, I_o - m * (float(c @ c) * np.eye(3) - np.outer(c, c)))
+    return pin.Inertia(m, c, _psd(I_o - m * (float(c @ c) * np.eye(3) - np.outer(c, c))))
 
 
 def payload_transform(placement: pin.SE3) -> np.ndarray:

@@ -191,7 +191,9 @@ class ModelLevel:
         self.writer = ModelWriter(cfg.estimator.prior.gravity)
         self.declared = False
         self._dirty = False  # the evaluation model differs from the estimator's parameters
-        self.written_theta = None
+        self.written_theta = self.estimator.theta0
+        self.refused_writes = 0  # estimates Pinocchio refused (the previous model was kept)
+        self.last_refusal = ''
         if cfg.payload is not None:
             self.declare_payload(*cfg.payload)
 
@@ -230,8 +232,12 @@ class ModelLevel:
         if self._dirty:
             theta = self.estimator.project(self.estimator.state.theta) if self.learns \
                 else self.estimator.theta0
-            self.writer.write(theta, self.osm.model, self.osm.model_no_gravity)
-            self.written_theta = theta
+            try:
+                self.writer.write(theta, self.osm.model, self.osm.model_no_gravity)
+                self.written_theta = theta
+            except (RuntimeError, ValueError) as err:  # Pinocchio refused an inertia: keep
+                self.refused_writes += 1                # the model written last
+                self.last_refusal = str(err)
             self._dirty = False
         dyn = self.osm.evaluate(q)
         if not (self.adaptation and qdot is not None):

@@ -224,8 +224,13 @@ class ParameterNode(Node):
         stamp, q, qdot = sample
         self.last_msg = None
         self.estimate_pub.publish(encode_estimate(stamp, self.level.estimate_fields()))
+        refused = self.level.refused_writes
         try:
             dyn = self.level.evaluate(q, qdot)
+            if self.level.refused_writes != refused and self.throttle('refused_estimate'):
+                self.get_logger().warning(
+                    f'estimate not written into the model (the previous one kept): '
+                    f'{self.level.last_refusal} ({self.level.refused_writes} so far)')
         except (InvalidInputError, SingularConfigurationError) as e:
             if self.throttle(type(e).__name__):
                 self.get_logger().warning(

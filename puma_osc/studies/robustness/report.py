@@ -189,13 +189,18 @@ def compare_with_paper(series, csv_path=None) -> dict:
     ref = np.genfromtxt(path, delimiter=',', names=True)
     k0 = analysis.goal_segment(series.column('goal_seq'))
     t = analysis.relative_time(series.stamp_ns[k0:], series.stamp_ns[k0])
+    # a lockstep tick the sim re-published is recorded again: the first record of each stamp
+    _, first = np.unique(series.stamp_ns[k0:], return_index=True)
+    rows = k0 + first
+    t = t[first]
     n = min(len(t), len(ref['t']))
     if n == 0 or np.max(np.abs(t[:n] - ref['t'][:n])) > 1e-6:
         return {'error': f'the ticks of the run and of {path.name} differ'}
+    rows = rows[:n]
     pos = analysis.position_axes(series.m)
-    x = series.fields['x'][k0:k0 + n]
+    x = series.fields['x'][rows]
     x_ref = np.column_stack([ref[f'x_{i}'][:n] for i in pos])
-    tau = series.fields['tau'][k0:k0 + n]
+    tau = series.fields['tau'][rows]
     tau_ref = np.column_stack([ref[f'tau_{j}'][:n] for j in range(6)])
     dx = float(np.max(np.linalg.norm(x[:, pos] - x_ref, axis=1)))
     dtau = float(np.max(np.abs(tau - tau_ref)))
