@@ -87,6 +87,7 @@ from dataclasses import dataclass, field
 import math
 from typing import NamedTuple
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -458,6 +459,7 @@ class DynamicsEstimator:
         self._max_gap_ns = int(round(c.max_gap_s * 1e9))
         self._dt_cached = None
         self._torque_step = c.torque_hold == 'step'
+        self._ldlt = eigenpy.LDLT(NJ)
 
         p = c.prior
         theta0 = np.zeros(N_PARAMETERS)
@@ -667,7 +669,9 @@ class DynamicsEstimator:
         G = P @ Wm.T
         S = Wm @ G
         S += self._R
-        K = np.linalg.solve(S, G.T).T
+        ldlt = self._ldlt  # S and Sd are SPD 6x6: an Eigen LDLT (numpy's solve costs more)
+        ldlt.compute(S)
+        K = ldlt.solve(G.T).T
         if n_active < N_PARAMETERS:
             # K of the frozen rows is zero: Joseph form P - K G^T - G K^T + K S K^T, which
             # with the optimal K of the active rows is P - K G^T - G_F K^T (G_F: G's frozen
@@ -680,7 +684,8 @@ class DynamicsEstimator:
         Gd = self._pd_diag[:, None] * Wm.T  # anti-windup: P += Pd W^T (R + W Pd W^T)^-1 W Pd
         Sd = Wm @ Gd
         Sd += self._R
-        P += Gd @ np.linalg.solve(Sd, Gd.T)
+        ldlt.compute(Sd)
+        P += Gd @ ldlt.solve(Gd.T)
         st.updates += 1
         if st.updates % SYMMETRIZE_EVERY == 0:
             P += P.T
