@@ -622,7 +622,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
                   'adaptation on. sliding and velocity_pd: the fixed model, as above.', '']
         lines += adapted_rows(results)
         lines += ['', "Gains: the unknown model's bounds against the adapted model's (k of "
-                  'eq. 22 on the position axes at cruise, |uhat| = 0, and at the velocity switch, '
+                  'eq. 22 on the position axes at cruise, uhat zero, and at the velocity switch, '
                   '|uhat| = lambda V_max).', ''] + adapted_gain_rows(results)
     lines += ['', '## Sliding against velocity PD (eq. 14) at equal bandwidth (k_v = lambda = '
               f'{d["kv"]:g})', ''] + velocity_pd_comparison(results)
@@ -676,6 +676,8 @@ def draw(out: Path, results, kept) -> list:
         if n in kept:
             panels[title] = {}
             for c, s in kept[n].items():
+                if c not in ctrls:  # the adapted runs have a figure of their own
+                    continue
                 k0 = analysis.goal_segment(s.column('goal_seq'))
                 t = analysis.relative_time(s.stamp_ns, s.stamp_ns[k0])
                 panels[title][c] = (t, np.linalg.norm(s.fields['xdot'][:, :2], axis=1))
