@@ -76,3 +76,6 @@ servo:
     publish_joint_torques: true    # /joint_torques (JointState, stamped): the sim; lockstep needs it
     effort_command_topic: ''       # Float64MultiArray of a JointGroupEffortController; '' = off
     effort_command_joints: joint_1,joint_2,joint_3,joint_4,joint_5,joint_6  # controller order
+    # integral of s (puma_osc.control.integral; docs/adaptation.md), sliding laws only
+    integral_gain: 0.0             # k_I [1/s^2] of u_I = -k_I int s dt (0: off, as in the paper)
+    integral_limit: 2.0            # [m/s^2] clamp of |u_I| (orientation: x omega_max / V_max)

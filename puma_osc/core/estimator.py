@@ -87,6 +87,7 @@ from dataclasses import dataclass, field
 import math
 from typing import NamedTuple
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -112,6 +113,7 @@ _COULOMB_PUBLISHED = np.maximum(robot.JOINT_COULOMB_POS, -robot.JOINT_COULOMB_NE
 _SUPPORT = np.triu(np.ones((NJ, NJ)))  # [k, b] = 1 where joint k moves body b (k <= b)
 _EYE6 = np.eye(NJ)
 _DIAG = np.arange(NJ)
+TORQUE_HOLDS = ('linear', 'step')
 SYMMETRIZE_EVERY = 100
 """P is made exactly symmetric again every this many updates (rounding makes it drift)."""
 
@@ -141,14 +143,26 @@ def inertial_parameters(mass: float, com, inertia_com=None) -> np.ndarray:
     return np.concatenate([[mass], mass * c, _parameters_from_sym(I_o)])
 
 
+def _psd(S: np.ndarray) -> np.ndarray:
+    """S (symmetric 3x3) with its eigenvalues clipped at 0: a consistent inertia's rounding
+    (Pinocchio refuses a rotational inertia with a negative eigenvalue, however small)."""
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    if w[0] >= 0.0:
+        return S
+    return (V * np.maximum(w, 0.0)) @ V.T
+
+
 def inertia_from_parameters(pi) -> pin.Inertia:
-    """The Pinocchio inertia of 10 standard parameters (a massless one: no lever)."""
+    """The Pinocchio inertia of 10 standard parameters (a massless one: no lever). The
+    rotational inertia about the centre of mass is clipped to positive semidefinite (``_psd``):
+    of a physically consistent pi (``project_payload``) that removes only rounding, e.g. of a
+    payload of a few grams whose centre of mass is a lever of a metre."""
     m, h = float(pi[0]), np.asarray(pi[1:4], dtype=float)
     I_o = _sym_from_parameters(pi[4:10])
     if m <= 1e-12:
-        return pin.Inertia(0.0, np.zeros(3), I_o)
+        return pin.Inertia(0.0, np.zeros(3), _psd(I_o))
     c = h / m
-    return pin.Inertia(m, c, I_o - m * (float(c @ c) * np.eye(3) - np.outer(c, c)))
+    return pin.Inertia(m, c, _psd(I_o - m * (float(c @ c) * np.eye(3) - np.outer(c, c))))
 
 
 def payload_transform(placement: pin.SE3) -> np.ndarray:
@@ -248,6 +262,11 @@ class EstimatorConfig:
         excitation_time_constant_s: averaging time of the information rate [s].
         declared_std_fraction: std of a declared payload as a fraction of its prior std [-].
         max_gap_s: longest interval between joint states the filters bridge [s].
+        torque_hold: how the torque runs between two samples: 'linear' (first-order hold,
+            as the momentum and beta regressors do: a torque sampled from a smooth signal),
+            'step' (the sample at t_k is the torque held over (t_k-1, t_k]: a zero-order-hold
+            command, what the sim's JointState effort reports; the torque filter is then
+            exact: z_k = a z_k-1 + (1 - a) tau_k).
     """
 
     prior: ModelOptions = ModelOptions()
@@ -273,8 +292,12 @@ class EstimatorConfig:
     excitation_time_constant_s: float = 0.05
     declared_std_fraction: float = 0.01
     max_gap_s: float = 0.05
+    torque_hold: str = 'linear'
 
     def __post_init__(self):
+        if self.torque_hold not in TORQUE_HOLDS:
+            raise ConfigError(f'torque_hold: expected one of {TORQUE_HOLDS}, got '
+                              f'{self.torque_hold!r}')
         if not isinstance(self.prior, ModelOptions):
             raise ConfigError(f'prior: expected a ModelOptions, got {self.prior!r}')
         positive = ('filter_rate', 'torque_std', 'coulomb_velocity_scale', 'scale_std',
@@ -436,6 +459,8 @@ class DynamicsEstimator:
         self._r_inv = np.full(NJ, 1.0 / c.torque_std ** 2)
         self._max_gap_ns = int(round(c.max_gap_s * 1e9))
         self._dt_cached = None
+        self._torque_step = c.torque_hold == 'step'
+        self._ldlt = eigenpy.LDLT(NJ)
 
         p = c.prior
         theta0 = np.zeros(N_PARAMETERS)
@@ -613,7 +638,10 @@ class DynamicsEstimator:
         Z_b *= a
         Z_b += b1 * st.U_b
         Z_b += b0 * Phi_b
-        st.z_tau = a * st.z_tau + b1 * st.u_tau + b0 * tau
+        if self._torque_step:
+            st.z_tau = a * st.z_tau + (b1 + b0) * tau
+        else:
+            st.z_tau = a * st.z_tau + b1 * st.u_tau + b0 * tau
         st.U_p, st.U_b, st.u_tau = Phi_p, Phi_b, tau
         st.t_ns = t_ns
         W = self._lam * (Phi_p - Z_p)
@@ -642,7 +670,9 @@ class DynamicsEstimator:
         G = P @ Wm.T
         S = Wm @ G
         S += self._R
-        K = np.linalg.solve(S, G.T).T
+        ldlt = self._ldlt  # S and Sd are SPD 6x6: an Eigen LDLT (numpy's solve costs more)
+        ldlt.compute(S)
+        K = ldlt.solve(G.T).T
         if n_active < N_PARAMETERS:
             # K of the frozen rows is zero: Joseph form P - K G^T - G K^T + K S K^T, which
             # with the optimal K of the active rows is P - K G^T - G_F K^T (G_F: G's frozen
@@ -655,7 +685,8 @@ class DynamicsEstimator:
         Gd = self._pd_diag[:, None] * Wm.T  # anti-windup: P += Pd W^T (R + W Pd W^T)^-1 W Pd
         Sd = Wm @ Gd
         Sd += self._R
-        P += Gd @ np.linalg.solve(Sd, Gd.T)
+        ldlt.compute(Sd)
+        P += Gd @ ldlt.solve(Gd.T)
         st.updates += 1
         if st.updates % SYMMETRIZE_EVERY == 0:
             P += P.T
@@ -690,3 +721,36 @@ class DynamicsEstimator:
         """Fv qdot + Fc tanh(qdot / eps) of the estimate (or ``theta``) [N m]."""
         theta = self.project(self.state.theta) if theta is None else theta
         return friction_torque(theta, qdot, self._eps)
+
+
+class ModelWriter:
+    """Writes parameters into an existing Pinocchio model in place: link inertias, payload and
+    armature as ``model_from_parameters`` builds them (test_adaptation.py checks the two agree),
+    without parsing the URDF again. The model must be a ``build_model`` PUMA 560 (any options:
+    every inertia and the armature are overwritten)."""
+
+    def __init__(self, gravity: float = 9.81):
+        base = build_model(ModelOptions(rotor_inertia=False, gravity=gravity))
+        self._nominal = [pin.Inertia(base.inertias[j]) for j in range(base.njoints)]
+        frame = base.frames[base.getFrameId(robot.TOOL_FRAME)]
+        self._tool_joint = frame.parentJoint
+        self._tool_placement = pin.SE3(frame.placement)
+
+    def write(self, theta, *models):
+        """theta (34,) into each of ``models`` (their inertias and armature)."""
+        theta = check_vector('theta', theta, N_PARAMETERS)
+        scale = theta[SCALE]
+        inertias = []
+        for j in range(1, len(self._nominal)):
+            nominal = self._nominal[j]
+            s = float(scale[j - 1])
+            inertias.append(pin.Inertia(nominal) if s == 1.0 else pin.Inertia(
+                s * nominal.mass, nominal.lever.copy(), s * nominal.inertia.copy()))
+        if np.any(theta[PAYLOAD] != 0.0):
+            inertias[self._tool_joint - 1] += self._tool_placement.act(
+                inertia_from_parameters(theta[PAYLOAD]))
+        armature = np.array(theta[ROTOR], dtype=float)
+        for model in models:
+            for j, inertia in enumerate(inertias, start=1):
+                model.inertias[j] = inertia
+            model.armature = armature.copy()
