@@ -135,7 +135,7 @@ def run(*args, cwd=None):
 
 def expected_columns():
     cols = ['t']
-    for i in range(M):  # axis by axis, as issue 5 lists them, with the nudot uhat used
+    for i in range(M):  # axis by axis, with the nudot uhat used
         cols += [f'{name}_{i}' for name in ('x', 'xdot', 'x_tilde', 'nu', 'nu_dot',
                                             'nu_dot_used', 's', 'phi', 'k', 'k_d', 'u_hat',
                                             'u_r', 'u_L', 'u', 'F')]

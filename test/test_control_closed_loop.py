@@ -166,7 +166,7 @@ def test_filtering_nu_dot_itself_slows_the_cruise():
     assert _cruise_speed(run) < 0.98 * 0.381
 
 
-# -- the velocity-saturation switch (issue 13) ---------------------------------------------------
+# -- the velocity-saturation switch ---------------------------------------------------------------
 
 def _switch_figures(run: Run) -> dict:
     from puma_osc.analysis.metrics import layer_ratio_after_reaching

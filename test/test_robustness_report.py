@@ -18,9 +18,8 @@ COMMITTED = ROOT / 'results' / 'robustness' / 'robustness.json'
 
 # What a literal piece of report text may contain with digits in it: names (alpha_0, tau2,
 # x2, payload_0.5kg, puma_osc.control.bounds), unit exponents (m/s^2), equation numbers
-# ("eq. 25", "eq. (25)", "eqs. (24)-(26)"), the study's own name ("issue 6, item 5") and the
-# time origin ("t = 0", "t in [0, ").
-_ALLOWED = re.compile(r'eqs?\. \(?\d+\)?(?:-\(\d+\))?|\(\d+\)|issue \d+|item \d+|'
+# ("eq. 25", "eq. (25)", "eqs. (24)-(26)") and the time origin ("t = 0", "t in [0, ").
+_ALLOWED = re.compile(r'eqs?\. \(?\d+\)?(?:-\(\d+\))?|\(\d+\)|'
                       r'nu < 1|Table \d|\b1/|\^-?\d|t = 0|\[0, |[A-Za-z_][\w.]*')
 
 

@@ -74,8 +74,8 @@ def test_every_joint_moves_and_the_bag_is_complete(spatial, controller):
 
 def test_the_sliding_run_reaches_its_layer_and_stays_well_inside(spatial):
     """Like the planar move: the arm starts outside the boundary layer and enters it within
-    0.1 s, and after reaching it max |s_i| / phi_i <= 0.8 (issue 13). Before eq. (23) took the
-    orientation rates in length units (issue 10), the turn widened the position layer above
+    0.1 s, and after reaching it max |s_i| / phi_i <= 0.8. Before eq. (23) took the
+    orientation rates in length units, the turn widened the position layer above
     s_Z and the run started inside."""
     _, m = spatial['sliding']
     assert m['starts_outside_boundary_layer'] is True

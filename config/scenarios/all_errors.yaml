@@ -1,4 +1,4 @@
-# Robustness study (issue 6): all of the errors at once. The plant carries an unknown 2 kg
+# Robustness study: all of the errors at once. The plant carries an unknown 2 kg
 # payload and [C94] joint friction; the controller's estimate has the link masses and inertias
 # 20 % too low (the same sign as the payload's error: the estimate is lighter than the plant on
 # both counts), no rotor inertia, and is evaluated at 25 Hz (the middle of the rate series).

@@ -1,4 +1,4 @@
-# Robustness study (issue 6): [C94] viscous and Coulomb joint friction in the plant, which the
+# Robustness study: [C94] viscous and Coulomb joint friction in the plant, which the
 # controller's model lacks. Friction is not in eq. (9)'s eps: it is the disturbance d(t).
 description: unmodelled joint friction ([C94] viscous and Coulomb)
 sim:

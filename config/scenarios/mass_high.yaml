@@ -1,4 +1,4 @@
-# Robustness study (issue 6): the controller's link masses and inertias 20 % too high (the
+# Robustness study: the controller's link masses and inertias 20 % too high (the
 # estimate; the plant is the nominal robot). The rotor inertia is not scaled.
 description: estimated link masses and inertias 20 % too high
 parameter:

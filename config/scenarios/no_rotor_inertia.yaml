@@ -1,4 +1,4 @@
-# Robustness study (issue 6): the rotor inertia Jm G^2 missing from the controller's model (the
+# Robustness study: the rotor inertia Jm G^2 missing from the controller's model (the
 # plant has it). On joint 5 it is ~400 times the link's own inertia.
 description: rotor inertia missing from the estimate
 parameter:

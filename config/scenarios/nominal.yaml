@@ -1,4 +1,4 @@
-# Robustness study (issue 6): the exact model. The plant and the controller's estimate are the
+# Robustness study: the exact model. The plant and the controller's estimate are the
 # same robot (rotor inertia in both, no payload, no friction); the parameter level runs at the
 # paper's 50 Hz, so the only model error left is the estimate's age (up to 10 ms). This is
 # also the 50 Hz point of the parameter-rate series (rate_10hz, rate_25hz, rate_100hz).

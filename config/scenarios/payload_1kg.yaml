@@ -1,4 +1,4 @@
-# Robustness study (issue 6): an unknown payload of 1 kg at the tool (a point mass at the tool
+# Robustness study: an unknown payload of 1 kg at the tool (a point mass at the tool
 # frame origin). It is the plant's truth (sim); the controller's estimate is the nominal robot.
 # (2.5 kg is the PUMA 560's rated payload.)
 description: unknown payload of 1 kg at the tool

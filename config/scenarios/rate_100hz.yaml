@@ -1,4 +1,4 @@
-# Robustness study (issue 6): the dynamics (Lambda, Pi, p) evaluated at 100 Hz instead of 50 Hz;
+# Robustness study: the dynamics (Lambda, Pi, p) evaluated at 100 Hz instead of 50 Hz;
 # the servo stays at 100 Hz and uses the latest evaluation (bringup sets its parameter_rate_hz).
 # dynamics_timeout_s must exceed one parameter period: 0.06 s here.
 description: dynamics evaluated at 100 Hz

@@ -1,6 +1,6 @@
 """The fidelity targets of the paper's experiment, checked on a run's metrics (no ROS here).
 
-The targets (issue 5, README "Results"): the sliding run enters its boundary layer within
+The targets (docs/paper.md): the sliding run enters its boundary layer within
 0.1 s, stays within 0.5 mm of the straight line, cruises within 3 % of V_max, ends within
 0.1 mm of the goal, settles to 1 mm within 1.2 s and never saturates a joint; PD of eq. (13)
 deviates by at least 10 mm and by at least 20 times the sliding run's deviation (the paper's

@@ -23,7 +23,7 @@
         the joint state it answers, the sim's ROS clock = the system clock in realtime).
     The servo's own compute summary (its log line at exit) and the sim's real-time factor are
     printed too.
-Targets (issue 4): servo compute p99 <= 100 us; rates >= 99.5 % of nominal; jitter p99 <= 1 ms;
+Targets: servo compute p99 <= 100 us; rates >= 99.5 % of nominal; jitter p99 <= 1 ms;
 latency p50 <= 1 ms, p99 <= 2 ms. No asserts: the figures depend on the machine and its load.
 """
 

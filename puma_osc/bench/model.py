@@ -37,8 +37,8 @@ from puma_osc.core import model as pm
 from puma_osc.core import opspace, robot
 from puma_osc.core.opspace import OperationalSpaceModel
 
-MEDIAN_TARGET_US = {'planar': 60.0, 'spatial': 150.0}  # issue 2
-RATIO_TARGET = 3.0  # issue 13: evaluation <= 3x its Pinocchio floor
+MEDIAN_TARGET_US = {'planar': 60.0, 'spatial': 150.0}  # [us] the evaluation's median
+RATIO_TARGET = 3.0  # evaluation <= 3x its Pinocchio floor
 
 
 def _times(fn, n: int) -> np.ndarray:

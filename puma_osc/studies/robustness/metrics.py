@@ -45,7 +45,7 @@ tolerance: the static offsets of a few mm that a constant model error leaves are
 VACUOUS_BOUND_M = 0.30
 """[m] a boundary-layer bound phi/lambda beyond the length of the move guarantees nothing."""
 
-# The targets of the study (issue 6, item 5).
+# The targets of the study.
 TARGET_MASS_DEVIATION_M = 3e-3
 TARGET_MASS_FINAL_M = 2e-3
 TARGET_PAYLOAD_DEVIATION_M = 10e-3

@@ -581,7 +581,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
     exp = experiment or {}
     runs_wall = sum(r.get('runs_wall_s') or 0.0 for r in results)
     L = d['v_max'] / d['omega_max']
-    lines = ['# Robustness of the sliding controller: the matrix of issue 6', '',
+    lines = ['# Robustness of the sliding controller: the matrix', '',
              'Written by `make robustness` (`python -m puma_osc.studies.robustness.run`) on '
              f'{datetime.date.today().isoformat()}: the paper experiment (straight down at '
              f'V_max = {G.V_MAX:g} m/s, planar, joints '
@@ -606,7 +606,7 @@ def write_markdown(path: Path, results, targets, wall_s: float, figures, experim
              f'second over t in [0, {TV_WINDOW_S:g}] s.', '']
     lines += table_rows(results)
     lines += ['', '## Findings', ''] + findings(results)
-    lines += ['', '## Targets (issue 6, item 5)', '', '| target | scenario | measured | met |',
+    lines += ['', '## Targets', '', '| target | scenario | measured | met |',
               '|---|---|---|---|']
     for t in targets:
         lines.append(f'| {t["target"]} | {t["scenario"]} | {t["value"]} | {_yes(t["met"])} |')

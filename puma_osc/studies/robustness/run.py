@@ -1,4 +1,4 @@
-"""``python -m puma_osc.studies.robustness.run``: the robustness study of issue 6, end to end.
+"""``python -m puma_osc.studies.robustness.run``: the robustness study, end to end.
 
     python -m puma_osc.studies.robustness.run [--out results/robustness] [--scenarios NAME ...]
         [--controllers C ...] [--domain-id N] [--reuse] [--no-defaults] [--safety F]
