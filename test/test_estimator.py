@@ -5,6 +5,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from puma_osc.bench import estimator as bench_estimator
 from puma_osc.core import estimator as est_mod
 from puma_osc.core import robot
 from puma_osc.core.errors import ConfigError, InvalidInputError
@@ -26,22 +27,8 @@ pytestmark = pytest.mark.pure
 DT_NS = 1_000_000  # 1 kHz, as the sim publishes
 EPS = EstimatorConfig().coulomb_velocity_scale
 # Sum of sines: five frequencies [Hz] per joint, amplitudes falling as 1 / k.
-FREQUENCIES_HZ = np.array([0.3, 0.7, 1.3, 2.1, 3.1])
-
-
-def exciting_trajectory(duration_s: float, seed: int = 0, amplitude: float = 0.3):
-    """(t [s], q, qdot, qddot) of a sum of sines about the paper's start pose, sampled at 1 kHz,
-    starting at the pose at rest velocity-wise only where the sines say so."""
-    rng = np.random.default_rng(seed)
-    w = 2 * np.pi * FREQUENCIES_HZ
-    A = rng.uniform(0.3, 1.0, (6, w.size)) * amplitude / np.arange(1, w.size + 1)
-    phase = rng.uniform(0, 2 * np.pi, (6, w.size))
-    t = np.arange(int(round(duration_s * 1000)) + 1) * 1e-3
-    arg = w * t[:, None, None] + phase
-    q = robot.Q_PAPER_START + (A * np.sin(arg)).sum(-1) - (A * np.sin(phase)).sum(-1)
-    qdot = (A * w * np.cos(arg)).sum(-1)
-    qddot = (-A * w**2 * np.sin(arg)).sum(-1)
-    return t, q, qdot, qddot
+# a sum of sines about the paper's start pose at 1 kHz: the benchmark's trajectory, one copy
+exciting_trajectory = bench_estimator.trajectory
 
 
 def true_torques(theta, q, qdot, qddot):

@@ -82,11 +82,17 @@ def _new(title: str, xlabel: str, ylabel: str):
     return fig, ax
 
 
-def _save(fig, path: Path) -> Path:
+def save(fig, path: Path, dpi: int = DPI) -> Path:
+    """Lay the figure out, write it to ``path`` (its folder made), close it; the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+_save = save
 
 
 def _colors(runs: Sequence[RunCurves]) -> Dict[str, str]:

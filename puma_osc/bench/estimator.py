@@ -29,7 +29,8 @@ FREQUENCIES_HZ = np.array([0.3, 0.7, 1.3, 2.1, 3.1])
 
 
 def trajectory(duration_s: float, seed: int = 0, amplitude: float = 0.3):
-    """(t, q, qdot, qddot): the sum of sines of test_estimator.py at 1 kHz."""
+    """(t [s], q, qdot, qddot) of a sum of sines about the paper's start pose, sampled at 1 kHz
+    (also the identification tests' trajectory)."""
     rng = np.random.default_rng(seed)
     w = 2 * np.pi * FREQUENCIES_HZ
     A = rng.uniform(0.3, 1.0, (6, w.size)) * amplitude / np.arange(1, w.size + 1)

@@ -98,6 +98,16 @@ def _sim_stats(graph) -> 'dict | None':
     return sim_stats_from_messages(graph.stats)
 
 
+def _stop(proc, graph) -> tuple:
+    """Stop the sim, take the last /sim/stats (sent at shutdown), close the graph's node:
+    (the sim's exit code, its /sim/stats records)."""
+    code = proc.stop(timeout=15.0)
+    graph.spin_for(2.0)  # the last /sim/stats waits in the reader
+    stats = _sim_stats(graph)
+    graph.close()
+    return code, stats
+
+
 def _window_rates(stats, per_second: float) -> list:
     """Sim time per wall time between consecutive /sim/stats records (1 s apart at
     stats_rate_hz 1), times ``per_second``; the last record (sent at shutdown) closes no
@@ -160,10 +170,7 @@ def bench_realtime(env, domain_id: int, seconds: float, tmp: Path):
     graph.spin_until(lambda: len(arrivals) > 0, 20.0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = proc.stop(timeout=15.0)
-    graph.spin_for(2.0)  # the last /sim/stats, sent at shutdown, waits in the reader
-    stats = _sim_stats(graph)
-    graph.close()
+    code, stats = _stop(proc, graph)
     rtf = _window_rates(stats, 1.0)
     steady = rtf[1:] if len(rtf) > 2 else rtf
     gaps = np.diff(arrivals[start:])
@@ -208,10 +215,7 @@ def bench_lockstep(env, domain_id: int, seconds: float, tmp: Path, label: str = 
     graph.spin_until(lambda: len(arrivals) > 100, 20.0)
     start = len(arrivals)
     graph.spin_for(seconds)
-    code = proc.stop(timeout=15.0)
-    graph.spin_for(2.0)  # the last /sim/stats, sent at shutdown, waits in the reader
-    stats = _sim_stats(graph)
-    graph.close()
+    code, stats = _stop(proc, graph)
     rates = _window_rates(stats, 1.0 / 0.01)  # control period 10 ms
     steady = rates[1:] if len(rates) > 2 else rates
     t = np.asarray(arrivals[start:])

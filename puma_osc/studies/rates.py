@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 from puma_osc.analysis import metrics as analysis
+from puma_osc.analysis.plots import save
 from puma_osc.experiment.runs import (
     analyse_bag,
     domain_id,
@@ -172,10 +173,7 @@ def figure(rows, path: Path) -> Path:
     axes.flat[0].legend(fontsize=8)
     fig.suptitle('The paper move in lockstep at servo rates from 50 Hz to 1 kHz (parameter '
                  f'level at {PARAMETER_RATE_HZ:g} Hz unless marked)')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=110)
 
 
 def main(argv=None) -> int:

@@ -28,6 +28,7 @@ import numpy as np
 import yaml
 
 from puma_osc.analysis import metrics as analysis
+from puma_osc.analysis.plots import save
 from puma_osc.experiment.runs import (
     analyse_bag,
     domain_id,
@@ -128,10 +129,7 @@ def figure(curves: dict, path: Path) -> Path:
     b.set_xlabel('t since the goal [s]')
     b.grid(alpha=0.3)
     a.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi=110)
 
 
 def main(argv=None) -> int:

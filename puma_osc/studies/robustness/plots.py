@@ -15,7 +15,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 
-DPI = 120
+from puma_osc.analysis.plots import DPI, save  # noqa: E402
+
 COLORS = {'sliding': '#1f77b4', 'velocity_pd': '#2ca02c', 'pd': '#d62728',
           'sliding_sgn': '#ff7f0e', 'sliding_defaults': '#9467bd'}
 LABELS = {'sliding': 'sliding, gains from the bounds', 'velocity_pd': 'velocity PD (14)',
@@ -31,13 +32,7 @@ def _label(c: str) -> str:
     return LABELS.get(c, c)
 
 
-def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+_save = save  # the one figure writer (puma_osc.analysis.plots)
 
 
 def payload_sweep(points: Mapping[str, Sequence[tuple]], path: Path,
