@@ -408,9 +408,15 @@ def findings(results) -> list:
 
     lam = next((r['lambda'] for r in results if r.get('lambda')), d['lam'])
     kg2 = _payload(results, 'payload_2kg')
-    out = []
+    c = (results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G)
+    return [line for section in _SECTIONS for line in section(c)]
 
-    # 1. the layer with the bounds' gains, and with the defaults
+
+
+def _finding_1(c) -> list:
+    """Finding 1: the layer with the bounds' gains, and with the defaults."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     stays = [r['name'] for r in results if m(r['name'], 'sliding',
                                              'stays_in_boundary_layer_after_entry')]
     within = [r['name'] for r in results if m(r['name'], 'sliding', 'within_layer_bound')]
@@ -428,8 +434,13 @@ def findings(results) -> list:
         f"lambda V_max = {lam * G.V_MAX:.3g} m/s^2 (over the C^1 profile's blend, or at once "
         "with the paper's kink); what the discrete-time law needs there beyond the model error "
         "is the switch's share of alpha_0 below.")
+    return out
 
-    # 2. what the bounds say
+
+def _finding_2(c) -> list:
+    """Finding 2: what the bounds say."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     parts = (g.get('nominal') or {}).get('gain_parts') or {}
     share = parts.get('alpha_0_filter')
     safety = parts.get('filter_safety')
@@ -448,8 +459,13 @@ def findings(results) -> list:
         f'disturbance of up to {b("friction", "friction_axis", 1)} m/s^2 on Z at V_max (the '
         "friction scenario's alpha_0 = "
         + ('?' if not fric else f'{fric["alpha_0_position"]:.3g}') + ' m/s^2).')
+    return out
 
-    # 3. outside the bounds: the defaults under payloads
+
+def _finding_3(c) -> list:
+    """Finding 3: outside the bounds: the defaults under payloads."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     payloads = [n for n in ('payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_2.5kg')
                 if n in runs]
     stalled = [n for n in payloads if (m(n, t1, 'stall_s') or 0.0) > 0.0]
@@ -472,8 +488,13 @@ def findings(results) -> list:
         f'({d["alpha_0_orientation"]:.3g} rad/s^2): {what}; at {kg2} '
         f'{fe("payload_2kg", t1)} mm and {deg("payload_2kg", t1)} deg off, within their layer '
         f'bound: {_yes(m("payload_2kg", t1, "within_layer_bound"))}.')
+    return out
 
-    # 4. anisotropic errors: no rotor inertia
+
+def _finding_4(c) -> list:
+    """Finding 4: anisotropic errors: no rotor inertia."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     g0 = ((g.get('no_rotor_inertia') or {}).get('gains') or {}).get('g_0')
     out.append(
         '* **Errors that are not a bounded scalar gain.** Without rotor inertia in the estimate, '
@@ -486,8 +507,13 @@ def findings(results) -> list:
         f'{deg("no_rotor_inertia", "velocity_pd")} deg off, sliding with the defaults '
         f'{fe("no_rotor_inertia", t1)} mm and {deg("no_rotor_inertia", t1)} deg. One g_0 for '
         'all axes (eq. 25) cannot represent an anisotropic G: model the rotor inertia.')
+    return out
 
-    # 5. precision and lambda
+
+def _finding_5(c) -> list:
+    """Finding 5: precision and lambda."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     f2, v2 = m('payload_2kg', 'sliding', 'final_error_m'), \
         m('payload_2kg', 'velocity_pd', 'final_error_m')
     bb = (g.get('payload_2kg') or {}).get('bounds') or {}
@@ -506,8 +532,13 @@ def findings(results) -> list:
         f'{TARGET_PAYLOAD_DEVIATION_M * 1e3:g} mm: {_yes(met)}). sgn(s) keeps '
         f'{dev("payload_2kg", "sliding_sgn")} mm, saturating '
         f'{sat("payload_2kg", "sliding_sgn")} % of the ticks.')
+    return out
 
-    # 6. torque limits
+
+def _finding_6(c) -> list:
+    """Finding 6: torque limits."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     limit = float(robot.TAU_MAX[PEAK_JOINT])
     at_limit = [n for n in runs if m(n, 'sliding', 'peak_torque_nm') is not None
                 and m(n, 'sliding', 'peak_torque_nm')[PEAK_JOINT] >= limit * (1 - 1e-9)]
@@ -519,8 +550,13 @@ def findings(results) -> list:
         f'{_names(at_limit)}; sgn(s) saturates on '
         + ('?' if not sgn_sat else f'{100 * sgn_sat[0][0]:.0f} % ({sgn_sat[0][1]}) to '
            f'{100 * sgn_sat[-1][0]:.0f} % ({sgn_sat[-1][1]})') + ' of the ticks.')
+    return out
 
-    # 7. friction
+
+def _finding_7(c) -> list:
+    """Finding 7: friction."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     if 'friction' in runs:
         st = m('friction', 'sliding', 'settle_time_s')
         out.append(
@@ -530,8 +566,13 @@ def findings(results) -> list:
             f'{_v(results, "friction", "sliding", "cruise_speed_mps", 1)} m/s with a path bent '
             f'by {dev("friction", "sliding")} mm (velocity PD: {dev("friction", "velocity_pd")} '
             f'mm, sgn(s): {dev("friction", "sliding_sgn")} mm).')
+    return out
 
-    # 8. sliding against velocity PD
+
+def _finding_8(c) -> list:
+    """Finding 8: sliding against velocity PD."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     both = [r['name'] for r in results if m(r['name'], 'sliding', 'path_deviation_max_m')
             is not None and m(r['name'], 'velocity_pd', 'path_deviation_max_m') is not None]
     close, s_better, v_better = [], [], []
@@ -550,8 +591,13 @@ def findings(results) -> list:
         f'{_v(results, "nominal", "velocity_pd", "overshoot_m")} mm on the exact model. With all '
         f'errors at once sliding ends {fe("all_errors", "sliding")} mm off, velocity PD '
         f'{fe("all_errors", "velocity_pd")} mm.')
+    return out
 
-    # 9. PD of eq. (13)
+
+def _finding_9(c) -> list:
+    """Finding 9: PD of eq. (13)."""
+    results, g, d, t1, runs, m, b, fe, dev, sat, deg, lam, kg2, G = c
+    out = []
     pd_devs = [(m(n, 'pd', 'path_deviation_max_m'), n) for n in runs
                if m(n, 'pd', 'path_deviation_max_m') is not None]
     below = [n for n in runs if m(n, 'pd', 'path_deviation_max_m') is not None
@@ -571,6 +617,12 @@ def findings(results) -> list:
         'time after that, so the matrix is a deterministic function of its inputs on a given '
         'machine (last digits differ between machines).')
     return out
+
+
+_SECTIONS = (_finding_1, _finding_2, _finding_3, _finding_4, _finding_5, _finding_6,
+             _finding_7, _finding_8, _finding_9)
+"""The findings in the order the report gives them."""
+
 
 
 def write_markdown(path: Path, results, targets, wall_s: float, figures, experiment=None):
