@@ -151,21 +151,32 @@ def _timed(fn, args_list, repeat: int = 1) -> np.ndarray:
 
 
 def bench_in_process(repeat: int = 5):
-    from puma_osc.control.rule import ServoRule
-    from puma_osc.control.servo_config import rule_config
-    from puma_osc.nodes.parameter import ParameterNode
-    from puma_osc.nodes.servo import ServoNode
-
+    """(a): the servo's tick on recorded inputs, whole and in parts, and the parameter
+    level's evaluation, all in this process."""
     inputs, n_goals = record_inputs()
     print(f'(a) in-process, {len(inputs)} recorded servo ticks (paper move down and up, '
           f'{n_goals} goals accepted), replayed {repeat} times')
     raws = [serialize_message(js) for js, _, _ in inputs]
+    servo, times, to_torque, ticks_ok = _servo_ticks(inputs, raws, repeat)
+    try:
+        _row('servo tick whole (serialized joint state in -> torque and /osc/state out)',
+             np.array(times) * 1e6, TARGETS['tick_p99_us'])
+        _row('  up to the /joint_torques publish', np.array(to_torque) * 1e6)
+        print(f'    (ticks that published torques, per pass: {ticks_ok[1:]} of {len(inputs)})')
+        _servo_parts(servo, inputs, raws, repeat)
+    finally:
+        servo.destroy_node()
+    _parameter_evaluation(inputs, repeat)
+
+
+def _servo_ticks(inputs, raws, repeat: int) -> tuple:
+    """Replay the inputs through a fresh ServoNode per pass (every goal new to it; pass 0
+    warms up): (the last node, whole tick times [s], times up to the /joint_torques publish
+    [s], torque ticks per pass), of the ticks that command."""
+    from puma_osc.nodes.servo import ServoNode
     clock = time.perf_counter
     times, to_torque, ticks_ok = [], [], []
-    for r in range(repeat + 1):  # pass 0 warms up
-        # a fresh node per pass, so that every goal is new to it; the whole tick from the
-        # serialized joint state to both publishes, and the part up to the /joint_torques
-        # publish (what the joint state -> torque latency sees), of the ticks that command
+    for r in range(repeat + 1):
         servo = ServoNode()
         freeze_garbage_collector()  # as puma_osc.ros.node.run does before the node spins
         publish = servo.torque_pub.publish
@@ -190,55 +201,57 @@ def bench_in_process(repeat: int = 5):
         ticks_ok.append(servo.ticks)
         if r < repeat:
             servo.destroy_node()
-    try:
-        _row('servo tick whole (serialized joint state in -> torque and /osc/state out)',
-             np.array(times) * 1e6, TARGETS['tick_p99_us'])
-        _row('  up to the /joint_torques publish', np.array(to_torque) * 1e6)
-        print(f'    (ticks that published torques, per pass: {ticks_ok[1:]} of {len(inputs)})')
+    return servo, times, to_torque, ticks_ok
 
-        # Its parts, on the same inputs.
-        osm = servo.osm
-        states = [read_joint_state(js) for js, _, _ in inputs]
-        _row("  JointStateCodec.parse (the sim's layout)",
-             _timed(servo.codec.parse, [(raw,) for raw in raws], repeat))
-        _row('  (rclpy deserialize + read_joint_state, the other layouts)',
-             _timed(lambda raw: read_joint_state(deserialize_message(raw, JointState)),
-                    [(raw,) for raw in raws], repeat))
-        _row('  osm.kinematics (x, xdot, J, cond)', _timed(osm.kinematics, states, repeat))
-        kins = [osm.kinematics(q, qdot) for q, qdot in states]
-        goal_x = [r['x_goal'] for r in _replay_records(inputs)]
-        x_tildes = [osm.task_error(k.x, g) for k, g in zip(kins, goal_x, strict=True)]
-        # the production rule, as the node calls it (ServoRule: kinematics, the law, eqs. 7-8,
-        # the clip), and the law alone
-        rule = ServoRule(osm, rule_config(servo.cfg))
-        law_args = [(xt, k.xdot, 1.0) for xt, k in zip(x_tildes, kins, strict=True)]
-        _row('  ServoRule.law (the law alone)', _timed(rule.law, law_args, repeat),
-             TARGETS['law_p99_us'])
-        rule_args = [(q, qdot, stamp_to_ns(js.header.stamp), dyn, g)
-                     for (q, qdot), (js, dyn, _), g in zip(states, inputs, goal_x, strict=True)]
-        rule.reset()
-        _row('  ServoRule.update (kinematics, law, F (8), J^T F (7), clip)',
-             _timed(rule.update, rule_args, repeat))
-        rule.reset()
-        outs = [rule.update(*a) for a in rule_args]
-        _row('  StateWriter.serialize (/osc/state record, CDR)',
-             _timed(servo.state_writer.serialize, [(o, 1) for o in outs], repeat))
-        _row('  (encode_output: the record as a message, for rclpy to serialize)',
-             _timed(encode_output, [(o, 1) for o in outs], repeat))
-        _row('  JointStateCodec.effort_message (torque command, CDR)',
-             _timed(servo.codec.effort_message, [(0, np.zeros(6))] * len(outs), repeat))
-        _row('  (joint_state_msg: the command as a message)',
-             _timed(lambda: joint_state_msg(_stamp(0), effort=np.zeros(6)), [()] * len(outs),
-                    repeat))
-        torque = servo.codec.effort_message(0, np.zeros(6))
-        _row('  publish /joint_torques (serialized)', _timed(servo.torque_pub.publish,
-                                                             [(torque,)] * len(outs), repeat))
-        state = servo.state_writer.serialize(outs[len(outs) // 4], 1)
-        _row('  publish /osc/state (serialized)', _timed(servo.state_pub.publish,
-                                                         [(state,)] * len(outs), repeat))
-    finally:
-        servo.destroy_node()
 
+def _servo_parts(servo, inputs, raws, repeat: int):
+    """The parts of the servo's tick, on the same inputs."""
+    from puma_osc.control.rule import ServoRule
+    from puma_osc.control.servo_config import rule_config
+    osm = servo.osm
+    states = [read_joint_state(js) for js, _, _ in inputs]
+    _row("  JointStateCodec.parse (the sim's layout)",
+         _timed(servo.codec.parse, [(raw,) for raw in raws], repeat))
+    _row('  (rclpy deserialize + read_joint_state, the other layouts)',
+         _timed(lambda raw: read_joint_state(deserialize_message(raw, JointState)),
+                [(raw,) for raw in raws], repeat))
+    _row('  osm.kinematics (x, xdot, J, cond)', _timed(osm.kinematics, states, repeat))
+    kins = [osm.kinematics(q, qdot) for q, qdot in states]
+    goal_x = [r['x_goal'] for r in _replay_records(inputs)]
+    x_tildes = [osm.task_error(k.x, g) for k, g in zip(kins, goal_x, strict=True)]
+    # the production rule, as the node calls it (ServoRule: kinematics, the law, eqs. 7-8,
+    # the clip), and the law alone
+    rule = ServoRule(osm, rule_config(servo.cfg))
+    law_args = [(xt, k.xdot, 1.0) for xt, k in zip(x_tildes, kins, strict=True)]
+    _row('  ServoRule.law (the law alone)', _timed(rule.law, law_args, repeat),
+         TARGETS['law_p99_us'])
+    rule_args = [(q, qdot, stamp_to_ns(js.header.stamp), dyn, g)
+                 for (q, qdot), (js, dyn, _), g in zip(states, inputs, goal_x, strict=True)]
+    rule.reset()
+    _row('  ServoRule.update (kinematics, law, F (8), J^T F (7), clip)',
+         _timed(rule.update, rule_args, repeat))
+    rule.reset()
+    outs = [rule.update(*a) for a in rule_args]
+    _row('  StateWriter.serialize (/osc/state record, CDR)',
+         _timed(servo.state_writer.serialize, [(o, 1) for o in outs], repeat))
+    _row('  (encode_output: the record as a message, for rclpy to serialize)',
+         _timed(encode_output, [(o, 1) for o in outs], repeat))
+    _row('  JointStateCodec.effort_message (torque command, CDR)',
+         _timed(servo.codec.effort_message, [(0, np.zeros(6))] * len(outs), repeat))
+    _row('  (joint_state_msg: the command as a message)',
+         _timed(lambda: joint_state_msg(_stamp(0), effort=np.zeros(6)), [()] * len(outs),
+                repeat))
+    torque = servo.codec.effort_message(0, np.zeros(6))
+    _row('  publish /joint_torques (serialized)', _timed(servo.torque_pub.publish,
+                                                         [(torque,)] * len(outs), repeat))
+    state = servo.state_writer.serialize(outs[len(outs) // 4], 1)
+    _row('  publish /osc/state (serialized)', _timed(servo.state_pub.publish,
+                                                     [(state,)] * len(outs), repeat))
+
+
+def _parameter_evaluation(inputs, repeat: int):
+    """The parameter level's evaluation on the recorded joint states of its grid."""
+    from puma_osc.nodes.parameter import ParameterNode
     param = ParameterNode()
     try:
         evals = [((stamp_to_ns(js.header.stamp), *read_joint_state(js)),) for js, _, _ in inputs
