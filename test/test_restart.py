@@ -95,7 +95,9 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
         procs[victim] = start(victim, env, later, **{**params[victim], 'v_max': 0.381}
                               if victim == 'servo' else params[victim])
         run = GoalRun(env, *BACK_UP, '--timeout', '60')
-        code = run.finish(180.0)
+        # the watch reads the joint states while the goal runs (no jump until it is accepted)
+        assert watch.spin_until(lambda: run.popen.poll() is not None, 180.0), run.output
+        code = run.finish(30.0)
         assert code == 0, run.output + logs(*procs.values())
         took = run.time_of('arrived') - run.time_of('accepted')
         print(f'{victim} restarted: the next goal arrived {took:.2f} s after its acceptance')
