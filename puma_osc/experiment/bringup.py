@@ -59,6 +59,24 @@ overrides under sim, parameter, servo. Scenario files (config/scenarios/NAME.yam
 overrides (and, optionally, per-controller servo overrides under servo_by_controller) that are
 applied on top.
 
+An action between goals: a goal may carry ``before: {NODE: {name: value, ...}, ...}`` (NODE
+one of sim, parameter, servo), parameters that bringup sets on that node, all of a node's at
+once (``set_parameters_atomically`` through an rclpy parameter client), after the previous
+goal ended and before it sends this one; e.g. the pick-up experiment
+(config/experiments/payload.yaml) attaches a payload at the bottom::
+
+    - before: {sim: {payload_attached_com: [0, 0, 0], payload_attached_mass: 2.0}}
+      xyz: [0.6709662599, -0.15005, 0.8790197058]
+      pitch: 1.5707963267948966
+
+A value is given the type the node declared (an integer where it declared a double); a node
+that has no such parameter, refuses a value or does not answer within BEFORE_TIMEOUT_S fails
+the run. A ``before`` that is not a mapping of known nodes to non-empty mappings is bad input
+(exit 2, before anything starts). The run record's ``before_applied_ns`` has, per goal with a
+``before``, the stamp of the servo's last record when the node had applied it (in lockstep the
+servo holds the previous goal while bringup sets it, so that stamp varies between runs by a
+few ticks).
+
 Obstacles: an experiment's optional ``obstacles`` (the entries of
 ``puma_osc.core.obstacle_set.markers_from_config``) are published by bringup on /osc/obstacles
 (one MarkerArray with every obstacle) once the servo, the sim and the recorder have matched its
@@ -141,6 +159,7 @@ GATE_SUBSCRIBERS = 4
 level, the servo and bringup's probe (bringup runs in a domain of its own)."""
 OBSTACLE_RATE_HZ = 50.0  # [Hz] default rate at which a moving obstacle's pose is published
 OBSTACLE_LEAD_S = 0.1  # [s] of sim time a moving obstacle's pose is sent ahead of its stamp
+BEFORE_TIMEOUT_S = 10.0  # [s] wall, longest wait for a node to apply a goal's ``before``
 
 
 class BringupError(Exception):
@@ -681,6 +700,91 @@ def _settle(client: _Client, procs: dict, ended_ns, settle: float, move_obstacle
     return until_ns
 
 
+def goal_actions(goals) -> list:
+    """``[(waypoint entry, {node: {name: value}}), ...]``: each goal of an experiment with its
+    optional ``before`` (module docstring) split off and checked; raises BringupError saying
+    which goal is wrong and what is expected."""
+    if not isinstance(goals, list) or not goals:
+        raise BringupError(f'goals: expected a non-empty list, got {goals!r}')
+    out = []
+    for i, entry in enumerate(goals):
+        if not isinstance(entry, dict):
+            raise BringupError(f'goal {i + 1}: expected a mapping, got {entry!r}')
+        entry = dict(entry)
+        before = entry.pop('before', None) or {}
+        if not isinstance(before, dict):
+            raise BringupError(f'goal {i + 1}: before: expected a mapping {{node: {{name: '
+                               f'value}}}}, got {before!r}')
+        for node, params in before.items():
+            if node not in NODES:
+                raise BringupError(f'goal {i + 1}: before: unknown node {node!r} (expected '
+                                   f'one of {list(NODES)})')
+            if not isinstance(params, dict) or not params or \
+                    not all(isinstance(k, str) and v is not None for k, v in params.items()):
+                raise BringupError(f'goal {i + 1}: before: {node}: expected a non-empty '
+                                   f'mapping of parameter names to values, got {params!r}')
+        out.append((entry, before))
+    return out
+
+
+def typed_parameter(name: str, type_id: int, value):
+    """An rclpy Parameter of ``value`` with the type the node declared (``type_id``, a
+    rcl_interfaces ParameterType): an integer becomes a double where it declared a double."""
+    from rclpy.parameter import Parameter
+    kind = Parameter.Type(type_id)
+    if kind == Parameter.Type.NOT_SET:
+        raise BringupError(f'no parameter {name!r}')
+    if kind == Parameter.Type.DOUBLE and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    elif kind == Parameter.Type.DOUBLE_ARRAY and isinstance(value, (list, tuple)):
+        value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                 for v in value]
+    try:
+        return Parameter(name, kind, value)
+    except (TypeError, ValueError) as err:
+        raise BringupError(f'{name}: {value!r} is not a {kind.name.lower()}: {err}') from None
+
+
+def _until_done(client: _Client, procs: dict, future, what: str):
+    _wait(future.done, BEFORE_TIMEOUT_S, what, procs, client.spin)
+    if future.exception() is not None:
+        raise BringupError(f'{what}: {future.exception()}')
+    return future.result()
+
+
+def _apply_before(client: _Client, procs: dict, i: int, before: dict) -> 'int | None':
+    """Set a goal's ``before`` parameters, each node's at once (module docstring); returns the
+    stamp of the servo's last record then (None: no ``before``)."""
+    from rcl_interfaces.srv import GetParameterTypes, SetParametersAtomically
+    for node, params in before.items():
+        what = f'goal {i + 1}: before: /{node}'
+        types_cli = client.node.create_client(GetParameterTypes, f'/{node}/get_parameter_types')
+        set_cli = client.node.create_client(SetParametersAtomically,
+                                            f'/{node}/set_parameters_atomically')
+        try:
+            _wait(lambda a=types_cli, b=set_cli: a.service_is_ready() and b.service_is_ready(),
+                  BEFORE_TIMEOUT_S, f"{what}'s parameter services did not come", procs,
+                  client.spin)
+            names = list(params)
+            types = _until_done(client, procs, types_cli.call_async(
+                GetParameterTypes.Request(names=names)),
+                f'{what} did not tell its parameter types').types
+            try:
+                values = [typed_parameter(n, t, params[n]).to_parameter_msg()
+                          for n, t in zip(names, types, strict=True)]
+            except BringupError as err:
+                raise BringupError(f'{what}: {err}') from None
+            result = _until_done(client, procs, set_cli.call_async(
+                SetParametersAtomically.Request(parameters=values)),
+                f'{what} did not answer set_parameters_atomically').result
+            if not result.successful:
+                raise BringupError(f'{what} refused {params}: {result.reason}')
+        finally:
+            client.node.destroy_client(types_cli)
+            client.node.destroy_client(set_cli)
+    return None if client.node.state is None else int(client.node.state['stamp_ns'])
+
+
 def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
            mode: str = 'realtime', on_progress=None) -> dict:
     """Send the obstacles and the goals through bringup's client; return the outcome."""
@@ -716,8 +820,10 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
             client.publish_obstacles(markers)
     timeout = float(exp.get('goal_timeout_s', 10.0))
     tolerance = float(exp.get('tolerance_m', 1e-3))
-    arrived, round_trips = [], []
-    for i, entry in enumerate(exp['goals']):
+    arrived, round_trips, applied = [], [], []
+    for i, (entry, before) in enumerate(goal_actions(exp['goals'])):
+        if before:
+            applied.append(_apply_before(client, procs, i, before))
         try:
             wp = parse_waypoint(entry)
         except InvalidInputError as err:
@@ -744,7 +850,8 @@ def _drive(exp: dict, procs: dict, client: _Client, controller: str, say,
     m = node.state['x'].size
     final = float(np.linalg.norm(node.state['x_tilde'][:2 if m == 3 else 3]))
     return {'arrived': all(arrived), 'final_error_m_at_stop': final,
-            'goal_round_trip_ms': round_trips, 'recorded_until_ns': until_ns}
+            'goal_round_trip_ms': round_trips, 'recorded_until_ns': until_ns,
+            **({'before_applied_ns': applied} if applied else {})}
 
 
 def parse_prefixes(items) -> dict:
@@ -804,6 +911,7 @@ def main(args=None, on_progress=None) -> int:
         controllers = ns.controllers or exp.get('controllers') or ['sliding']
         if not exp.get('goals'):
             raise BringupError(f'{exp_path}: expected a non-empty list goals')
+        goal_actions(exp['goals'])
         prefixes = parse_prefixes(ns.prefix)
     except (BringupError, OSError, yaml.YAMLError) as e:
         print(f'bringup: error: {e}', file=sys.stderr)
