@@ -12,7 +12,7 @@ export ROS_DOMAIN_ID ?= 42
 REWRITES = @echo "$@: rewrites the committed results in $(1) (git diff --stat $(1) shows what changed)"
 
 .PHONY: all install test test-quick demo demo-lockstep demo-spatial demo-switch demo-rates \
-	demo-two-hosts demo-obstacle robustness bench lint clean
+	demo-two-hosts demo-obstacle demo-payload robustness bench lint clean
 
 all: test
 
@@ -64,6 +64,12 @@ demo-two-hosts: install
 demo-obstacle: install
 	$(call REWRITES,results/obstacle/)
 	$(PY) -m puma_osc.studies.obstacles.demo --out results/obstacle
+
+# the pick-up: the paper move, 2 kg attached at the bottom, up and down again; adaptation off
+# and on (lockstep), on with measurement noise (lockstep), on in real time
+demo-payload: install
+	$(call REWRITES,results/payload/)
+	$(PY) -m puma_osc.studies.payload run --out results/payload
 
 robustness: install
 	$(call REWRITES,results/robustness/)

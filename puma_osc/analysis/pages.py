@@ -388,6 +388,41 @@ def adaptation_targets(root: Path) -> str:
             + table(['scenario (run)', 'target', 'measured', ''], rows))
 
 
+def _pickup(root: Path) -> dict:
+    return _json(root, 'results/payload/payload.json')
+
+
+def pickup_table(root: Path) -> str:
+    """The pick-up experiment's variants (results/payload/payload.json) with their targets."""
+    data = _pickup(root)
+    rows = []
+    for label, v in data['variants'].items():
+        checks = data['checks'].get(label) or []
+        rows.append([label, num(v['final_mass_kg'], 4),
+                     '-' if v['learn_from_move_s'] is None else num(v['learn_from_move_s'], 3),
+                     ' / '.join(mm(m['path_deviation_max_m']) for m in v['moves']),
+                     mm(v['final_error_m']), num(v['peak_speed_over_vmax'], 4),
+                     ', '.join(f"{what.split(' [')[0]}: {met(ok)}"
+                               for what, _, _, ok in checks) or 'baseline, no target'])
+    failed = f"\n\nFailed runs (no analysis): {', '.join(data['failed'])}." \
+        if data['failed'] else ''
+    return table(['variant', 'final mass [kg]', 'within 5 % after [s of the next move]',
+                  'path deviation per move [mm]', 'final error [mm]', 'peak speed / V_max',
+                  'targets'], rows) + failed
+
+
+def pickup_targets(root: Path) -> str:
+    """The targets of the pick-up (named constants of puma_osc/studies/payload.py)."""
+    t = _pickup(root)['targets']
+    n = _pickup(root)['noise']
+    return (f"After the pick-up, in every adaptive variant: the mass estimate within 5 % of the "
+            f"plant's within {num(t['learn_s'])} s of the next move, that move's path deviation "
+            f"<= {mm(t['next_path_m'])} mm. With the sim's noise (velocity std "
+            f"{num(n['velocity_noise_std'])} rad/s, effort std {num(n['effort_noise_std'])} N m, "
+            f"seed {n['noise_seed']}): every move after the pick-up <= {mm(t['noise_path_m'])} mm "
+            f"from its line, the final error <= {mm(t['noise_final_m'])} mm.\n")
+
+
 def obstacle_table(root: Path) -> str:
     runs = _runs(root, 'results/obstacle/metrics.json')
     rows = []
@@ -595,6 +630,7 @@ def headlines(root: Path) -> str:
     rates = _json(root, 'results/rates/rates.json')
     rt = {r['servo_rate_set_hz']: r for r in rates['realtime']}
     khz = rt.get(1000.0)
+    pick = _pickup(root)['variants'].get('lockstep-adaptation-on')
     lines = [
         f"- **Spatial** (all six joints, position and orientation): path deviation "
         f"{mm(sp['path_deviation_max_m'])} mm, cruise {num(sp['cruise_speed_ratio'], 4)} V_max; "
@@ -619,6 +655,14 @@ def headlines(root: Path) -> str:
             f"{num(100 * khz['servo_rate_hz'] / 1000.0, 3)} % of its grid, latency p50 "
             f"{num(khz['latency_p50_ms'], 2)} ms; "
             '[docs/servo-level.md](docs/servo-level.md#servo-rates).')
+    if pick is not None:
+        learnt = pick['learn_from_move_s']
+        lines.append(
+            f"- **Pick-up** (2 kg attached at the bottom of the paper move, adaptation on, "
+            f"lockstep): the mass estimate within 5 % "
+            + ('never' if learnt is None else f'{num(learnt, 3)} s into the next move')
+            + f", that move {mm(pick['next_path_deviation_m'])} mm from its line; "
+            '[docs/adaptation.md](docs/adaptation.md#the-pick-up).')
     return '\n'.join(lines) + '\n'
 
 
@@ -732,6 +776,8 @@ BLOCKS = {
     'adaptation-table': adaptation_table,
     'adaptation-gains': adaptation_gains,
     'adaptation-targets': adaptation_targets,
+    'pickup-table': pickup_table,
+    'pickup-targets': pickup_targets,
     'obstacle-table': obstacle_table,
     'stall-summary': stall_summary,
     'switch-table': switch_table,
