@@ -658,8 +658,8 @@ def headlines(root: Path) -> str:
     if pick is not None:
         learnt = pick['learn_from_move_s']
         lines.append(
-            f"- **Pick-up** (2 kg attached at the bottom of the paper move, adaptation on, "
-            f"lockstep): the mass estimate within 5 % "
+            f"- **Pick-up** ({num(pick['truth_mass_kg'])} kg attached at the bottom of the paper "
+            'move, adaptation on, lockstep): the mass estimate within 5 % '
             + ('never' if learnt is None else f'{num(learnt, 3)} s into the next move')
             + f", that move {mm(pick['next_path_deviation_m'])} mm from its line; "
             '[docs/adaptation.md](docs/adaptation.md#the-pick-up).')
