@@ -69,10 +69,10 @@ class JointWatch(ContextNode):
 def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env, tmp_path,
                                                                        victim):
     """SIGKILL of ``victim`` mid-move, then the same executable again: the next goal is
-    accepted and arrives within ARRIVAL_BOUND_S of its acceptance; after the servo's and the
-    parameter node's restarts the arm stays where it stopped until the new goal (brakes, then
-    the new servo holds the pose it finds: no jump); after the servo's, a second live servo is
-    still refused."""
+    accepted and arrives within ARRIVAL_BOUND_S of its acceptance. After the servo's restart
+    the arm stays where it stopped until the new goal (brakes, then the new servo holds the
+    pose it finds: no jump) and a second live servo is still refused; after the parameter
+    node's, the servo resumes the goal in force."""
     env = graph_env(ros_env)
     params = {'sim': {'held_joints': '[1,4,6]'}, 'parameter': {}, 'servo': dict(SLOW)}
     procs = {n: start(n, env, tmp_path, **p) for n, p in params.items()}
@@ -102,7 +102,7 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
         took = run.time_of('arrived') - run.time_of('accepted')
         print(f'{victim} restarted: the next goal arrived {took:.2f} s after its acceptance')
         assert took < ARRIVAL_BOUND_S, run.output + logs(*procs.values())
-        if victim != 'sim':
+        if victim == 'servo':  # (a restarted parameter node lets the servo resume its goal)
             watch.spin_for(0.1)
             accepted = run.time_of('accepted')
             before = [x for t, x in watch.samples if t <= restarted_at]
