@@ -58,6 +58,16 @@ TARGETS = {
 """The pick-up's targets (adaptive variants; the noise ones for the noisy variant)."""
 
 
+
+def _path_and_speed(ax, traces, vmax: float, deviation_label: str):
+    """The two panels every payload figure has: the distance from the line [mm] and the
+    speed against V_max."""
+    ax[0, 1].plot(traces['t'], 1e3 * traces['deviation'])
+    ax[0, 1].set_ylabel(deviation_label)
+    ax[1, 0].plot(traces['t'], traces['speed'] / vmax)
+    ax[1, 0].axhline(1.0, color='k', ls=':')
+    ax[1, 0].set_ylabel('speed / V_max')
+
 def time_to_learn(t: np.ndarray, mass: np.ndarray, truth: float, after_s: float = 0.0,
                   tolerance: float = MASS_TOLERANCE):
     """Seconds from ``after_s`` until ``mass`` stays within ``tolerance`` of ``truth`` to the
@@ -120,11 +130,7 @@ def figure(traces: dict, metrics: dict, path: Path, vmax: float, title: str) -> 
     a.set_ylabel('payload mass [kg]')
     a.set_ylim(-0.25 * metrics['truth_mass_kg'], 1.5 * metrics['truth_mass_kg'])
     a.legend(fontsize=8)
-    ax[0, 1].plot(traces['t'], 1e3 * traces['deviation'])
-    ax[0, 1].set_ylabel('distance from the line [mm]')
-    ax[1, 0].plot(traces['t'], traces['speed'] / vmax)
-    ax[1, 0].axhline(1.0, color='k', ls=':')
-    ax[1, 0].set_ylabel('speed / V_max')
+    _path_and_speed(ax, traces, vmax, 'distance from the line [mm]')
     ax[1, 1].plot(traces['t'], traces['tau'])
     ax[1, 1].set_ylabel('joint torques [N m]')
     for a in ax.ravel():
@@ -207,11 +213,7 @@ def pickup_figure(traces: dict, metrics: dict, path: Path, vmax: float, title: s
     a.set_ylabel('payload mass [kg]')
     a.set_ylim(-0.25 * metrics['truth_mass_kg'], 1.5 * metrics['truth_mass_kg'])
     a.legend(fontsize=8)
-    ax[0, 1].plot(traces['t'], 1e3 * traces['deviation'])
-    ax[0, 1].set_ylabel("distance from the move's line [mm]")
-    ax[1, 0].plot(traces['t'], traces['speed'] / vmax)
-    ax[1, 0].axhline(1.0, color='k', ls=':')
-    ax[1, 0].set_ylabel('speed / V_max')
+    _path_and_speed(ax, traces, vmax, "distance from the move's line [mm]")
     ax[1, 1].plot(traces['t'], traces['tau'][:, [1, 2, 4]], lw=0.9)
     ax[1, 1].legend(['tau_2', 'tau_3', 'tau_5'], fontsize=8)
     ax[1, 1].set_ylabel('joint torques [N m]')
