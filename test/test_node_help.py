@@ -5,7 +5,7 @@ and the new value."""
 import signal
 import subprocess
 
-from graph import Proc, command, wait_for
+from graph import ContextNode, Proc, command, wait_for
 import pytest
 
 from puma_osc.control.servo_config import SERVO_PARAMETERS
@@ -48,32 +48,24 @@ def test_servo_logs_its_parameters_at_start_and_old_and_new_on_a_live_change(ros
                                                                              tmp_path):
     """The servo's first lines hold every effective parameter (one line); `v_max` set live
     logs 'parameters changed: v_max: 0.381 -> 0.2'."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
     servo = Proc('servo', ['servo', '--ros-args', '-p', 'controller:=sliding'], ros_env,
                  tmp_path)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']))
-    node = rclpy.create_node('help_peer', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    peer = ContextNode(ros_env, 'help_peer')
     try:
         assert wait_for(lambda: 'parameters: rate_hz=100.0' in servo.log(), 120.0), servo.log()
         line = next(s for s in servo.log().splitlines() if 'parameters: rate_hz=' in s)
         for p in SERVO_PARAMETERS:
             assert f' {p.name}=' in line or f': {p.name}=' in line, p.name
-        client = AsyncParameterClient(node, 'servo')
+        client = AsyncParameterClient(peer.node, 'servo')
         assert client.wait_for_services(timeout_sec=60.0)
         future = client.set_parameters([Parameter('v_max', value=0.2)])
-        executor.spin_until_future_complete(future, timeout_sec=60.0)
+        peer.executor.spin_until_future_complete(future, timeout_sec=60.0)
         assert future.result().results[0].successful
         assert wait_for(lambda: 'parameters changed: v_max: 0.381 -> 0.2' in servo.log(),
                         60.0), servo.log()
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        peer.close()
         servo.stop(signal.SIGINT)

@@ -51,19 +51,6 @@ class JointWatch(ContextNode):
         x = OSM.forward(np.array(msg.position, dtype=float))
         self.samples.append((time.monotonic(), x[:2].copy()))
 
-    def spin_for(self, seconds: float):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_until(self, predicate, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return bool(predicate())
-
 
 @pytest.mark.parametrize('victim', ['servo', 'parameter', 'sim'])
 def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env, tmp_path,

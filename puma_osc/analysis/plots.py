@@ -92,8 +92,6 @@ def save(fig, path: Path, dpi: int = DPI) -> Path:
     return path
 
 
-_save = save
-
 
 def _colors(runs: Sequence[RunCurves]) -> Dict[str, str]:
     cycle = plt.rcParams['axes.prop_cycle'].by_key()['color']
@@ -127,7 +125,7 @@ def _time_plot(runs, colors, window, path, title, ylabel, value: Callable, *,
         extra(ax)
     ax.set_xlim(*window)
     ax.legend(loc='best', fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 # -- the figures ------------------------------------------------------------------------
@@ -163,7 +161,7 @@ def trajectory(runs, colors, window, path: Path) -> Path:
                    f'vertical {_vertical_name(m)} [m]')
     _plane(ax, runs, colors, window, analysis.horizontal_axis(m), analysis.vertical_axis(m))
     ax.legend(loc='best', fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 PLANES = (('Side view (X-Z)', 0, 2), ('Top view (X-Y)', 0, 1), ('Front view (Y-Z)', 1, 2))
@@ -212,7 +210,7 @@ def orientation_error(runs, colors, window, path: Path) -> Path:
     ax.axhline(0.0, color='0.5', lw=0.8)
     ax.set_xlim(*window)
     ax.legend(loc='best', fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def speed(runs, colors, window, path: Path) -> Path:
@@ -244,7 +242,7 @@ def path_deviation(runs, colors, window, path: Path) -> Path:
                     lw=1.6, label=f'{r.label} (max {np.nanmax(dev[sel]):.3g} mm)')
     ax.set_xlim(0.0, window[1])
     ax.legend(loc='best', fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _vmax_lines(runs, axis_of: Callable):
@@ -310,7 +308,7 @@ def sliding_surface(runs, colors, window, path: Path) -> Path:
     ax.axvline(0.0, color='0.5', lw=0.8, ls=':')
     ax.set_xlim(*window)
     ax.legend(loc='best', fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def command_component(runs, colors, window, path: Path, name: str, title: str,

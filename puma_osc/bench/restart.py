@@ -32,6 +32,7 @@ from puma_osc.core.model import build_model
 from puma_osc.core.opspace import OperationalSpaceModel
 from puma_osc.experiment.bringup import Process
 from puma_osc.ros.domains import domain_id
+from puma_osc.ros.node import ContextNode
 from puma_osc.ros.paths import config_path, executable, with_dds_profile
 
 TARGET_S = 2.0
@@ -79,37 +80,30 @@ class _Goal:
         return self.when(text) is not None
 
 
-class _Tool:
-    """The newest tool position [m], from /joint_states (rclpy in this process)."""
+class _Tool(ContextNode):
+    """The newest tool position [m], from /joint_states (this process's node on the graph's
+    domain), and the servo's live v_max."""
 
     def __init__(self, env):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
 
         from puma_osc.ros import qos
+        super().__init__(int(env['ROS_DOMAIN_ID']), 'bench_restart')
         self.osm = OperationalSpaceModel(build_model(), 'planar')
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
-        self.node = rclpy.create_node('bench_restart', context=self.context)
         self.x = None
         self.node.create_subscription(JointState, '/joint_states', self._on, qos.JOINT_STATES)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
 
     def _on(self, msg):
         self.x = self.osm.forward(np.array(msg.position, dtype=float))[:2]
 
     def wait_moved(self, metres: float, timeout: float) -> bool:
+        """Wait until the tool has moved ``metres`` from where it was first seen."""
         end = time.monotonic() + timeout
-        while self.x is None and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-        start = None if self.x is None else self.x.copy()
-        while start is not None and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-            if np.linalg.norm(self.x - start) > metres:
-                return True
-        return False
+        if not self.spin_until(lambda: self.x is not None, timeout):
+            return False
+        start = self.x.copy()
+        return self.spin_until(lambda: np.linalg.norm(self.x - start) > metres,
+                               max(0.0, end - time.monotonic()))
 
     def set_vmax(self, value: float, timeout: float = 60.0) -> bool:
         """Set the servo's live v_max [m/s] (its parameter service)."""
@@ -121,12 +115,6 @@ class _Tool:
         future = client.set_parameters([Parameter('v_max', value=float(value))])
         self.executor.spin_until_future_complete(future, timeout_sec=timeout)
         return future.done() and all(r.successful for r in future.result().results)
-
-    def close(self):
-        import rclpy
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def one_try(env: dict, procs: dict, victim: str, log_dir: Path, k: int, tool: _Tool) -> dict:

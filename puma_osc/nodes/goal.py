@@ -64,6 +64,7 @@ import yaml
 from puma_osc.control.goal_desk import NO_STATE_YET
 from puma_osc.control.servo_loop import NO_DYNAMICS_YET
 from puma_osc.core import arrival, goals
+from puma_osc.core.checks import check_scalar
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.opspace import euler_yxz_to_matrix
 from puma_osc.core.stamps import ns_to_sec_nanosec, stamp_to_ns
@@ -132,14 +133,7 @@ def positive(name: str, value, unit: str):
         return None
     if isinstance(value, bool):
         raise InvalidInputError(f'{name}: expected a number > 0 [{unit}], got {value!r}')
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f'{name}: expected a number > 0 [{unit}], got {value!r}') \
-            from None
-    if not (math.isfinite(v) and v > 0):
-        raise InvalidInputError(f'{name}: expected a finite number > 0 [{unit}], got {value!r}')
-    return v
+    return check_scalar(name, value, unit, 0.0, error=InvalidInputError)
 
 
 def parse_waypoint(entry: dict) -> Waypoint:

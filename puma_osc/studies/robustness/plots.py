@@ -32,7 +32,6 @@ def _label(c: str) -> str:
     return LABELS.get(c, c)
 
 
-_save = save  # the one figure writer (puma_osc.analysis.plots)
 
 
 def payload_sweep(points: Mapping[str, Sequence[tuple]], path: Path,
@@ -68,7 +67,7 @@ def payload_sweep(points: Mapping[str, Sequence[tuple]], path: Path,
     axes[0].legend(fontsize=8, loc='lower right')
     axes[1].legend(fontsize=8, loc='lower right')
     fig.suptitle('Unknown payload: straight-line motion of 0.30 m at V_max, lockstep', fontsize=11)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def speed_overlay(panels: Mapping[str, Mapping[str, tuple]], path: Path, vmax: float,
@@ -94,7 +93,7 @@ def speed_overlay(panels: Mapping[str, Mapping[str, tuple]], path: Path, vmax: f
         ax.set_title(title, fontsize=11)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc='upper right')
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def torque_traces(runs: Mapping[str, tuple], path: Path, joints=(1, 2, 4),
@@ -123,7 +122,7 @@ def torque_traces(runs: Mapping[str, tuple], path: Path, joints=(1, 2, 4),
                 ax.set_title(title if col == 0 else f'zoom {lo:g} .. {hi:g} s', fontsize=10)
                 ax.legend(fontsize=8, loc='upper right')
         axes[-1][col].set_xlabel('t [s] from the goal')
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def overview(values: Mapping[str, Mapping[str, Optional[float]]], scenarios: Sequence[str],
@@ -150,7 +149,7 @@ def overview(values: Mapping[str, Mapping[str, Optional[float]]], scenarios: Seq
     ax.set_title(title, fontsize=11)
     ax.grid(True, axis='y', which='both', alpha=0.3)
     ax.legend(fontsize=8, ncol=len(ctrls), loc='upper left')
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def sliding_surface_panels(panels: Mapping[str, Mapping[str, tuple]], path: Path,
@@ -216,7 +215,7 @@ def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
         ax.set_title(title, fontsize=11)
         ax.grid(True, which='both', alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def as_series(t, fields: Mapping[str, np.ndarray], pos=(0, 1)) -> Dict[str, np.ndarray]:
@@ -257,7 +256,7 @@ def adaptation_panels(panels: Mapping[str, Mapping[str, tuple]], path: Path, vma
         ax.set_xlabel('time from the goal [s]')
     fig.suptitle('The parameter level adapting: fixed against adapted model (lockstep)',
                  fontsize=11)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def estimate_traces(traces: Mapping[str, tuple], path: Path, t_max: float = 1.5) -> Path:
@@ -278,4 +277,4 @@ def estimate_traces(traces: Mapping[str, tuple], path: Path, t_max: float = 1.5)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle('Estimate on /osc/estimate (+-2 std shaded, dotted: the plant)', fontsize=11)
-    return _save(fig, path)
+    return save(fig, path)
