@@ -79,3 +79,10 @@ servo:
     # integral of s (puma_osc.control.integral; docs/adaptation.md), sliding laws only
     integral_gain: 0.0             # k_I [1/s^2] of u_I = -k_I int s dt (0: off, as in the paper)
     integral_limit: 2.0            # [m/s^2] clamp of |u_I| (orientation: x omega_max / V_max)
+    # the delay the law tolerates (puma_osc.control.delay; docs/servo-level.md, Delay)
+    delay_margin: 2.0              # [-] allowed delay at full bandwidth = tolerated / this
+    delay_min_scale: 0.25          # [-] smallest bandwidth scale; a larger delay holds
+    delay_window_s: 0.5            # [s] the measured delay: the largest age over this span
+    # the over-speed monitor (puma_osc.control.overspeed)
+    overspeed_monitor: true        # hold while the tool > overspeed_factor V_max or a joint > its limit
+    overspeed_factor: 1.2          # [-] the tool's limit in units of v_max

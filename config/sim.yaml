@@ -11,6 +11,10 @@ sim:
     lockstep_timeout_s: 1.0       # lockstep: advance with the held command after .. wall [s]
     command_timeout_s: 0.05         # watchdog: brakes on after .. without a valid command [s]
                                   #   (wall time in realtime, sim time in lockstep)
+    command_max_age_s: 0.05       # brakes on when the command in force answers a state older
+                                  #   than this; older commands are refused [s]
+    inject_state_delay_s: 0.0     # lockstep: publish the joint state of this long before [s]
+    inject_command_delay_s: 0.0   # lockstep: apply each command this long after its tick [s]
     rotor_inertia: true           # reflected rotor inertia A = Jm G^2 [C94] in the plant [bool]
     friction: false               # [C94] viscous B G^2 + asymmetric Coulomb |G| Tc+- [bool]
     friction_velocity_scale: 0.01 # v_s of the smoothed Coulomb term Tc tanh(qdot / v_s) [rad/s]

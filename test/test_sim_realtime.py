@@ -54,7 +54,7 @@ def test_the_inbox_hands_over_the_newest_command_once():
     """Two offers before a take: the newer wins; a take empties it; stamps must not go back."""
     box = Inbox()
     assert box.offer('a', 10, 1.0) and box.offer('b', 20, 2.0)
-    assert box.take().command == ('b', 2.0)
+    assert box.take().command == ('b', 2.0, 20)
     assert box.take().command is None
     with pytest.raises(CommandRejected) as err:
         box.offer('c', 15, 3.0)
@@ -69,7 +69,7 @@ def test_a_reset_drops_the_waiting_command_and_makes_older_stamps_stale():
     box.offer('a', 10, 1.0)
     box.request_reset(done)
     taken = box.take()
-    assert taken.reset is done and taken.command == ('a', 1.0)
+    assert taken.reset is done and taken.command == ('a', 1.0, 10)
     box.offer('b', 30, 2.0)
     box.reset_done(50)
     assert box.take().command is None

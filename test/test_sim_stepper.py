@@ -113,7 +113,8 @@ def test_a_rejected_command_moves_nothing_and_the_node_is_told_once(make):
 def test_realtime_samples_are_stamped_at_the_scheduled_step_however_late(make):
     """Real time: the sample of step n is stamped T_0 + (n - 1) dt whatever the loop's
     lateness; the publication delay (ROS clock when published - stamp) is what /sim/stats
-    reports; after a dropped lag the stamps stay on the physics' grid (the delay grows by it)."""
+    reports; a dropped lag is a jump of the stamps, not an offset they keep: after it the
+    publication delay is back to the loop's own (a lasting offset would read as a delay)."""
     sim, s = make(publish_rate_hz=500.0)  # every second physics step
     sim.start_realtime(s.perf_s)
     late_ms = [0.0, 0.3, 1.7, 0.2, 4.0, 0.1, 0.0, 2.5]
@@ -136,8 +137,10 @@ def test_realtime_samples_are_stamped_at_the_scheduled_step_however_late(make):
         sim.realtime_step(s.perf_s)
         s.perf_s += 1e-3
     assert sim.pacer.overruns == 1
-    assert s.states[-1][0] == T0_ROS_NS + 9 * 1_000_000
-    assert sim.figures(window=True).publish_delay_max_ms > 500.0
+    dropped_ns = sim.pacer.dropped_ns
+    assert dropped_ns == pytest.approx(500e6 - 1e6 + 2.5e6, abs=1e3)  # the stall less step 8
+    assert s.states[-1][0] == T0_ROS_NS + 9 * 1_000_000 + dropped_ns
+    assert sim.figures(window=True).publish_delay_max_ms < 2.0
 
 
 def test_realtime_reset_makes_answers_to_earlier_samples_stale(make):

@@ -16,3 +16,8 @@ analysis_window_s: 3.0 # [s] metrics, CSV and figures cover the goal's first 3 s
 sim:
   held_joints: [1, 4, 6]
   initial_pose_deg: [0.0, 60.0, -170.0, 0.0, 20.0, 0.0]
+# The PD of eq. (13) has no speed limit: it is the paper's example of what goal positioning
+# avoids, and flies the tool at 3.2 m/s (8 V_max). The over-speed monitor would hold it, so
+# this baseline runs without; every other law and experiment keeps the monitor on.
+servo_by_controller:
+  pd: {overspeed_monitor: false}

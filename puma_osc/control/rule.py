@@ -12,10 +12,19 @@ It holds (no torque: the simulator's watchdog then brakes the arm) when:
     * the dynamics are older than dynamics_timeout     Status.HOLD_NO_DATA
     * there are no dynamics yet                        Status.WAITING
     * the law gives a non-finite torque, or fails      Status.HOLD_SINGULAR
+    * the tool or a joint is faster than its limit     Status.HOLD_OVERSPEED
+    * the loop delay exceeds what the law tolerates    Status.HOLD_DELAY
+      at its smallest bandwidth
 and resumes with the law's memory reset when the condition clears. Between cond_slow and
 cond_hold every law's speed is scaled down linearly to 0 (``speed_scale``): the sliding law and
 velocity PD scale V_max and omega_max, PD of eq. (13) scales k_p (its desired velocity
 -(k_p / k_v) x~); none of them ever raises there.
+
+Delay (``puma_osc.control.delay``): each tick is given the age of its joint state (the clock
+at the tick minus the stamp; the node also reports the age at each publication). While the
+largest age of the window is within what the law tolerates (over ``delay_margin``) nothing
+changes; above it the law runs with its bandwidth scaled down by kappa (``delay_scale`` in the
+record), and beyond ``delay_min_scale`` it holds.
 
 Time: the law's memory (phi of eq. 28 and the filter) advances by the nominal period at each
 tick. When two consecutive tracking ticks are not one period apart (real time: ticks missed in
@@ -40,11 +49,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from puma_osc.control import delay as delay_guard
 from puma_osc.control import gains as G
 from puma_osc.control import integral as integral_term
 from puma_osc.control import obstacles as avoidance
 from puma_osc.control import pd as pd_laws
 from puma_osc.control import sliding
+from puma_osc.control.overspeed import OverspeedMonitor, SpeedLimits
 from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import Dynamics, OperationalSpaceModel, velocity_products
@@ -115,6 +126,8 @@ class ServoOutput(NamedTuple):
     saturated: int
     event: 'tuple | None' = None
     obstacle: 'avoidance.AvoidanceOutput | None' = None  # None: no obstacle term this tick
+    delay_s: float = 0.0  # the largest joint-state age of the delay window [s]
+    delay_scale: float = 1.0  # kappa, the law's bandwidth scale for that delay [-]
 
 
 @dataclass(frozen=True)
@@ -131,6 +144,8 @@ class RuleConfig:
     tau_max: np.ndarray = field(default_factory=lambda: robot.TAU_MAX)
     avoidance: 'avoidance.AvoidanceGains | None' = None  # None: obstacles are ignored
     integral: 'integral_term.IntegralGains | None' = None  # None: no integral of s
+    delay: 'delay_guard.DelayLimits | None' = None  # None: the delay is not guarded
+    speed: 'SpeedLimits | None' = None  # None: no over-speed monitor
 
     def __post_init__(self):
         if self.controller not in ('sliding', 'sliding_sgn', 'pd', 'velocity_pd'):
@@ -162,6 +177,9 @@ class ServoRule:
         self.obstacles = None  # ObstacleArrays in force, None when there is none
         self.avoid_state = avoidance.AvoidanceState()
         self.integral = integral_term.IntegralState()  # int s dt (config.integral)
+        self.delay = None  # the DelayGuard (config.delay)
+        self.overspeed = None  # the OverspeedMonitor (config.speed)
+        self._scaled = {}  # kappa -> the gains at that bandwidth
         self.configure(config)
 
     def configure(self, config: RuleConfig):
@@ -173,6 +191,22 @@ class ServoRule:
             self.state = None
         elif getattr(self, 'state', None) is None:
             self.state = sliding.SlidingState()
+        self._scaled = {1.0: config.gains}
+        if config.delay is None:
+            self.delay = None
+        else:
+            kv, kp = delay_guard.law_stiffness(config.controller, config.gains)
+            tolerated = delay_guard.tolerated_delay(kv, kp)
+            if self.delay is None:
+                self.delay = delay_guard.DelayGuard(config.delay, tolerated)
+            else:
+                self.delay.configure(config.delay, tolerated)
+        if config.speed is None:
+            self.overspeed = None
+        elif self.overspeed is None:
+            self.overspeed = OverspeedMonitor(config.speed)
+        else:
+            self.overspeed.limits = config.speed
         if config.avoidance is None:
             self.field = None
         elif self.field is None:
@@ -200,12 +234,22 @@ class ServoRule:
 
     # -- the law ----------------------------------------------------------------------
 
-    def law(self, x_tilde: np.ndarray, xdot: np.ndarray, speed_scale: float) -> LawSignals:
-        """The chosen law's signals for x~, xdot [m | rad, m/s | rad/s] and the speed scale
-        in [0, 1] of the singularity band."""
+    def gains_at(self, kappa: float):
+        """The gains of the law at the bandwidth scale ``kappa`` (1: the configured ones)."""
+        g = self._scaled.get(kappa)
+        if g is None:
+            g = self._scaled[kappa] = delay_guard.scaled_gains(self.config.controller,
+                                                               self.config.gains, kappa)
+        return g
+
+    def law(self, x_tilde: np.ndarray, xdot: np.ndarray, speed_scale: float,
+            kappa: float = 1.0) -> LawSignals:
+        """The chosen law's signals for x~, xdot [m | rad, m/s | rad/s], the speed scale
+        in [0, 1] of the singularity band and the bandwidth scale ``kappa`` of the delay."""
         c = self.config
+        gains = c.gains if kappa == 1.0 else self.gains_at(kappa)
         if self.sliding:
-            o = sliding.sliding_step(c.gains, self.state, x_tilde, xdot, self.dt, self.layout,
+            o = sliding.sliding_step(gains, self.state, x_tilde, xdot, self.dt, self.layout,
                                      speed_scale=speed_scale)
             u = o.u
             if c.integral is not None:  # u_I = -k_I int s dt (puma_osc.control.integral)
@@ -215,18 +259,19 @@ class ServoRule:
                               o.u_r, o.u_L, u)
         z = self._zeros.u
         if c.controller == 'pd':
-            o = pd_laws.pd_law(c.gains, x_tilde, xdot, speed_scale=speed_scale)
+            o = pd_laws.pd_law(gains, x_tilde, xdot, speed_scale=speed_scale)
             return LawSignals(np.ones_like(x_tilde), z, z, z, z, z, z, z, z, z, o.u)
-        o = pd_laws.velocity_pd_law(c.gains, x_tilde, xdot, self.layout,
+        o = pd_laws.velocity_pd_law(gains, x_tilde, xdot, self.layout,
                                     speed_scale=speed_scale)
         return LawSignals(o.nu, z, z, o.s, z, z, z, z, z, z, o.u)
 
     # -- one tick -----------------------------------------------------------------------
 
     def update(self, q, qdot, stamp_ns: int, dynamics: 'Dynamics | None',
-               goal: 'np.ndarray | None') -> ServoOutput:
+               goal: 'np.ndarray | None', age_ns: int = 0) -> ServoOutput:
         """One tick at the joint state (q [rad], qdot [rad/s], stamp [ns]) with the newest
-        dynamics (or None) towards ``goal`` (x_goal (m,), or None: hold the first tick's pose).
+        dynamics (or None) towards ``goal`` (x_goal (m,), or None: hold the first tick's pose);
+        ``age_ns``: the joint state's age at this tick (the clock minus its stamp) [ns].
 
         Raises:
             InvalidInputError: q or qdot not 6 finite values, or (planar) held joints off 0.
@@ -240,6 +285,11 @@ class ServoRule:
             if self.hold_x is None:
                 self.hold_x = kin.x.copy()
             goal = self.hold_x
+        if self.overspeed is not None:
+            tool_speed = float(np.linalg.norm(kin.xdot[self.layout.position_axes]))
+            why = self.overspeed.check(tool_speed, qdot)
+            if why is not None:
+                return self._hold(Status.HOLD_OVERSPEED, why, stamp_ns, kin, goal)
         if dynamics is None:
             return self._hold(Status.WAITING, 'no dynamics received yet', stamp_ns, kin, goal)
         age = (stamp_ns - dynamics.stamp_ns) * 1e-9
@@ -248,10 +298,18 @@ class ServoRule:
             return self._hold(Status.HOLD_NO_DATA, f'dynamics are {age * 1e3:.0f} ms old '
                               f'(timeout {c.dynamics_timeout_ns * 1e-6:g} ms)', stamp_ns, kin,
                               goal, age)
+        kappa, delay = (1.0, 0.0) if self.delay is None else self.delay.scale(stamp_ns, age_ns)
+        if kappa == 0.0:
+            g = self.delay
+            return self._hold(Status.HOLD_DELAY, f'the loop delay is {delay * 1e3:.1f} ms; the '
+                              f'law tolerates {g.tolerated_s * 1e3:.1f} ms and runs down to '
+                              f'{g.limits.min_scale:g} of its bandwidth, for at most '
+                              f'{g.allowed_s / g.limits.min_scale * 1e3:.1f} ms', stamp_ns,
+                              kin, goal, age, delay)
         cond = kin.condition_number
         if cond >= c.cond_hold:
             return self._hold(Status.HOLD_SINGULAR, f'cond(J) = {cond:.3g} >= cond_hold',
-                              stamp_ns, kin, goal, age)
+                              stamp_ns, kin, goal, age, delay)
         scale = min(1.0, (c.cond_hold - cond) / (c.cond_hold - c.cond_slow))
         x_tilde = self.osm.task_error(kin.x, goal)
         event = None
@@ -275,7 +333,7 @@ class ServoRule:
                                                               self.layout, x_tilde),
                     self.obstacles, self.avoid_state, stamp_ns, qdot)
                 scale = min(scale, obstacle.scale)
-            sig = self.law(x_tilde, kin.xdot, scale)
+            sig = self.law(x_tilde, kin.xdot, scale, kappa)
             u = sig.u if obstacle is None else sig.u + obstacle.u_escape
             F = operational_force(dynamics, u, kin.xdot)  # (8)
             tau = self.osm.joint_torques(kin.J, F)  # Gamma = J^T F (7)
@@ -290,7 +348,8 @@ class ServoRule:
         clipped = np.clip(tau, -c.tau_max, c.tau_max)
         saturated = int(np.count_nonzero(clipped != tau))
         return ServoOutput(stamp_ns, Status.TRACKING, '', clipped, kin.x, kin.xdot, goal,
-                           x_tilde, sig, F, clipped, age, cond, saturated, event, obstacle)
+                           x_tilde, sig, F, clipped, age, cond, saturated, event, obstacle,
+                           delay, kappa)
 
     def hold_without_state(self, status: Status, reason: str, stamp_ns: int,
                            goal=None) -> ServoOutput:
@@ -300,7 +359,7 @@ class ServoRule:
                           goal if goal is not None else self.hold_x)
 
     def _hold(self, status: Status, reason: str, stamp_ns: int, kin, goal,
-              age: float = float('nan')) -> ServoOutput:
+              age: float = float('nan'), delay: float = 0.0) -> ServoOutput:
         event = None
         if status != self.status:
             event = ('warning', f'holding ({status.label}): {reason}')
@@ -314,4 +373,5 @@ class ServoRule:
         x_goal = goal if goal is not None else nan
         cond = kin.condition_number if kin is not None else float('nan')
         return ServoOutput(stamp_ns, status, reason, None, x, xdot, x_goal, x_tilde,
-                           self._zeros, np.zeros(m), np.zeros(6), age, cond, 0, event)
+                           self._zeros, np.zeros(m), np.zeros(6), age, cond, 0, event,
+                           None, delay, 0.0)

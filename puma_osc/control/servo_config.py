@@ -11,11 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from puma_osc.control import delay as delay_guard
 from puma_osc.control import gains as G
 from puma_osc.control import integral as integral_term
 from puma_osc.control import obstacles as avoidance
 from puma_osc.control.effort_command import DEFAULT_JOINTS
+from puma_osc.control.overspeed import SpeedLimits
 from puma_osc.control.rule import RuleConfig
+from puma_osc.core import robot
 from puma_osc.core.authority import check_node_name
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.opspace import COORDS
@@ -176,6 +179,20 @@ SERVO_PARAMETERS = (
           'layer only [1/s^2] (0: no integral term; the paper has none)', lo=0.0, hi=1e4),
     Param('integral_limit', 2.0, 'clamp of |u_I| on the position axes [m/s^2] (orientation: '
           'times omega_max / V_max)', lo=0.0, hi=100.0),
+    # the delay the law tolerates (puma_osc.control.delay; docs/servo-level.md, Delay)
+    Param('delay_margin', 2.0, 'the loop delay allowed at full bandwidth is the one the law '
+          'tolerates (its delay margin) divided by this [-]; above it the bandwidth is scaled '
+          'down', lo=1.0, hi=100.0, live=True),
+    Param('delay_min_scale', 0.25, 'the smallest bandwidth scale the servo runs at; a delay '
+          'that would need less holds (hold: delay) [-]', lo=0.01, hi=1.0, live=True),
+    Param('delay_window_s', 0.5, 'the measured delay is the largest joint-state age of the '
+          'ticks within this span of stamps [s]', lo=0.001, hi=60.0, live=True),
+    # the over-speed monitor (puma_osc.control.overspeed)
+    Param('overspeed_monitor', True, 'hold (over-speed) while the tool is faster than '
+          'overspeed_factor V_max or a joint faster than its limit [bool]', kind='bool',
+          live=True),
+    Param('overspeed_factor', 1.2, 'the over-speed limit of the tool, in units of v_max [-]',
+          lo=1.001, hi=100.0, live=True),
 )
 
 
@@ -310,7 +327,13 @@ def make_avoidance_gains(v: dict) -> 'avoidance.AvoidanceGains | None':
 
 def rule_config(cfg: ServoConfig) -> RuleConfig:
     """What ``ServoRule`` takes of a ServoConfig."""
+    v = cfg.values
+    speed = (SpeedLimits(v_max=v['v_max'], factor=v['overspeed_factor'],
+                         qdot_max=robot.QDOT_MAX) if v['overspeed_monitor'] else None)
     return RuleConfig(controller=cfg.controller, gains=cfg.gains, dt=1.0 / cfg.rate_hz,
                       period_ns=cfg.period_ns, dynamics_timeout_ns=cfg.dynamics_timeout_ns,
                       cond_slow=cfg.cond_slow, cond_hold=cfg.cond_hold,
-                      avoidance=cfg.avoidance, integral=cfg.integral)
+                      avoidance=cfg.avoidance, integral=cfg.integral,
+                      delay=delay_guard.DelayLimits(v['delay_margin'], v['delay_min_scale'],
+                                                    v['delay_window_s']),
+                      speed=speed)

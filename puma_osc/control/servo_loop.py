@@ -119,6 +119,7 @@ class ServoLoop:
         self.last_q = None
         self.plane_y = None
         self.last_stamp = None
+        self.clock_ns = None  # lockstep: the newest /clock [ns]
         self.ticks = 0  # ticks that published a torque
         self.skipped_ticks = 0  # timer ticks with no new joint state
 
@@ -154,6 +155,16 @@ class ServoLoop:
         if self.grid is not None and self.grid.offer(sample[0]):
             return [Tick(sample, self.dynamics.latest)]
         return []
+
+    def on_clock(self, stamp_ns: int):
+        """Lockstep: the sim's /clock (the tick it waits on) [ns]; the ages are measured on it."""
+        self.clock_ns = stamp_ns
+
+    def published(self, stamp_ns: int, age_ns: int):
+        """The torque answering the joint state of ``stamp_ns`` went out ``age_ns`` after that
+        stamp (the servo's compute included): a measured delay of the loop."""
+        if self.rule.delay is not None:
+            self.rule.delay.offer(stamp_ns, age_ns)
 
     def on_goal(self, stamp_ns: int, frame_id: str, position, quaternion) -> list:
         """A goal pose (position [m], quaternion x, y, z, w) in ``frame_id``."""
@@ -233,10 +244,14 @@ class ServoLoop:
 
     # -- the tick -------------------------------------------------------------------------
 
-    def tick(self, sample: tuple, dyn, now_s: float) -> list:
+    def tick(self, sample: tuple, dyn, now_s: float, now_ns: 'int | None' = None) -> list:
         """One tick on a joint-state sample (stamp_ns, q [rad], qdot [rad/s]) with the
-        dynamics ``dyn`` (or None)."""
+        dynamics ``dyn`` (or None); ``now_ns``: the ROS clock now (real time; lockstep uses the
+        newest /clock), from which the sample's age is measured (None: age 0)."""
         stamp, q, qdot = sample
+        if self.lockstep is not None:
+            now_ns = self.clock_ns
+        age_ns = max(now_ns - stamp, 0) if now_ns is not None else 0
         if self.authority.intruded:
             return self._hold_unauthorised(stamp, now_s)
         actions = []
@@ -245,7 +260,7 @@ class ServoLoop:
             self.obstacle_set.advance(stamp)
             actions += self._obstacles_changed(before)
         try:
-            out = self.rule.update(q, qdot, stamp, dyn, self.desk.x_goal)
+            out = self.rule.update(q, qdot, stamp, dyn, self.desk.x_goal, age_ns)
         except InvalidInputError as e:
             # q does not fit the coordinates (planar: held joints off 0): hold, say why once
             self.state_problem = str(e)

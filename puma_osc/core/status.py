@@ -26,6 +26,13 @@ class Status(IntEnum):
     """The joint state is unusable for the coordinates (planar: the held joints 1 and 4 off
     0 rad): no torque, and goals are refused until a usable one comes."""
 
+    HOLD_DELAY = 6
+    """The loop's measured delay exceeds what the law tolerates even at its smallest
+    bandwidth (``puma_osc.control.delay``): no torque."""
+    HOLD_OVERSPEED = 7
+    """The tool or a joint moves faster than its limit (``puma_osc.control.overspeed``): no
+    torque until the arm has slowed down."""
+
     @property
     def label(self) -> str:
         """A short human-readable name, as the logs print it."""
@@ -39,4 +46,6 @@ _LABELS = {
     Status.WAITING: 'waiting for dynamics',
     Status.HOLD_UNAUTHORISED: 'hold: dynamics from an unauthorised publisher',
     Status.HOLD_BAD_STATE: 'hold: joint states unusable',
+    Status.HOLD_DELAY: 'hold: delay',
+    Status.HOLD_OVERSPEED: 'hold: over-speed',
 }

@@ -54,8 +54,9 @@ lines and the rest are stopped; the exit code is then non-zero.
 Experiment files (config/experiments/NAME.yaml) hold: description, coords, controllers, goals
 (the waypoints of ``goal --sequence``, each with an optional tolerance [m] and timeout [s]),
 tolerance_m, goal_timeout_s (a goal's time limit [s] on the servo's stamps: sim time in
-lockstep), settle_s, analysis_window_s, and optional per-node parameter
-overrides under sim, parameter, servo. Scenario files (config/scenarios/NAME.yaml) hold per-node
+lockstep), settle_s, analysis_window_s, optional per-node parameter
+overrides under sim, parameter, servo, and per-controller servo overrides under
+servo_by_controller. Scenario files (config/scenarios/NAME.yaml) hold per-node
 overrides (and, optionally, per-controller servo overrides under servo_by_controller) that are
 applied on top.
 
@@ -432,11 +433,12 @@ def parameter_layers(exp: dict, scenario: dict, controller: str, mode: str) -> d
     # t = 0 whatever wall time the goal arrives at: the same metrics and CSV on every run.
     start = {'lockstep_start_on_goal': mode == 'lockstep'}
     servo_extra = (scenario.get('servo_by_controller') or {}).get(controller, {})
+    exp_extra = (exp.get('servo_by_controller') or {}).get(controller, {})
     layers = {
         'sim': [exp.get('sim'), scenario.get('sim'), {'clock_mode': mode}],
         'parameter': [{'coords': exp.get('coords', 'planar')}, exp.get('parameter'),
                       scenario.get('parameter'), common],
-        'servo': [{'coords': exp.get('coords', 'planar')}, exp.get('servo'),
+        'servo': [{'coords': exp.get('coords', 'planar')}, exp.get('servo'), exp_extra,
                   scenario.get('servo'), servo_extra, common, start, {'controller': controller}],
     }
     param_rate = node_params('parameter', layers['parameter']).get('rate_hz', 50.0)

@@ -29,6 +29,7 @@ Goals stay open to any node.
 """
 
 import collections
+import math
 import sys
 import time
 
@@ -36,6 +37,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
@@ -82,8 +84,10 @@ class ServoNode(Node):
         self.status_pub = counted_publisher(self, String, '/osc/goal_status', qos.GOAL_STATUS)
         self.codec = JointStateCodec(robot.JOINT_NAMES)
         self.state_writer = StateWriter()
+        # the newest joint state only: a servo that fell behind acts on the present, not on a
+        # queue of states that are already old (docs/servo-level.md, Delay)
         self.create_subscription(JointState, '/joint_states', self._on_joint_state,
-                                 qos.JOINT_STATES, raw=True)
+                                 qos.NEWEST_STATE, raw=True)
         self.dynamics_reader = DynamicsReader(self.osm.m)
         self.dynamics_guard.attach(self.create_subscription(
             Float64MultiArray, '/osc/dynamics', self._on_dynamics, qos.DYNAMICS, raw=True,
@@ -93,6 +97,7 @@ class ServoNode(Node):
                                  qos.OBSTACLES_READER)
         self.create_timer(CHANGE_PERIOD_S, self._flush_changes)
         if cfg.lockstep:
+            self.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
             self.create_timer(min(1.0, cfg.lockstep_state_timeout_s / 2), self._on_lockstep_watch)
         else:
             self.create_timer(cfg.period_s, self._on_timer)
@@ -141,6 +146,14 @@ class ServoNode(Node):
         self._send(self.loop.on_state(sample, time.monotonic()))
 
     @guarded
+    def _on_clock(self, msg: Clock):
+        self.loop.on_clock(stamp_to_ns(msg.clock))
+
+    def _now_ns(self) -> int:
+        """The ROS clock [ns] (real time; lockstep measures on /clock in the loop)."""
+        return self.get_clock().now().nanoseconds
+
+    @guarded
     def _on_goal(self, msg: PoseStamped):
         p, o = msg.pose.position, msg.pose.orientation
         self._send(self.loop.on_goal(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
@@ -177,22 +190,28 @@ class ServoNode(Node):
     def _tick(self, sample, dyn):
         """One tick on a joint-state sample (stamp_ns, q [rad], qdot [rad/s])."""
         t0 = time.perf_counter()
-        if self._send(self.loop.tick(sample, dyn, time.monotonic())):
+        if self._send(self.loop.tick(sample, dyn, time.monotonic(), self._now_ns())):
             self.compute_us.append((time.perf_counter() - t0) * 1e6)
 
     def _send(self, actions) -> bool:
         """Carry out the loop's actions in order; True if a torque was published."""
         commanded = False
+        sent = None  # (stamp, age [s]) of the torque published in this batch
         for a in actions:
             kind = type(a)
             if kind is Record:
+                age = sent[1] if sent is not None and sent[0] == a.out.stamp_ns else math.nan
                 self.state_pub.publish(self.state_writer.serialize(a.out, a.goal_seq,
-                                                                   a.obstacles))
+                                                                   a.obstacles, age))
             elif kind is Torque:
                 if self.torque_pub is not None:
                     self.torque_pub.publish(self.codec.effort_message(a.stamp_ns, a.tau))
                 if self.effort_pub is not None:
                     self.effort_pub.publish(Float64MultiArray(data=a.effort.tolist()))
+                now = self.loop.clock_ns if self.cfg.lockstep else self._now_ns()
+                age_ns = max(now - a.stamp_ns, 0) if now is not None else 0
+                self.loop.published(a.stamp_ns, age_ns)
+                sent = (a.stamp_ns, age_ns * 1e-9)
                 commanded = True
             elif kind is Log:
                 self._say(a)

@@ -24,6 +24,11 @@ older bag, still decodes): obstacles in force (1), within rho_0 (1), the approac
 tau_obstacle (6) [N m], and per obstacle within rho_0, nearest first, in MAX_OBSTACLES slots
 (NaN where empty): its marker id, the index of its nearest point in the servo's
 obstacle_points, rho [m] and the force on that point [N]."""
+DELAY_STATE_FIELDS = ('delay', 'delay_window', 'delay_scale')
+"""The delay fields of /osc/state (after OBSTACLE_STATE_FIELDS; older records without them still
+decode): the joint state's age when this tick's torque was published (NaN when it held) [s],
+the largest age of the servo's delay window at the tick [s], and the bandwidth scale kappa the
+law ran at (0: it held) [-] (``puma_osc.control.delay``)."""
 CLEARANCE_FIELDS = ('stamp', 'count', 'min_distance', 'contact', 'obstacle_id', 'distance',
                     'link')
 """/sim/clearance: the sim's stamp (2), obstacles (1), the smallest distance between the arm and
@@ -94,7 +99,7 @@ def encode_state(fields: dict):
     out = {'stamp': ns_to_stamp_fields(fields['stamp'])}
     for name in STATE_FIELDS[1:]:
         out[name] = np.atleast_1d(fields[name])
-    for name in OBSTACLE_STATE_FIELDS:
+    for name in OBSTACLE_STATE_FIELDS + DELAY_STATE_FIELDS:
         if name in fields:
             out[name] = np.atleast_1d(fields[name])
     return encode_record(out)
@@ -122,14 +127,16 @@ def obstacle_fields(obstacle, m: int, count: int) -> dict:
             'obstacle_rho': obstacle.rho, 'obstacle_force': obstacle.force}
 
 
-RECORD_FIELDS = STATE_FIELDS + OBSTACLE_STATE_FIELDS
+RECORD_FIELDS = STATE_FIELDS + OBSTACLE_STATE_FIELDS + DELAY_STATE_FIELDS
 """Every field of a servo tick's /osc/state record, in order."""
 
 
-def state_fields(out, goal_seq: int, obstacle_count: int = 0) -> dict:
+def state_fields(out, goal_seq: int, obstacle_count: int = 0,
+                 age_s: float = float('nan')) -> dict:
     """The /osc/state fields of one servo tick (a ``puma_osc.control.rule.ServoOutput``), the
-    number of goals accepted so far and of the obstacles in force, in RECORD_FIELDS order
-    ('stamp' as ns)."""
+    number of goals accepted so far and of the obstacles in force, and the joint state's age
+    when the tick's torque was published (NaN: none was), in RECORD_FIELDS order ('stamp' as
+    ns)."""
     s = out.signals
     return {
         'stamp': out.stamp_ns, 'x': out.x, 'xdot': out.xdot, 'x_goal': out.x_goal,
@@ -138,12 +145,13 @@ def state_fields(out, goal_seq: int, obstacle_count: int = 0) -> dict:
         'u_L': s.u_L, 'u': s.u, 'F': out.F, 'tau': out.tau_record,
         'dynamics_age': out.dynamics_age_s, 'status': float(out.status),
         'goal_seq': float(goal_seq), 'cond': out.cond, 'saturated': float(out.saturated),
-        **obstacle_fields(out.obstacle, out.x.shape[0], obstacle_count)}
+        **obstacle_fields(out.obstacle, out.x.shape[0], obstacle_count),
+        'delay': age_s, 'delay_window': out.delay_s, 'delay_scale': out.delay_scale}
 
 
-def encode_output(out, goal_seq: int, obstacle_count: int = 0):
+def encode_output(out, goal_seq: int, obstacle_count: int = 0, age_s: float = float('nan')):
     """The /osc/state message of one servo tick (``state_fields``)."""
-    return encode_state(state_fields(out, goal_seq, obstacle_count))
+    return encode_state(state_fields(out, goal_seq, obstacle_count, age_s))
 
 
 class StateWriter:
@@ -154,8 +162,9 @@ class StateWriter:
     def __init__(self):
         self._writers = {}  # m -> (RecordWriter, buffer, slices)
 
-    def serialize(self, out, goal_seq: int, obstacle_count: int = 0) -> bytes:
-        fields = state_fields(out, goal_seq, obstacle_count)
+    def serialize(self, out, goal_seq: int, obstacle_count: int = 0,
+                  age_s: float = float('nan')) -> bytes:
+        fields = state_fields(out, goal_seq, obstacle_count, age_s)
         fields['stamp'] = ns_to_stamp_fields(fields['stamp'])
         m = out.x.size  # every size follows from m: the axis fields m, tau 6, the rest fixed
         entry = self._writers.get(m)

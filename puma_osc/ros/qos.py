@@ -4,9 +4,11 @@
   lose a sample or a command (a lost one would stall the loop), and the recorder must get
   every one. A reliable writer repairs a lost sample only while it still holds it: with 10, a
   recorder starved for more than 10 samples (18 ms of a 540 ticks/s lockstep loop, 10 ms at
-  1 kHz) lost them for good; seen here on one loaded host (19 of 340 joint states) and across
-  a link. 100 is 0.1 s at 1 kHz. Subscribers that only want the newest sample simply keep
-  the last one they got.
+  1 kHz) lost them for good; seen on one loaded host (19 of 340 joint states) and across
+  a link. 100 is 0.1 s at 1 kHz. The servo's reader keeps the newest state only
+  (``NEWEST_STATE``, KEEP_LAST 1): a servo that fell behind must act on the present, not
+  work through a queue of states that are already old (each answered 0.1 s late at worst);
+  lockstep is not affected, since the sim publishes the next tick only after the answer.
 * ``/osc/dynamics``, ``/clock``: RELIABLE, KEEP_LAST 100 likewise: the servo needs every
   evaluation in lockstep, the recorder every one of both.
 * ``/osc/state``: RELIABLE, KEEP_LAST 100: every tick is wanted by the recorder and analysis.
@@ -41,6 +43,7 @@ JOINT_TORQUES = _reliable(STREAM_DEPTH)
 DYNAMICS = _reliable(STREAM_DEPTH)
 STATE = _reliable(100)
 NEWEST = _reliable(1)  # a reader that wants the newest sample only (polled, not spun)
+NEWEST_STATE = _reliable(1)  # the servo's /joint_states: it acts on the newest state only
 GOAL = _reliable(10)
 GOAL_WRITER = _reliable(10, DurabilityPolicy.TRANSIENT_LOCAL)
 GOAL_STATUS = _reliable(10)

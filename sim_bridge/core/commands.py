@@ -17,7 +17,7 @@ from puma_osc.core.robot import JOINT_NAMES
 
 # Why a command was rejected (the keys of the counters and of the throttled log).
 REASONS = ('malformed', 'length', 'names', 'nonfinite', 'stamp_backwards', 'stamp_future',
-           'error')
+           'too_old', 'error')
 
 
 class CommandRejected(InvalidInputError):

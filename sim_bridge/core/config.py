@@ -48,6 +48,16 @@ SIM_PARAMETERS = (
           'came for this many wall seconds (once a controller has answered) [s]', lo=1e-9),
     Param('command_timeout_s', 0.05, 'watchdog: brakes on when no valid command came for this '
           'long [s] (wall time in realtime, sim time in lockstep)', lo=1e-9),
+    Param('command_max_age_s', 0.05, 'brakes on when the command in force answers a joint '
+          'state older than this (its stamp to the physics step applying it), and a command '
+          'already older on arrival is refused [s]: bounds the loop delay, not only the '
+          'silence (the watchdog); sim time in lockstep, the ROS clock in real time',
+          lo=1e-9),
+    Param('inject_state_delay_s', 0.0, 'lockstep: publish at each tick the joint state of '
+          'this long before, stamped with its own sample time, so that the controllers act on '
+          'old states deterministically [s]; whole physics steps; 0 = none', lo=0.0, hi=1.0),
+    Param('inject_command_delay_s', 0.0, 'lockstep: apply each command this long after the '
+          'tick it answers [s]; whole physics steps; 0 = none', lo=0.0, hi=1.0),
     Param('rotor_inertia', True, 'reflected rotor inertia A = Jm G^2 of [C94] in the plant '
           '[bool]', kind='bool'),
     Param('friction', False, '[C94] joint friction in the plant: viscous B G^2 and asymmetric '
@@ -135,6 +145,9 @@ class SimConfig:
     effort_command_topic: str = ''
     joints: tuple = robot.JOINT_NAMES
     payload_attached: 'tuple | None' = None  # (mass [kg], com (3,) [m]) at start, or None
+    command_max_age_ns: int = 50_000_000
+    state_delay_steps: int = 0  # lockstep: injected delay of the joint states [physics steps]
+    command_delay_steps: int = 0  # lockstep: injected delay of the commands [physics steps]
 
     @property
     def lockstep(self) -> bool:
@@ -193,6 +206,18 @@ def make_sim_config(values: dict) -> SimConfig:
     if sorted(joints) != sorted(robot.JOINT_NAMES):
         raise ConfigError(f'joints: expected the joints {list(robot.JOINT_NAMES)} once each '
                           f'(any order), got {list(joints)}')
+    injected = [_steps(name, v[name], dt) for name in
+                ('inject_state_delay_s', 'inject_command_delay_s')]
+    max_age_ns = round(v['command_max_age_s'] * NS)
+    if v['clock_mode'] == 'lockstep':
+        held_ns = steps_per_tick * dt_ns + sum(injected) * dt_ns
+        if max_age_ns <= held_ns:
+            raise ConfigError(f'command_max_age_s: a lockstep command is held for a control '
+                              f'period plus the injected delays ({held_ns / 1e6:g} ms); '
+                              f'expected more than that, got {v["command_max_age_s"]:g} s')
+    elif any(injected):
+        raise ConfigError('inject_state_delay_s, inject_command_delay_s: lockstep only (real '
+                          "time has the machine's own delays); expected 0 in realtime")
     topic = v['effort_command_topic']
     if topic and (not topic.startswith('/') or topic == '/joint_torques' or ' ' in topic):
         raise ConfigError(f"effort_command_topic: expected '' or an absolute topic name other "
@@ -205,7 +230,18 @@ def make_sim_config(values: dict) -> SimConfig:
         max_catch_up_s=v['max_catch_up_s'], report_period_s=v['report_period_s'],
         stats_rate_hz=v['stats_rate_hz'], reject_log_period_s=v['reject_log_period_s'],
         start_subscribers=v['start_subscribers'], commander=commander,
-        effort_command_topic=topic, joints=joints, payload_attached=check_attached_payload(v))
+        effort_command_topic=topic, joints=joints, payload_attached=check_attached_payload(v),
+        command_max_age_ns=max_age_ns, state_delay_steps=injected[0],
+        command_delay_steps=injected[1])
+
+
+def _steps(name: str, seconds: float, dt: float) -> int:
+    """``seconds`` as a whole number of physics steps of ``dt``; ConfigError otherwise."""
+    n = round(seconds / dt)
+    if abs(n * dt - seconds) > 1e-9:
+        raise ConfigError(f'{name}: expected a whole number of physics steps ({dt:g} s), got '
+                          f'{seconds:g} s')
+    return int(n)
 
 
 def check_attached_payload(values: dict) -> 'tuple | None':

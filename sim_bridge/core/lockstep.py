@@ -1,7 +1,8 @@
 """The lockstep protocol of the sim: which tick it waits on, and what each event does to it.
 
 Tick k has sim time t_k = k * period_ns. The sim publishes the state of tick k (and /clock =
-t_k), then waits for the command stamped t_k: an older stamp is stale (an answer to a
+t_k), then waits for the command stamped t_k (with an injected state delay, the stamp of the
+older sample it published: ``expected_ns``): an older stamp is stale (an answer to a
 re-published or earlier tick) and ignored, a newer one answers no published tick and is
 rejected. The right answer is applied for one control period and tick k + 1 is published.
 While waiting, the tick is re-published every ``republish_s`` wall seconds; once a controller
@@ -41,6 +42,7 @@ class LockstepProtocol:
         self.republished = 0
         self.accepted = 0
         self.stale = 0
+        self.expected_ns = None  # the stamp published for the tick (None: t_k itself)
         self.waiting_since = self.last_publish = now
 
     @property
@@ -55,7 +57,7 @@ class LockstepProtocol:
     def on_command(self, stamp_ns: int) -> str:
         """A valid command stamped ``stamp_ns``: ACCEPT (the caller applies it and advances)
         or STALE (ignored); a stamp of no published tick raises CommandRejected."""
-        t_k = self.t_k_ns
+        t_k = self.t_k_ns if self.expected_ns is None else self.expected_ns
         if stamp_ns < t_k:
             self.stale += 1
             return STALE

@@ -4,10 +4,10 @@
 next_t = t_0 + n dt, catches up (steps at once) when late, and when more than
 ``max_catch_up_s`` late drops the lag (an overrun: the deadline restarts from now). It keeps
 the figures /sim/stats reports: overruns, dropped time, late steps, the largest lag. It also
-says when step n was due on the physics' own grid (``step_time_ns`` = (n - 1) dt in integer
-ns from the first deadline, the lags dropped not counted: the physics did not run through
-them): the time its sample is stamped with, however late the loop ran it (REP 145: a sample
-is stamped with the time it was acquired).
+says when step n was due (``step_time_ns`` = (n - 1) dt plus the lags dropped, in integer ns
+from the first deadline): the time its sample is stamped with, however late the loop ran it
+(REP 145: a sample is stamped with the time it was acquired). A dropped lag is a jump of the
+stamps, not an offset they keep: samples are never older than their stamps say.
 
 ``DelayWindow`` collects the publication delays (publication time minus stamp) between two
 /sim/stats records.
@@ -47,6 +47,7 @@ class Pacer:
         self.steps = 0
         self.overruns = 0
         self.dropped_s = 0.0
+        self.dropped_ns = 0  # the same in whole ns (the stamps follow it)
         self.late = 0
         self.max_lag_s = 0.0
         self.window_lag_s = 0.0
@@ -64,6 +65,7 @@ class Pacer:
         if lag > self.max_catch_up_s:
             self.overruns += 1
             self.dropped_s += lag
+            self.dropped_ns += round(lag * 1e9)
             self.next_t = now
         elif lag > self.dt:
             self.late += 1
@@ -75,9 +77,11 @@ class Pacer:
 
     @property
     def step_time_ns(self) -> int:
-        """When the step just taken was due on the physics' grid, from the first deadline
-        [ns]: (steps - 1) dt (the stamp of its sample, on the caller's clock)."""
-        return (self.steps - 1) * self.dt_ns
+        """When the step just taken was due, from the first deadline [ns]: (steps - 1) dt plus
+        the lags dropped (the stamp of its sample, on the caller's clock). The dropped time
+        is time that passed without physics: the stamps jump over it, so that they never
+        trail the clock they are read against (a lasting offset would read as a delay)."""
+        return (self.steps - 1) * self.dt_ns + self.dropped_ns
 
     def take_window(self) -> float:
         """The largest lag since the last call [s] (then 0 again)."""
@@ -117,7 +121,8 @@ NO_PAYLOAD = 'release'
 
 @dataclass
 class Taken:
-    """What one physics step takes from the Inbox: ``command`` (tau, receipt time) or None,
+    """What one physics step takes from the Inbox: ``command`` (tau, receipt time, stamp) or
+    None,
     ``reset`` (a threading.Event to set once done) or None, ``intruder`` (brakes on),
     ``payload`` ((mass, com) to attach, NO_PAYLOAD to release, or None: no change)."""
 
@@ -157,7 +162,7 @@ class Inbox:
             check_stamp_order(stamp_ns, self._last_stamp_ns)
             self._last_stamp_ns = stamp_ns
             self.accepted += 1
-            self._command = (tau, now)
+            self._command = (tau, now, stamp_ns)
             return True
 
     def request_reset(self, done: threading.Event):

@@ -23,6 +23,12 @@ Fields of a /sim/stats record:
   of the /joint_states since the previous record (the ROS clock when published minus the
   stamp, the time of the physics step sampled): what the loop's lateness and the publication
   cost add; 0 in lockstep (the stamps are sim time there).
+* ``command_age_p50_ms``, ``command_age_max_ms`` [ms]: the age of the commands applied since
+  the previous record, from the stamp of the joint state each answers to the physics step
+  that first applies it: the whole loop's delay (lockstep: the injected delays).
+* ``commands_too_old`` [-]: commands refused on arrival for an age above
+  ``command_max_age_s``; ``age_trips`` [-]: brakes put on because the command in force grew
+  older than that (``sim_bridge.core.watchdog.Brakes.check_age``).
 """
 
 from dataclasses import asdict, dataclass, fields
@@ -52,6 +58,10 @@ class SimFigures:
     lockstep_republished: int = 0
     publish_delay_p50_ms: float = 0.0
     publish_delay_max_ms: float = 0.0
+    command_age_p50_ms: float = 0.0
+    command_age_max_ms: float = 0.0
+    commands_too_old: int = 0
+    age_trips: int = 0
 
     def record_fields(self) -> dict:
         """``{field: [value]}`` of a /sim/stats record (after its stamp), as floats."""
@@ -115,7 +125,8 @@ def run_figures(stats) -> 'dict | None':
     last = {name: float(np.asarray(v)[-1]) for name, v in stats.items() if name != 'stamp_ns'}
     out = {'rtf': rtf(last['sim_time_s'], last['wall_s']),
            'max_lag_ms': float(np.max(stats['max_lag_s']) * 1e3)}
-    delays = ('publish_delay_p50_ms', 'publish_delay_max_ms')
+    delays = ('publish_delay_p50_ms', 'publish_delay_max_ms', 'command_age_p50_ms',
+              'command_age_max_ms')
     for name in STATS_FIELDS:
         if name not in ('max_lag_s', 'brakes_on', 'dropped_s', 'sim_time_s', 'wall_s',
                         *delays) and name in last:
@@ -123,6 +134,9 @@ def run_figures(stats) -> 'dict | None':
     if delays[1] in stats:  # records of a sim that stamps samples at their physics step
         out['publish_delay_max_ms'] = float(np.max(stats[delays[1]]))
         out['publish_delay_p50_ms_median'] = float(np.median(stats[delays[0]]))
+    if delays[3] in stats:  # records of a sim that measures the age of its commands
+        out['command_age_max_ms'] = float(np.max(stats[delays[3]]))
+        out['command_age_p50_ms_median'] = float(np.median(stats[delays[2]]))
     out.update(dropped_s=last['dropped_s'], sim_time_s=last['sim_time_s'],
                wall_s=last['wall_s'], brakes_on=bool(last['brakes_on']))
     return out

@@ -10,12 +10,22 @@ node converts messages to arrays and hands them over (``command``, ``obstacles``
 Stamps (REP 145, sensor_msgs: ``header.stamp`` is when the sample was acquired): every sample
 is stamped with the time of the physics step it samples, the same for /joint_states and
 /sim/clearance. Lockstep: t_k = k * control period, sim time. Real time: the ROS time step n
-was scheduled at, T_0 + (n - 1) dt (``Pacer.step_time_ns``; T_0 the ROS clock at the first
-deadline), however late the loop ran it. A lag dropped at an overrun is time the physics did
-not run: the stamps stay on the physics' grid (d/dt over them is the physics' own) and fall
-behind the ROS clock by the time dropped (``dropped_s``). The publication delay (the ROS clock
-when published minus the stamp: the loop's lateness, the time dropped, the publication cost)
-goes into /sim/stats. Obstacles follow the ROS clock, as their stamps do.
+was scheduled at, T_0 + (n - 1) dt plus the lags dropped (``Pacer.step_time_ns``; T_0 the ROS
+clock at the first deadline), however late the loop ran it. A lag dropped at an overrun is time
+the physics did not run: the stamps jump over it (a gap in the stream, ``dropped_s``), so that
+they never trail the ROS clock for the rest of the run (the servo reads the age of a sample from
+its stamp). The publication delay (the ROS clock when published minus the stamp: the loop's
+lateness, the publication cost) goes into /sim/stats. Obstacles follow the ROS clock, as their
+stamps do.
+
+Delay (``command_max_age_s``): a command answers the joint state of its stamp; the age of a
+command is the stamp of the physics step applying it minus that stamp (the whole loop: the
+sim's publication, the transport, the controller, the transport back). A command already older
+than the bound on arrival is refused (``too_old``), and the brakes go on when the command in
+force grows older than it (``Brakes.check_age``). The ages go into /sim/stats. Lockstep can
+inject delay (``inject_state_delay_s``: each tick publishes the sample of that long before,
+stamped with its own time, and waits for the answer to that stamp; ``inject_command_delay_s``:
+an answer is applied that long after its tick), so that a loop delay reproduces without load.
 
 Threads (real time): the executor thread calls ``command``, ``obstacles``, ``reset``,
 ``set_payload``, ``intruder`` and the figures; the physics thread ``realtime_step``. They
@@ -23,6 +33,7 @@ meet in the Inbox, the ObstacleWorld and the DelayWindow (each with its lock) an
 of brake changes (``ChangeLog``, under the stepper's lock). Lockstep: one thread.
 """
 
+from collections import deque
 from dataclasses import dataclass
 import threading
 from typing import Callable
@@ -75,16 +86,22 @@ class SimStepper:
         self.published = 0
         self.latest_stamp_ns = 0  # of the last sample published (what a stampless command answers)
         self.delays = DelayWindow()
+        self.command_ages = DelayWindow()  # [ns] of the commands applied (stamp to step)
         self.t0_wall = out.perf()
         self.reported = report.SimFigures()
         self.gate_opened = cfg.start_subscribers == 0
         if cfg.lockstep:  # watchdog on sim time [ns]
             self.brakes = Brakes(plant, cfg.command_timeout_ns, 'sim', 1.0 / NS,
-                                 cfg.command_timeout_s)
+                                 cfg.command_timeout_s, cfg.command_max_age_ns)
+            # injected delays: the samples of the last state_delay_steps steps, the commands
+            # waiting to be applied ((apply at [ns], tau, stamp [ns]))
+            self.history = deque(maxlen=cfg.state_delay_steps + 1)
+            self.queued = deque()
             self.lockstep = lockstep.LockstepProtocol(
                 cfg.period_ns, cfg.lockstep_republish_s, cfg.lockstep_timeout_s, out.wall())
         else:  # watchdog on wall time [s]
-            self.brakes = Brakes(plant, cfg.command_timeout_s, 'wall', 1.0, cfg.command_timeout_s)
+            self.brakes = Brakes(plant, cfg.command_timeout_s, 'wall', 1.0, cfg.command_timeout_s,
+                                 cfg.command_max_age_ns)
             self.pacer = Pacer(cfg.dt_ns / NS, cfg.max_catch_up_s)
             self.inbox = Inbox()
             self._t0_ros_ns = None
@@ -136,9 +153,10 @@ class SimStepper:
 
     # -- samples ----------------------------------------------------------------------------
 
-    def publish_state(self, stamp_ns: int):
-        """Publish the plant's sample stamped ``stamp_ns`` (and the clearance, if any)."""
-        self.out.state(stamp_ns, self.plant.state())
+    def publish_state(self, stamp_ns: int, state=None):
+        """Publish the plant's sample stamped ``stamp_ns`` (``state``: an older sample of the
+        plant, lockstep's injected delay; None: the plant now), and the clearance, if any."""
+        self.out.state(stamp_ns, self.plant.state() if state is None else state)
         self.published += 1
         self.latest_stamp_ns = stamp_ns
         if not self.cfg.lockstep:
@@ -191,14 +209,32 @@ class SimStepper:
             if not self.cfg.lockstep:
                 self.inbox.offer(tau, stamp_ns, self.out.perf())
             elif self.lockstep.on_command(stamp_ns) == lockstep.ACCEPT:
-                self._brake_change(INFO, self.brakes.apply(
-                    tau, self.plant.step_count * self.cfg.dt_ns))
+                now_ns = self.plant.step_count * self.cfg.dt_ns
+                if self.cfg.command_delay_steps:
+                    self.queued.append((now_ns + self.cfg.command_delay_steps * self.cfg.dt_ns,
+                                        tau, stamp_ns))
+                else:
+                    self._apply(tau, now_ns, stamp_ns, now_ns)
                 self.advance()
         except CommandRejected as err:
             self._say(WARNING, self.rejects.note(err.reason, str(err), self.out.wall()))
         except Exception as err:  # noqa: B902 - deliberately broad
             self._say(WARNING, self.rejects.note('error', f'{type(err).__name__}: {err}',
                                                  self.out.wall()))
+
+    def _apply(self, tau, now, stamp_ns: int, step_stamp_ns: int) -> bool:
+        """Apply a command answering the joint state of ``stamp_ns`` at the physics step
+        stamped ``step_stamp_ns`` (``now``: the watchdog's clock); False if it is older than
+        ``command_max_age_s`` (refused, counted, nothing applied)."""
+        age = step_stamp_ns - stamp_ns
+        if age > self.cfg.command_max_age_ns:
+            self._say(WARNING, self.rejects.note(
+                'too_old', f'the command answers a joint state {age / 1e6:.1f} ms old '
+                f'(command_max_age_s {self.cfg.command_max_age_ns / NS:g} s)', self.out.wall()))
+            return False
+        self.command_ages.add(age)
+        self._brake_change(INFO, self.brakes.apply(tau, now, stamp_ns))
+        return True
 
     def intruder(self):
         """The command authority broke (another publisher): brakes on now (lockstep) or at
@@ -213,6 +249,8 @@ class SimStepper:
         in lockstep, at the next physics step in real time)."""
         if self.cfg.lockstep:
             self._say(INFO, self.brakes.reset())
+            self.history.clear()
+            self.queued.clear()
             self.advance()  # the answers to the old tick become stale
             done.set()
         else:
@@ -254,20 +292,40 @@ class SimStepper:
     # -- lockstep ---------------------------------------------------------------------------
 
     def publish_tick(self, republish: bool = False):
-        """Publish the waiting tick (/clock, joint state); the first time, obstacles follow."""
-        stamp_ns = self.lockstep.t_k_ns
+        """Publish the waiting tick (/clock, joint state); the first time, obstacles follow.
+        With an injected state delay the sample is the oldest of the history (the plant's
+        state that long before, or the first one), stamped with its own time: the tick then
+        waits for the answer to that stamp."""
+        t_k = self.lockstep.t_k_ns
         if not republish:
-            self._sync_obstacles(stamp_ns)
-        self.out.clock(stamp_ns)
-        self.publish_state(stamp_ns)
+            self._sync_obstacles(t_k)
+        self.out.clock(t_k)
+        if self.cfg.state_delay_steps:
+            if not self.history:
+                self.history.append((t_k, self.plant.state()))
+            stamp_ns, state = self.history[0]
+            self.lockstep.expected_ns = stamp_ns
+            self.publish_state(stamp_ns, state)
+        else:
+            self.publish_state(t_k)
         if not republish:
             self.lockstep.published(self.out.wall())
 
     def advance(self):
         """Apply the held command for one control period and publish the next tick."""
+        dt_ns = self.cfg.dt_ns
         for _ in range(self.cfg.steps_per_tick):
-            self._brake_change(WARNING, self.brakes.check(self.plant.step_count * self.cfg.dt_ns))
+            now_ns = self.plant.step_count * dt_ns
+            while self.queued and self.queued[0][0] <= now_ns:  # injected command delay
+                _, tau, stamp_ns = self.queued.popleft()
+                self._apply(tau, now_ns, stamp_ns, now_ns)
+            self._brake_change(WARNING, self.brakes.check(now_ns))
+            self._brake_change(WARNING, self.brakes.check_age(now_ns))
             self.plant.step()
+            if self.cfg.state_delay_steps:
+                if not self.history:
+                    self.history.append((now_ns, self.plant.state()))  # (never: at start)
+                self.history.append((now_ns + dt_ns, self.plant.state()))
         self.lockstep.advance()
         self.publish_tick()
 
@@ -335,7 +393,8 @@ class SimStepper:
             self.inbox.reset_done(stamp_ns)  # commands answering older samples are stale
             taken.reset.set()
         elif taken.command is not None:
-            self._brake_change(INFO, self.brakes.apply(*taken.command))
+            tau, received, cmd_stamp_ns = taken.command
+            self._apply(tau, received, cmd_stamp_ns, stamp_ns)
         if taken.payload is not None:
             self._apply_payload(None if taken.payload == NO_PAYLOAD else taken.payload)
         if taken.intruder:  # after a command taken before the intrusion was seen
@@ -343,6 +402,7 @@ class SimStepper:
         if self.world.may_change():
             self._sync_obstacles(self.out.ros_now_ns())
         self._brake_change(WARNING, self.brakes.check(now))
+        self._brake_change(WARNING, self.brakes.check_age(stamp_ns))
         self.plant.step()
         if self.pacer.steps % self.cfg.publish_every == 0:
             self.publish_state(stamp_ns)
@@ -357,6 +417,7 @@ class SimStepper:
         p = None if ls else self.pacer
         lag = 0.0 if ls else (p.take_window() if window else p.max_lag_s)
         delay = self.delays.take() if window and not ls else (0.0, 0.0)
+        age = self.command_ages.take() if window else (0.0, 0.0)
         return report.SimFigures(
             overruns=p.overruns if p else 0, dropped_s=p.dropped_s if p else 0.0,
             late_steps=p.late if p else 0, max_lag_s=lag,
@@ -368,7 +429,10 @@ class SimStepper:
             commands_clipped=self.plant.commands_clipped,
             lockstep_timeouts=self.lockstep.timeouts if ls else 0,
             lockstep_republished=self.lockstep.republished if ls else 0,
-            publish_delay_p50_ms=delay[0], publish_delay_max_ms=delay[1])
+            publish_delay_p50_ms=delay[0], publish_delay_max_ms=delay[1],
+            command_age_p50_ms=age[0], command_age_max_ms=age[1],
+            commands_too_old=self.rejects.counts.get('too_old', 0),
+            age_trips=self.brakes.age_trips)
 
     def counters(self, f: report.SimFigures) -> str:
         return report.counters_text(f, self.rejects.summary(), self.plant.clip_count.tolist())

@@ -55,15 +55,21 @@ class Brakes:
     line to log (or None). ``clock`` names the watchdog's time ('sim' or 'wall') and
     ``seconds`` converts its unit to seconds."""
 
-    def __init__(self, plant, timeout, clock: str, seconds: float, timeout_s: float):
+    def __init__(self, plant, timeout, clock: str, seconds: float, timeout_s: float,
+                 max_age_ns: 'int | None' = None):
         self.plant = plant
         self.watchdog = Watchdog(timeout)
         self.clock = clock
         self.seconds = seconds
         self.timeout_s = timeout_s
+        self.max_age_ns = max_age_ns  # the command-age bound (None: not checked)
+        self.held_stamp_ns = None  # the stamp of the command in force
+        self.age_trips = 0  # brakes put on because the command in force got too old [-]
 
-    def apply(self, tau, now) -> 'str | None':
-        """Hold a valid command received at ``now``; it releases the brakes if they are on."""
+    def apply(self, tau, now, stamp_ns: 'int | None' = None) -> 'str | None':
+        """Hold a valid command received at ``now`` (answering the joint state of
+        ``stamp_ns``); it releases the brakes if they are on."""
+        self.held_stamp_ns = stamp_ns
         self.plant.set_command(tau)
         if self.watchdog.command(now):
             self.plant.release_brakes()
@@ -79,6 +85,21 @@ class Brakes:
         return (f'brakes on: no valid command for {age * self.seconds:.3f} s (command_timeout_s '
                 f'{self.timeout_s:g} s, {self.clock} time), sim time {self.plant.time:.3f} s; '
                 'a fresh command releases them')
+
+    def check_age(self, stamp_now_ns: int) -> 'str | None':
+        """Before a physics step whose sample is stamped ``stamp_now_ns``: brakes on if the
+        command in force answers a joint state older than ``max_age_ns``."""
+        if self.max_age_ns is None or self.held_stamp_ns is None or self.watchdog.brakes_on:
+            return None
+        age = stamp_now_ns - self.held_stamp_ns
+        if age <= self.max_age_ns:
+            return None
+        self.watchdog.engage()
+        self.age_trips += 1
+        self.plant.engage_brakes()
+        return (f'brakes on: the command in force answers a joint state {age / 1e6:.1f} ms old '
+                f'(command_max_age_s {self.max_age_ns / 1e9:g} s), sim time '
+                f'{self.plant.time:.3f} s; a fresh command releases them')
 
     def intruder(self, commander: str) -> 'str | None':
         """The command authority broke: brakes on (said once, while they were off)."""
