@@ -80,6 +80,7 @@ servo:
     integral_gain: 0.0             # k_I [1/s^2] of u_I = -k_I int s dt (0: off, as in the paper)
     integral_limit: 2.0            # [m/s^2] clamp of |u_I| (orientation: x omega_max / V_max)
     # the delay the law tolerates (puma_osc.control.delay; docs/servo-level.md, Delay)
+    delay_guard: true              # keep the law within the delay it tolerates (off: as configured)
     delay_margin: 2.0              # [-] allowed delay at full bandwidth = tolerated / this
     delay_min_scale: 0.25          # [-] smallest bandwidth scale; a larger delay holds
     delay_window_s: 0.5            # [s] the measured delay: the largest age over this span

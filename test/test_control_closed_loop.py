@@ -49,9 +49,12 @@ class Run:
     outputs: list  # LawSignals of each tick
 
 
-def simulate(law: str, gains=None) -> Run:
+def simulate(law: str, gains=None, servo_every: int = SERVO_EVERY, state_delay: int = 0,
+             delay=None) -> Run:
     """Run the planar experiment with ``law`` = 'sliding' or 'pd' for DURATION seconds, the
-    servo being the production ServoRule (the node's tick without ROS)."""
+    servo being the production ServoRule (the node's tick without ROS) at one tick per
+    ``servo_every`` plant steps, acting on the joint state of ``state_delay`` plant steps
+    before (its age given to the rule) with the delay guard ``delay`` (DelayLimits or None)."""
     model = build_model()  # rotor inertia on
     data = model.createData()
     osm = OperationalSpaceModel(model, 'planar')
@@ -64,22 +67,26 @@ def simulate(law: str, gains=None) -> Run:
         gains = gains or SlidingGains.from_table1(3, pos, ori)
     else:
         gains = gains or PDGains(kp=LAM**2, kv=LAM)
-    dt_servo = SERVO_EVERY * PLANT_DT
+    dt_servo = servo_every * PLANT_DT
     rule = ServoRule(osm, RuleConfig(controller=law, gains=gains, dt=dt_servo,
-                                     period_ns=SERVO_EVERY * 1_000_000,
+                                     period_ns=servo_every * 1_000_000,
                                      dynamics_timeout_ns=60_000_000, cond_slow=60.0,
-                                     cond_hold=150.0))
+                                     cond_hold=150.0, delay=delay))
+    past = [(q.copy(), qdot.copy())] * (state_delay + 1)  # the joint states, oldest first
     zero = np.zeros(6)
     tau = np.zeros(6)
     log = dict(t=[], x=[], xdot=[], saturated=[], tau=[], outputs=[])
     for i in range(int(round(DURATION / PLANT_DT)) + 1):
         stamp_ns = i * 1_000_000
-        if i % SERVO_EVERY == 0:
+        past = past[1:] + [(q.copy(), qdot.copy())]
+        if i % servo_every == 0:
+            q_seen, qdot_seen = past[0]
+            seen_ns = max(i - state_delay, 0) * 1_000_000
             if i % DYNAMICS_EVERY == 0:
-                d = osm.evaluate(q)
-                dyn = Dynamics(stamp_ns, q.copy(), d.x, d.Lambda, d.Pi, d.p,
+                d = osm.evaluate(q_seen)
+                dyn = Dynamics(seen_ns, q_seen.copy(), d.x, d.Lambda, d.Pi, d.p,
                                d.condition_number)
-            out = rule.update(q, qdot, stamp_ns, dyn, x_goal)
+            out = rule.update(q_seen, qdot_seen, seen_ns, dyn, x_goal, stamp_ns - seen_ns)
             assert out.status == Status.TRACKING, out.reason
             tau = out.tau
             for key, value in (('t', i * PLANT_DT), ('x', out.x), ('xdot', out.xdot),

@@ -108,8 +108,8 @@ def quantised_scale(needed: float) -> float:
     """The largest of 1, SCALE_STEP, SCALE_STEP^2, ... that is <= ``needed`` (> 0)."""
     if needed >= 1.0:
         return 1.0
-    j = math.ceil(math.log(needed) / math.log(SCALE_STEP) - 1e-12)
-    return SCALE_STEP ** j
+    j = math.ceil(-4.0 * math.log2(needed) - 1e-12)
+    return 2.0 ** (-j / 4.0)  # exact at whole octaves (0.5, 0.25, ...)
 
 
 class DelayGuard:

@@ -180,6 +180,9 @@ SERVO_PARAMETERS = (
     Param('integral_limit', 2.0, 'clamp of |u_I| on the position axes [m/s^2] (orientation: '
           'times omega_max / V_max)', lo=0.0, hi=100.0),
     # the delay the law tolerates (puma_osc.control.delay; docs/servo-level.md, Delay)
+    Param('delay_guard', True, 'measure the loop delay and keep the law within what it '
+          'tolerates (scale the bandwidth down, then hold: delay) [bool]; off: the law runs '
+          'at its gains whatever the delay', kind='bool', live=True),
     Param('delay_margin', 2.0, 'the loop delay allowed at full bandwidth is the one the law '
           'tolerates (its delay margin) divided by this [-]; above it the bandwidth is scaled '
           'down', lo=1.0, hi=100.0, live=True),
@@ -335,5 +338,6 @@ def rule_config(cfg: ServoConfig) -> RuleConfig:
                       cond_slow=cfg.cond_slow, cond_hold=cfg.cond_hold,
                       avoidance=cfg.avoidance, integral=cfg.integral,
                       delay=delay_guard.DelayLimits(v['delay_margin'], v['delay_min_scale'],
-                                                    v['delay_window_s']),
+                                                    v['delay_window_s'])
+                      if v['delay_guard'] else None,
                       speed=speed)
