@@ -8,6 +8,7 @@ import pytest
 
 from puma_osc.control import bounds as B
 from puma_osc.control import gains as G
+from puma_osc.control import sliding
 from puma_osc.core import robot
 from puma_osc.core.errors import InvalidInputError
 from puma_osc.core.model import ModelOptions, build_model
@@ -145,6 +146,47 @@ def test_table1_gains_keep_the_unit_mass_in_the_layer_and_the_filter_needs_a_sha
     fixed = G.SlidingGains.from_table1(3, (0, 1), (2,), alpha_0=a * rot, alpha_1=np.zeros(3))
     assert B.unit_mass_run(fixed).excursion <= 0.0
     assert B.unit_mass_run(fixed).final_error_m < 1e-6
+
+
+def _growth_per_tick(gains, plant_gain, dt=B.UNIT_MASS_DT, ticks=200):
+    """The per-tick factor of |(x~, xdot)| of the sliding law on xddot = plant_gain u (held over
+    dt) from a tiny error, over the ticks where it stays tiny (the law's linear region)."""
+    layout = G.axis_layout(3, (0, 1), (2,))
+    state = sliding.SlidingState()
+    x = np.array([1e-8, -2e-8, 1.5e-8])
+    v = np.zeros(3)
+    norms = []
+    for _ in range(ticks):
+        acc = plant_gain @ sliding.sliding_step(gains, state, x, v, dt, layout).u
+        x, v = x + v * dt + 0.5 * acc * dt * dt, v + acc * dt
+        norms.append(float(np.linalg.norm(np.r_[x, v])))
+        if not 1e-15 < norms[-1] < 1e-4:
+            break
+    half = len(norms) // 2
+    return (norms[-1] / norms[half]) ** (1.0 / (len(norms) - 1 - half))
+
+
+@pytest.mark.parametrize('gain', [1.0, 1.8, 12.0])
+def test_sampled_radius_is_the_growth_of_the_law_at_the_goal(gain):
+    """The spectral radius of the linearized sampled loop is the per-tick factor by which the
+    sliding law's error shrinks (G = g_0 I, 1.8 g_0 I) or grows (12 g_0 I) near the goal (gains
+    whose modes are real, so that the norm's factor is the radius)."""
+    g = G.SlidingGains.from_table1(3, (0, 1), (2,), beta_0=1.5, g_0=0.8)
+    Gm = gain * g.g_0 * np.eye(3)
+    rho = B.sampled_radius(g, Gm)
+    assert (rho < 1.0) == (gain < 2.0)
+    assert _growth_per_tick(g, Gm) == pytest.approx(rho, rel=0.02)
+
+
+def test_filter_allowance_leaves_out_a_plant_the_law_cannot_settle_on():
+    """A worst G on which the sampled law cannot settle (radius >= 1: here 12 g_0 I, which no
+    alpha_0 changes) does not enter the filter's share; one it settles on does."""
+    g = G.SlidingGains.from_table1(3, (0, 1), (2,), alpha_0=np.zeros(3), alpha_1=np.zeros(3))
+    wild, mild = 12.0 * np.eye(3), np.diag([0.8, 1.2, 1.0])
+    assert B.settling_plants(g, [wild, mild]) == [mild]
+    assert B.filter_allowance(g, plant_gains=[wild]) == B.filter_allowance(g)
+    with pytest.raises(InvalidInputError, match='boundary_layer'):
+        B.sampled_radius(G.SlidingGains.from_table1(3, (0, 1), (2,), switching='sgn'))
 
 
 def test_servo_gains_add_model_friction_and_filter_shares():

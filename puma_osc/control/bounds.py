@@ -77,6 +77,15 @@ others (its off-diagonal terms, which eq. 22's per-axis gains do not see). ``fil
 finds, on the unit mass of eq. (9) (eps = 0, the servo's zero-order hold) with G = I and with
 the model error's worst G matrices (``Bounds.G_cases``), the smallest addition to alpha_0 that
 keeps s inside the boundary layer through the switch; ``servo_gains`` adds it.
+
+A worst G on which the sampled law cannot settle is left out of that search
+(``sampled_radius``): near the goal the law is linear, u = -(lambda / g_0) ((1 + 1 / beta_0)
+xdot + (lambda / beta_0) x~), alpha_0 does not enter it, and with the zero-order hold the goal
+is an unstable equilibrium once G / g_0 is large enough (beta_0 = 18 without the rotor inertia:
+the sampled loop grows 3.7 times per tick). On such a G the unit mass never settles: it wanders
+and blows up at a time a rounding difference decides, so whether the run passes is no function
+of alpha_0, and a bisection on it returned whichever pass-fail flip it met (which moved with the
+BLAS kernel). ``servo_gains`` reports the radius of every worst G and how many were left out.
 """
 
 from dataclasses import dataclass, field, replace
@@ -418,6 +427,12 @@ def compute_bounds(error: ModelError, workspace: Workspace = Workspace()) -> Bou
 
 # -- the filter's share of alpha_0 ------------------------------------------------------------
 
+UNIT_MASS_DT = 0.01
+"""[s] the zero-order hold of the unit-mass runs: the servo's period at its 100 Hz."""
+
+SETTLING_RADIUS = 1.0
+"""[-] a sampled loop settles when its spectral radius is below this (``sampled_radius``)."""
+
 
 @dataclass(frozen=True)
 class UnitMassRun:
@@ -429,7 +444,7 @@ class UnitMassRun:
     final_error_m: float
 
 
-def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float = 0.01,
+def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float = UNIT_MASS_DT,
                   duration_s: float = 2.0, plant_gain=None) -> UnitMassRun:
     """The sliding law (puma_osc.control.sliding) on the plant its gains are designed for,
     xddot = g_0 u (G = g_0 I, eps = d = 0), or xddot = plant_gain u for a 3x3 ``plant_gain``
@@ -459,6 +474,47 @@ def unit_mass_run(gains: G.SlidingGains, start_error=(0.0, 0.30, 0.0), dt: float
                        float(np.linalg.norm(x_t[:2])))
 
 
+def sampled_radius(gains: G.SlidingGains, plant_gain=None, dt: float = UNIT_MASS_DT) -> float:
+    """Spectral radius [-] of the sliding law's linearization at the goal on the unit mass
+    xddot = G u (G = ``plant_gain``, default g_0 I) under ``unit_mass_run``'s zero-order hold of
+    dt [s]: below ``SETTLING_RADIUS`` the goal is a stable equilibrium of the sampled loop; at
+    or above it no run on G settles, whatever alpha_0.
+
+    Near the goal, inside the layer: nu = 1 and nudot = 0 (15; a switch filter's own state
+    decays apart), s = xdot + lambda x~ (17), uhat = -lambda xdot (19), kbar = (lambda /
+    beta_0) phi (29; its alpha_1 term is of second order in the rates), u_r = -kbar s / phi =
+    -(lambda / beta_0) s (27), u_L = 0 (34), so u = -(lambda / g_0) ((1 + 1 / beta_0) xdot +
+    (lambda / beta_0) x~) (35): alpha_0 and eta set phi, not kbar / phi, and do not enter.
+    Held over dt, x' = x + dt xdot + dt^2 / 2 G u, xdot' = xdot + dt G u.
+
+    Raises:
+        InvalidInputError: sgn switching (eq. 20 has no linearization), or a plant gain that
+            is not a finite m x m matrix.
+    """
+    if gains.switching != 'boundary_layer':
+        raise InvalidInputError(f'sampled_radius: expected boundary_layer switching (eq. 27), '
+                                f'got {gains.switching!r}')
+    m = 3 if gains.m is None else gains.m
+    H = np.eye(m) if plant_gain is None else np.asarray(plant_gain, dtype=float) / gains.g_0
+    if H.shape != (m, m) or not np.isfinite(H).all():
+        raise InvalidInputError(f'plant_gain: expected a finite {m} x {m} matrix, got shape '
+                                f'{H.shape}')
+    lam = np.broadcast_to(np.asarray(gains.lam, dtype=float), (m,))
+    b0 = float(gains.beta_0)
+    HKv = H * (lam * (1.0 + 1.0 / b0))  # G / g_0 times the gain on xdot (columns)
+    HKx = H * (lam * lam / b0)  # G / g_0 times the gain on x~
+    eye = np.eye(m)
+    A = np.block([[eye - 0.5 * dt * dt * HKx, dt * eye - 0.5 * dt * dt * HKv],
+                  [-dt * HKx, eye - dt * HKv]])
+    return float(np.max(np.abs(np.linalg.eigvals(A))))
+
+
+def settling_plants(gains: G.SlidingGains, plant_gains=(), dt: float = UNIT_MASS_DT) -> list:
+    """The plant gains on which the sampled law settles (``sampled_radius`` below
+    ``SETTLING_RADIUS``), in their order."""
+    return [p for p in plant_gains if sampled_radius(gains, p, dt) < SETTLING_RADIUS]
+
+
 def filter_allowance(gains: G.SlidingGains, safety: float = 1.2, hi: float = 20.0,
                      tol: float = 1e-3, plant_gains=()) -> float:
     """The share of alpha_0 [m/s^2] the discrete-time switch needs beyond the model's eps
@@ -467,14 +523,15 @@ def filter_allowance(gains: G.SlidingGains, safety: float = 1.2, hi: float = 20.
     puma_osc.control.gains) keeps every |s_i| <= phi_i after the entry on the unit mass
     (``unit_mass_run``) with G = g_0 I and with each G of ``plant_gains`` (the model error's
     worst G matrices: their off-diagonal terms couple the braking of one axis into the others,
-    which eq. 22's per-axis gains do not see). Bisection on [0, hi]; 0 when alpha_0 alone does
-    it."""
+    which eq. 22's per-axis gains do not see) on which the sampled law settles
+    (``settling_plants``; on the others the run's outcome is no function of a, module
+    docstring). Bisection on [0, hi]; 0 when alpha_0 alone does it."""
     if not safety >= 1.0:
         raise InvalidInputError(f'safety: expected a factor >= 1, got {safety}')
     rot = gains.omega_max / gains.v_max
     pos = np.array([1.0, 1.0, rot])
 
-    plants = [None, *plant_gains]
+    plants = [None, *settling_plants(gains, plant_gains)]
 
     def ok(a):
         g = replace(gains, alpha_0=np.asarray(gains.alpha_0) + a * pos)
@@ -500,7 +557,9 @@ class DerivedGains:
     """The sliding gains the bounds ask for, in the servo's parameter names, and their parts.
 
     alpha_0 per block = model (eps0 bound) + friction (d bound) + filter (``filter_allowance``);
-    alpha_1 per block = the eps1 bound; beta_0, g_0 from eq. (25).
+    alpha_1 per block = the eps1 bound; beta_0, g_0 from eq. (25). ``parts`` also holds the
+    ``sampled_radius`` of each worst G (``G_cases_radius``) and how many of them the filter's
+    share left out (``G_cases_left_out``: those on which the sampled law cannot settle).
     """
 
     params: dict
@@ -523,6 +582,7 @@ def servo_gains(bounds: Bounds, v_max: float = G.V_MAX, omega_max: float = G.OME
         eta=np.array([eta_position] * 2 + [eta_position * rot]), omega_max=omega_max,
         v_max=v_max)
     a_f = filter_allowance(base, safety=safety, plant_gains=bounds.G_cases)
+    radii = [sampled_radius(base, p) for p in bounds.G_cases]
     params = {
         'alpha_0_position': a0_model[0] + a0_fric[0] + a_f,
         'alpha_0_orientation': a0_model[1] + a0_fric[1] + a_f * rot,
@@ -532,5 +592,7 @@ def servo_gains(bounds: Bounds, v_max: float = G.V_MAX, omega_max: float = G.OME
         'g_0': float(bounds.g_0),
     }
     parts = {'alpha_0_model': list(a0_model), 'alpha_0_friction': list(a0_fric),
-             'alpha_0_filter': [a_f, a_f * rot], 'filter_safety': safety}
+             'alpha_0_filter': [a_f, a_f * rot], 'filter_safety': safety,
+             'G_cases_radius': radii,
+             'G_cases_left_out': sum(r >= SETTLING_RADIUS for r in radii)}
     return DerivedGains({k: float(v) for k, v in params.items()}, parts)

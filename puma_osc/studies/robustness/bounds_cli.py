@@ -218,7 +218,21 @@ def text_report(r: dict) -> str:
              f'    alpha_1_position    = {g["alpha_1_position"]:.4g} /m, alpha_1_orientation = '
              f'{g["alpha_1_orientation"]:.4g} rad/m^2   (7.874, 20.67)',
              f'    beta_0 = {g["beta_0"]:.4g}, g_0 = {g["g_0"]:.4g}   (1.2, 1.0)']
+    left_out = left_out_note(parts)
+    if left_out:
+        lines.append(f'    the filter share {left_out}')
     return '\n'.join(lines)
+
+
+def left_out_note(parts: dict) -> str:
+    """'' or what the filter's share left out: the worst G on which the sampled law cannot
+    settle (``bounds.sampled_radius``)."""
+    radii = parts.get('G_cases_radius', [])
+    if not parts.get('G_cases_left_out'):
+        return ''
+    grows = ', '.join(f'{r:.3g}' for r in radii if r >= B.SETTLING_RADIUS)
+    return (f'leaves out {parts["G_cases_left_out"]} of the {len(radii)} worst G: the sampled '
+            f'law cannot settle on them (it grows {grows} times per tick at the goal)')
 
 
 def generated_block(r: dict, name: str) -> str:
@@ -229,6 +243,9 @@ def generated_block(r: dict, name: str) -> str:
             '(puma_osc.control.bounds):\n'
             f'# beta_0 = {r["bounds"]["beta_0"]:.4g}, g_0 = {r["bounds"]["g_0"]:.4g}; alpha_0 = '
             'model + friction + filter share\n')
+    left_out = left_out_note(r['gain_parts'])
+    if left_out:
+        head += f'# the filter share {left_out}\n'
     body = yaml.safe_dump({'servo_by_controller': {c: dict(gains) for c in SLIDING_CONTROLLERS}},
                           sort_keys=False, default_flow_style=False)
     return head + body
