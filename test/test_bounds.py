@@ -125,6 +125,19 @@ def test_friction_bound_is_the_worst_case_over_the_coulomb_signs():
     assert np.allclose(pe.eps0, 0.0, atol=1e-9)
 
 
+def test_ties_on_the_grid_go_to_the_first_point():
+    """Values equal up to rounding are a tie that goes to the first grid point, so that on the
+    exact model (G = I everywhere) the SVD's rounding does not pick the worst points."""
+    assert B.first_extreme([1.0, 1.0 + 1e-15, 1.0 - 1e-16], largest=True) == 0
+    assert B.first_extreme([1.0, 1.0 - 1e-15, 1.0 + 1e-16], largest=False) == 0
+    assert B.first_extreme([1.0, 1.0 + 1e-6, 1.0], largest=True) == 1
+    assert B.first_extreme([3e-17, 1e-16, 0.0], largest=True) == 0
+    b = _bounds()
+    first = [round(float(v), 4) for v in SMALL.points()[0][:2]]
+    assert b.worst == {'sigma_min_at': first, 'sigma_max_at': first, 'alpha_0_z_at': first}
+    assert len(b.G_cases) == 1
+
+
 def test_grid_points_are_reached_by_their_configurations():
     """The IK of every grid point reproduces it (the bounds are evaluated where they say)."""
     osm = OperationalSpaceModel(build_model(ModelOptions()), 'planar')

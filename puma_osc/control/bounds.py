@@ -382,6 +382,21 @@ class Bounds:
         return out
 
 
+TIE_RTOL = 1e-12
+"""[-] grid values within this of the extreme (relative to it, or to 1 when it is smaller: G is
+near 1, eps0 a few m/s^2) are a tie, which goes to the first point in grid order."""
+
+
+def first_extreme(values, largest: bool) -> int:
+    """Index of the grid point where ``values`` is largest (or smallest), ties (``TIE_RTOL``)
+    to the first: on a grid where G = I everywhere every point ties up to rounding, and the
+    rounding of the SVD must not pick the point."""
+    v = np.asarray(values, dtype=float)
+    extreme = float(v.max() if largest else v.min())
+    tol = TIE_RTOL * max(1.0, abs(extreme))
+    return int(np.argmax(v >= extreme - tol if largest else v <= extreme + tol))
+
+
 def bounds_from_points(points: Sequence[PointErrors]) -> Bounds:
     """Eqs. (24)-(26) over the given points (module docstring for every definition)."""
     if not points:
@@ -401,6 +416,9 @@ def bounds_from_points(points: Sequence[PointErrors]) -> Bounds:
     def where(i):
         return [round(float(points[i].x[0]), 4), round(float(points[i].x[1]), 4)]
 
+    i_min = first_extreme(sv[:, -1], largest=False)
+    i_max = first_extreme(sv[:, 0], largest=True)
+    i_off = first_extreme(off, largest=True)
     return Bounds(
         sigma_min=smin, sigma_max=smax, beta_0=math.sqrt(smax / smin),
         g_0=math.sqrt(smin * smax),
@@ -410,11 +428,9 @@ def bounds_from_points(points: Sequence[PointErrors]) -> Bounds:
         alpha_0_axis=eps0.max(axis=0), alpha_1_axis=eps1.max(axis=0),
         friction_axis=fric.max(axis=0), coupling=float(max(off)),
         diag_min=float(diag.min()), diag_max=float(diag.max()),
-        G_cases=tuple(points[i].G.tolist() for i in sorted({
-            int(np.argmin(sv[:, -1])), int(np.argmax(sv[:, 0])), int(np.argmax(off))})),
-        worst={'sigma_min_at': where(int(np.argmin(sv[:, -1]))),
-               'sigma_max_at': where(int(np.argmax(sv[:, 0]))),
-               'alpha_0_z_at': where(int(np.argmax(eps0[:, 1])))},
+        G_cases=tuple(points[i].G.tolist() for i in sorted({i_min, i_max, i_off})),
+        worst={'sigma_min_at': where(i_min), 'sigma_max_at': where(i_max),
+               'alpha_0_z_at': where(first_extreme(eps0[:, 1], largest=True))},
         n_points=len(points))
 
 
