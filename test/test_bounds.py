@@ -2,10 +2,15 @@
 
 import itertools
 import json
+import os
+from pathlib import Path
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
+import puma_osc
 from puma_osc.control import bounds as B
 from puma_osc.control import gains as G
 from puma_osc.control import sliding
@@ -277,3 +282,62 @@ def test_scenario_files_hold_current_gains():
         r = tool.evaluate(name, B.Workspace(), 1.2)
         _, doc = tool.load_scenario(name)
         assert tool.stale_gains(doc, r['gains']) == [], name
+
+
+# -- the same gains on every CPU ------------------------------------------------------------
+
+KERNELS = ('Haswell', 'SkylakeX')
+"""OpenBLAS kernels (OPENBLAS_CORETYPE) whose rounding differs: FMA on AVX2, AVX-512."""
+
+KERNEL_SCENARIOS = ('no_rotor_inertia', 'all_errors')
+"""The scenarios whose worst G the sampled law cannot settle on (their filter's share moved by
+up to 1e-4 relative between these kernels on a 2 x 2 grid while it bisected over those G)."""
+
+KERNEL_PROBE = """
+import ctypes, json, sys
+import numpy
+from puma_osc.control import bounds as B
+from puma_osc.studies.robustness import bounds_cli as tool
+core = None
+for path in sorted({w for w in open('/proc/self/maps').read().split() if 'openblas' in w}):
+    for name in ('scipy_openblas_get_corename64_', 'openblas_get_corename64_',
+                 'openblas_get_corename'):
+        f = getattr(ctypes.CDLL(path), name, None)
+        if f is not None:
+            f.restype = ctypes.c_char_p
+            core = f().decode()
+ws = B.Workspace(nx=2, nz=2)
+print(json.dumps({'core': core, 'gains': {n: tool.evaluate(n, ws, 1.2)['gains']
+                                          for n in sys.argv[1:]}}))
+"""
+"""Prints the OpenBLAS kernel in use (None if it cannot tell) and the gains of its arguments."""
+
+
+def test_gains_do_not_depend_on_the_blas_kernel():
+    """The bounds tool's gains agree to 1e-9 relative under OpenBLAS's Haswell and SkylakeX
+    kernels (each in a process of its own) on the scenarios whose worst G the sampled law cannot
+    settle on; skipped where the CPU cannot run one of them."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(Path(puma_osc.__file__).resolve().parents[1]), env.get('PYTHONPATH', '')])
+    procs = {}
+    for kernel in KERNELS:
+        env['OPENBLAS_CORETYPE'] = kernel
+        procs[kernel] = subprocess.Popen(
+            [sys.executable, '-c', KERNEL_PROBE, *KERNEL_SCENARIOS], env=dict(env),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out = {}
+    for kernel, proc in procs.items():
+        stdout, stderr = proc.communicate(timeout=120)
+        if proc.returncode < 0:  # e.g. SIGILL: the CPU lacks the kernel's instructions
+            pytest.skip(f'OPENBLAS_CORETYPE={kernel} does not run here: {stderr[-200:]}')
+        assert proc.returncode == 0, stderr
+        out[kernel] = json.loads(stdout)
+        core = out[kernel]['core']
+        if core is not None and core.lower() != kernel.lower():
+            pytest.skip(f'OPENBLAS_CORETYPE={kernel} ran the {core} kernel here')
+    ref, other = (out[k]['gains'] for k in KERNELS)
+    for name in KERNEL_SCENARIOS:
+        for key in tool.GAIN_KEYS:
+            assert other[name][key] == pytest.approx(ref[name][key], rel=1e-9, abs=1e-12), \
+                f'{name}.{key}'
