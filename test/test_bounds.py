@@ -256,6 +256,21 @@ def test_tool_json_has_the_bounds_and_the_gains(capsys):
     assert doc['table1']['beta_0'] == 1.2
 
 
+def test_tool_says_which_worst_g_the_filter_share_leaves_out():
+    """Without the rotor inertia in the estimate the sampled law cannot settle on the worst G:
+    the report and the generated block say the filter's share left them out (and it is 0)."""
+    r = tool.evaluate('no_rotor_inertia', B.Workspace(nx=2, nz=2), 1.2)
+    parts = r['gain_parts']
+    assert parts['G_cases_left_out'] == len(parts['G_cases_radius']) > 0
+    assert min(parts['G_cases_radius']) > B.SETTLING_RADIUS
+    assert parts['alpha_0_filter'] == [0.0, 0.0]
+    assert 'the filter share leaves out' in tool.text_report(r)
+    block = tool.generated_block(r, 'no_rotor_inertia')
+    assert '# the filter share leaves out' in block
+    assert max(len(line) for line in block.splitlines()[2:]) <= 99
+    assert tool.left_out_note(tool.evaluate('nominal', SMALL, 1.2)['gain_parts']) == ''
+
+
 def test_unknown_scenario_is_an_error(capsys):
     """A scenario name that does not exist: exit 1 and the known names in the message."""
     assert tool.main(['no_such_scenario']) == 1

@@ -31,6 +31,7 @@ from dataclasses import replace
 import json
 from pathlib import Path
 import sys
+import textwrap
 import time
 
 import yaml
@@ -245,7 +246,8 @@ def generated_block(r: dict, name: str) -> str:
             'model + friction + filter share\n')
     left_out = left_out_note(r['gain_parts'])
     if left_out:
-        head += f'# the filter share {left_out}\n'
+        head += ''.join(f'# {line}\n'
+                        for line in textwrap.wrap(f'the filter share {left_out}', 97))
     body = yaml.safe_dump({'servo_by_controller': {c: dict(gains) for c in SLIDING_CONTROLLERS}},
                           sort_keys=False, default_flow_style=False)
     return head + body
