@@ -130,3 +130,55 @@ def test_a_node_name_parameter_must_be_fully_qualified(bad):
     with pytest.raises(ValueError, match='expected a fully qualified node name'):
         check_node_name('commander', bad)
     assert check_node_name('commander', '/robot/servo_2') == '/robot/servo_2'
+
+
+def test_the_entitled_writer_back_unnamed_is_known_by_its_gid():
+    """After a lost lease the graph lists the entitled node's writer again without its name:
+    the GID it was allowed with makes it the entitled node (allowed, the line says it came
+    back); an unnamed publisher of another GID is still refused."""
+    a = Authority('/osc/dynamics', '/parameter')
+    a.observe(['/parameter'], 1, gids=['g1'])
+    assert a.allowed and a.writers == {'g1'}
+    assert a.observe([], 0, gids=[]) == [] and not a.allowed  # its participant dropped
+    lines = a.observe([UNKNOWN_NAME], 1, gids=['g1'])
+    assert a.allowed and lines == [('info', '/osc/dynamics: /parameter is the one publisher '
+                                            'again (its writer came back; the graph no longer '
+                                            'names it): accepting its messages')]
+    assert a.observe([UNKNOWN_NAME], 1, gids=['g1']) == [] and a.allowed
+    b = Authority('/osc/dynamics', '/parameter')
+    b.observe(['/parameter'], 1, gids=['g1'])
+    b.observe([], 0, gids=[])
+    assert b.observe([UNKNOWN_NAME], 1, gids=['g2']) == [] and not b.allowed
+
+
+def test_a_writer_known_by_its_gid_beside_another_is_still_refused():
+    """The recognised writer beside a named intruder, or beside a second unnamed one: refused,
+    as the named entitled node would be."""
+    a = Authority('/joint_torques', '/servo')
+    a.observe(['/servo'], 1, gids=['s1'])
+    lines = a.observe([UNKNOWN_NAME, '/rogue'], 2, gids=['s1', 'r1'])
+    assert not a.allowed and a.verdict.intruders == ('/rogue',) and '/rogue' in lines[0][1]
+    assert not a.observe([UNKNOWN_NAME, UNKNOWN_NAME], 2, gids=['s1', 'x'])
+    assert not a.allowed and a.verdict.intruders == (UNKNOWN_NAME,)
+
+
+def test_a_restarted_node_replaces_the_gid_it_is_known_by():
+    """A restart is a new participant: allowed by its name, its GID is remembered and the old
+    one no longer is (a writer of the old GID coming back unnamed is refused)."""
+    a = Authority('/joint_torques', '/servo')
+    a.observe(['/servo'], 1, gids=['old'])
+    a.observe(['/servo', '/servo'], 2, gids=['old', 'new'])  # the dead one's lease runs
+    assert not a.allowed and a.writers == {'old'}
+    a.observe(['/servo'], 1, gids=['new'])
+    assert a.allowed and a.writers == {'new'}
+    a.observe([UNKNOWN_NAME], 1, gids=['old'])
+    assert not a.allowed
+
+
+def test_observations_without_gids_remember_nothing():
+    """Names alone (a caller without GIDs) judge as before and remember no writer."""
+    a = Authority('/joint_torques', '/servo')
+    a.observe(['/servo'], 1)
+    assert a.allowed and a.writers == frozenset()
+    a.observe([UNKNOWN_NAME], 1)
+    assert not a.allowed

@@ -22,10 +22,22 @@ message on the topic:
 * a single publisher without a name yet (the entitled node starting): refused, no intruder;
 * no publisher at all: nothing to obey (no intruder).
 
+A writer that comes back keeps its name here even where the graph lost it. When a participant
+misses its lease (a link cut, a process stopped, for longer than config/fastdds.xml's 1.5 s),
+the others drop it, and the node names of the ROS graph with it. When it is heard again DDS
+matches the same writers again (same GIDs) and their samples flow, but the graph names them
+no more: the names come in one transient-local sample (``ros_discovery_info``) that each reader
+got once already, and Fast DDS keeps a reader's record of the last sample of a writer dropped
+for a lost lease, so that sample is not delivered again; the names return only when that
+participant's nodes change. ``Authority`` therefore remembers the GIDs of the writers it last
+allowed (``writers``): a publisher the graph does not name whose GID is one of them is the
+entitled node's writer. A restarted node is a new participant (Fast DDS puts random bits in
+every participant's GUID prefix): its writers have new GIDs and a name, and are judged as any.
+
 ``Authority`` keeps the verdict between observations and says what to log: each intruder's name
 once per intrusion (an unnamed one waits for its name, for ``UNNAMED_LOG_AFTER`` observations at
 most), once when the topic is clean again, and when the entitled node becomes the one publisher
-(at the start, or when it came back).
+(at the start, when it came back, or when its writer came back unnamed: the line says so).
 """
 
 from dataclasses import dataclass, field
@@ -118,12 +130,15 @@ class Authority:
         verdict: the last verdict (refused until the first observation).
         intrusions: intrusions seen since the start (an intrusion ends when the topic is
             clean again).
+        writers: the GIDs of the entitled node's writers on the topic when it was last
+            allowed (empty until then, or when the observations carry no GIDs).
     """
 
     topic: str
     entitled: str
     verdict: Verdict = field(default_factory=lambda: Verdict(False, (), (), 'not observed'))
     intrusions: int = 0
+    writers: frozenset = frozenset()
     _logged: set = field(default_factory=set)
     _observed: int = 0
 
@@ -136,11 +151,29 @@ class Authority:
         """True while an intruder is on the topic."""
         return bool(self.verdict.intruders)
 
-    def observe(self, publishers, matched: int) -> list:
-        """Take a new observation; return the ``(level, text)`` lines to log (maybe none)."""
+    def recognise(self, publishers, gids) -> tuple:
+        """``publishers`` with the entitled name given to each unnamed one whose GID (``gids``,
+        in the same order) is one of ``writers``; and how many were so named [-]."""
+        names, back = [], 0
+        for name, gid in zip(publishers, gids, strict=True):
+            if name == UNKNOWN_NAME and gid in self.writers:
+                name, back = self.entitled, back + 1
+            names.append(name)
+        return names, back
+
+    def observe(self, publishers, matched: int, gids=None) -> list:
+        """Take a new observation; return the ``(level, text)`` lines to log (maybe none).
+
+        ``gids``: the publishers' endpoint GIDs (hashable, in the order of ``publishers``), or
+        None when the observation has none (no writer is then recognised nor remembered)."""
         before = self.verdict
+        back = 0
+        if gids is not None:
+            publishers, back = self.recognise(list(publishers), list(gids))
         now = judge(self.entitled, publishers, matched)
         self.verdict = now
+        if now.allowed and gids is not None:
+            self.writers = frozenset(gids)
         lines = []
         if now.intruders and not before.intruders:
             self.intrusions += 1
@@ -160,7 +193,9 @@ class Authority:
                                          f'refusing every message on {self.topic} until only '
                                          f'{self.entitled} publishes'))
         if now.allowed and not before.allowed and not before.intruders:
-            lines.append(('info', f'{self.topic}: {self.entitled} is the one publisher: '
+            again = (' again (its writer came back; the graph no longer names it)'
+                     if back else '')
+            lines.append(('info', f'{self.topic}: {self.entitled} is the one publisher{again}: '
                                   'accepting its messages'))
         if before.intruders and not now.intruders:
             gone = ', '.join(sorted(self._logged)) or 'unnamed'

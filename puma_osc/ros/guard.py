@@ -13,6 +13,8 @@ messages can be received, and the events executor runs that event before those m
 timer every ``CHECK_PERIOD_S`` (names that the graph learns late, publishers that never match),
 and at each message the subscription's live matched count (one C call, ~1 us): a count other
 than one refuses the message whatever the last observation said. The graph query costs ~5 us.
+Each observation carries the publishers' endpoint GIDs, by which ``Authority`` knows the
+entitled node's writer again when it comes back after a lost lease unnamed by the graph.
 """
 
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -58,8 +60,9 @@ class TopicGuard:
         if self._sub is None:
             return
         try:
-            publishers = [fully_qualified(i.node_namespace, i.node_name) for i in
-                          self.node.get_publishers_info_by_topic(self.authority.topic)]
+            infos = self.node.get_publishers_info_by_topic(self.authority.topic)
+            publishers = [fully_qualified(i.node_namespace, i.node_name) for i in infos]
+            gids = [bytes(i.endpoint_gid).hex() for i in infos]
             matched = max(self._matched, self._sub.get_publisher_count())
         except Exception as err:  # noqa: BLE001 - a graph query must not kill the node
             self.node.get_logger().error(f'{self.authority.topic}: graph query failed: '
@@ -67,7 +70,7 @@ class TopicGuard:
                                          throttle_duration_sec=5.0)
             return
         before = self.authority.verdict
-        for level, text in self.authority.observe(publishers, matched):
+        for level, text in self.authority.observe(publishers, matched, gids):
             if level == 'info':
                 self.node.get_logger().info(text)
             else:
