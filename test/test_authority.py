@@ -139,7 +139,10 @@ def test_the_entitled_writer_back_unnamed_is_known_by_its_gid():
     a = Authority('/osc/dynamics', '/parameter')
     a.observe(['/parameter'], 1, gids=['g1'])
     assert a.allowed and a.writers == {'g1'}
-    assert a.observe([], 0, gids=[]) == [] and not a.allowed  # its participant dropped
+    gone = a.observe([], 0, gids=[])  # its participant dropped
+    assert gone == [('info', '/osc/dynamics: /parameter is gone from the graph (no publisher: '
+                             'waiting for /parameter)')] and not a.allowed
+    assert a.observe([], 0, gids=[]) == []  # said once
     lines = a.observe([UNKNOWN_NAME], 1, gids=['g1'])
     assert a.allowed and lines == [('info', '/osc/dynamics: /parameter is the one publisher '
                                             'again (its writer came back; the graph no longer '

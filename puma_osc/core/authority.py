@@ -36,8 +36,10 @@ every participant's GUID prefix): its writers have new GIDs and a name, and are 
 
 ``Authority`` keeps the verdict between observations and says what to log: each intruder's name
 once per intrusion (an unnamed one waits for its name, for ``UNNAMED_LOG_AFTER`` observations at
-most), once when the topic is clean again, and when the entitled node becomes the one publisher
-(at the start, when it came back, or when its writer came back unnamed: the line says so).
+most), once when the topic is clean again, once when the entitled node is gone from the graph
+with no intruder (it stopped, or its participant was dropped), and when the entitled node
+becomes the one publisher (at the start, when it came back, or when its writer came back
+unnamed: the line says so).
 """
 
 from dataclasses import dataclass, field
@@ -197,6 +199,9 @@ class Authority:
                      if back else '')
             lines.append(('info', f'{self.topic}: {self.entitled} is the one publisher{again}: '
                                   'accepting its messages'))
+        if before.allowed and not now.allowed and not now.intruders:
+            lines.append(('info', f'{self.topic}: {self.entitled} is gone from the graph '
+                                  f'({now.reason})'))
         if before.intruders and not now.intruders:
             gone = ', '.join(sorted(self._logged)) or 'unnamed'
             state = (f'{self.entitled} is its only publisher again: accepting its messages'
