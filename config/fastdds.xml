@@ -14,7 +14,10 @@
     a node killed with SIGKILL says no goodbye, and its endpoints stayed matched for up to 20 s,
     so a restarted servo (or parameter node) counted as a second publisher for that long and
     the command authority refused both. Now the dead one is dropped within 1.5 s. The wire
-    carries no more than before (the announcements were every 0.5 s already).
+    carries no more than before (the announcements were every 0.5 s already). A node cut off
+    or stopped for longer than the lease is dropped too; when it is heard again its writers
+    match again but the ROS graph no longer names them, and the command authority knows them
+    by their GIDs (docs/clock-and-safety.md, "A node lost and taken back").
   * Socket buffers of 4 MiB (the kernel caps them at net.core.rmem_max / wmem_max; the OS
     default is 208 KiB). Between emulated hosts (the two-host study, UDPv4 only) a starved
     recorder's socket overflowed (37 UDP RcvbufErrors in one lockstep run) and samples were
