@@ -17,7 +17,7 @@ import pytest
 
 from puma_osc.core.status import Status
 from puma_osc.ros import bag
-from puma_osc.studies.two_hosts import netns
+from puma_osc.studies.two_hosts import link_metrics, netns
 from puma_osc.studies.two_hosts.netplan import NetPlan
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,6 +109,39 @@ def test_a_cut_link_is_survived_and_the_bag_says_where_its_gap_is(tmp_path):
               if cut['down_ns'] + 50_000_000 < m.log_time_ns < cut['up_ns']
               and m.topic != '/osc/goal']
     assert during == [], f'{len(during)} messages reached esprit while its link was down'
+    _no_namespace_left()
+
+
+def test_a_cut_longer_than_the_lease_is_survived(tmp_path):
+    """Real time, model's link cut 5 s mid-move (past the participants' 1.5 s lease): the servo
+    holds for want of dynamics, its guard drops the parameter level, and when the link returns
+    it takes the parameter level's writer back (the graph no longer names it: by its GID),
+    control resumes and the goal is reached. Judged on the servo's log lines and the goal, not
+    on stamps that a loaded machine's sim lets fall behind the wall clock."""
+    r, doc = _two_hosts(tmp_path, '--layouts', 'model', '--modes', '--controllers', 'sliding',
+                        '--cuts', '5', '--cut-neighbours', 'arp')
+    assert doc is not None, r.stdout[-3000:] + r.stderr[-3000:]
+    (model,) = doc['cuts']
+    assert model['run_status'] == 'ok' and model['arrived'] and not model['cut_error'], model
+    assert model['final_error_m'] <= 1e-3
+    run_dir = tmp_path / 'cut-model-5s-arp'
+    cut = json.loads((run_dir / 'cut.json').read_text())
+    servo = (run_dir / 'logs' / 'sliding' / 'servo.log').read_text()
+
+    def first(text, start_ns, end_ns=2**63):
+        found = link_metrics.log_events(servo, text, start_ns, end_ns)
+        assert found, f'no "{text}" in the servo log\n{servo[-3000:]}'
+        return found[0][0]
+
+    down, up = cut['down_requested_ns'], cut['up_ns']
+    first('holding (hold: no fresh data)', down, up)
+    gone = first('/parameter is gone from the graph', down, up)
+    back = first('/parameter is the one publisher again', up)
+    resumed = first('fresh data: resuming control', back)
+    print(f"model's link cut {(up - cut['down_ns']) / 1e9:.2f} s: the parameter level gone at "
+          f'the servo {(gone - cut["down_ns"]) / 1e6:.0f} ms after the cut, taken back '
+          f'{(back - up) / 1e6:.0f} ms after the link came up, control resumed after '
+          f'{(resumed - up) / 1e6:.0f} ms')
     _no_namespace_left()
 
 
