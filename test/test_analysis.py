@@ -246,5 +246,14 @@ def test_stall_metrics_count_what_the_sim_reported_inside_the_window():
     m = A.stall_metrics(stats, 250 * ms, 550 * ms)
     assert m == {'sim_overruns': 1, 'sim_dropped_s': pytest.approx(0.12),
                  'sim_max_lag_ms': pytest.approx(120.0), 'sim_late_steps': 6,
-                 'watchdog_trips': 1}
+                 'watchdog_trips': 1, 'sim_command_age_max_ms': None,
+                 'sim_commands_too_old': None, 'sim_age_trips': None}
+    # a sim that bounds its commands' age: the oldest command applied inside the window, the
+    # refusals and the age trips counted there
+    stats.update(command_age_max_ms=np.array([0, 3, 4, 2, 51, 7, 2, 90.0]),
+                 commands_too_old=np.array([0, 0, 0, 0, 4, 6, 6, 9.0]),
+                 age_trips=np.array([0, 0, 0, 0, 1, 1, 1, 2.0]))
+    m = A.stall_metrics(stats, 250 * ms, 550 * ms)
+    assert (m['sim_command_age_max_ms'], m['sim_commands_too_old'], m['sim_age_trips']) == (
+        pytest.approx(51.0), 6, 1)
     assert A.stall_metrics(None, 0, 1) == dict.fromkeys(A.STALL_KEYS)

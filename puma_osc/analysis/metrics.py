@@ -500,8 +500,37 @@ METRIC_KEYS = (
     'servo_rate_hz', 'parameter_rate_hz', 'latency_p50_ms', 'latency_p99_ms', 'latency_clock',
     'sim_overruns', 'sim_dropped_s', 'sim_max_lag_ms', 'sim_late_steps', 'watchdog_trips',
     'max_dynamics_age_s',
+    'delay_p50_ms', 'delay_p99_ms', 'delay_max_ms', 'delay_scaled_ticks', 'delay_scale_min',
+    'delay_hold_ticks', 'overspeed_hold_ticks',
+    'sim_command_age_max_ms', 'sim_commands_too_old', 'sim_age_trips',
 )
 """The keys of one run's record in metrics.json, in this order (``run_metrics``)."""
+
+DELAY_KEYS = ('delay_p50_ms', 'delay_p99_ms', 'delay_max_ms', 'delay_scaled_ticks',
+              'delay_scale_min', 'delay_hold_ticks', 'overspeed_hold_ticks')
+
+
+def delay_metrics(series: ServoSeries, k0: int) -> dict:
+    """The loop delay the servo measured over the ticks from k0 (``/osc/state`` ``delay``,
+    ``delay_scale``; ``puma_osc.control.delay``): the joint state's age when each torque was
+    published, its median, 99th percentile and largest [ms]; the ticks the law ran at a lowered
+    bandwidth (0 < kappa < 1) and the smallest kappa of a tracking tick; the ticks held for the
+    delay and for over-speed. None for every key on records without the delay fields."""
+    if 'delay' not in series.fields:
+        return dict.fromkeys(DELAY_KEYS)
+    age = series.column('delay')[k0:] * 1e3
+    age = age[np.isfinite(age)]
+    kappa = series.column('delay_scale')[k0:]
+    status = series.column('status')[k0:]
+    tracking = kappa[status == float(Status.TRACKING)]
+    return {'delay_p50_ms': float(np.median(age)) if age.size else None,
+            'delay_p99_ms': float(np.percentile(age, 99)) if age.size else None,
+            'delay_max_ms': float(age.max()) if age.size else None,
+            'delay_scaled_ticks': int(np.count_nonzero((tracking > 0.0) & (tracking < 1.0))),
+            'delay_scale_min': float(tracking.min()) if tracking.size else None,
+            'delay_hold_ticks': int(np.count_nonzero(status == float(Status.HOLD_DELAY))),
+            'overspeed_hold_ticks': int(np.count_nonzero(
+                status == float(Status.HOLD_OVERSPEED)))}
 
 
 def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
@@ -564,12 +593,14 @@ def run_metrics(series: ServoSeries, *, controller: Optional[str] = None,
         'latency_p99_ms': p99,
         'latency_clock': latency_clock,
         **stall_metrics(sim_stats, int(series.stamp_ns[k0]), int(series.stamp_ns[-1])),
+        **delay_metrics(series, k0),
     }
     return json_ready({k: out[k] for k in METRIC_KEYS})
 
 
 STALL_KEYS = ('sim_overruns', 'sim_dropped_s', 'sim_max_lag_ms', 'sim_late_steps',
-              'watchdog_trips')
+              'watchdog_trips', 'sim_command_age_max_ms', 'sim_commands_too_old',
+              'sim_age_trips')
 
 
 def stall_metrics(stats, t0_ns: int, t1_ns: int) -> dict:
@@ -596,10 +627,18 @@ def stall_metrics(stats, t0_ns: int, t1_ns: int) -> dict:
 
     lags = np.asarray(stats['max_lag_s'], dtype=float)[(first + 1 if first is not None else 0):
                                                          last + 1]
-    return {'sim_overruns': int(round(grew('overruns'))), 'sim_dropped_s': grew('dropped_s'),
-            'sim_max_lag_ms': float(lags.max() * 1e3) if lags.size else 0.0,
-            'sim_late_steps': int(round(grew('late_steps'))),
-            'watchdog_trips': int(round(grew('watchdog_trips')))}
+    out = {'sim_overruns': int(round(grew('overruns'))), 'sim_dropped_s': grew('dropped_s'),
+           'sim_max_lag_ms': float(lags.max() * 1e3) if lags.size else 0.0,
+           'sim_late_steps': int(round(grew('late_steps'))),
+           'watchdog_trips': int(round(grew('watchdog_trips'))),
+           'sim_command_age_max_ms': None, 'sim_commands_too_old': None, 'sim_age_trips': None}
+    if 'command_age_max_ms' in stats:  # a sim that bounds the age of its commands
+        ages = np.asarray(stats['command_age_max_ms'], dtype=float)[
+            (first + 1 if first is not None else 0):last + 1]
+        out.update(sim_command_age_max_ms=float(ages.max()) if ages.size else 0.0,
+                   sim_commands_too_old=int(round(grew('commands_too_old'))),
+                   sim_age_trips=int(round(grew('age_trips'))))
+    return out
 
 
 GOAL_METRIC_KEYS = (
