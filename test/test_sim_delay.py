@@ -3,7 +3,8 @@ scripted sequences, no ROS): sim_bridge.core.stepper, watchdog.Brakes.check_age.
 
 import numpy as np
 import pytest
-from test_sim_stepper import PERIOD_NS, T0_ROS_NS, _gravity_tau, make  # noqa: F401
+import test_sim_stepper
+from test_sim_stepper import PERIOD_NS, T0_ROS_NS, _gravity_tau  # noqa: F401
 
 from puma_osc.core.errors import ConfigError
 from puma_osc.core.params import defaults
@@ -12,6 +13,7 @@ from sim_bridge.core.config import SIM_PARAMETERS, make_sim_config
 pytestmark = pytest.mark.pure
 
 MS = 1_000_000
+make = test_sim_stepper.make  # the stepper's fixture: a sim on a scripted transport
 
 
 def _q(state) -> np.ndarray:
