@@ -86,12 +86,20 @@ def test_the_command_in_force_older_than_the_bound_puts_the_brakes_on(make):
 
 
 def test_the_delays_are_checked_against_the_clock_mode_and_the_bound():
-    """Injected delays are lockstep only and whole physics steps; in lockstep the bound must
-    exceed what a command is held for (a period plus the injected delays)."""
+    """Injected delays are lockstep only and whole physics steps, a joint-state delay whole
+    control periods (its samples stay on the tick grid: half a 10 ms period would stamp every
+    sample off the grid the parameter level evaluates, and the servo would wait for dynamics
+    that never come); in lockstep the bound must exceed what a command is held for (a period
+    plus the injected delays)."""
     base = {**defaults(SIM_PARAMETERS), 'clock_mode': 'lockstep'}
     assert make_sim_config({**base, 'inject_state_delay_s': 0.02}).state_delay_steps == 20
     with pytest.raises(ConfigError, match='whole number of physics steps'):
         make_sim_config({**base, 'inject_state_delay_s': 0.0205})
+    with pytest.raises(ConfigError, match='whole number of control periods'):
+        make_sim_config({**base, 'inject_state_delay_s': 0.005})
+    fast = {**base, 'control_period_s': 0.001}
+    assert make_sim_config({**fast, 'inject_state_delay_s': 0.005}).state_delay_steps == 5
+    assert make_sim_config({**base, 'inject_command_delay_s': 0.005}).command_delay_steps == 5
     with pytest.raises(ConfigError, match='lockstep only'):
         make_sim_config({**base, 'clock_mode': 'realtime', 'inject_command_delay_s': 0.01})
     with pytest.raises(ConfigError, match='held for a control period plus the injected'):

@@ -55,7 +55,8 @@ SIM_PARAMETERS = (
           lo=1e-9),
     Param('inject_state_delay_s', 0.0, 'lockstep: publish at each tick the joint state of '
           'this long before, stamped with its own sample time, so that the controllers act on '
-          'old states deterministically [s]; whole physics steps; 0 = none', lo=0.0, hi=1.0),
+          'old states deterministically [s]; whole control periods (the samples stay on the '
+          'tick grid the servo and the parameter level answer); 0 = none', lo=0.0, hi=1.0),
     Param('inject_command_delay_s', 0.0, 'lockstep: apply each command this long after the '
           'tick it answers [s]; whole physics steps; 0 = none', lo=0.0, hi=1.0),
     Param('rotor_inertia', True, 'reflected rotor inertia A = Jm G^2 of [C94] in the plant '
@@ -210,6 +211,11 @@ def make_sim_config(values: dict) -> SimConfig:
                 ('inject_state_delay_s', 'inject_command_delay_s')]
     max_age_ns = round(v['command_max_age_s'] * NS)
     if v['clock_mode'] == 'lockstep':
+        if injected[0] % steps_per_tick:
+            raise ConfigError(f'inject_state_delay_s: expected a whole number of control '
+                              f'periods ({steps_per_tick * dt:g} s: a delayed sample keeps the '
+                              f'stamp of its tick, on the grid the servo and the parameter '
+                              f'level answer), got {v["inject_state_delay_s"]:g} s')
         held_ns = steps_per_tick * dt_ns + sum(injected) * dt_ns
         if max_age_ns <= held_ns:
             raise ConfigError(f'command_max_age_s: a lockstep command is held for a control '
