@@ -108,7 +108,8 @@ past it): an analysis that stops there gives the same numbers on every lockstep 
      "analysis_exit_code": 0 | 1 | null}
 
 Exit codes: 0 every run ok and arrived, 1 a run failed (a node died, a goal was rejected or did
-not arrive, the bag misses messages, the analysis failed), 2 bad input (no such experiment).
+not arrive, the bag misses messages, the analysis failed), 2 bad input (no such experiment),
+143 sent SIGTERM (its nodes stopped first, as on Ctrl-C).
 """
 
 import argparse
@@ -116,7 +117,9 @@ import json
 import os
 from pathlib import Path
 import shutil
+import signal
 import sys
+import threading
 import time
 
 import yaml
@@ -135,6 +138,12 @@ from puma_osc.ros.paths import (
 
 NODES = ('sim', 'parameter', 'servo')
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_TERMINATED = 128 + signal.SIGTERM
+"""bringup was sent SIGTERM: it stopped its nodes (as on Ctrl-C) and exits with this."""
+
+
+def _on_sigterm(signum, frame):
+    raise SystemExit(EXIT_TERMINATED)  # unwinds through run_one, which stops every node
 MATCH_TIMEOUT_S = 60.0  # [s] wall, longest wait for the recorder to match a publisher
 START_TIMEOUT_S = 60.0  # [s] wall, longest wait for the graph to come up
 ACK_TIMEOUT_S = 5.0  # [s] wall, longest wait for the goals to be acknowledged at the stop
@@ -906,6 +915,10 @@ def main(args=None, on_progress=None) -> int:
                     help="accept a bag short of what was published when the recorder's gaps "
                          'account for every missing message (runs that cut a link)')
     ns = ap.parse_args(args)
+    if threading.current_thread() is threading.main_thread():
+        # the nodes run in sessions of their own (no terminal signal reaches them): a SIGTERM
+        # (kill, a study stopped, a CI timeout) must stop them too, not leave them on the domain
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         exp_path = resolve('experiment', ns.experiment)
         exp = _load_yaml(exp_path)
