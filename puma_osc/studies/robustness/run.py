@@ -16,7 +16,8 @@ dynamics at 10, 25, 50 (= the exact-model run) and 100 Hz, and all errors at onc
    OUT/bags/NAME/bags/;
 3. runs sliding once more with the servo's default gains (``DEFAULTS_VARIANT``, label
    sliding_defaults: Table 1 with alpha_1 = 0.2 /in; skipped with --no-defaults): the same law
-   inside the bounds where those values exceed the model error, outside them where they do not;
+   inside the bounds where those values exceed the model error, outside them where they do not
+   (every run with the over-speed monitor off, ``LAW_ONLY``);
 4. analyses each bag (``puma_osc.analysis.metrics.run_metrics``) and adds the robustness metrics of
    ``robustness_metrics``.
 
@@ -70,6 +71,16 @@ SCENARIOS = ('nominal', 'payload_0.5kg', 'payload_1kg', 'payload_2kg', 'payload_
              'mass_low', 'mass_high', 'no_rotor_inertia', 'friction', 'rate_10hz',
              'rate_25hz', 'rate_100hz', 'all_errors')
 LAMBDA = 35.0  # [1/s] the servo's lambda (config/servo.yaml); read from the params when there
+LAW_ONLY = {'overspeed_monitor': False}
+"""Servo overrides of every run: the study measures what each law does under a model error, so
+the over-speed monitor (a safety net that holds any law that has gone fast: docs/servo-level.md)
+is off, as it is for the paper's PD. Lockstep has no loop delay: the delay guard stays on and
+never acts."""
+
+
+def law_only(doc: dict) -> dict:
+    """The scenario document with ``LAW_ONLY`` over its servo overrides."""
+    return {**doc, 'servo': {**(doc.get('servo') or {}), **LAW_ONLY}}
 
 
 # -- running --------------------------------------------------------------------------------
@@ -79,7 +90,7 @@ def scenario_document(name: str, gains: dict) -> dict:
     _, doc = bounds_tool.load_scenario(name)
     doc = dict(doc)
     doc['servo_by_controller'] = {c: dict(gains) for c in bounds_tool.SLIDING_CONTROLLERS}
-    return doc
+    return law_only(doc)
 
 
 def _variant_run(sdir: Path, sub: str, doc: dict, controllers, domain_id: int, reuse: bool,
@@ -91,7 +102,7 @@ def _variant_run(sdir: Path, sub: str, doc: dict, controllers, domain_id: int, r
     scen = tdir / 'scenario.yaml'
     with open(scen, 'w') as f:
         f.write(f'# written by the robustness study: {note}\n')
-        yaml.safe_dump(doc, f, sort_keys=False)
+        yaml.safe_dump(law_only(doc), f, sort_keys=False)
     todo = [c for c in controllers
             if not (reuse and (tdir / 'bags' / c / 'metadata.yaml').exists())]
     if not todo:
@@ -165,8 +176,8 @@ def run_scenario(name: str, out: Path, controllers, domain_id: int, reuse: bool,
         with open(defaults_file, 'w') as f:
             f.write(f'# written by the robustness study for scenario {name}: the scenario '
                     "with the servo's default gains\n")
-            yaml.safe_dump({k: v for k, v in doc.items() if k != 'servo_by_controller'}, f,
-                           sort_keys=False)
+            yaml.safe_dump(law_only({k: v for k, v in doc.items()
+                                     if k != 'servo_by_controller'}), f, sort_keys=False)
         bag_of[DEFAULTS_VARIANT] = tdir / 'bags' / 'sliding'
         labels[DEFAULTS_VARIANT] = 'sliding'
         if not (reuse and (bag_of[DEFAULTS_VARIANT] / 'metadata.yaml').exists()):
