@@ -109,6 +109,14 @@ def test_the_guard_scales_within_its_window_and_holds_beyond_its_smallest_scale(
     assert g.scale(531 * ms, 0)[0] == pytest.approx(0.25)
     assert g.scale(532 * ms, 41 * ms)[0] == 0.0
     assert g.scale(0, 1 * ms) == (1.0, 0.001)  # the stamps went back: a new plant
+    # a servo at 100 Hz holds each torque 10 ms: 5 ms of its own added to every measured delay
+    h = D.DelayGuard(D.DelayLimits(margin=2.0, min_scale=0.25, window_s=0.5), 0.020, 0.005)
+    assert h.scale(0, 5 * ms) == (1.0, 0.005)  # 5 + 5 = the 10 ms allowed
+    kappa, measured = h.scale(10 * ms, 10 * ms)  # 10 + 5 ms: 10 / 15 -> the step below it
+    assert measured == 0.010 and kappa == 2.0 ** -0.75
+    assert h.scale(20 * ms, 36 * ms)[0] == 0.0  # 41 ms: beyond the smallest scale
+    with pytest.raises(ConfigError, match='hold_s'):
+        D.DelayGuard(D.DelayLimits(), 0.020, -0.001)
     with pytest.raises(ConfigError, match='delay_margin'):
         D.DelayLimits(margin=0.5)
     with pytest.raises(ConfigError, match='delay_min_scale'):

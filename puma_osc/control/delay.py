@@ -20,9 +20,13 @@ them. This module bounds the age itself (docs/servo-level.md, "Delay"):
   tau_tol(kappa) = tau_tol(1) / kappa.
 * ``DelayGuard``: the servo's measured delays (the age of each joint state when its torque was
   published, and the age of the current one at its tick), their largest over a window of
-  stamps, and what they allow: the allowed delay is tau_tol / ``margin``; above it the law's
-  bandwidth is scaled down to kappa = allowed / measured (in quarter-octave steps, so that a
-  handful of gain sets exist), and below ``min_scale`` the servo holds.
+  stamps, plus the servo's own sample-and-hold (a torque held for a period T acts on average
+  T / 2 late: the zero-order hold's phase lag omega T / 2), and what they allow: the allowed
+  delay is tau_tol / ``margin``; above it the law's bandwidth is scaled down to kappa =
+  allowed / (measured + T / 2) (in quarter-octave steps, so that a handful of gain sets exist),
+  and below ``min_scale`` the servo holds. The delay after publication (the transport back,
+  a driver's queue) is not seen here; the margin covers it up to a point and the sim's
+  command-age bound beyond.
 * ``scaled_gains``: the gains with the bandwidth scaled by kappa: lambda and k_L (the reaching
   term's slope k_L / alpha_L is a velocity gain too) for the sliding laws, k_v and k_p kappa^2
   for PD, k_v and lambda for velocity PD. V_max is kept (the speed of the motion is the task's),
@@ -116,22 +120,25 @@ class DelayGuard:
     """The measured delays of the servo and the bandwidth scale they allow (module docstring).
 
     ``allowed_s``: the delay the nominal law is allowed (tolerated / margin) [s].
-    ``measured_s``: the largest delay in the window at the last ``scale`` call [s].
+    ``hold_s``: the servo's own sample-and-hold delay, half its period [s], added to every
+    measured delay.
+    ``measured_s``: the largest delay in the window at the last ``scale`` call [s] (without
+    ``hold_s``).
     """
 
-    def __init__(self, limits: DelayLimits, tolerated_s: float):
-        self.limits = limits
-        self.tolerated_s = float(tolerated_s)
-        self.allowed_s = self.tolerated_s / limits.margin
-        self._window_ns = int(round(limits.window_s * 1e9))
+    def __init__(self, limits: DelayLimits, tolerated_s: float, hold_s: float = 0.0):
         self._ages = deque()  # (stamp_ns, age_ns), ages decreasing: a sliding maximum
         self.measured_s = 0.0
+        self.configure(limits, tolerated_s, hold_s)
 
-    def configure(self, limits: DelayLimits, tolerated_s: float):
-        """New limits or gains (a live change); the measured delays stay."""
+    def configure(self, limits: DelayLimits, tolerated_s: float, hold_s: float = 0.0):
+        """New limits, gains or period (a live change); the measured delays stay."""
+        if not hold_s >= 0.0:
+            raise ConfigError(f'hold_s: expected a delay >= 0 [s], got {hold_s!r}')
         self.limits = limits
         self.tolerated_s = float(tolerated_s)
         self.allowed_s = self.tolerated_s / limits.margin
+        self.hold_s = float(hold_s)
         self._window_ns = int(round(limits.window_s * 1e9))
 
     def reset(self):
@@ -150,18 +157,19 @@ class DelayGuard:
 
     def scale(self, stamp_ns: int, age_ns: int) -> tuple:
         """(kappa, measured [s]) at the tick of the joint state stamped ``stamp_ns`` whose
-        age is ``age_ns`` now: kappa 1 while the largest delay of the window is within the
-        allowed one, the quarter-octave scale that allows it above, 0.0 where that scale would
-        be below ``min_scale`` (hold)."""
+        age is ``age_ns`` now: kappa 1 while the largest delay of the window plus ``hold_s``
+        is within the allowed one, the quarter-octave scale that allows it above, 0.0 where
+        that scale would be below ``min_scale`` (hold)."""
         self.offer(stamp_ns, age_ns)
         ages = self._ages
         while ages[0][0] < stamp_ns - self._window_ns:
             ages.popleft()
         measured = max(ages[0][1], 0) * 1e-9
         self.measured_s = measured
-        if measured <= self.allowed_s:
+        loop = measured + self.hold_s
+        if loop <= self.allowed_s:
             return 1.0, measured
-        kappa = quantised_scale(self.allowed_s / measured)
+        kappa = quantised_scale(self.allowed_s / loop)
         if kappa < self.limits.min_scale:
             return 0.0, measured
         return kappa, measured

@@ -22,7 +22,8 @@ velocity PD scale V_max and omega_max, PD of eq. (13) scales k_p (its desired ve
 
 Delay (``puma_osc.control.delay``): each tick is given the age of its joint state (the clock
 at the tick minus the stamp; the node also reports the age at each publication). While the
-largest age of the window is within what the law tolerates (over ``delay_margin``) nothing
+largest age of the window, plus half a period (the torque's hold), is within what the law
+tolerates (over ``delay_margin``) nothing
 changes; above it the law runs with its bandwidth scaled down by kappa (``delay_scale`` in the
 record), and beyond ``delay_min_scale`` it holds.
 
@@ -197,10 +198,11 @@ class ServoRule:
         else:
             kv, kp = delay_guard.law_stiffness(config.controller, config.gains)
             tolerated = delay_guard.tolerated_delay(kv, kp)
+            hold = 0.5 * config.dt  # the torque is held for a period: half of it, on average
             if self.delay is None:
-                self.delay = delay_guard.DelayGuard(config.delay, tolerated)
+                self.delay = delay_guard.DelayGuard(config.delay, tolerated, hold)
             else:
-                self.delay.configure(config.delay, tolerated)
+                self.delay.configure(config.delay, tolerated, hold)
         if config.speed is None:
             self.overspeed = None
         elif self.overspeed is None:
