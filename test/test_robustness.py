@@ -6,8 +6,10 @@ import subprocess
 from conftest import next_domain_id
 from graph import executable
 import pytest
+import yaml
 
 from puma_osc.studies.robustness import run as R
+from puma_osc.studies.robustness.bounds_cli import load_scenario
 
 pytestmark = pytest.mark.e2e
 
@@ -24,8 +26,11 @@ def runs(tmp_path_factory):
         d = tmp_path_factory.mktemp(name)
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1',
                    ROS_DOMAIN_ID=str(next_domain_id()))
+        # as the study runs it: the law alone, the over-speed monitor off (R.LAW_ONLY)
+        scenario = d / 'scenario.yaml'
+        scenario.write_text(yaml.safe_dump(R.law_only(load_scenario(name)[1]), sort_keys=False))
         argv = [executable('bringup'), '--experiment', 'paper', '--mode', 'lockstep',
-                '--scenario', name, '--controllers', *controllers, '--out', str(d),
+                '--scenario', str(scenario), '--controllers', *controllers, '--out', str(d),
                 '--domain-id', env['ROS_DOMAIN_ID'], '--no-analyze']
         r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=240)
         if 'bringup: FAILED' in r.stderr:

@@ -185,8 +185,11 @@ def test_node_starts_publishes_and_exits_0_on_sigint(start_sim, peer):
     assert peer.spin_until(lambda: 'brakes released' in sim.log(), 10.0), sim.log()
     pub.publish(command(states[-100].header.stamp, gravity(Q0)))
     assert peer.spin_until(lambda: 'rejected command (stamp_backwards)' in sim.log(), 10.0)
-    # No more commands: the watchdog puts the brakes on.
-    assert peer.spin_until(lambda: 'brakes on: no valid command' in sim.log(), 10.0)
+    # No more commands: the brakes go on, for the command in force growing older than
+    # command_max_age_s (it answers a state already old on arrival) or, at the same 50 ms, for
+    # the watchdog's silence, whichever a step sees first.
+    assert peer.spin_until(lambda: 'brakes on: the command in force answers' in sim.log()
+                           or 'brakes on: no valid command' in sim.log(), 10.0), sim.log()
     assert sim.alive()
     assert sim.stop(signal.SIGINT) == 0
     log = sim.log()
