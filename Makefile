@@ -12,6 +12,7 @@ export ROS_DOMAIN_ID ?= 42
 REWRITES = @echo "$@: rewrites the committed results in $(1) (git diff --stat $(1) shows what changed)"
 
 .PHONY: all install test test-quick demo demo-lockstep demo-spatial demo-switch demo-rates \
+	demo-starvation \
 	demo-two-hosts demo-obstacle demo-payload robustness bench lint clean
 
 all: test
@@ -48,6 +49,12 @@ demo-spatial: install
 demo-rates: install
 	$(call REWRITES,results/rates/)
 	$(PY) -m puma_osc.studies.rates --out results/rates
+
+# the servo under delay: the spatial and paper moves at 100 to 1000 Hz with 0, 1 and 2 busy
+# loops beside the graph (five runs each, real time), and delays injected in lockstep
+demo-starvation: install
+	$(call REWRITES,results/starvation/)
+	$(PY) -m puma_osc.studies.starvation --out results/starvation
 
 demo-switch: install
 	$(call REWRITES,results/switch/)

@@ -76,6 +76,16 @@ recorder on the system clock and sim-time stamps
 the difference is meaningless and is reported as null (``latency_clock``: 'mismatched').
 Otherwise ``latency_clock`` is 'system' or 'sim' as the recorder noted in the bag's metadata,
 else 'unknown'.
+
+Delay (``delay_p50_ms``, ``delay_p99_ms``, ``delay_max_ms``): the servo's own measurement,
+from /osc/state's ``delay``: the joint state's age when the tick's torque was published, the
+servo's queue and compute included (its clock, /clock in lockstep). ``delay_scaled_ticks``:
+tracking ticks over the delay budget, run at a lowered bandwidth (``delay_scale_min`` the
+lowest); ``delay_hold_ticks``, ``overspeed_hold_ticks``: ticks held for the delay and for
+over-speed. ``sim_command_age_max_ms``, ``sim_commands_too_old``, ``sim_age_trips``: the sim's
+side of the loop from /sim/stats (the oldest command applied, commands refused as too old,
+brakes put on for an aged command). Definitions: ``puma_osc.analysis.metrics.delay_metrics``
+and ``stall_metrics``; docs/servo-level.md, "Delay".
 """
 
 import argparse

@@ -613,6 +613,73 @@ def two_hosts_capture(root: Path) -> str:
     return '\n'.join(lines) + '\n'
 
 
+# -- the servo under delay --------------------------------------------------------------------
+
+def delay_rule(root: Path) -> str:
+    """The delay each law tolerates at the servo's default gains (``puma_osc.control.delay``,
+    computed from the code, not from a run)."""
+    from puma_osc.control import delay as D
+    from puma_osc.control.servo_config import SERVO_PARAMETERS, make_servo_config, rule_config
+    from puma_osc.core.params import defaults
+    rows = []
+    for controller in ('sliding', 'velocity_pd', 'pd'):
+        cfg = rule_config(make_servo_config({**defaults(SERVO_PARAMETERS),
+                                             'controller': controller}))
+        kv, kp = D.law_stiffness(controller, cfg.gains)
+        tol = D.tolerated_delay(kv, kp)
+        lim = cfg.delay
+        rows.append([controller, num(kv), num(kp), num(tol * 1e3), num(tol / lim.margin * 1e3),
+                     num(tol / lim.margin / lim.min_scale * 1e3)])
+    return (table(['law', 'k_v [1/s]', 'k_p [1/s^2]', 'tolerated delay [ms]',
+                   'allowed at full bandwidth [ms]', 'holds above [ms]'], rows)
+            + f'\nAt the defaults `delay_margin` {num(lim.margin)}, `delay_min_scale` '
+            f'{num(lim.min_scale)}, `delay_window_s` {num(lim.window_s)}.\n')
+
+
+def _starvation(root: Path) -> dict:
+    return _json(root, 'results/starvation/starvation.json')
+
+
+def starvation_summary(root: Path) -> str:
+    data = _starvation(root)
+    lock = [r for r in data['lockstep'] if r['guard']]
+    off = [r for r in data['lockstep'] if not r['guard']]
+    real = data['realtime']
+    t = data['targets']
+    lines = [f"Targets (`TARGETS` of `puma_osc/studies/starvation.py`) for every run with the "
+             f"guard on: peak tool speed <= {num(t['peak_over_vmax'])} V_max, path deviation <= "
+             f"{num(t['path_deviation_mm'])} mm, saturated share of ticks <= "
+             f"{num(t['saturation_fraction'])}, and the goal arrived (final error <= "
+             f"{num(t['final_error_mm'])} mm) or the servo slowed or held and said why; lockstep"
+             f" at 1 kHz with 10 ms of joint-state delay: path <= "
+             f"{num(data['lockstep_1khz_10ms_path_mm'])} mm, arrived.", '',
+             f"- with the guard: {data['met']} of {data['of']} runs meet every target "
+             f"(lockstep {sum(r['met'] for r in lock)} of {len(lock)}, real time "
+             f"{sum(r['met'] for r in real)} of {len(real)});"]
+    if real:
+        worst = max(real, key=lambda r: r['path_deviation_mm'] or 0.0)
+        peak = max((r['peak_over_vmax'] for r in real if r['peak_over_vmax'] is not None),
+                   default=None)
+        p99 = max((r['delay_p99_ms'] for r in real if r['delay_p99_ms'] is not None),
+                  default=None)
+        lines.append(f"- real time ({data['runs_per_cell']} runs a cell, up to "
+                     f"{max(r['loads'] for r in real)} busy loops): largest path deviation "
+                     f"{num(worst['path_deviation_mm'])} mm ({worst['name']}), peak tool speed "
+                     f"{num(peak, 4)} V_max, largest delay p99 {num(p99)} ms;")
+    key = [r for r in lock if r['servo_rate_hz'] == 1000.0 and r['state_delay_ms'] == 10.0
+           and r['command_delay_ms'] == 0.0]
+    for r in key:
+        lines.append(f"- lockstep, {r['move']} move, 1 kHz, 10 ms of joint-state delay: path "
+                     f"{num(r['path_deviation_mm'])} mm, arrived {num(r['arrived'])};")
+    for r in off:
+        lines.append(f"- without the guard, lockstep, {r['move']} move, {num(r['servo_rate_hz'])}"
+                     f" Hz, {num(r['state_delay_ms'])} ms: path {num(r['path_deviation_mm'])} mm,"
+                     f" peak {num(r['peak_over_vmax'])} V_max, saturated ticks "
+                     f"{num(r['saturation_fraction'])}, arrived {num(r['arrived'])};")
+    lines[-1] = lines[-1][:-1] + '.'
+    return '\n'.join(lines) + '\n'
+
+
 # -- headlines for the README -----------------------------------------------------------------
 
 def headlines(root: Path) -> str:
@@ -655,6 +722,18 @@ def headlines(root: Path) -> str:
             f"{num(100 * khz['servo_rate_hz'] / 1000.0, 3)} % of its grid, latency p50 "
             f"{num(khz['latency_p50_ms'], 2)} ms; "
             '[docs/servo-level.md](docs/servo-level.md#servo-rates).')
+    if (root / 'results/starvation/starvation.json').is_file():
+        st = _starvation(root)
+        real = st['realtime']
+        peak = max((r['peak_over_vmax'] for r in real if r['peak_over_vmax'] is not None),
+                   default=None)
+        lines.append(
+            f"- **Servo level, delay** (the servo measures the age of the joint state it acts "
+            f"on and lowers its bandwidth, then holds, beyond what the law tolerates): "
+            f"{st['met']} of {st['of']} starved and injected-delay runs meet the targets, peak "
+            f"tool speed {num(peak, 4)} V_max with up to "
+            f"{max((r['loads'] for r in real), default=0)} busy loops beside the graph; "
+            '[docs/servo-level.md](docs/servo-level.md#delay).')
     if pick is not None:
         learnt = pick['learn_from_move_s']
         lines.append(
@@ -783,6 +862,8 @@ BLOCKS = {
     'switch-table': switch_table,
     'rates-lockstep': rates_lockstep,
     'rates-realtime': rates_realtime,
+    'delay-rule': delay_rule,
+    'starvation-summary': starvation_summary,
     'two-hosts-table': two_hosts_table,
     'two-hosts-cuts': two_hosts_cuts,
     'two-hosts-capture': two_hosts_capture,
