@@ -34,6 +34,12 @@ BACK_UP = ['--xyz', str(X_START[0]), str(PLANE_Y), str(X_START[1]),
 MID_MOVE_M = 0.03
 """[m] the tool has moved this far down when the node is killed (of 0.3 m)."""
 ARRIVAL_BOUND_S = 10.0
+ACCEPTED = '/osc/dynamics: /parameter is the one publisher'
+TAKEN_BACK = {
+    'parameter': lambda procs: procs['servo'].log().count(ACCEPTED) >= 2,
+    'servo': lambda procs: ACCEPTED in procs['servo'].log(),
+}
+"""victim -> when the servo has taken the restarted node's graph back (its log lines)."""
 """[s] from the goal's acceptance to its arrival after a restart: generous (the move takes
 about 1 s; the lease 1.5 s); with Fast DDS's default lease it took over 15 s."""
 
@@ -81,6 +87,13 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
         restarted_at = time.monotonic()
         procs[victim] = start(victim, env, later, **{**params[victim], 'v_max': 0.381}
                               if victim == 'servo' else params[victim])
+        # the restarted node taken back before the next goal (its start-up takes over a second
+        # on a loaded machine: a goal sent before then is rightly refused for stale dynamics)
+        taken = TAKEN_BACK.get(victim)
+        if taken is not None:
+            assert watch.spin_until(lambda: taken(procs), 60.0), logs(*procs.values())
+            print(f'{victim} restarted: taken back '
+                  f'{time.monotonic() - restarted_at:.2f} s after its start')
         run = GoalRun(env, *BACK_UP, '--timeout', '60')
         # the watch reads the joint states while the goal runs (no jump until it is accepted)
         assert watch.spin_until(lambda: run.popen.poll() is not None, 180.0), run.output

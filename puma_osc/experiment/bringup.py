@@ -109,7 +109,7 @@ past it): an analysis that stops there gives the same numbers on every lockstep 
 
 Exit codes: 0 every run ok and arrived, 1 a run failed (a node died, a goal was rejected or did
 not arrive, the bag misses messages, the analysis failed), 2 bad input (no such experiment),
-143 sent SIGTERM (its nodes stopped first, as on Ctrl-C).
+143 sent SIGTERM (its nodes stopped first, in the order of a normal stop; no run record).
 """
 
 import argparse
@@ -142,8 +142,18 @@ EXIT_TERMINATED = 128 + signal.SIGTERM
 """bringup was sent SIGTERM: it stopped its nodes (as on Ctrl-C) and exits with this."""
 
 
+_RUNNING = []
+"""The node processes ({name: Process}) of the run under way (``run_one``), for SIGTERM."""
+
+
 def _on_sigterm(signum, frame):
-    raise SystemExit(EXIT_TERMINATED)  # unwinds through run_one, which stops every node
+    """Stop the nodes of the run under way as ``_stop_all`` does, then exit. Nothing is raised:
+    the signal may land inside rclpy's native code, where an exception aborts the process."""
+    for procs in list(_RUNNING):
+        _stop_all(procs, None)
+    print('bringup: terminated (SIGTERM); its nodes were stopped', file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(EXIT_TERMINATED)
 MATCH_TIMEOUT_S = 60.0  # [s] wall, longest wait for the recorder to match a publisher
 START_TIMEOUT_S = 60.0  # [s] wall, longest wait for the graph to come up
 ACK_TIMEOUT_S = 5.0  # [s] wall, longest wait for the goals to be acknowledged at the stop
@@ -527,6 +537,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
               'bag': str(run_dir), 'domain_id': int(env['ROS_DOMAIN_ID']), 'executables': {},
               'messages': {}, 'messages_complete': False}
     procs, errors, client, codes, goal_count = {}, [], None, {}, None
+    _RUNNING.append(procs)
 
     def start_node(node: str, extra=None):
         params = node_params(node, layers[node] + [extra or {}])
@@ -560,6 +571,7 @@ def run_one(exp: dict, scenario: dict, controller: str, mode: str, out: Path, en
         errors.append(str(err))
     finally:
         codes, goal_count = _stop_all(procs, client)
+        _RUNNING.remove(procs)
     bad = {n: c for n, c in codes.items() if c != 0}
     if bad:
         errors.append('not every process exited 0:\n' + '\n'.join(
