@@ -2,6 +2,7 @@
 torque mapping Gamma = sum J_p^T F_p, the inertia scaling, the approach-speed limit, local
 minima, and the goal check. Finite differences with fixed steps; no ROS."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 from puma_osc.control import obstacles as av
+from puma_osc.control import sliding
 from puma_osc.control.gains import SlidingGains, axis_layout
 from puma_osc.core import robot
 from puma_osc.core.errors import ConfigError, InvalidInputError
@@ -287,6 +289,58 @@ def test_approach_scale_limits_the_approach_speed():
     assert out.scale == pytest.approx(max(G.scale_min, f), rel=1e-6)
     up = _evaluate(osm, field, Q0, _arrays(_sphere(1, c)), x_tilde=-down)
     assert up.scale == 1.0
+
+
+def test_the_approach_scale_is_found_on_the_laws_own_speed_profile():
+    """Near the goal, in the C^1 profile's band (lambda |x~| / V = 0.6 at scale 1): the scale
+    found is the one at which the law itself, run with its limits scaled by it
+    (sliding.desired_velocity on the scaled gains), approaches at the limit f(rho) V; the
+    paper's plain min would give f(rho) there (a desired velocity the servo does not
+    command)."""
+    osm, field = _field()
+    f = 0.55
+    gap = G.rho_stop + f * (G.rho_0 - G.rho_stop)
+    c = TOOL - [0.0, 0.0, 0.05 + 0.03 + gap]
+    gains = SlidingGains.from_table1(3, osm.position_axes, osm.orientation_axes)
+    x_tilde = np.array([0.0, 0.6 * gains.v_max / float(np.max(gains.lam)), 0.0])
+    s = _evaluate(osm, field, Q0, _arrays(_sphere(1, c)), x_tilde=x_tilde).scale
+    layout = axis_layout(3, osm.position_axes, osm.orientation_axes)
+    law = sliding.desired_velocity(replace(gains, v_max=s * gains.v_max,
+                                           omega_max=s * gains.omega_max), x_tilde, layout)
+    at_one = np.linalg.norm(sliding.desired_velocity(gains, x_tilde, layout)[:2])
+    limit = f * max(at_one, G.approach_speed)
+    assert abs(law[1]) == pytest.approx(limit, rel=1e-6)
+    assert s > f + 0.05  # the plain min's answer is f
+
+
+def test_the_largest_scale_agrees_with_a_bisection_on_the_profile():
+    """The closed form (a quadratic per piece of the profile) against a bisection on the
+    law's own scaled_speed, to 1e-9, for random approaches, limits, ratios around the band
+    and the bands 0 (the paper's min), 0.5 (the default) and 0.9, with a PD-like block."""
+    rng = np.random.default_rng(7)
+
+    def bisect(cp, limit, ratios, band):
+        full = [sliding.scaled_speed(r, band, 1.0) for r in ratios]
+
+        def fits(s):
+            q = np.array([sliding.scaled_speed(r, band, s) / f
+                          for r, f in zip(ratios, full, strict=True)])
+            return bool((cp @ q <= limit).all())
+        lo, hi = 0.0, 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+        return lo
+
+    for band in (0.0, 0.5, 0.9):
+        for _ in range(200):
+            ratios = list(rng.uniform(0.05, 3.0, size=int(rng.integers(1, 3))))
+            if rng.random() < 0.1:
+                ratios[0] = math.inf
+            cp = rng.uniform(0.0, 1.0, size=(int(rng.integers(1, 6)), len(ratios)))
+            limit = rng.uniform(0.0, 1.0, size=cp.shape[0]) * cp.sum(axis=1)
+            assert av.largest_scale(cp, limit, ratios, band) == pytest.approx(
+                bisect(cp, limit, ratios, band), abs=1e-9), (band, ratios)
 
 
 def test_a_tiny_orientation_error_does_not_floor_the_scale():

@@ -86,8 +86,9 @@ scales k_p). For a PSP at rho, f(rho) = clip((rho - rho_stop) / (rho_0 - rho_sto
 c the speed at which the PSP would approach the obstacle if the arm followed the law's desired
 velocity at scale 1 (c = -n . J_p J^-1 xdot_d). The PSP may approach at no more than
 v_lim = f(rho) max(c, approach_speed); the scale is the largest that keeps every PSP within
-its limit (the desired velocity at scale s is xdot_d min(1, s / sigma) on each block, sigma =
-min(1, lambda |x~| / V) the block's; ``_approach_scale``), floored at scale_min. At rho_0 it
+its limit (the desired velocity at scale s is the law's own, eq. 15 with its C^1 speed profile
+and the limits scaled by s: ``desired_velocity_blocks``, ``_approach_scale``), floored at
+scale_min. At rho_0 it
 is 1 (continuous), at rho_stop scale_min: the law then asks for at most scale_min V_max
 towards the obstacle, and the field stops the arm well before contact. Moving away or past
 an obstacle is not slowed.
@@ -133,6 +134,7 @@ import numpy as np
 import pinocchio as pin
 from pinocchio import coal
 
+from puma_osc.control import sliding
 from puma_osc.core import goals, robot
 from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.obstacle_set import MAX_OBSTACLES, clear_of_obstacles, coal_shape
@@ -407,27 +409,84 @@ _NAN_SLOTS = np.full(MAX_OBSTACLES, np.nan)
 
 
 def desired_velocity_blocks(controller: str, gains, layout, x_tilde: np.ndarray):
-    """(xdot_d at speed scale 1 (m,), sigma per axis (m,)): the law's desired velocity
-    (eq. 15: -lambda nu x~, nu = min(1, V / |lambda x~_block|); PD of eq. (13): -(k_p / k_v) x~)
-    and sigma = min(1, |lambda x~_block| / V), the scale below which a block's desired velocity
-    shrinks (at scale s it is xdot_d min(1, s / sigma); PD: sigma = 1, it shrinks with s)."""
+    """(xdot_d at speed scale 1 (m,), r per axis (m,), band): the law's own desired velocity
+    (the sliding laws and velocity PD: ``sliding.desired_velocity``, eq. 15 with the C^1 speed
+    profile of ``switch_band``; PD of eq. 13: -(k_p / k_v) x~), and what it does at a speed
+    scale s: on each block its magnitude is V ``sliding.scaled_speed(r, band, s)`` with r =
+    lambda |x~_block| / V the block's (the same on its axes); PD: r = inf, the desired
+    velocity shrinks with s."""
     m = x_tilde.shape[0]
     if controller == 'pd':
-        return -(np.asarray(gains.kp) / np.asarray(gains.kv)) * x_tilde, np.ones(m)
+        return -(np.asarray(gains.kp) / np.asarray(gains.kv)) * x_tilde, np.full(m, math.inf), 0.0
+    xdot_d = sliding.desired_velocity(gains, x_tilde, layout)
     w = (np.asarray(gains.lam, dtype=float) * x_tilde).tolist()
-    out = [0.0] * m
-    sigma = [1.0] * m
+    ratio = [0.0] * m
     for axes, limit in ((layout.position_axes, gains.v_max), (layout.orientation_axes,
                                                                gains.omega_max)):
-        if len(axes) == 0:
-            continue
-        norm = math.sqrt(sum(w[i] * w[i] for i in axes))
-        nu = 1.0 if norm <= limit else limit / norm
-        s = min(1.0, norm / limit)
+        r = math.sqrt(sum(w[i] * w[i] for i in axes)) / limit if len(axes) else 0.0
         for i in axes:
-            out[i] = -nu * w[i]
-            sigma[i] = s
-    return np.array(out), np.array(sigma)
+            ratio[i] = r
+    return xdot_d, np.array(ratio), float(getattr(gains, 'switch_band', 0.0))
+
+
+def speed_piece(r: float, band: float, lo: float, hi: float) -> tuple:
+    """(a, b, c) with ``sliding.scaled_speed(r, band, s)`` = a + b s + c / s for s in [lo, hi]
+    (an interval on which the block's profile does not change its piece): saturated (r / s >=
+    1 + band) s; linear (r / s <= 1 - band) r; in the band, g's parabola times s,
+    r - (r - s (1 - band))^2 / (4 band s). r = inf: s."""
+    if math.isinf(r):
+        return 0.0, 1.0, 0.0
+    u = 2.0 * r / (lo + hi)
+    if u >= 1.0 + band:
+        return 0.0, 1.0, 0.0
+    if u <= 1.0 - band:
+        return r, 0.0, 0.0
+    k = 0.25 / band
+    return r + 2.0 * k * r * (1.0 - band), -k * (1.0 - band) ** 2, -k * r * r
+
+
+def speed_breaks(ratios, band: float) -> list:
+    """The scales in (0, 1) where a block's profile changes its piece (``speed_piece``), with 0
+    and 1, sorted."""
+    inner = set()
+    for r in ratios:
+        if not math.isinf(r):
+            for x in (r / (1.0 + band), r / (1.0 - band)):
+                if 0.0 < x < 1.0:
+                    inner.add(x)
+    return [0.0, *sorted(inner), 1.0]
+
+
+def largest_scale(cp, limit, ratios, band: float) -> float:
+    """The largest s in [0, 1] with h_i(s) = sum_b cp[i, b] q_b(s) <= limit[i] for every row i
+    (``ObstacleField._approach_scale``; cp >= 0 (n, blocks), limit >= 0 (n,), every row over
+    its limit at s = 1; q_b(s) = scaled_speed(ratios[b], band, s) / its value at 1)."""
+    full = np.array([sliding.scaled_speed(r, band, 1.0) for r in ratios])
+    scale = np.ones(limit.size)
+    solved = np.zeros(limit.size, dtype=bool)
+    breaks = speed_breaks(ratios, band)
+    for lo, hi in zip(breaks, breaks[1:], strict=False):
+        coef = np.array([speed_piece(r, band, lo, hi) for r in ratios]) / full[:, None]
+        a0, b1, c1 = (cp @ coef).T  # h(s) = a0 + b1 s + c1 / s on [lo, hi]
+        cross = ~solved & (a0 + b1 * hi + c1 / hi > limit)
+        if cross.any():
+            scale[cross] = _root_in(b1[cross], a0[cross] - limit[cross], c1[cross], lo, hi)
+            solved |= cross
+    return float(scale.min())
+
+
+def _root_in(a, b, c, lo: float, hi: float):
+    """The root in [lo, hi] of a s^2 + b s + c = 0 (arrays), the one a monotone a s + b + c / s
+    crossing zero there has (the stable form of the quadratic formula); clipped to [lo, hi]."""
+    linear = np.abs(a) < _TINY
+    with np.errstate(divide='ignore', invalid='ignore'):
+        sq = np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0))
+        q = -0.5 * (b + np.copysign(sq, b))
+        r1 = np.where(linear, -c / b, q / a)
+        r2 = np.where(linear, r1, c / q)
+    slack = 1e-12 * max(1.0, hi)
+    inside = (r1 >= lo - slack) & (r1 <= hi + slack)
+    return np.clip(np.where(inside, r1, r2), lo, hi)
 
 
 # -- the field -----------------------------------------------------------------------------
@@ -663,10 +722,9 @@ class ObstacleField:
         (v_n = n . v_p), capped at accel_max [m/s^2], for PSPs within rho_0 (arrays (n,); a
         contact, rho <= 0, gets accel_max)."""
         g = self.gains
-        inv = 1.0 / np.maximum(rho, _TINY)
-        a = g.eta * (inv - 1.0 / g.rho_0) * inv * inv
+        a = firas_accel(rho, g.eta, g.rho_0)  # uncapped: the damper adds, then the cap
         if g.damping > 0.0:
-            f = np.minimum(np.maximum(rho - g.rho_stop, 0.0) / (g.rho_0 - g.rho_stop), 1.0)
+            f = approach_fraction(rho, g.rho_stop, g.rho_0)
             a -= g.damping * (1.0 - f) * np.minimum(v_n, 0.0)
         a[rho <= 0.0] = g.accel_max
         return np.minimum(a, g.accel_max)
@@ -677,17 +735,20 @@ class ObstacleField:
         would approach its obstacle (c > 0) at all).
 
         Per PSP and block b (position, orientation): c_b = -w . J^-1 (xdot_d on block b), the
-        approach the block's desired velocity causes at scale 1; at scale s it causes
-        c_b min(1, s / sigma_b). The approach h(s) = sum_b max(c_b, 0) min(1, s / sigma_b)
-        is piecewise linear and nondecreasing in s; the PSP's scale is the largest s with
-        h(s) <= v_lim (exactly, over the breakpoints sigma_b, which every PSP shares)."""
+        approach the block's desired velocity causes at scale 1; at scale s it causes c_b q_b(s)
+        with q_b(s) = scaled_speed(r_b, band, s) / scaled_speed(r_b, band, 1), the law's own
+        profile (``desired_velocity_blocks``). Each q_b is nondecreasing in s, and so is the
+        approach h(s) = sum_b max(c_b, 0) q_b(s): the scale is the largest s with h(s) <=
+        v_lim for every PSP. Between the profile's breaks h(s) = a + b s + c / s
+        (``speed_piece``), so each PSP's crossing is the root of a quadratic in the interval
+        where h first exceeds v_lim: exact to rounding."""
         g = self.gains
-        xd, sg = desired[0].tolist(), desired[1].tolist()
-        columns, sigmas = [], []
+        xd, ratio, band = desired[0].tolist(), desired[1].tolist(), desired[2]
+        columns, ratios = [], []
         for axes in self._blocks:
             if any(abs(xd[i]) > _TINY for i in axes):
                 columns.append([xd[i] if i in axes else 0.0 for i in range(len(xd))])
-                sigmas.append(max(sg[axes[0]], _TINY))
+                ratios.append(ratio[axes[0]])
         if not columns:
             return 1.0, False
         # c_b = -w . J^-1 (xdot_d on block b): one solve for both blocks
@@ -695,34 +756,13 @@ class ObstacleField:
         cb = -(W @ np.reshape(qdot_d, (J.shape[1], len(columns))))  # (n, blocks)
         c = cb.sum(axis=1)  # approach speed of each PSP at scale 1 [m/s]
         approaching = bool((c > APPROACH_SPEED_TOLERANCE).any())
-        f = np.minimum(np.maximum(rho - g.rho_stop, 0.0) / (g.rho_0 - g.rho_stop), 1.0)
-        limit = f * np.maximum(c, g.approach_speed)
+        limit = approach_fraction(rho, g.rho_stop, g.rho_0) * np.maximum(c, g.approach_speed)
         cp = np.maximum(cb, 0.0)
-        b = sorted({sb for sb in sigmas if sb < 1.0} | {1.0})  # h's breakpoints; h(1) = sum cp
-        if len(b) == 1:  # every block shrinks from scale 1: h(s) = s h(1)
-            h1 = cp.sum(axis=1)
-            over = h1 > limit
-            if not over.any():
-                return 1.0, approaching
-            s_min = float((limit[over] / h1[over]).min())
-            return max(g.scale_min, min(1.0, s_min)), approaching
-        h = cp @ np.array([[min(1.0, bj / sb) for bj in b] for sb in sigmas])
-        over = h[:, -1] > limit
+        over = cp.sum(axis=1) > limit  # h(1)
         if not over.any():
             return 1.0, approaching
-        # per PSP over its limit, the first breakpoint j where h > limit, and h linear from
-        # (b_j-1, h_j-1) (b_-1 = h_-1 = 0) to (b_j, h_j); h_j > limit >= h_j-1 (limit >= 0)
-        h, limit = h[over], limit[over]
-        j = np.argmax(h > limit[:, None], axis=1)
-        width = len(b) + 1
-        h0 = np.zeros((h.shape[0], width))
-        h0[:, 1:] = h
-        h0 = h0.ravel()
-        at = np.arange(0, h0.size, width) + j  # (b_j-1, h_j-1) in the padded rows
-        b0 = np.array([0.0] + b)
-        lo, h_lo = b0[j], h0[at]
-        s_i = lo + (b0[j + 1] - lo) * (limit - h_lo) / (h0[at + 1] - h_lo)
-        return max(g.scale_min, min(1.0, float(s_i.min()))), approaching
+        scale = largest_scale(cp[over], limit[over], ratios, band)
+        return max(g.scale_min, min(1.0, scale)), approaching
 
     def _report(self, obstacles, s, k, rho, force):
         """The report slots (``AvoidanceOutput``): per obstacle within rho_0 its nearest pair,

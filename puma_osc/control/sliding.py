@@ -177,6 +177,18 @@ def smooth_saturation(r: float, band: float) -> tuple:
     return r - a * a / (4.0 * band), 1.0 - a / (2.0 * band)
 
 
+def scaled_speed(r: float, band: float, scale: float) -> float:
+    """The desired speed of a block in units of its limit V at the speed scale ``scale`` in
+    (0, 1] (the law then runs with the limit scale V, ``sliding_step``'s speed_scale):
+    scale g(r / scale) with r = lambda |x~| / V [-] (``smooth_saturation``). It does not
+    decrease with the scale (g is concave with g(0) = 0, so g(u) - u g'(u) >= 0), and at
+    scale 1 it is g(r); r = inf stands for a desired velocity proportional to the scale (PD of
+    eq. 13)."""
+    if math.isinf(r):
+        return scale
+    return scale * smooth_saturation(r / scale, band)[0]
+
+
 def block_profile(n2: float, wdw: float, v_limit: float, band: float) -> tuple:
     """(nu, sigma) of a block (15) from |w|^2 = n2 and w . wdot = wdw (w = lambda x~ over the
     block), its speed limit V and the band of the C^1 profile (0: the paper's min).

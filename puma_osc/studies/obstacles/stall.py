@@ -89,9 +89,17 @@ class LoopRun:
         return bool(np.any(self.stall > 0))
 
 
+LAW_AND_FIELD = {'overspeed_monitor': False}
+"""The study maps what the law and the field do: the over-speed monitor (a safety net that holds
+an arm gone fast, docs/servo-level.md) is off, since a sphere close to the start pose makes the
+field push the tool past its limit in the first ticks, and the run would end in a hold."""
+
+
 def servo_values(**overrides) -> dict:
-    """The servo's parameter values (the table's defaults) with ``overrides``."""
+    """The servo's parameter values (the table's defaults, ``LAW_AND_FIELD``) with
+    ``overrides``."""
     v = defaults(SERVO_PARAMETERS)
+    v.update(LAW_AND_FIELD)
     v.update(overrides)
     return v
 
