@@ -1,6 +1,7 @@
 # A 6-DOF move: all six joints free, spatial coordinates x = (X, Y, Z, a, b, c) with
-# R = Ry(a) Rx(b) Rz(c) (docs/design.md). From the paper's start pose (tool horizontal, task
-# point at (0.671, -0.150, 0.879) m, x = (0.671, -0.150, 0.879, pi/2, 0, 0)) the task point goes
+# R = Ry(a) Rx(b) Rz(c) (docs/interfaces.md, Frames and coordinates). From the paper's start
+# pose (tool horizontal, task point at (0.671, -0.150, 0.879) m,
+# x = (0.671, -0.150, 0.879, pi/2, 0, 0)) the task point goes
 # 0.30 m diagonally, +0.212 m along Y and -0.212 m along Z (two position axes, so each axis
 # keeps a large share of s), while the tool turns 30 deg about its own axis z:
 # R_goal = Ry(90 deg) Rz(30 deg), x_goal = (0.671, 0.062, 0.667, pi/2, 0, pi/6). The goal is

@@ -1,9 +1,10 @@
 """Metrics of a goal-positioned motion, on arrays (numpy only: no rclpy, no matplotlib).
 
 The servo's /osc/state records of one run, one row per servo tick, are the input
-(``ServoSeries``: field name -> array (N, size), layout in docs/design.md). The run's metrics
-(``run_metrics``) are computed on the motion after the LAST goal acceptance: the ticks from the
-first one whose ``goal_seq`` equals its final value to the end of the bag (``goal_segment``);
+(``ServoSeries``: field name -> array (N, size), layout in docs/interfaces.md, Records). The
+run's metrics (``run_metrics``) are computed on the motion after the LAST goal acceptance: the
+ticks from the first one whose ``goal_seq`` equals its final value to the end of the bag
+(``goal_segment``);
 ``goal_metrics`` gives the same motion metrics for every accepted goal on its own segment.
 Times are from the message stamps [s], 0 at that first tick ("the goal's first tick").
 

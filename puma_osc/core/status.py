@@ -1,8 +1,8 @@
 """What the servo is doing at a tick: the ``status`` field of ``/osc/state`` (one definition).
 
-The values are part of the record's contract (docs/design.md): 0 means the law ran and its
-torque was published; every other value is a hold (no torque published, so the simulator's
-watchdog brakes the arm) or a wait.
+The values are part of the record's contract (docs/interfaces.md, Records): 0 means the law
+ran and its torque was published; every other value is a hold (no torque published, so the
+simulator's watchdog brakes the arm) or a wait.
 """
 
 from enum import IntEnum

@@ -2,9 +2,9 @@
 
     record [-o OUT_DIR] [--topics T1 T2 ...] [--all] [--duration S] [--use-sim-time]
 
-* Topics: by default every topic of ``docs/design.md``; ``--topics`` picks some (a topic outside
-  the system is subscribed once it shows up on the graph); ``--all`` adds every topic the graph
-  shows, looked up every ``DISCOVERY_PERIOD_S``.
+* Topics: by default every topic of ``docs/interfaces.md`` (Topics); ``--topics`` picks some
+  (a topic outside the system is subscribed once it shows up on the graph); ``--all`` adds every
+  topic the graph shows, looked up every ``DISCOVERY_PERIOD_S``.
 * Subscriptions are raw (``raw=True``): the serialized CDR bytes are stored as received, never
   re-encoded. QoS: the profile of ``puma_osc.ros.qos`` for a system topic, else adapted to the
   publishers' offers as ``ros2 bag record`` does (reliable if all offer reliable, transient
@@ -74,7 +74,7 @@ from puma_osc.ros.bag import jazzy_typestore, register_from_share
 from puma_osc.ros.node import take_waiting
 from puma_osc.ros.paths import with_dds_profile
 
-# Topics of the system (docs/design.md): type and the QoS its publisher offers.
+# Topics of the system (docs/interfaces.md, Topics): type and the QoS its publisher offers.
 SYSTEM_TOPICS = {
     '/joint_states': ('sensor_msgs/msg/JointState', qos.JOINT_STATES),
     '/joint_torques': ('sensor_msgs/msg/JointState', qos.JOINT_TORQUES),

@@ -1,4 +1,4 @@
-"""The /osc/dynamics and /osc/state records (layouts in docs/design.md and the README)."""
+"""The /osc/dynamics and /osc/state records (layouts in docs/interfaces.md, Records)."""
 
 import numpy as np
 
