@@ -33,11 +33,33 @@ def test_readme_is_a_front_door():
         assert (ROOT / link).is_file(), link
 
 
+def _index_pages(readme: str) -> list:
+    """The pages the README's table of pages (its "Documentation" section) links, in order."""
+    section = re.search(r'^## Documentation\n(.*?)(?=^## |\Z)', readme, re.M | re.S)
+    assert section, 'README.md has no "## Documentation" section'
+    row = re.compile(r'^\| \[[^\]]*\]\(docs/([\w.-]+\.md)\) \|', re.M)
+    return row.findall(section.group(1))
+
+
 def test_every_docs_page_is_in_the_readme_index():
-    """Each docs/*.md page is linked from the README."""
-    text = (ROOT / 'README.md').read_text()
-    for page in sorted((ROOT / 'docs').glob('*.md')):
-        assert f'(docs/{page.name})' in text, page.name
+    """Each docs/*.md page has a row in the README's table of pages, and each row a page."""
+    index = _index_pages((ROOT / 'README.md').read_text())
+    pages_on_disk = sorted(page.name for page in (ROOT / 'docs').glob('*.md'))
+    missing = [name for name in pages_on_disk if name not in index]
+    assert not missing, f'docs pages without a row in the table of pages of README.md: {missing}'
+    assert len(set(index)) == len(index), f'a page has two rows: {index}'
+    assert set(index) <= set(pages_on_disk), set(index) - set(pages_on_disk)
+
+
+def test_the_index_check_sees_a_missing_row():
+    """The index parser reads the table's rows only: a page linked elsewhere is not indexed."""
+    readme = (ROOT / 'README.md').read_text()
+    row = next(line for line in readme.splitlines()
+               if line.startswith('| [docs/adaptation.md](docs/adaptation.md) |'))
+    assert 'adaptation.md' in _index_pages(readme)
+    without = readme.replace(row + '\n', '')
+    assert '(docs/adaptation.md' in without
+    assert 'adaptation.md' not in _index_pages(without)
 
 
 @pytest.mark.parametrize('page', _pages(), ids=_ids())
