@@ -33,7 +33,7 @@ from puma_osc.core.status import Status
 # -- named thresholds ---------------------------------------------------------------------
 
 SETTLE_TOLERANCE_M = 1e-3
-"""[m] position error within which the arm counts as settled (the 1 mm of the issue)."""
+"""[m] position error within which the arm counts as settled (the tables' "settled to 1 mm")."""
 
 LATENCY_CLOCK_MISMATCH_S = 60.0
 """[s] a median log-time-minus-stamp beyond this means the two come from different clocks

@@ -236,7 +236,7 @@ TARGET_STAMP_CONSISTENCY = 0.20
 
 
 def bench_stamps(domain_id: int, busy: int, tmp: Path):
-    """The paper move in real time beside ``busy`` busy loops: stamp consistency (item 4)."""
+    """The paper move in real time beside ``busy`` busy loops: stamp consistency."""
     from puma_osc.analysis import metrics
     from puma_osc.analysis.analyze import LoadedBag
     from puma_osc.experiment import bringup

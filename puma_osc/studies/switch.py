@@ -46,7 +46,7 @@ VARIANTS = {
 """Servo overrides of each variant; ``c1_profile`` is the servo's default (config/servo.yaml)."""
 REALTIME = ('paper_filter_sigma', 'c1_profile')
 MARGIN_TARGET = 0.8
-"""The margin the issue asks for: max |s_i| / phi_i after the entry <= 0.8."""
+"""The margin the default must keep: max |s_i| / phi_i after the entry <= 0.8."""
 WINDOW_S = (0.6, 1.1)
 """[s] the time window the figure shows (the switch of the paper move is near 0.8 s)."""
 

@@ -106,7 +106,7 @@ def _get(results, name, controller, key):
 
 
 def check_targets(results) -> list:
-    """The issue's targets (item 5), one dict each: target, scenario, value, met (bool/None)."""
+    """The robustness targets, one dict each: target, scenario, value, met (bool/None)."""
     out = []
 
     def add(target, scenario, value, met):

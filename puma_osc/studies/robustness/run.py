@@ -22,7 +22,7 @@ dynamics at 10, 25, 50 (= the exact-model run) and 100 Hz, and all errors at onc
    ``robustness_metrics``.
 
 Then it writes (``puma_osc.studies.robustness.report``) OUT/robustness.md (the table: a row per
-scenario and controller, and the issue's targets checked one by one), OUT/robustness.json
+scenario and controller, and the targets checked one by one), OUT/robustness.json
 (every metric, the bounds and gains of each scenario) and the figures
 (``puma_osc.studies.robustness.plots``). ``--reuse`` skips the runs whose bags exist already (to
 redraw). DDS stays on loopback; --domain-id (default: random in 1..100) is passed to every
