@@ -74,10 +74,6 @@ def report_lines(targets) -> list:
     return out
 
 
-DISTURBANCE_KEYS = ('sim_overruns', 'sim_dropped_s', 'watchdog_trips')
-"""Metrics of /sim/stats that say a real-time run was disturbed by its machine."""
-
-
 def disturbance_warning(metrics: dict) -> 'str | None':
     """A warning for a real-time run the machine disturbed (the sim fell behind and dropped
     time, or its watchdog braked), else None. Lockstep runs are never disturbed."""

@@ -214,11 +214,6 @@ def _broadcast_fields(obj, specs) -> 'int | None':
     return m
 
 
-def _check_m(name: str, m: 'int | None', layout_m: int):
-    if m is not None and m != layout_m:
-        raise ConfigError(f'{name}: gains are for {m} axes, the coordinates have {layout_m}')
-
-
 # -- gains ----------------------------------------------------------------------------------
 
 

@@ -62,8 +62,6 @@ from puma_osc.core.errors import InvalidInputError, SingularConfigurationError
 from puma_osc.core.opspace import Dynamics, OperationalSpaceModel, velocity_products
 from puma_osc.core.status import Status
 
-SIGNAL_NAMES = ('nu', 'nu_dot', 'nu_dot_used', 's', 'phi', 'k', 'k_d', 'u_hat', 'u_r', 'u_L', 'u')
-
 MAX_GAP_PERIODS = 5
 """The longest interval between two tracking ticks that the law integrates, in periods (50 ms at
 100 Hz, the watchdog's time-out): beyond it the arm was braked, and the extra time is not

@@ -111,7 +111,6 @@ PARAMETER_NAMES = (tuple(f'payload_{n}' for n in _INERTIAL)
                    + tuple(f'coulomb_{i}' for i in range(1, 7)))
 _COULOMB_PUBLISHED = np.maximum(robot.JOINT_COULOMB_POS, -robot.JOINT_COULOMB_NEG)  # [N m]
 _SUPPORT = np.triu(np.ones((NJ, NJ)))  # [k, b] = 1 where joint k moves body b (k <= b)
-_EYE6 = np.eye(NJ)
 _DIAG = np.arange(NJ)
 TORQUE_HOLDS = ('linear', 'step')
 SYMMETRIZE_EVERY = 100

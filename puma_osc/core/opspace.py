@@ -120,12 +120,6 @@ def euler_yxz(R: np.ndarray) -> np.ndarray:
     return np.array([a, b, c])
 
 
-def _euler_rate_matrix(a: float, b: float) -> np.ndarray:
-    """E(a, b) with omega = E [adot, bdot, cdot] for R = Ry(a) Rx(b) Rz(c)."""
-    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
-    return np.array([[0.0, ca, sa * cb], [1.0, 0.0, -sb], [0.0, -sa, ca * cb]])
-
-
 def _euler_rate_matrix_inv(a: float, b: float) -> np.ndarray:
     """E^-1(a, b) in closed form (det E = -cos b)."""
     return _euler_rate_matrix_inv_cs(math.cos(a), math.sin(a), math.cos(b), math.sin(b))

@@ -80,7 +80,6 @@ JOINT_COULOMB_POS = MOTOR_COULOMB_POS * np.abs(GEAR_RATIO)  # |G| Tc+ [N m]
 JOINT_COULOMB_NEG = MOTOR_COULOMB_NEG * np.abs(GEAR_RATIO)  # |G| Tc- [N m]
 
 # Named poses [rad] ([C94] / Robotics Toolbox).
-QZ = np.zeros(6)
 QR = np.radians([0.0, 90.0, -90.0, 0.0, 0.0, 0.0])
 QS = np.radians([0.0, 0.0, -90.0, 0.0, 0.0, 0.0])
 QN = np.radians([0.0, 45.0, -180.0, 0.0, 45.0, 0.0])

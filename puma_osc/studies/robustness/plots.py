@@ -7,7 +7,7 @@ controller (``COLORS``) across figures.
 """
 
 from pathlib import Path
-from typing import Dict, Mapping, Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 import matplotlib
 
@@ -216,11 +216,6 @@ def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
         ax.grid(True, which='both', alpha=0.3)
         ax.legend(fontsize=8)
     return save(fig, path)
-
-
-def as_series(t, fields: Mapping[str, np.ndarray], pos=(0, 1)) -> Dict[str, np.ndarray]:
-    """Convenience: speed over the position axes from recorded fields."""
-    return {'t': np.asarray(t), 'speed': np.linalg.norm(fields['xdot'][:, list(pos)], axis=1)}
 
 
 ADAPTED_COLORS = {'sliding': '#1f77b4', 'velocity_pd': '#2ca02c',
