@@ -4,6 +4,7 @@ import math
 
 import dh_reference as dh
 import numpy as np
+from opspace_reference import mu_direct
 import pinocchio as pin
 import pytest
 
@@ -66,7 +67,7 @@ def test_mu_equals_pi_times_v(osm):
             qdot = np.zeros(6)
             qdot[osm.active] = np.linalg.solve(J, RNG.standard_normal(osm.m))
             dyn = osm.evaluate(q, qdot)
-            mu = osm.mu_direct(q, qdot)
+            mu = mu_direct(osm, q, qdot)
             np.testing.assert_allclose(dyn.mu, mu, rtol=1e-9, atol=1e-9 * np.abs(mu).max())
 
 

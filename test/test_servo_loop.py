@@ -5,6 +5,7 @@ obstacle set's advance, the torque outputs (ros2_control order, commands never s
 import json
 
 import numpy as np
+from opspace_reference import x_to_pose
 import pytest
 
 from puma_osc.control.effort_command import EffortOutputs, check_command, joint_order
@@ -20,7 +21,7 @@ from puma_osc.control.servo_loop import (
     Torque,
     Wait,
 )
-from puma_osc.core import goals, robot
+from puma_osc.core import robot
 from puma_osc.core.authority import Authority
 from puma_osc.core.errors import ConfigError, InvalidInputError
 from puma_osc.core.model import build_model
@@ -85,7 +86,7 @@ def of(kind, actions) -> list:
 def goal_pose(dz: float = 0.05):
     """A goal dz [m] above the start pose: (position, quaternion)."""
     x = OSM.forward(Q0) + np.array([0.0, dz, 0.0])
-    return goals.x_to_pose(OSM, x, float(OSM.tool_position(Q0)[1]))
+    return x_to_pose(OSM, x, float(OSM.tool_position(Q0)[1]))
 
 
 def send_goal(loop, stamp_ns: int, dz: float = 0.05) -> dict:

@@ -52,13 +52,6 @@ def pitch_quaternion(theta: float) -> tuple:
     return 0.0, math.sin(theta / 2), 0.0, math.cos(theta / 2)
 
 
-def x_to_pose(osm: OperationalSpaceModel, x: np.ndarray, plane_y: float) -> tuple:
-    """(position (3,), quaternion (x, y, z, w)) of operational coordinates x."""
-    if osm.coords == 'planar':
-        return np.array([x[0], plane_y, x[1]]), pitch_quaternion(x[2])
-    return np.asarray(x[:3], float), matrix_to_quaternion(euler_yxz_to_matrix(x[3:]))
-
-
 def pose_to_x(osm: OperationalSpaceModel, position, quaternion, plane_y: float) -> np.ndarray:
     """Operational coordinates of a tool pose in the base frame; InvalidInputError if invalid.
 

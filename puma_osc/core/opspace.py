@@ -32,7 +32,7 @@ a quadratic form in xdot, whose coefficients are the columns of Pi in the order 
 variation per moving joint give b and Jdot qdot), pulled back to xdot by qdot = J^-1 xdot.
 test/test_opspace.py checks Pi against the Christoffel symbols of eq. (3) taken by finite
 differences of Lambda along x, and mu against an independent route (RNEA and the frame's
-classical acceleration, ``mu_direct``).
+classical acceleration: ``mu_direct`` of test/opspace_reference.py).
 
 Singular configurations: ``evaluate`` and ``kinematics`` compute cond(J) (2-norm). When J is not
 finite or cond(J) > ``cond_max`` they raise ``SingularConfigurationError`` carrying the condition
@@ -213,7 +213,6 @@ class OperationalSpaceModel:
         self._oMf = self.data.oMf  # the placements' vector (a live view; one lookup saved)
         self.model_no_gravity = model.copy()
         self.model_no_gravity.gravity.setZero()
-        self.data_no_gravity = self.model_no_gravity.createData()
         self.frame_id = model.getFrameId(frame)
         self.cond_max = float(cond_max)
         self.active = np.array(robot.PLANAR_ACTIVE if coords == 'planar' else range(6))
@@ -229,7 +228,6 @@ class OperationalSpaceModel:
         for col, (j, k) in enumerate(self._pairs):
             self._pair_map[j * self.m + k, col] = 1.0
             self._pair_map[k * self.m + j, col] = 1.0
-        self._zero6 = np.zeros(6)
         # Flat indices for ndarray.take (one call each, no fancy-index temporaries):
         # the task rows and moving columns of the 6x6 frame Jacobian,
         self._idx_J = (np.array(self._task_rows)[:, None] * 6 + self.active[None, :])
@@ -382,25 +380,6 @@ class OperationalSpaceModel:
 
     # -- dynamics -----------------------------------------------------------------------
 
-    def _drift(self, q: np.ndarray, qdot_full: np.ndarray, x: np.ndarray) -> tuple:
-        """(b(q, qdot) on the active joints, (Jdot qdot) of x) by RNEA and forward kinematics.
-
-        An independent route to the quadratic terms (``evaluate`` uses Coriolis matrices and
-        Jacobian derivatives): used by ``mu_direct`` and the tests.
-        """
-        mng, dng = self.model_no_gravity, self.data_no_gravity
-        b = pin.rnea(mng, dng, q, qdot_full, self._zero6)[self.active]
-        pin.forwardKinematics(mng, dng, q, qdot_full, self._zero6)
-        acc = pin.getFrameClassicalAcceleration(mng, dng, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        lin, ang = acc.linear, acc.angular
-        if self.coords == 'planar':
-            return b, np.array([lin[0], lin[2], ang[1]])
-        vel = pin.getFrameVelocity(mng, dng, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        Einv = _euler_rate_matrix_inv(x[3], x[4])
-        rdot = Einv @ vel.angular
-        rdd = Einv @ (ang - _euler_rate_matrix_dot_times(x[3], x[4], rdot))
-        return b, np.concatenate([lin, rdd])
-
     def evaluate(self, q, qdot=None) -> OpSpaceDynamics:
         """The full operational-space model at q; Jdot qdot and mu too when qdot is given.
 
@@ -472,17 +451,6 @@ class OperationalSpaceModel:
                 Jdot_qdot[3:] -= Einv @ _euler_rate_matrix_dot_times(x[3], x[4], xdot[3:])
             mu = Pi @ velocity_products(xdot)
         return OpSpaceDynamics(self.coords, q, x, J, Jdot_qdot, Lambda, Pi, p, mu, cond)
-
-    def mu_direct(self, q, qdot) -> np.ndarray:
-        """mu from the joint-space dynamics, J^-T b - Lambda Jdot qdot (independent of Pi)."""
-        q = self._check_q(q)
-        qdot = check_vector('qdot', qdot, 6, 'rad/s')
-        dyn = self.evaluate(q)
-        Jinv = np.linalg.inv(dyn.J)
-        qdot_full = np.zeros(6)
-        qdot_full[self.active] = qdot[self.active]
-        b, drift = self._drift(q, qdot_full, dyn.x)
-        return Jinv.T @ b - dyn.Lambda @ drift
 
     def joint_torques(self, J: np.ndarray, F: np.ndarray) -> np.ndarray:
         """Gamma = J^T F (eq. 7), as a full 6-vector (zero on held joints) [N m]."""
