@@ -82,11 +82,12 @@ def _new(title: str, xlabel: str, ylabel: str):
     return fig, ax
 
 
-def save(fig, path: Path, dpi: int = DPI) -> Path:
-    """Lay the figure out, write it to ``path`` (its folder made), close it; the path."""
+def save(fig, path: Path, dpi: int = DPI, rect=None) -> Path:
+    """Lay the figure out (``tight_layout`` inside ``rect``, the whole figure by default),
+    write it to ``path`` (its folder made), close it; the path. Every figure is written here."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    fig.tight_layout(rect=rect)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
@@ -181,11 +182,8 @@ def trajectory_planes(runs, colors, window, path: Path) -> Path:
         ax.set_ylabel(f'{_AXIS_NAMES[j]} [m]')
         ax.grid(True, alpha=0.3)
     handles, names = axes[0].get_legend_handles_labels()
-    fig.tight_layout(rect=(0, 0.08, 1, 0.95))
     fig.legend(handles, names, loc='lower center', fontsize=9, ncol=len(names), frameon=False)
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save(fig, path, rect=(0, 0.08, 1, 0.95))
 
 
 _ORIENTATION_NAMES = {3: (r'$\theta$ (pitch about base y)',),
@@ -368,11 +366,8 @@ def torques(runs, colors, window, path: Path, tau_max=None) -> Path:
                 names.append(name)
     axes[-1].set_xlabel('time since the goal t [s]')
     axes[-1].set_xlim(*window)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
     fig.legend(handles, names, loc='upper right', fontsize=9, ncol=len(names), frameon=False)
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save(fig, path, rect=(0, 0, 1, 0.97))
 
 
 # -- all of them ------------------------------------------------------------------------

@@ -56,6 +56,8 @@ TARGETS = {
     'noise_final_m': 0.2e-3,  # [m] with noise: the last move's final error
 }
 """The pick-up's targets (adaptive variants; the noise ones for the noisy variant)."""
+FIGURE_DPI = 110
+"""[dots/in] of the pick-up's figures."""
 
 
 
@@ -121,7 +123,9 @@ def figure(traces: dict, metrics: dict, path: Path, vmax: float, title: str) -> 
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 2, figsize=(10.0, 6.4), dpi=110)
+
+    from puma_osc.analysis import plots
+    fig, ax = plt.subplots(2, 2, figsize=(10.0, 6.4), dpi=FIGURE_DPI)
     a = ax[0, 0]
     a.plot(traces['t_estimate'], traces['mass'], label='estimate')
     a.fill_between(traces['t_estimate'], traces['mass'] - 2 * traces['mass_std'],
@@ -137,11 +141,7 @@ def figure(traces: dict, metrics: dict, path: Path, vmax: float, title: str) -> 
         a.set_xlabel('time from the goal [s]')
         a.grid(True, alpha=0.3)
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return plots.save(fig, path, FIGURE_DPI)
 
 
 def pickup_metrics(estimates: list, series, truth_mass: float, vmax: float, attach_ns: int,
@@ -201,7 +201,9 @@ def pickup_figure(traces: dict, metrics: dict, path: Path, vmax: float, title: s
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 2, figsize=(11.0, 6.8), dpi=110, sharex=True)
+
+    from puma_osc.analysis import plots
+    fig, ax = plt.subplots(2, 2, figsize=(11.0, 6.8), dpi=FIGURE_DPI, sharex=True)
     t_e, mass, std = traces['t_estimate'], traces['mass'], traces['mass_std']
     a = ax[0, 0]
     a.plot(t_e, mass, label='estimate')
@@ -225,11 +227,7 @@ def pickup_figure(traces: dict, metrics: dict, path: Path, vmax: float, title: s
     for a in ax[1]:
         a.set_xlabel('time from the first goal [s] (grey: a move starts; red: 2 kg attached)')
     fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return plots.save(fig, path, FIGURE_DPI)
 
 
 def checks(label: str, m: dict) -> list:

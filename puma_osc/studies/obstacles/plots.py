@@ -15,6 +15,8 @@ from matplotlib.patches import Circle, Polygon, Wedge  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
 import numpy as np  # noqa: E402
 
+from puma_osc.analysis.plots import save  # noqa: E402
+
 DPI = 120
 VIEW_MARGIN = 0.12  # [m] around the paths and the obstacles' influence in the side view
 OBSTACLE_COLOR = '#c0392b'
@@ -191,10 +193,7 @@ def experiment_figure(path: Path, title: str, runs: List[ObstacleRun],
                 "joint's peak torque)", t_max)
     ax_t.axhline(100.0, color='tab:red', ls=':', lw=1.0)
     ax_t.set_ylim(0, 110)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save(fig, path, DPI, rect=(0, 0, 1, 0.96))
 
 
 CLOSER_THAN_START_M = 1e-3
@@ -262,7 +261,4 @@ def stall_map_figure(path: Path, rows: Sequence[dict], sphere_radius: float,
     axes[0].set_ylabel('Z of the sphere centre [m]')
     fig.suptitle('Which placements of a 5 cm sphere stall the paper move (planar, sliding law, '
                  'closed loop without ROS; markers at the sphere centre)', fontsize=11)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return save(fig, path, DPI, rect=(0, 0, 1, 0.95))

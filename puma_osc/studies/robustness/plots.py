@@ -188,10 +188,7 @@ def sliding_surface_panels(panels: Mapping[str, Mapping[str, tuple]], path: Path
     fig.legend(handles, labels, loc='lower center', ncol=4, fontsize=8)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path, rect=(0, 0.05, 1, 1))
 
 
 def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
