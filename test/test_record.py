@@ -248,18 +248,22 @@ def test_use_sim_time_logs_messages_at_the_sim_clock(ros_env, tmp_path):
     test = GraphNode(ros_env)
     try:
         clock_pub = test.node.create_publisher(Clock, '/clock', qos.CLOCK)
-        status_pub = test.node.create_publisher(String, '/osc/goal_status', qos.GOAL_STATUS)
         proc = start_recorder(ros_env, tmp_path, tmp_path / 'bag', '--use-sim-time',
                               '--topics', '/clock', '/osc/goal_status')
-        wait_matched(proc, '/clock', '/osc/goal_status')
+        wait_matched(proc, '/clock')
         # the recorder has two /clock readers (its time source and the recorded topic)
         assert wait_for(lambda: clock_pub.get_subscription_count() >= 2, MATCH_TIMEOUT_S)
-        clock = Clock(clock=Time(sec=sim_ns // 10**9))
-        for _ in range(10):  # keep the sim clock at sim_ns while the time source catches up
-            clock_pub.publish(clock)
-            time.sleep(0.05)
+        clock_pub.publish(Clock(clock=Time(sec=sim_ns // 10**9)))
         assert clock_pub.wait_for_all_acked(Duration(seconds=ACK_S))
-        time.sleep(0.2)
+        # The /clock sample is in both readers of the recorder now: the recorded one acknowledged
+        # it, and its time source's (best effort) matched the writer in the same discovery step
+        # and got the same delivery. A status publisher made only now matches later, so the
+        # recorder prints that match in a pass of its executor that began after the sample had
+        # arrived; in that pass its time source's subscription (the node's first) runs before
+        # any reader it records. From that line on, every status it takes is logged at sim_ns.
+        status_pub = test.node.create_publisher(String, '/osc/goal_status', qos.GOAL_STATUS)
+        wait_matched(proc, '/osc/goal_status')
+        assert wait_for(lambda: status_pub.get_subscription_count() >= 1, MATCH_TIMEOUT_S)
         for k in range(5):
             status_pub.publish(String(data=str(k)))
         assert status_pub.wait_for_all_acked(Duration(seconds=ACK_S))
