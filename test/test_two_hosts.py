@@ -11,8 +11,8 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
+from graph import wait_for
 import pytest
 
 from puma_osc.core.status import Status
@@ -173,6 +173,16 @@ def test_hosts_are_torn_down_after_a_failure_and_stale_ones_removed():
         netns.ip(['ip', 'netns', 'delete', stale], check=False)
 
 
+def _pids_in(namespace: str) -> list:
+    """The processes inside a network namespace (none when it does not exist)."""
+    r = netns.ip(['ip', 'netns', 'pids', namespace], check=False)
+    return [int(pid) for pid in r.stdout.split() if pid.isdigit()]
+
+
+STARTUP_TIMEOUT_S = 120.0
+"""[s] wall, a generous bound for the tool to make its hosts and start the nodes (a failsafe)."""
+
+
 def test_sigterm_to_the_tool_tears_the_hosts_down(tmp_path):
     """SIGTERM while a run is under way: the tool exits, its runs are stopped and no namespace
     of it is left."""
@@ -181,11 +191,10 @@ def test_sigterm_to_the_tool_tears_the_hosts_down(tmp_path):
                           '--controllers', 'sliding', '--cuts'], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     mine = f'osc{p.pid}-'
-    deadline = time.monotonic() + 60
-    while not any(n.startswith(mine) for n in netns.existing()):
-        assert time.monotonic() < deadline and p.poll() is None, p.stdout.read()
-        time.sleep(0.2)
-    time.sleep(3.0)  # bringup and its nodes are starting on the hosts
+    daproc = NetPlan.for_layout('paper', f'osc{p.pid}').namespace('daproc')
+    # under way: bringup has started the sim, the parameter level and the servo on daproc
+    wait_for(lambda: len(_pids_in(daproc)) >= 3 or p.poll() is not None, STARTUP_TIMEOUT_S)
+    assert p.poll() is None and len(_pids_in(daproc)) >= 3, p.stdout.read()
     p.send_signal(signal.SIGTERM)
     out, _ = p.communicate(timeout=60)
     assert p.returncode != 0
