@@ -1,9 +1,10 @@
 """Metrics of a goal-positioned motion, on arrays (numpy only: no rclpy, no matplotlib).
 
 The servo's /osc/state records of one run, one row per servo tick, are the input
-(``ServoSeries``: field name -> array (N, size), layout in docs/design.md). The run's metrics
-(``run_metrics``) are computed on the motion after the LAST goal acceptance: the ticks from the
-first one whose ``goal_seq`` equals its final value to the end of the bag (``goal_segment``);
+(``ServoSeries``: field name -> array (N, size), layout in docs/interfaces.md, Records). The
+run's metrics (``run_metrics``) are computed on the motion after the LAST goal acceptance: the
+ticks from the first one whose ``goal_seq`` equals its final value to the end of the bag
+(``goal_segment``);
 ``goal_metrics`` gives the same motion metrics for every accepted goal on its own segment.
 Times are from the message stamps [s], 0 at that first tick ("the goal's first tick").
 
@@ -32,7 +33,7 @@ from puma_osc.core.status import Status
 # -- named thresholds ---------------------------------------------------------------------
 
 SETTLE_TOLERANCE_M = 1e-3
-"""[m] position error within which the arm counts as settled (the 1 mm of the issue)."""
+"""[m] position error within which the arm counts as settled (the tables' "settled to 1 mm")."""
 
 LATENCY_CLOCK_MISMATCH_S = 60.0
 """[s] a median log-time-minus-stamp beyond this means the two come from different clocks

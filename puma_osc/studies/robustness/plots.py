@@ -7,7 +7,7 @@ controller (``COLORS``) across figures.
 """
 
 from pathlib import Path
-from typing import Dict, Mapping, Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 import matplotlib
 
@@ -188,10 +188,7 @@ def sliding_surface_panels(panels: Mapping[str, Mapping[str, tuple]], path: Path
     fig.legend(handles, labels, loc='lower center', ncol=4, fontsize=8)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path, rect=(0, 0.05, 1, 1))
 
 
 def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
@@ -216,11 +213,6 @@ def rate_sweep(points: Mapping[str, Sequence[tuple]], path: Path) -> Path:
         ax.grid(True, which='both', alpha=0.3)
         ax.legend(fontsize=8)
     return save(fig, path)
-
-
-def as_series(t, fields: Mapping[str, np.ndarray], pos=(0, 1)) -> Dict[str, np.ndarray]:
-    """Convenience: speed over the position axes from recorded fields."""
-    return {'t': np.asarray(t), 'speed': np.linalg.norm(fields['xdot'][:, list(pos)], axis=1)}
 
 
 ADAPTED_COLORS = {'sliding': '#1f77b4', 'velocity_pd': '#2ca02c',
