@@ -25,3 +25,6 @@ sim:
   - 0.0
   - 20.0
   - 0.0
+servo_by_controller:
+  pd:
+    overspeed_monitor: false

@@ -53,3 +53,14 @@ servo:
     escape_accel: 2.0
     escape_time_s: 3.0
     obstacle_damping: 40.0
+    publish_joint_torques: true
+    effort_command_topic: ''
+    effort_command_joints: joint_1,joint_2,joint_3,joint_4,joint_5,joint_6
+    integral_gain: 0.0
+    integral_limit: 2.0
+    delay_guard: true
+    delay_margin: 2.0
+    delay_min_scale: 0.25
+    delay_window_s: 0.5
+    overspeed_monitor: true
+    overspeed_factor: 1.2

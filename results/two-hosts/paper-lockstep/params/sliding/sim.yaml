@@ -8,6 +8,9 @@ sim:
     lockstep_republish_s: 0.1
     lockstep_timeout_s: 1.0
     command_timeout_s: 0.05
+    command_max_age_s: 0.05
+    inject_state_delay_s: 0.0
+    inject_command_delay_s: 0.0
     rotor_inertia: true
     friction: false
     friction_velocity_scale: 0.01
@@ -34,3 +37,20 @@ sim:
     reject_log_period_s: 1.0
     start_subscribers: 4
     commander: /servo
+    effort_command_topic: ''
+    joints:
+    - joint_1
+    - joint_2
+    - joint_3
+    - joint_4
+    - joint_5
+    - joint_6
+    payload_attached_mass: 0.0
+    payload_attached_com:
+    - 0.0
+    - 0.0
+    - 0.0
+    position_noise_std: 0.0
+    velocity_noise_std: 0.0
+    effort_noise_std: 0.0
+    noise_seed: 0
