@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 from test_goal_cli import GOAL_ARGS, SLOW, GoalRun, graph_env, logs, start
-from test_restart import BACK_UP, MID_MOVE_M, OSM
+from test_restart import BACK_UP, OSM, goal_until_mid_move
 
 from puma_osc.ros import qos
 from puma_osc.studies.two_hosts.link_metrics import log_events
@@ -112,13 +112,7 @@ def test_a_node_stopped_mid_move_is_taken_back_when_it_wakes(ros_env, tmp_path, 
     reader, servo, sim = procs[reader_name], procs['servo'], procs['sim']
     watch = ToolWatch(env)
     try:
-        first = GoalRun(env, *GOAL_ARGS, '--timeout', '600', '--hold-timeout', '600',
-                        '--silence-timeout', '600')
-        assert first.wait_line('accepted'), first.output + logs(*procs.values())
-        assert watch.spin_until(lambda: len(watch.samples) > 10, 60.0)
-        start_x = watch.samples[0][1]
-        moved = lambda: np.linalg.norm(watch.samples[-1][1] - start_x) > MID_MOVE_M  # noqa
-        assert watch.spin_until(moved, 120.0), logs(*procs.values())  # mid-move: an event
+        first = goal_until_mid_move(env, watch, procs)
         servo_seen, sim_seen = len(servo.log()), len(sim.log())
         t = freeze(procs[victim], reader, watch, entitled)
         # held while stopped: the servo said why (unless it is the one stopped), the brakes

@@ -58,6 +58,19 @@ class JointWatch(ContextNode):
         self.samples.append((time.monotonic(), x[:2].copy()))
 
 
+def goal_until_mid_move(env, watch, procs) -> GoalRun:
+    """Send the paper move's goal (no time limits of its own) and wait, on ``watch``'s joint
+    states, until the tool is MID_MOVE_M along it; the goal's run."""
+    first = GoalRun(env, *GOAL_ARGS, '--timeout', '600', '--hold-timeout', '600',
+                    '--silence-timeout', '600')
+    assert first.wait_line('accepted'), first.output + logs(*procs.values())
+    assert watch.spin_until(lambda: len(watch.samples) > 10, 60.0)
+    start_x = watch.samples[0][1]
+    moved = lambda: np.linalg.norm(watch.samples[-1][1] - start_x) > MID_MOVE_M  # noqa
+    assert watch.spin_until(moved, 120.0), logs(*procs.values())  # mid-move: an event
+    return first
+
+
 @pytest.mark.parametrize('victim', ['servo', 'parameter', 'sim'])
 def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env, tmp_path,
                                                                        victim):
@@ -73,13 +86,7 @@ def test_a_node_killed_mid_move_and_restarted_lets_the_next_goal_arrive(ros_env,
     later = tmp_path / 'restarted'
     later.mkdir()
     try:
-        first = GoalRun(env, *GOAL_ARGS, '--timeout', '600', '--hold-timeout', '600',
-                        '--silence-timeout', '600')
-        assert first.wait_line('accepted'), first.output + logs(*procs.values())
-        assert watch.spin_until(lambda: len(watch.samples) > 10, 60.0)
-        start_x = watch.samples[0][1]
-        moved = lambda: np.linalg.norm(watch.samples[-1][1] - start_x) > MID_MOVE_M  # noqa
-        assert watch.spin_until(moved, 120.0), logs(*procs.values())  # mid-move: an event
+        first = goal_until_mid_move(env, watch, procs)
         procs[victim].stop(signal.SIGKILL)
         first.popen.kill()
         first.finish(60.0)

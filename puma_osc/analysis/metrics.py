@@ -156,11 +156,11 @@ def up_to(series: ServoSeries, stamp_ns: int) -> ServoSeries:
     return ServoSeries(series.stamp_ns[keep], {k: v[keep] for k, v in series.fields.items()})
 
 
-def holds_in_move(series: ServoSeries, until_ns: 'int | None' = None) -> int:
-    """The servo's hold ticks from the goal's first tick to its last tracking tick, stamped at
-    or before ``until_ns`` (a real-time servo holds before the first dynamics and once the sim
-    has stopped at the end: those are not the move's). All of the segment when it never
-    tracked."""
+def move_ticks(series: ServoSeries, until_ns: 'int | None' = None) -> np.ndarray:
+    """The ticks of the move (a boolean mask): from the goal's first tick to its last tracking
+    tick, stamped at or before ``until_ns`` (a real-time servo holds before the first dynamics
+    and once the sim has stopped at the end: those are not the move's). All of the segment when
+    it never tracked."""
     status = series.column('status')
     k0 = goal_segment(series.column('goal_seq'))
     tracking = np.flatnonzero(status == Status.TRACKING)
@@ -169,7 +169,13 @@ def holds_in_move(series: ServoSeries, until_ns: 'int | None' = None) -> int:
     in_move = (idx >= k0) & (idx <= last)
     if until_ns is not None:
         in_move &= series.stamp_ns <= int(until_ns)
-    return int(np.count_nonzero(status[in_move] != Status.TRACKING))
+    return in_move
+
+
+def holds_in_move(series: ServoSeries, until_ns: 'int | None' = None) -> int:
+    """The servo's hold ticks during the move (``move_ticks``)."""
+    status = series.column('status')
+    return int(np.count_nonzero(status[move_ticks(series, until_ns)] != Status.TRACKING))
 
 
 def goal_segment(goal_seq) -> int:

@@ -640,6 +640,11 @@ def _starvation(root: Path) -> dict:
     return _json(root, 'results/starvation/starvation.json')
 
 
+def _largest(rows: list, key: str):
+    """The largest ``key`` of the rows that have one (None if none has)."""
+    return max((r[key] for r in rows if r[key] is not None), default=None)
+
+
 def starvation_summary(root: Path) -> str:
     data = _starvation(root)
     lock = [r for r in data['lockstep'] if r['guard']]
@@ -658,10 +663,8 @@ def starvation_summary(root: Path) -> str:
              f"{sum(r['met'] for r in real)} of {len(real)});"]
     if real:
         worst = max(real, key=lambda r: r['path_deviation_mm'] or 0.0)
-        peak = max((r['peak_over_vmax'] for r in real if r['peak_over_vmax'] is not None),
-                   default=None)
-        p99 = max((r['delay_p99_ms'] for r in real if r['delay_p99_ms'] is not None),
-                  default=None)
+        peak = _largest(real, 'peak_over_vmax')
+        p99 = _largest(real, 'delay_p99_ms')
         lines.append(f"- real time ({data['runs_per_cell']} runs a cell, up to "
                      f"{max(r['loads'] for r in real)} busy loops): largest path deviation "
                      f"{num(worst['path_deviation_mm'])} mm ({worst['name']}), peak tool speed "
@@ -725,8 +728,7 @@ def headlines(root: Path) -> str:
     if (root / 'results/starvation/starvation.json').is_file():
         st = _starvation(root)
         real = st['realtime']
-        peak = max((r['peak_over_vmax'] for r in real if r['peak_over_vmax'] is not None),
-                   default=None)
+        peak = _largest(real, 'peak_over_vmax')
         lines.append(
             f"- **Servo level, delay** (the servo measures the age of the joint state it acts "
             f"on and lowers its bandwidth, then holds, beyond what the law tolerates): "

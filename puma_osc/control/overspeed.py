@@ -51,7 +51,8 @@ class OverspeedMonitor:
         """The reason to hold at this joint state, or None. ``tool_speed`` [m/s],
         ``qdot`` (n,) [rad/s]."""
         lim = self.limits
-        ratio = np.abs(np.asarray(qdot, dtype=float)) / lim.qdot_max
+        speed = np.abs(np.asarray(qdot, dtype=float))
+        ratio = speed / lim.qdot_max
         j = int(np.argmax(ratio))
         v_ratio = tool_speed / lim.v_max
         if self.tripped:
@@ -59,7 +60,7 @@ class OverspeedMonitor:
                 self.tripped = False
                 return None
             return (f'over-speed: tool {tool_speed:.3f} m/s, joint {j + 1} '
-                    f'{abs(float(np.asarray(qdot)[j])):.2f} rad/s (holding until below '
+                    f'{speed[j]:.2f} rad/s (holding until below '
                     f'{RESUME_FRACTION:g} of the limits)')
         if v_ratio > lim.factor or not math.isfinite(v_ratio):
             self.tripped = True
@@ -67,6 +68,6 @@ class OverspeedMonitor:
                     f'({lim.factor * lim.v_max:.3f} m/s)')
         if ratio[j] > 1.0:
             self.tripped = True
-            return (f'over-speed: joint {j + 1} at {abs(float(np.asarray(qdot)[j])):.2f} '
+            return (f'over-speed: joint {j + 1} at {speed[j]:.2f} '
                     f'rad/s > its limit {lim.qdot_max[j]:.2f} rad/s')
         return None

@@ -247,7 +247,7 @@ class ServoRule:
         """The chosen law's signals for x~, xdot [m | rad, m/s | rad/s], the speed scale
         in [0, 1] of the singularity band and the bandwidth scale ``kappa`` of the delay."""
         c = self.config
-        gains = c.gains if kappa == 1.0 else self.gains_at(kappa)
+        gains = self.gains_at(kappa)
         if self.sliding:
             o = sliding.sliding_step(gains, self.state, x_tilde, xdot, self.dt, self.layout,
                                      speed_scale=speed_scale)

@@ -160,11 +160,21 @@ class ServoLoop:
         """Lockstep: the sim's /clock (the tick it waits on) [ns]; the ages are measured on it."""
         self.clock_ns = stamp_ns
 
-    def published(self, stamp_ns: int, age_ns: int):
-        """The torque answering the joint state of ``stamp_ns`` went out ``age_ns`` after that
-        stamp (the servo's compute included): a measured delay of the loop."""
+    def age_ns(self, stamp_ns: int, now_ns: 'int | None') -> int:
+        """The age [ns] of the joint state stamped ``stamp_ns`` at ``now_ns``, the ROS clock
+        (real time; lockstep measures on the newest /clock); 0 without a clock."""
+        if self.lockstep is not None:
+            now_ns = self.clock_ns
+        return max(now_ns - stamp_ns, 0) if now_ns is not None else 0
+
+    def published(self, stamp_ns: int, now_ns: 'int | None') -> int:
+        """The torque answering the joint state of ``stamp_ns`` went out at ``now_ns`` (as
+        ``age_ns``): its age then, the servo's compute included, is a measured delay of the
+        loop; returned [ns]."""
+        age = self.age_ns(stamp_ns, now_ns)
         if self.rule.delay is not None:
-            self.rule.delay.offer(stamp_ns, age_ns)
+            self.rule.delay.offer(stamp_ns, age)
+        return age
 
     def on_goal(self, stamp_ns: int, frame_id: str, position, quaternion) -> list:
         """A goal pose (position [m], quaternion x, y, z, w) in ``frame_id``."""
@@ -249,9 +259,7 @@ class ServoLoop:
         dynamics ``dyn`` (or None); ``now_ns``: the ROS clock now (real time; lockstep uses the
         newest /clock), from which the sample's age is measured (None: age 0)."""
         stamp, q, qdot = sample
-        if self.lockstep is not None:
-            now_ns = self.clock_ns
-        age_ns = max(now_ns - stamp, 0) if now_ns is not None else 0
+        age_ns = self.age_ns(stamp, now_ns)
         if self.authority.intruded:
             return self._hold_unauthorised(stamp, now_s)
         actions = []

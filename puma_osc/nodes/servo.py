@@ -208,10 +208,7 @@ class ServoNode(Node):
                     self.torque_pub.publish(self.codec.effort_message(a.stamp_ns, a.tau))
                 if self.effort_pub is not None:
                     self.effort_pub.publish(Float64MultiArray(data=a.effort.tolist()))
-                now = self.loop.clock_ns if self.cfg.lockstep else self._now_ns()
-                age_ns = max(now - a.stamp_ns, 0) if now is not None else 0
-                self.loop.published(a.stamp_ns, age_ns)
-                sent = (a.stamp_ns, age_ns * 1e-9)
+                sent = (a.stamp_ns, self.loop.published(a.stamp_ns, self._now_ns()) * 1e-9)
                 commanded = True
             elif kind is Log:
                 self._say(a)

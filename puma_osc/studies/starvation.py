@@ -114,13 +114,9 @@ def busy_loops(n: int):
 
 
 def holds_by_reason(series) -> dict:
-    """The servo's non-tracking ticks from the goal's first tick to its last tracking tick, by
-    the status's label (``analysis.metrics.holds_in_move``'s span)."""
-    status = series.column('status')
-    k0 = analysis.goal_segment(series.column('goal_seq'))
-    tracking = np.flatnonzero(status == Status.TRACKING)
-    last = int(tracking[-1]) if tracking.size else status.size - 1
-    span = status[k0:last + 1]
+    """The servo's non-tracking ticks during the move (``analysis.metrics.move_ticks``), by
+    the status's label."""
+    span = series.column('status')[analysis.move_ticks(series)]
     return {Status(int(v)).label: int(np.count_nonzero(span == v))
             for v in np.unique(span) if int(v) != Status.TRACKING}
 

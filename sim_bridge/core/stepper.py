@@ -301,8 +301,7 @@ class SimStepper:
             self._sync_obstacles(t_k)
         self.out.clock(t_k)
         if self.cfg.state_delay_steps:
-            if not self.history:
-                self.history.append((t_k, self.plant.state()))
+            self._seed_history()
             stamp_ns, state = self.history[0]
             self.lockstep.expected_ns = stamp_ns
             self.publish_state(stamp_ns, state)
@@ -314,6 +313,8 @@ class SimStepper:
     def advance(self):
         """Apply the held command for one control period and publish the next tick."""
         dt_ns = self.cfg.dt_ns
+        if self.cfg.state_delay_steps:
+            self._seed_history()  # after a reset: the plant's state at its new start
         for _ in range(self.cfg.steps_per_tick):
             now_ns = self.plant.step_count * dt_ns
             while self.queued and self.queued[0][0] <= now_ns:  # injected command delay
@@ -323,11 +324,15 @@ class SimStepper:
             self._brake_change(WARNING, self.brakes.check_age(now_ns))
             self.plant.step()
             if self.cfg.state_delay_steps:
-                if not self.history:
-                    self.history.append((now_ns, self.plant.state()))  # (never: at start)
                 self.history.append((now_ns + dt_ns, self.plant.state()))
         self.lockstep.advance()
         self.publish_tick()
+
+    def _seed_history(self):
+        """Injected state delay: an empty history (the start, a reset) starts with the plant's
+        state now, stamped with its step's time."""
+        if not self.history:
+            self.history.append((self.plant.step_count * self.cfg.dt_ns, self.plant.state()))
 
     def lockstep_timer(self, matched: Callable):
         """The lockstep wall timer: behind the gate, publish the first tick once it opens;
