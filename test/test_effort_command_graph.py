@@ -54,16 +54,26 @@ def test_lockstep_commands_equal_the_joint_torques_in_the_controllers_order(tmp_
     /joint_torques effort of the same tick, reversed as the joints parameter says."""
     g = start_lockstep_move('effort_lock', tmp_path, GOAL_DOWN, servo=SERVO)
     got = listen(g)
+
+    def torques():
+        return {tuple(np.array(e)[ORDER]) for e in got['joint_torques']}
+
+    def enough():
+        # the two topics reach this reader independently: stop at an instant when every
+        # command received so far has its /joint_torques too (not between the two)
+        if len(got['commands']) < 150 or len(got['joint_torques']) < 150:
+            return False
+        seen = torques()
+        return all(c in seen for c in got['commands'])
     try:
-        assert g.peer.spin_until(lambda: len(got['commands']) >= 150
-                                 and len(got['joint_torques']) >= 150, 120.0), g.logs()
+        assert g.peer.spin_until(enough, 120.0), g.logs()
     finally:
         codes = g.stop()
     assert codes == {'sim': 0, 'servo': 0, 'parameter': 0}, g.logs()
     check_commands(got['commands'])
     assert set(got['layouts']) == {(0, 0)}
-    torques = {tuple(np.array(e)[ORDER]) for e in got['joint_torques']}
-    assert all(c in torques for c in got['commands'])
+    seen = torques()
+    assert all(c in seen for c in got['commands'])
     moving = np.array(got['commands'])
     assert np.ptp(moving, axis=0).max() > 1.0  # the move's torques change [N m]
 
