@@ -123,7 +123,8 @@ def test_a_node_stopped_mid_move_is_taken_back_when_it_wakes(ros_env, tmp_path, 
         assert log_events(since(sim, sim_seen), 'brakes on:', t['stopped'], t['woke']), \
             since(sim, sim_seen)
         still = watch.longest_still(t['stopped'], t['woke'])
-        assert still >= HELD_SAMPLES, f'the tool was still for {still} joint states at most'
+        assert still >= HELD_SAMPLES, (f'the tool was still for {still} joint states at most\n'
+                                       + since(sim, sim_seen) + since(servo, servo_seen))
         # fresh control after the wake: torques again, the brakes released, the goal arrives
         fresh = 'fresh data: resuming control'
         assert watch.spin_until(lambda: log_events(since(servo, servo_seen), fresh, t['woke'],
